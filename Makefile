@@ -1,0 +1,36 @@
+# Two commands for a newcomer: `make run` (the web twin) and `make test` (the whole suite).
+# Both create .venv when it is missing and install the project into it.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: run test lint bench assets clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(PY) app.py $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m ruff check twin planner tests app.py assets
+	$(PY) -m ruff format --check twin planner tests app.py assets
+	$(PY) -m mypy twin planner app.py
+	$(PY) -m pytest tests
+
+lint: $(STAMP)
+	$(PY) -m ruff check --fix twin planner tests app.py assets
+	$(PY) -m ruff format twin planner tests app.py assets
+
+bench: $(STAMP)
+	$(PY) -m tests.bench.run_all
+
+assets: $(STAMP)
+	$(PY) assets/generate.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

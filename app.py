@@ -1,0 +1,87 @@
+"""The AFP cell digital twin: ``python app.py`` serves the web twin at http://127.0.0.1:8080.
+
+One simulation thread owns pybullet; the viser page only shows snapshots of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+
+from twin.errors import TwinError
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line options (SPEC 11)."""
+    p = argparse.ArgumentParser(
+        prog="app.py", description="Digital twin of a two-robot AFP cell (PBLF)."
+    )
+    p.add_argument(
+        "--host", default=DEFAULT_HOST, help="address to bind the web twin to (default 127.0.0.1)"
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_PORT,
+        help="port of the web twin (default 8080; 0 = any free)",
+    )
+    p.add_argument(
+        "--mandrel", default="d_prism", choices=["d_prism", "y_shape"], help="mandrel on the chuck"
+    )
+    return p
+
+
+def serve(host: str, port: int, mandrel: str, stop: threading.Event | None = None) -> None:
+    """Run the web twin until interrupted (or until ``stop`` is set)."""
+    import viser
+
+    from planner.mandrels import builtin_mandrel
+    from twin.cell import nominal_cell
+    from twin.plant import Plant
+    from twin.web.scene import CellScene
+
+    cell = nominal_cell()
+    m = builtin_mandrel(mandrel, cell)
+    server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
+    # The share button would publish the cell through a public relay: off.
+    server.gui.configure_theme(show_share_button=False, dark_mode=False)
+    server.initial_camera.position = (2.9, -3.4, 2.1)
+    server.initial_camera.look_at = (0.55, -0.6, 0.45)
+    server.initial_camera.up = (0.0, 0.0, 1.0)
+    server.gui.add_markdown(
+        "**AFP cell digital twin**: 6-RSS leader with rotary stage and mandrel, "
+        "Fanuc M-20iA follower with the fiber placement head, photogrammetry bar."
+    )
+    plant = Plant(cell, m.mesh)
+    scene = CellScene(server, cell, m.mesh)
+    scene.update(plant.link_poses(), plant.T_pb_se())
+    print(f"AFP twin serving at http://{host}:{server.get_port()}", flush=True)
+    stop = stop or threading.Event()
+    try:
+        while not stop.is_set():
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        plant.close()
+        server.stop()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
+    args = build_parser().parse_args(argv)
+    try:
+        serve(args.host, args.port, args.mandrel)
+    except TwinError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

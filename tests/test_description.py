@@ -1,0 +1,38 @@
+"""twin/description.py: the committed robot descriptions are what the generator makes now."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from twin.cell import nominal_cell
+from twin.description import mesh_files, urdfs
+
+ASSETS = Path(__file__).resolve().parents[1] / "assets" / "robots"
+FIX = "regenerate them with `make assets` and commit"
+
+
+def test_committed_urdfs_are_not_stale() -> None:
+    """Every committed URDF equals the text generated from twin/cell.py."""
+    for name, text in urdfs(nominal_cell()).items():
+        path = ASSETS / f"{name}.urdf"
+        assert path.exists(), f"{path} is missing; {FIX}"
+        assert path.read_text() == text, f"{path} is stale; {FIX}"
+
+
+def test_committed_meshes_are_not_stale() -> None:
+    """Every committed mesh has the generated vertices (to 1 um) and faces."""
+    for name, mesh in mesh_files(nominal_cell()).items():
+        path = ASSETS / "meshes" / f"{name}.obj"
+        assert path.exists(), f"{path} is missing; {FIX}"
+        loaded = trimesh.load_mesh(path, process=False)
+        assert len(loaded.faces) == len(mesh.faces), f"{path} is stale; {FIX}"
+        assert np.allclose(loaded.vertices, mesh.vertices, atol=1e-6), f"{path} is stale; {FIX}"
+
+
+def test_generated_meshes_are_watertight() -> None:
+    """Every link mesh is a closed solid (so ray and contact queries see a surface)."""
+    for name, mesh in mesh_files(nominal_cell()).items():
+        assert mesh.is_watertight, name

@@ -1,0 +1,91 @@
+"""twin/frames.py against scipy's Rotation and against its own inverses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from twin import frames as fr
+
+angles = st.floats(-np.pi, np.pi, allow_nan=False)
+
+
+@given(angles, st.floats(-1.55, 1.55), angles)
+def test_rot_zyx_matches_scipy_intrinsic_zyx(g: float, b: float, a: float) -> None:
+    """R = Rz(gamma) Ry(beta) Rx(alpha) equals scipy's intrinsic 'ZYX' and the explicit product."""
+    R = fr.rot_zyx(g, b, a)
+    ref = Rotation.from_euler("ZYX", [g, b, a]).as_matrix()
+    np.testing.assert_allclose(R, ref, atol=1e-12)
+    np.testing.assert_allclose(R, fr.rot_z(g) @ fr.rot_y(b) @ fr.rot_x(a), atol=1e-12)
+
+
+@given(angles, st.floats(-1.5, 1.5), angles)
+def test_zyx_round_trip(g: float, b: float, a: float) -> None:
+    """zyx_from_rot inverts rot_zyx away from the gimbal lock."""
+    np.testing.assert_allclose(fr.zyx_from_rot(fr.rot_zyx(g, b, a)), [g, b, a], atol=1e-9)
+
+
+def test_zyx_at_gimbal_lock_rebuilds_the_rotation() -> None:
+    """At beta = +-pi/2 the returned angles still rebuild the same rotation."""
+    for b in (np.pi / 2, -np.pi / 2):
+        R = fr.rot_zyx(0.7, b, -0.4)
+        g2, b2, a2 = fr.zyx_from_rot(R)
+        np.testing.assert_allclose(fr.rot_zyx(g2, b2, a2), R, atol=1e-9)
+
+
+@settings(max_examples=50)
+@given(st.integers(0, 2**31 - 1))
+def test_quaternions_both_orders_match_scipy(seed: int) -> None:
+    """xyzw (pybullet) and wxyz (viser) quaternions agree with scipy and round-trip."""
+    R = Rotation.random(random_state=seed).as_matrix()
+    q = fr.quat_xyzw_from_R(R)
+    ref = Rotation.from_matrix(R).as_quat()
+    assert np.allclose(q, ref, atol=1e-9) or np.allclose(q, -ref, atol=1e-9)
+    w = fr.quat_wxyz_from_R(R)
+    np.testing.assert_allclose(w, [q[3], q[0], q[1], q[2]])
+    np.testing.assert_allclose(fr.R_from_quat_xyzw(q), R, atol=1e-9)
+    np.testing.assert_allclose(fr.R_from_quat_wxyz(w), R, atol=1e-9)
+
+
+@settings(max_examples=50)
+@given(st.integers(0, 2**31 - 1))
+def test_se3_inverse_and_composition(seed: int) -> None:
+    """inv(T_a_b) T_a_b = I, and T_a_c = T_a_b T_b_c maps points like two transforms in a row."""
+    rng = np.random.default_rng(seed)
+    T_a_b = fr.se3(Rotation.random(random_state=seed).as_matrix(), rng.normal(size=3))
+    T_b_c = fr.se3(Rotation.random(random_state=seed + 1).as_matrix(), rng.normal(size=3))
+    np.testing.assert_allclose(fr.se3_inv(T_a_b) @ T_a_b, np.eye(4), atol=1e-12)
+    pts_c = rng.normal(size=(5, 3))
+    np.testing.assert_allclose(
+        fr.transform_points(T_a_b @ T_b_c, pts_c),
+        fr.transform_points(T_a_b, fr.transform_points(T_b_c, pts_c)),
+        atol=1e-12,
+    )
+
+
+@given(st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.floats(-1.5, 1.5))
+def test_pose_vector_round_trip(xyz: list[float], b: float) -> None:
+    """pose_from_T inverts T_from_pose."""
+    pose = np.array([*xyz, 0.3, b, -1.1])
+    np.testing.assert_allclose(fr.pose_from_T(fr.T_from_pose(pose)), pose, atol=1e-9)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-8, 0.5, 3.0, np.pi - 1e-7])
+def test_rotvec_round_trip_matches_scipy(angle: float) -> None:
+    """Rodrigues and its inverse agree with scipy from tiny angles to almost pi."""
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    R = fr.rotvec_to_R(axis * angle)
+    np.testing.assert_allclose(R, Rotation.from_rotvec(axis * angle).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(fr.R_to_rotvec(R), axis * angle, atol=1e-6)
+
+
+def test_wrap_angle_range() -> None:
+    """wrap_angle maps to [-pi, pi) and keeps the angle modulo 2 pi."""
+    a = np.linspace(-20, 20, 1001)
+    w = fr.wrap_angle(a)
+    assert np.all(w >= -np.pi) and np.all(w < np.pi)
+    np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)

@@ -1,0 +1,89 @@
+"""twin/injection.py: the true cell differs from the nominal exactly by the injected error."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from twin.cell import Cell
+from twin.errors import CellConfigError
+from twin.frames import rot_zyx
+from twin.injection import ArmKinematicError, CalibrationError, random_arm_error, true_cell
+from twin.plant import Plant
+from twin.serial_kinematics import arm_fk
+
+
+def test_calibration_error_moves_then_turns_the_serial_base(cell: Cell) -> None:
+    """True T_pb_sb = [R_err R_nom, p_nom + d] with R_err = Rz(rz) Ry(ry) Rx(rx) in F_pb axes."""
+    err = CalibrationError.from_mm_deg(20, -10, 5, 0.5, -1.0, 2.0)
+    true = true_cell(cell, err)
+    R_err = rot_zyx(math.radians(2.0), math.radians(-1.0), math.radians(0.5))
+    np.testing.assert_allclose(
+        true.T_pb_sb[:3, 3] - cell.T_pb_sb[:3, 3], [0.02, -0.01, 0.005], atol=1e-12
+    )
+    np.testing.assert_allclose(true.T_pb_sb[:3, :3], R_err @ cell.T_pb_sb[:3, :3], atol=1e-12)
+    assert true.arm == cell.arm and true.leader == cell.leader
+
+
+def test_zero_offsets_shift_the_joint_angles(cell: Cell) -> None:
+    """With only zero offsets, true FK(q) equals nominal FK(q + offsets)."""
+    dq = (0.001, -0.002, 0.0015, 0.003, -0.001, 0.002)
+    true = true_cell(cell, arm_error=ArmKinematicError(zero_offsets_rad=dq))
+    q = np.array(cell.arm.home_q)
+    np.testing.assert_allclose(
+        arm_fk(true.arm, true.head, q), arm_fk(cell.arm, cell.head, q + np.array(dq)), atol=1e-12
+    )
+
+
+def test_origin_offsets_move_the_joints(cell: Cell) -> None:
+    """An origin offset of J3 lengthens the upper arm by exactly that amount at q = 0."""
+    off = [(0.0, 0.0, 0.0)] * 6
+    off[2] = (0.0, 0.0, 0.0004)
+    true = true_cell(cell, arm_error=ArmKinematicError(origin_offsets_m=tuple(off)))
+    d = (
+        arm_fk(true.arm, true.head, np.zeros(6))[:3, 3]
+        - arm_fk(cell.arm, cell.head, np.zeros(6))[:3, 3]
+    )
+    np.testing.assert_allclose(d, [0, 0, 0.0004], atol=1e-12)
+
+
+def test_plant_simulates_the_true_cell(cell: Cell) -> None:
+    """The plant's head tip is the true cell's FK, off the nominal prediction by the error."""
+    true = true_cell(
+        cell, CalibrationError.from_mm_deg(20, 20, 0), random_arm_error(0.0003, seed=5)
+    )
+    with Plant(true) as plant:
+        q = plant.arm_q()
+        T_true = true.T_pb_sb @ arm_fk(true.arm, true.head, q)
+        T_nom = cell.T_pb_sb @ arm_fk(cell.arm, cell.head, q)
+        np.testing.assert_allclose(plant.tip_link_T(), T_true, atol=1e-6)
+        assert np.linalg.norm(plant.T_pb_se()[:3, 3] - T_nom[:3, 3]) > 0.02
+
+
+def test_random_arm_error_is_seeded_and_scaled() -> None:
+    """The same seed gives the same error; its size follows the scale."""
+    a, b = random_arm_error(0.0003, 7), random_arm_error(0.0003, 7)
+    assert a == b
+    assert 1e-5 < np.std(np.ravel(a.origin_offsets_m)) < 1e-3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dx": float("nan")}, "dx must be finite"),
+        ({"dy": 0.9}, "above 500 mm"),
+        ({"rz": 1.0}, "above 30 deg"),
+    ],
+)
+def test_bad_calibration_error_is_refused(kwargs: dict[str, float], match: str) -> None:
+    """Non-finite or absurd calibration errors raise CellConfigError with the field named."""
+    with pytest.raises(CellConfigError, match=match):
+        CalibrationError(**kwargs)
+
+
+def test_negative_arm_error_scale_is_refused() -> None:
+    """A negative arm error scale raises CellConfigError."""
+    with pytest.raises(CellConfigError, match=">= 0"):
+        random_arm_error(-1.0, 0)

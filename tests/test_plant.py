@@ -1,0 +1,136 @@
+"""twin/plant.py: servo commands, limits, loop closure, truth, queries and isolation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.mandrels import builtin_mandrel
+from twin.cell import Cell
+from twin.errors import CellConfigError, PlantError, WorkspaceError
+from twin.frames import rot_z
+from twin.plant import Plant, PlantConfig
+from twin.rss_kinematics import rss_fk, rss_ik
+
+
+def test_arm_joints_move_at_the_commanded_speed(plant: Plant) -> None:
+    """Over 1 s at 0.1 rad/s every arm joint advances 0.1 rad to within 1e-5 rad."""
+    q0 = plant.arm_q()
+    plant.command(np.full(6, 0.1), np.zeros(6), 0.0)
+    for _ in range(round(1.0 / 0.03)):
+        plant.step()
+    np.testing.assert_allclose(plant.arm_q() - q0, 0.1 * 33 * 0.03, atol=1e-5)
+
+
+def test_speed_limits_are_enforced(plant: Plant, cell: Cell) -> None:
+    """Commands above the speed limits move the joints at the limit and raise the flags."""
+    q0, c0, t0 = plant.arm_q(), plant.crank_q(), plant.stage_theta()
+    plant.command(np.full(6, 50.0), np.full(6, 0.0), 10.0)
+    flags = plant.step()
+    assert flags.arm_speed.all() and flags.stage
+    np.testing.assert_allclose(plant.arm_q() - q0, cell.arm.vmax * 0.03, rtol=1e-4)
+    np.testing.assert_allclose(plant.stage_theta() - t0, cell.stage.vmax * 0.03, rtol=1e-6)
+    np.testing.assert_allclose(plant.crank_q(), c0, atol=1e-12)
+
+
+def test_position_limits_stop_the_joint_at_the_limit(plant: Plant, cell: Cell) -> None:
+    """Driving J5 towards its upper limit for 3 s stops it at the limit, never past it."""
+    cmd = np.zeros(6)
+    cmd[4] = 2.0
+    plant.command(cmd, np.zeros(6), 0.0)
+    hit = False
+    for _ in range(100):
+        hit |= bool(plant.step().arm_position[4])
+        assert plant.arm_q()[4] <= cell.arm.upper[4] + 1e-6
+    assert hit
+    assert plant.arm_q()[4] == pytest.approx(cell.arm.upper[4], abs=1e-4)
+
+
+def test_platform_pose_is_fk_of_the_cranks(plant: Plant, cell: Cell) -> None:
+    """After the cranks move, the platform pose equals 6-RSS FK of the crank angles to 0.01 um."""
+    plant.command(np.zeros(6), np.array([0.2, -0.1, 0.15, -0.2, 0.1, 0.05]), 0.3)
+    for _ in range(20):
+        plant.step()
+        assert not plant.last_limits.leader_blocked
+        T_fk = rss_fk(cell.leader, plant.crank_q(), plant.T_pb_pe())
+        assert np.abs(T_fk[:3, 3] - plant.T_pb_pe()[:3, 3]).max() < 1e-8
+    assert np.linalg.norm(plant.T_pb_pe()[:3, 3] - [0, 0, cell.leader.home_height_m]) > 1e-3
+
+
+def test_f_ref_is_f_pe_turned_by_the_stage_angle(plant: Plant) -> None:
+    """Eq. 17: T_pe_ref = Rz(theta), same origin as F_pe, at the plant's stage angle."""
+    plant.command(np.zeros(6), np.full(6, 0.05), 0.7)
+    for _ in range(10):
+        plant.step()
+    tr = plant.truth()
+    T_pe_ref = np.linalg.inv(tr.T_pb_pe) @ tr.T_pb_ref
+    np.testing.assert_allclose(T_pe_ref[:3, :3], rot_z(plant.stage_theta()), atol=1e-9)
+    np.testing.assert_allclose(T_pe_ref[:3, 3], 0.0, atol=1e-9)
+    assert plant.stage_theta() == pytest.approx(0.7 * 0.3, rel=1e-6)
+    np.testing.assert_allclose(plant.stage_link_T(), tr.T_pb_ref, atol=1e-6)
+    np.testing.assert_allclose(plant.tip_link_T(), tr.T_pb_se, atol=1e-6)
+
+
+def test_reset_places_the_leader_by_ik(plant: Plant, cell: Cell) -> None:
+    """reset() with a tilted platform pose puts cranks at its IK and the platform at the pose."""
+    p = np.array([0.01, 0.0, cell.leader.home_height_m + 0.02, 0.0, 0.2, 0.0])
+    plant.reset(cell.arm.home_q, p, 1.0)
+    np.testing.assert_allclose(plant.crank_q(), rss_ik(cell.leader, p), atol=1e-12)
+    from twin.frames import pose_from_T
+
+    np.testing.assert_allclose(pose_from_T(plant.T_pb_pe()), p, atol=1e-10)
+    with pytest.raises(WorkspaceError):
+        plant.reset(cell.arm.home_q, [0, 0, 1.0, 0, 0, 0])
+
+
+def test_two_plants_do_not_interfere(cell: Cell) -> None:
+    """Stepping one plant leaves another unchanged, and equal histories give equal states."""
+    mesh = builtin_mandrel("d_prism", cell).mesh
+    with Plant(cell, mesh) as a, Plant(cell, mesh) as b, Plant(cell, mesh) as c:
+        qb = b.arm_q()
+        for k in range(30):
+            cmd = np.sin(0.1 * k + np.arange(6)) * 0.2
+            a.command(cmd, 0.1 * cmd, 0.2)
+            c.command(cmd, 0.1 * cmd, 0.2)
+            a.step()
+            c.step()
+        np.testing.assert_array_equal(b.arm_q(), qb)
+        np.testing.assert_array_equal(a.arm_q(), c.arm_q())
+        np.testing.assert_array_equal(a.T_pb_se(), c.T_pb_se())
+        assert np.abs(a.arm_q() - qb).max() > 0.01
+
+
+def test_ray_test_sees_the_mandrel_and_free_space(plant: Plant) -> None:
+    """A segment through the mandrel hits it; one above the cell hits nothing."""
+    T = plant.T_pb_ref()
+    centre = T[:3, 3] + [0.0, 0.0, 0.25]
+    hits = plant.ray_test([centre + [0.0, -0.5, 0.0], [0.0, 0.0, 2.0]], [centre, [1.0, 0.0, 2.0]])
+    assert hits.hit.tolist() == [True, False]
+    assert hits.body[0] == "mandrel"
+    assert 0.0 < hits.fraction[0] < 1.0 and hits.fraction[1] == 1.0
+
+
+def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
+    """At home the roller is about 40 mm from the D-prism's round side, and reported so."""
+    pairs = [
+        c for c in plant.contacts(0.1) if c.body_a == "follower/head" and c.body_b == "mandrel"
+    ]
+    assert pairs
+    assert min(c.distance for c in pairs) == pytest.approx(0.04, abs=0.003)
+    assert not [c for c in plant.contacts(0.0) if c.distance < 0]
+
+
+def test_bad_commands_raise_plant_error(plant: Plant) -> None:
+    """Wrong shapes and non-finite commands raise PlantError; the plant keeps its command."""
+    with pytest.raises(PlantError, match=r"\(6,\)"):
+        plant.command(np.zeros(5), np.zeros(6), 0.0)
+    with pytest.raises(PlantError, match="finite"):
+        plant.command(np.full(6, np.nan), np.zeros(6), 0.0)
+
+
+def test_physics_step_divides_the_control_interval() -> None:
+    """physics_dt times substeps is the control interval; bad configs are refused."""
+    cfg = PlantConfig(control_dt=0.03, substeps=12)
+    assert cfg.physics_dt * cfg.substeps == pytest.approx(0.03, abs=1e-15)
+    with pytest.raises(CellConfigError):
+        PlantConfig(substeps=0)

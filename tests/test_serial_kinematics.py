@@ -1,0 +1,102 @@
+"""twin/serial_kinematics.py: FK and Jacobian against finite differences and pybullet; IK."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+import pytest
+
+from twin.cell import Cell
+from twin.errors import JointLimitError, WorkspaceError
+from twin.frames import R_to_rotvec, se3
+from twin.plant import Plant
+from twin.serial_kinematics import arm_fk, arm_ik, arm_jacobian, check_joint_limits, manipulability
+
+
+def _random_q(cell: Cell, rng: np.random.Generator) -> np.ndarray:
+    lo, hi = cell.arm.lower, cell.arm.upper
+    return rng.uniform(np.maximum(lo, -2.0), np.minimum(hi, 2.0))
+
+
+def test_jacobian_matches_finite_differences(cell: Cell) -> None:
+    """Each Jacobian column equals the central difference of the tip's position and rotation."""
+    rng = np.random.default_rng(1)
+    h = 1e-6
+    for _ in range(20):
+        q = _random_q(cell, rng)
+        J = arm_jacobian(cell.arm, cell.head, q)
+        T0 = arm_fk(cell.arm, cell.head, q)
+        for i in range(6):
+            dq = np.zeros(6)
+            dq[i] = h
+            Tp = arm_fk(cell.arm, cell.head, q + dq)
+            Tm = arm_fk(cell.arm, cell.head, q - dq)
+            v = (Tp[:3, 3] - Tm[:3, 3]) / (2 * h)
+            w = (
+                R_to_rotvec(Tp[:3, :3] @ T0[:3, :3].T) - R_to_rotvec(Tm[:3, :3] @ T0[:3, :3].T)
+            ) / (2 * h)
+            np.testing.assert_allclose(J[:3, i], v, atol=1e-7)
+            np.testing.assert_allclose(J[3:, i], w, atol=1e-7)
+
+
+def test_fk_and_jacobian_match_pybullet(plant: Plant, cell: Cell) -> None:
+    """Our FK and Jacobian of the head tip equal pybullet's over seeded random configurations."""
+    rng = np.random.default_rng(2)
+    cid = plant._cid
+    R_pb_sb = cell.T_pb_sb[:3, :3]
+    for _ in range(20):
+        q = _random_q(cell, rng)
+        for i in range(6):
+            pybullet.resetJointState(plant.arm, i, float(q[i]), 0.0, physicsClientId=cid)
+        T_model = cell.T_pb_sb @ arm_fk(cell.arm, cell.head, q)
+        # pybullet's link poses are rounded to ~1e-7 (single precision): compare at 1e-6.
+        np.testing.assert_allclose(plant.tip_link_T(), T_model, atol=1e-6)
+        lin, ang = pybullet.calculateJacobian(
+            plant.arm,
+            plant._arm_tip_link,
+            [0, 0, 0],
+            q.tolist(),
+            [0.0] * 6,
+            [0.0] * 6,
+            physicsClientId=cid,
+        )
+        J_pb = np.vstack([np.array(lin), np.array(ang)])
+        J = arm_jacobian(cell.arm, cell.head, q)
+        # pybullet gives a fixed-base arm's Jacobian in the base frame (here F_sb), not in world:
+        # with F_sb turned by pi about z, a world-frame comparison would flip x and y.
+        np.testing.assert_allclose(J_pb, J, atol=1e-7)
+        assert not np.allclose(R_pb_sb @ J[:3], J[:3])
+
+
+def test_ik_round_trip_from_nearby_guess(cell: Cell) -> None:
+    """IK from a perturbed guess returns a configuration whose FK is the target."""
+    rng = np.random.default_rng(3)
+    q_home = np.array(cell.arm.home_q)
+    for _ in range(10):
+        q = q_home + rng.normal(0, 0.2, 6)
+        T = arm_fk(cell.arm, cell.head, q)
+        res = arm_ik(cell.arm, cell.head, T, q + rng.normal(0, 0.05, 6))
+        np.testing.assert_allclose(arm_fk(cell.arm, cell.head, res.q), T, atol=1e-8)
+        assert res.manipulability > 0
+
+
+def test_ik_out_of_reach_raises_workspace_error(cell: Cell) -> None:
+    """A target 3 m away raises WorkspaceError, never NaN."""
+    T = se3(np.eye(3), [3.0, 0.0, 0.5])
+    with pytest.raises(WorkspaceError, match="out of the arm's reach"):
+        arm_ik(cell.arm, cell.head, T, cell.arm.home_q)
+
+
+def test_joint_limit_error_names_the_joint(cell: Cell) -> None:
+    """A configuration past J5's range raises JointLimitError naming J5 and its range."""
+    q = np.array(cell.arm.home_q)
+    q[4] = np.radians(150)
+    with pytest.raises(JointLimitError, match=r"J5: 150\.00 deg .*\[-140\.0, 140\.0\]"):
+        check_joint_limits(cell.arm, q)
+
+
+def test_manipulability_vanishes_at_wrist_singularity(cell: Cell) -> None:
+    """With J5 = 0 (J4 and J6 aligned) the Jacobian loses rank."""
+    q = np.array(cell.arm.home_q)
+    q[4] = 0.0
+    assert manipulability(arm_jacobian(cell.arm, cell.head, q)) < 1e-9

@@ -1,0 +1,414 @@
+"""Robot descriptions generated from the cell: link meshes (trimesh) and URDF text.
+
+The same functions build the committed nominal assets (``make assets``, i.e. assets/generate.py,
+checked for staleness by the tests) and, at plant start-up, the true cell's URDFs in a temporary
+folder (the true arm differs from the nominal by the injected kinematic error).
+
+Bodies (each link's frame is its URDF frame, with the centre of mass placed at the frame origin
+so that pybullet's COM frames and our frames coincide):
+
+* ``m20ia``: ``base`` (pedestal, F_sb), ``link1`` .. ``link6`` (joint frames after rotation),
+  ``head`` (fixed to link 6) and ``tip`` (fixed, F_se).
+* ``rss_base``: the leader's base plate (F_pb) and six ``crank{i}`` links; crank joint frames have
+  x along the (signed) radial rotation axis, y along the crank, z up.
+* ``rss_platform``: ``platform`` (F_pe) and ``stage`` (revolute about z; F_ref) carrying the chuck.
+* ``rss_rod``: one rod, z from its lower to its upper spherical joint (six instances).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from twin.cell import Cell, nominal_cell
+from twin.frames import T_from_pose, se3, zyx_from_rot
+
+__all__ = [
+    "Part",
+    "arm_parts",
+    "leader_parts",
+    "all_parts",
+    "sensor_bar_mesh",
+    "urdfs",
+    "mesh_files",
+    "mesh_obj_text",
+    "write_assets",
+]
+
+MESH_SECTIONS = 24
+"""Facets around each cylinder (enough to look round, few enough to keep ray tests cheap)."""
+
+
+@dataclass(frozen=True)
+class Part:
+    """One rigid link: its name, mesh in its own frame [m], colour and mass."""
+
+    name: str
+    """Link name (also the mesh file stem)."""
+    mesh: trimesh.Trimesh
+    """Geometry in the link frame [m]."""
+    rgba: tuple[float, float, float, float]
+    """Display colour."""
+    mass: float
+    """Mass [kg] (inertia is a solid box estimate of the mesh bounds)."""
+
+
+def _box(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> trimesh.Trimesh:
+    lo_a, hi_a = np.asarray(lo, float), np.asarray(hi, float)
+    return trimesh.creation.box(extents=hi_a - lo_a, transform=se3(np.eye(3), 0.5 * (lo_a + hi_a)))
+
+
+def _cyl(
+    radius: float, p0: tuple[float, float, float], p1: tuple[float, float, float]
+) -> trimesh.Trimesh:
+    """Cylinder of radius [m] between two points [m]."""
+    return trimesh.creation.cylinder(
+        radius=radius, segment=np.array([p0, p1], float), sections=MESH_SECTIONS
+    )
+
+
+def _union(*meshes: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Watertight union (manifold3d) of overlapping primitives."""
+    if len(meshes) == 1:
+        return meshes[0]
+    out = trimesh.boolean.union(list(meshes), engine="manifold")
+    return out
+
+
+ORANGE = (0.95, 0.75, 0.1, 1.0)
+GREY = (0.55, 0.57, 0.6, 1.0)
+DARK = (0.25, 0.27, 0.3, 1.0)
+STEEL = (0.75, 0.77, 0.8, 1.0)
+BLUE = (0.2, 0.45, 0.8, 1.0)
+
+
+def arm_parts(cell: Cell) -> list[Part]:
+    """Meshes of the M-20iA links (pedestal, 6 links, head) in their link frames."""
+    j = cell.arm.joints
+    z1 = j[0].origin_xyz[2]
+    a2 = j[1].origin_xyz[0]
+    l2 = j[2].origin_xyz[2]
+    a3 = j[3].origin_xyz[2]
+    d4 = j[4].origin_xyz[0]
+    d6 = j[5].origin_xyz[0]
+    floor = cell.floor_z_m
+    h = cell.head
+    L, W, H = h.body_size
+    tip_x = h.tip_pose_l6[0]
+    r = h.roller_radius
+    parts = [
+        Part(
+            "base",
+            _union(_box((-0.3, -0.3, floor), (0.3, 0.3, 0.0)), _cyl(0.2, (0, 0, 0), (0, 0, 0.2))),
+            DARK,
+            0.0,
+        ),
+        Part(
+            "link1",
+            _union(
+                _cyl(0.17, (0, 0, 0.2 - z1), (0, 0, -0.05)),
+                _box((-0.12, -0.16, -0.12), (a2 + 0.1, 0.16, 0.08)),
+            ),
+            ORANGE,
+            60.0,
+        ),
+        Part(
+            "link2",
+            _union(
+                _box((-0.08, -0.09, -0.08), (0.08, 0.09, l2 + 0.02)),
+                _cyl(0.1, (0, -0.12, 0), (0, 0.12, 0)),
+            ),
+            ORANGE,
+            30.0,
+        ),
+        Part(
+            "link3",
+            _union(
+                _box((-0.12, -0.1, -0.09), (0.12, 0.1, a3 + 0.07)),
+                _cyl(0.09, (0, -0.11, 0), (0, 0.11, 0)),
+            ),
+            ORANGE,
+            20.0,
+        ),
+        Part(
+            "link4",
+            _union(
+                _cyl(0.065, (0.0, 0, 0), (d4 - 0.06, 0, 0)), _cyl(0.075, (0.0, 0, 0), (0.12, 0, 0))
+            ),
+            ORANGE,
+            10.0,
+        ),
+        Part(
+            "link5",
+            _union(
+                _cyl(0.05, (-0.03, 0, 0), (d6 - 0.012, 0, 0)),
+                _cyl(0.055, (0, -0.06, 0), (0, 0.06, 0)),
+            ),
+            DARK,
+            3.0,
+        ),
+        Part("link6", _cyl(0.045, (-0.012, 0, 0), (0.0, 0, 0)), DARK, 0.5),
+        Part(
+            "head",
+            _union(
+                _box((0.0, -0.5 * W, -0.5 * H), (L, 0.5 * W, 0.5 * H)),
+                _box(
+                    (L - 0.01, -0.5 * h.roller_width - 0.008, -0.015),
+                    (tip_x - r, 0.5 * h.roller_width + 0.008, 0.015),
+                ),
+                _cyl(
+                    r,
+                    (tip_x - r, -0.5 * h.roller_width, 0.0),
+                    (tip_x - r, 0.5 * h.roller_width, 0.0),
+                ),
+            ),
+            BLUE,
+            4.0,
+        ),
+    ]
+    return parts
+
+
+def leader_parts(cell: Cell) -> list[Part]:
+    """Meshes of the 6-RSS (base, crank, rod, platform) and the stage with its chuck."""
+    lr = cell.leader
+    floor = cell.floor_z_m
+    pivots = [
+        _box(tuple(b - [0.03, 0.03, 0.05]), tuple(b + [0.03, 0.03, 0.03]))
+        for b in lr.base_points_pb
+    ]
+    base = _union(_cyl(lr.base_radius + 0.06, (0, 0, floor), (0, 0, -0.06)), *pivots)
+    crank = _union(_box((-0.015, -0.02, -0.015), (0.015, lr.crank_m + 0.012, 0.015)))
+    rod = _cyl(0.008, (0, 0, 0.0), (0, 0, lr.rod_m))
+    platform = _cyl(lr.platform_plate_radius, (0, 0, -lr.platform_thickness), (0, 0, 0.0))
+    st, ch = cell.stage, cell.chuck
+    jaws = []
+    for k in range(3):
+        t = 2 * math.pi * k / 3
+        c, s = math.cos(t), math.sin(t)
+        jaw = _box(
+            (ch.radius - 0.018, -0.012, st.height),
+            (ch.radius + 0.004, 0.012, st.height + ch.height + 0.02),
+        )
+        jaw.apply_transform(se3(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]), (0, 0, 0)))
+        jaws.append(jaw)
+    stage = _union(
+        _cyl(st.radius, (0, 0, 0.0), (0, 0, st.height)),
+        _cyl(ch.radius, (0, 0, st.height - 0.001), (0, 0, st.height + ch.height)),
+        _box(
+            (st.radius - 0.03, -0.008, st.height - 0.004),
+            (st.radius + 0.004, 0.008, st.height + 0.004),
+        ),
+        *jaws,
+    )
+    return [
+        Part("rss_base", base, DARK, 0.0),
+        Part("crank", crank, GREY, 1.0),
+        Part("rod", rod, STEEL, 0.3),
+        Part("platform", platform, GREY, 8.0),
+        Part("stage", stage, STEEL, 5.0),
+    ]
+
+
+def sensor_bar_mesh(cell: Cell) -> trimesh.Trimesh:
+    """The photogrammetry bar in F_ps [m]: a beam along x with two camera heads and a mast."""
+    b = cell.sensor.baseline_m
+    parts = [_box((-0.5 * b - 0.08, -0.04, -0.12), (0.5 * b + 0.08, 0.04, -0.04))]
+    for cam in cell.sensor.cameras:
+        x = cam.pose_ps[0]
+        parts.append(_cyl(0.045, (x, 0, -0.06), (x, 0, 0.03)))
+    return _union(*parts)
+
+
+def _inertia_xml(part: Part) -> str:
+    m = max(part.mass, 1e-3)
+    ext = part.mesh.extents if not part.mesh.is_empty else np.full(3, 0.01)
+    ixx = m * (ext[1] ** 2 + ext[2] ** 2) / 12.0
+    iyy = m * (ext[0] ** 2 + ext[2] ** 2) / 12.0
+    izz = m * (ext[0] ** 2 + ext[1] ** 2) / 12.0
+    return (
+        f'    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="{m:.6g}"/>'
+        f'<inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/></inertial>\n'
+    )
+
+
+def _link_xml(part: Part | None, name: str, mesh_dir: str) -> str:
+    if part is None:
+        return (
+            f'  <link name="{name}">\n    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.001"/>'
+            '<inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>\n  </link>\n'
+        )
+    r, g, b, a = part.rgba
+    geom = f'<geometry><mesh filename="{mesh_dir}/{part.name}.obj"/></geometry>'
+    return (
+        f'  <link name="{name}">\n'
+        + _inertia_xml(part)
+        + f'    <visual><origin xyz="0 0 0" rpy="0 0 0"/>{geom}'
+        f'<material name="{part.name}_mat"><color rgba="{r:.3g} {g:.3g} {b:.3g} {a:.3g}"/></material></visual>\n'
+        f'    <collision><origin xyz="0 0 0" rpy="0 0 0"/>{geom}</collision>\n  </link>\n'
+    )
+
+
+def _f(v: float) -> str:
+    return f"{v:.12g}"
+
+
+def _joint_xml(
+    name: str,
+    kind: str,
+    parent: str,
+    child: str,
+    xyz: tuple[float, float, float],
+    rpy: tuple[float, float, float],
+    axis: tuple[float, float, float] | None = None,
+    limits: tuple[float, float, float] | None = None,
+) -> str:
+    s = f'  <joint name="{name}" type="{kind}">\n    <parent link="{parent}"/><child link="{child}"/>\n'
+    s += (
+        f'    <origin xyz="{" ".join(_f(v) for v in xyz)}" rpy="{" ".join(_f(v) for v in rpy)}"/>\n'
+    )
+    if axis is not None:
+        s += f'    <axis xyz="{" ".join(_f(v) for v in axis)}"/>\n'
+    if limits is not None:
+        lo, hi, v = limits
+        s += f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" velocity="{_f(v)}" effort="100000"/>\n'
+        s += '    <dynamics damping="0" friction="0"/>\n'
+    return s + "  </joint>\n"
+
+
+def _rpy(T: np.ndarray) -> tuple[float, float, float]:
+    yaw, pitch, roll = zyx_from_rot(T[:3, :3])
+    return (roll, pitch, yaw)
+
+
+def urdfs(cell: Cell, mesh_dir: str = "meshes", parts_cell: Cell | None = None) -> dict[str, str]:
+    """URDF texts of the cell's bodies, keyed by body name, meshes referenced under mesh_dir.
+
+    Kinematics (joint origins, limits) come from ``cell``; the link meshes, masses and colours
+    from ``parts_cell`` (default: the same cell). The plant passes the nominal cell there, so a
+    true arm with sub-millimetre errors reuses the committed meshes.
+    """
+    parts = all_parts(cell if parts_cell is None else parts_cell)
+    # Serial arm.
+    arm = '<?xml version="1.0"?>\n<!-- generated by twin/description.py from twin/cell.py: do not edit -->\n'
+    arm += '<robot name="m20ia">\n' + _link_xml(parts["base"], "base", mesh_dir)
+    parent = "base"
+    for i, jt in enumerate(cell.arm.joints, start=1):
+        arm += _link_xml(parts[f"link{i}"], f"link{i}", mesh_dir)
+        arm += _joint_xml(
+            jt.name,
+            "revolute",
+            parent,
+            f"link{i}",
+            jt.origin_xyz,
+            jt.origin_rpy,
+            jt.axis,
+            (jt.lower, jt.upper, jt.vmax),
+        )
+        parent = f"link{i}"
+    arm += _link_xml(parts["head"], "head", mesh_dir)
+    arm += _joint_xml("head_mount", "fixed", "link6", "head", (0, 0, 0), (0, 0, 0))
+    arm += _link_xml(None, "tip", mesh_dir)
+    T_tip = T_from_pose(cell.head.tip_pose_l6)
+    arm += _joint_xml("tip_frame", "fixed", "head", "tip", tuple(T_tip[:3, 3]), _rpy(T_tip))
+    arm += "</robot>\n"
+
+    # 6-RSS base with its six cranks.
+    lr = cell.leader
+    rb = '<?xml version="1.0"?>\n<!-- generated by twin/description.py from twin/cell.py: do not edit -->\n'
+    rb += '<robot name="rss_base">\n' + _link_xml(parts["rss_base"], "rss_base", mesh_dir)
+    lo, hi = lr.crank_limits_rad
+    for i in range(6):
+        x = np.cross(lr.crank_dirs_pb[i], [0.0, 0.0, 1.0])  # axis: u_i x z (so y = u_i, z up)
+        R = np.column_stack([x, lr.crank_dirs_pb[i], [0.0, 0.0, 1.0]])
+        crank = Part(f"crank{i + 1}", parts["crank"].mesh, parts["crank"].rgba, parts["crank"].mass)
+        rb += _link_xml(crank, f"crank{i + 1}", mesh_dir).replace(
+            f"{mesh_dir}/crank{i + 1}.obj", f"{mesh_dir}/crank.obj"
+        )
+        rb += _joint_xml(
+            f"crank{i + 1}",
+            "revolute",
+            "rss_base",
+            f"crank{i + 1}",
+            tuple(lr.base_points_pb[i]),
+            _rpy(se3(R, (0, 0, 0))),
+            (1.0, 0.0, 0.0),
+            (lo, hi, lr.crank_vmax),
+        )
+    rb += "</robot>\n"
+
+    # Platform with the rotary stage and chuck.
+    st = cell.stage
+    pf = '<?xml version="1.0"?>\n<!-- generated by twin/description.py from twin/cell.py: do not edit -->\n'
+    pf += '<robot name="rss_platform">\n' + _link_xml(parts["platform"], "platform", mesh_dir)
+    pf += _link_xml(parts["stage"], "stage", mesh_dir)
+    pf += _joint_xml(
+        "stage",
+        "revolute",
+        "platform",
+        "stage",
+        (0, 0, 0),
+        (0, 0, 0),
+        (0.0, 0.0, 1.0),
+        (st.limits_rad[0], st.limits_rad[1], st.vmax),
+    )
+    pf += "</robot>\n"
+
+    rod = '<?xml version="1.0"?>\n<!-- generated by twin/description.py from twin/cell.py: do not edit -->\n'
+    rod += '<robot name="rss_rod">\n' + _link_xml(parts["rod"], "rod", mesh_dir) + "</robot>\n"
+    return {"m20ia": arm, "rss_base": rb, "rss_platform": pf, "rss_rod": rod}
+
+
+@functools.lru_cache(maxsize=8)
+def all_parts(cell: Cell) -> dict[str, Part]:
+    """Arm and leader parts of a cell by name (cached: the mesh unions take about a second)."""
+    return {p.name: p for p in arm_parts(cell) + leader_parts(cell)}
+
+
+def mesh_files(cell: Cell) -> dict[str, trimesh.Trimesh]:
+    """Every mesh file of the descriptions, keyed by file stem."""
+    out = {name: p.mesh for name, p in all_parts(cell).items()}
+    out["sensor_bar"] = sensor_bar_mesh(cell)
+    return out
+
+
+def write_assets(cell: Cell, out_dir: Path, mesh_subdir: str = "meshes") -> list[Path]:
+    """Write URDFs and OBJ meshes for a cell into out_dir; returns the written paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / mesh_subdir).mkdir(exist_ok=True)
+    written = []
+    for name, mesh in mesh_files(cell).items():
+        path = out_dir / mesh_subdir / f"{name}.obj"
+        path.write_text(mesh_obj_text(mesh))
+        written.append(path)
+    for name, text in urdfs(cell, mesh_subdir).items():
+        path = out_dir / f"{name}.urdf"
+        path.write_text(text)
+        written.append(path)
+    return written
+
+
+def mesh_obj_text(mesh: trimesh.Trimesh) -> str:
+    """A minimal, deterministic Wavefront OBJ (vertices at 0.1 um, triangles) of a mesh."""
+    lines = ["# generated by twin/description.py: do not edit"]
+    lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in np.asarray(mesh.vertices)]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str]) -> int:
+    """``python -m twin.description DIR``: write the nominal robot descriptions into DIR."""
+    out = Path(argv[0]) if argv else Path("assets")
+    for p in write_assets(nominal_cell(), out / "robots"):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

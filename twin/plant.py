@@ -1,0 +1,601 @@
+"""The plant: the true cell simulated in its own pybullet DIRECT client (SPEC 4).
+
+The plant is the only code that holds the true cell. It takes joint velocity commands for the six
+arm joints, the six cranks and the stage, holds them over one control interval, clamps them to the
+speed and position limits and steps physics in ``substeps`` equal steps that divide the interval.
+
+**How the 6-RSS loops are closed.** The cranks are pybullet revolute joints driven by velocity
+servos; the platform (with the stage joint and chuck) is a separate fixed-base body that is placed,
+at the end of every control interval (the only instants at which anything observes the cell), at
+the 6-RSS forward kinematics of the crank angles (Newton from the last solution, residual below
+1e-11 m), and the six rods are placed between crank tips and platform joints. So the platform pose
+equals FK(cranks) to rounding, far inside the 0.01 mm that SPEC 4 asks; point-to-point
+constraints would hold it only as well as the solver converges (0.015 mm at 1 kHz in a 4-bar,
+ECOSYSTEM.md) and cost more steps. The price: no leg
+forces are simulated, which the kinematic controllers of the paper do not need (speeds about
+0.02 m/s, SPEC 1). The mandrel is a static concave mesh placed at F_ref the same way.
+
+Gravity is off: the arm's and cranks' servos are stiff velocity loops (industrial drives hold
+their joints), so joint motion is what the commands and limits say.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pybullet
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+
+from twin.cell import Cell, nominal_cell
+from twin.description import mesh_files, mesh_obj_text, urdfs
+from twin.errors import CellConfigError, KinematicsError, PlantError
+from twin.frames import (
+    R_from_quat_xyzw,
+    quat_xyzw_from_R,
+    rot_z,
+    se3,
+    transform_points,
+)
+from twin.rss_kinematics import crank_tips, rss_fk, rss_ik
+from twin.serial_kinematics import arm_fk
+
+__all__ = ["PlantConfig", "TruthFrames", "RayHits", "Contact", "LimitFlags", "Plant"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """How the plant steps."""
+
+    control_dt: float = 0.03
+    """Control interval [s] (the C-Track's fastest sample)."""
+    substeps: int = 6
+    """Physics steps per control interval (6 -> 5 ms steps); dt_phys = control_dt / substeps."""
+    motor_force: float = 1.0e6
+    """Servo force/torque limit [N m]: stiff enough that joints move at the commanded speed."""
+    solver_iterations: int = 50
+    """Constraint solver iterations per physics step. With pybullet's defaults the wrist joints
+    trail their velocity command by up to 0.5 %; 50 iterations bring that below 1e-5."""
+
+    def __post_init__(self) -> None:
+        if not self.control_dt > 0:
+            raise CellConfigError(f"plant: control_dt must be > 0 s, got {self.control_dt}")
+        if not isinstance(self.substeps, int) or self.substeps < 1:
+            raise CellConfigError(f"plant: substeps must be an integer >= 1, got {self.substeps}")
+
+    @property
+    def physics_dt(self) -> float:
+        """Physics step [s]; divides control_dt exactly by construction."""
+        return self.control_dt / self.substeps
+
+
+class TruthFrames(NamedTuple):
+    """Ground-truth poses of every frame of SPEC 2, in F_pb (4, 4) each."""
+
+    T_pb_ps: Vec
+    """Photogrammetry sensor."""
+    T_pb_sb: Vec
+    """Serial base (true, with its calibration error)."""
+    T_pb_pe: Vec
+    """Platform centre."""
+    T_pb_ref: Vec
+    """Reference frame on the rotary stage."""
+    T_pb_se: Vec
+    """Head tip."""
+
+
+class RayHits(NamedTuple):
+    """Result of a batched line-of-sight query."""
+
+    hit: NDArray[np.bool_]
+    """(N,) True where something lies on the segment."""
+    fraction: Vec
+    """(N,) hit distance as a fraction of the segment (1 where nothing was hit)."""
+    body: list[str]
+    """(N,) name of the body hit ('' where nothing)."""
+
+
+class Contact(NamedTuple):
+    """A closest-point pair between two bodies (negative distance = penetration)."""
+
+    body_a: str
+    """First body, with link: ``follower/head``."""
+    body_b: str
+    """Second body, with link: ``mandrel``."""
+    distance: float
+    """Signed distance [m]."""
+    point_a_pb: Vec
+    """(3,) closest point on a, F_pb [m]."""
+
+
+class LimitFlags(NamedTuple):
+    """Which commands were clamped during the last control interval."""
+
+    arm_speed: NDArray[np.bool_]
+    """(6,) speed limit active."""
+    arm_position: NDArray[np.bool_]
+    """(6,) position limit active."""
+    crank_speed: NDArray[np.bool_]
+    """(6,) speed limit active."""
+    crank_position: NDArray[np.bool_]
+    """(6,) position limit active."""
+    stage: bool
+    """Stage speed or position limit active."""
+    leader_blocked: bool
+    """The cranks asked for a pose with no assembly; they were held."""
+
+
+@functools.lru_cache(maxsize=4)
+def _mesh_dir(parts_cell: Cell) -> Path:
+    """Per-process folder with the OBJ meshes of a cell's parts (written once)."""
+    root = Path(tempfile.mkdtemp(prefix="afp_twin_meshes_"))
+    for name, mesh in mesh_files(parts_cell).items():
+        (root / f"{name}.obj").write_text(mesh_obj_text(mesh))
+    return root
+
+
+class Plant:
+    """One simulated true cell in its own pybullet client.
+
+    ``command(...)`` sets joint velocities [rad/s] held over the next control interval; ``step()``
+    advances one interval. Encoders, truth and queries read the state at the last step.
+    """
+
+    def __init__(
+        self,
+        cell: Cell,
+        mandrel_mesh: trimesh.Trimesh | None = None,
+        *,
+        config: PlantConfig | None = None,
+        q_arm: ArrayLike | None = None,
+        p_p: ArrayLike | None = None,
+        theta: float = 0.0,
+    ) -> None:
+        self.cell = cell
+        self.config = config or PlantConfig()
+        self._cid = pybullet.connect(pybullet.DIRECT)
+        self._closed = False
+        try:
+            self._build(mandrel_mesh)
+            lr = cell.leader
+            self.reset(
+                cell.arm.home_q if q_arm is None else q_arm,
+                lr.home_pose if p_p is None else p_p,
+                theta,
+            )
+        except Exception:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ construction
+    def _build(self, mandrel_mesh: trimesh.Trimesh | None) -> None:
+        c = self._cid
+        pybullet.resetSimulation(physicsClientId=c)
+        pybullet.setGravity(0, 0, 0, physicsClientId=c)
+        pybullet.setTimeStep(self.config.physics_dt, physicsClientId=c)
+        pybullet.setPhysicsEngineParameter(
+            numSolverIterations=self.config.solver_iterations,
+            solverResidualThreshold=1e-12,
+            physicsClientId=c,
+        )
+        mesh_dir = _mesh_dir(nominal_cell())
+        self._tmp = tempfile.TemporaryDirectory(prefix="afp_twin_urdf_")
+        paths = {}
+        for name, text in urdfs(self.cell, str(mesh_dir), parts_cell=nominal_cell()).items():
+            p = Path(self._tmp.name) / f"{name}.urdf"
+            p.write_text(text)
+            paths[name] = str(p)
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        T_sb = self.cell.T_pb_sb
+        self.arm = pybullet.loadURDF(
+            paths["m20ia"],
+            basePosition=T_sb[:3, 3].tolist(),
+            baseOrientation=quat_xyzw_from_R(T_sb[:3, :3]).tolist(),
+            useFixedBase=True,
+            flags=flags,
+            physicsClientId=c,
+        )
+        self.rss_base = pybullet.loadURDF(
+            paths["rss_base"], useFixedBase=True, flags=flags, physicsClientId=c
+        )
+        self.platform = pybullet.loadURDF(
+            paths["rss_platform"], useFixedBase=True, flags=flags, physicsClientId=c
+        )
+        self.rods = [
+            pybullet.loadURDF(paths["rss_rod"], useFixedBase=True, flags=flags, physicsClientId=c)
+            for _ in range(6)
+        ]
+        for body in (self.arm, self.rss_base, self.platform):
+            for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
+                # pybullet's default 0.04 link damping would act as drag on the servos.
+                pybullet.changeDynamics(
+                    body,
+                    link,
+                    linearDamping=0.0,
+                    angularDamping=0.0,
+                    jointDamping=0.0,
+                    physicsClientId=c,
+                )
+        arm, lr, st = self.cell.arm, self.cell.leader, self.cell.stage
+        self._lo = np.concatenate(
+            [arm.lower, np.full(6, lr.crank_limits_rad[0]), [st.limits_rad[0]]]
+        )
+        self._hi = np.concatenate(
+            [arm.upper, np.full(6, lr.crank_limits_rad[1]), [st.limits_rad[1]]]
+        )
+        self._vmax = np.concatenate([arm.vmax, np.full(6, lr.crank_vmax), [st.vmax]])
+        self._force6 = [self.config.motor_force] * 6
+        self._arm_joints = list(range(6))
+        self._arm_tip_link = 7  # joints: J1..J6 (0-5), head_mount (6), tip_frame (7)
+        self._head_link = 6
+        self._crank_joints = list(range(6))
+        self._stage_joint = 0
+        self.mandrel: int | None = None
+        self.mandrel_name = ""
+        self._T_pb_pe = np.eye(4)  # set by reset(); only needed here to place a mandrel
+        self._names = {
+            self.arm: "follower",
+            self.rss_base: "leader_base",
+            self.platform: "platform",
+        }
+        for i, r in enumerate(self.rods):
+            self._names[r] = f"rod{i + 1}"
+        # Rods and platform never collide with the cranks/base they are jointed to: no contact pairs.
+        for body in (self.rss_base, self.platform, *self.rods):
+            for other in (self.rss_base, self.platform, *self.rods):
+                if body < other:
+                    for la in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
+                        for lb in range(-1, pybullet.getNumJoints(other, physicsClientId=c)):
+                            pybullet.setCollisionFilterPair(
+                                body, other, la, lb, 0, physicsClientId=c
+                            )
+        if mandrel_mesh is not None:
+            self.set_mandrel(mandrel_mesh)
+
+    def set_mandrel(self, mesh: trimesh.Trimesh, name: str = "mandrel") -> None:
+        """Mount a mandrel (mesh in F_ref [m]) on the chuck, replacing the current one."""
+        c = self._cid
+        if self.mandrel is not None:
+            pybullet.removeBody(self.mandrel, physicsClientId=c)
+            del self._names[self.mandrel]
+            self.mandrel = None
+        v = np.asarray(mesh.vertices, dtype=float)
+        f = np.asarray(mesh.faces, dtype=np.int32)
+        if len(v) == 0 or len(f) == 0 or not np.all(np.isfinite(v)):
+            raise PlantError(f"mandrel {name!r}: empty or non-finite mesh cannot be mounted")
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_MESH,
+            vertices=v.tolist(),
+            indices=f.ravel().tolist(),
+            flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH,
+            physicsClientId=c,
+        )
+        self.mandrel = pybullet.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=shape, physicsClientId=c
+        )
+        self.mandrel_name = name
+        self._names[self.mandrel] = "mandrel"
+        # The mandrel sits in the chuck: no contact pair with stage/chuck.
+        pybullet.setCollisionFilterPair(self.mandrel, self.platform, -1, 0, 0, physicsClientId=c)
+        self._place_mandrel()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q_arm: ArrayLike, p_p: ArrayLike, theta: float = 0.0) -> None:
+        """Put the plant at rest: arm joints q_arm (6,) [rad], platform at pose p_p, stage at theta [rad].
+
+        The crank angles come from the 6-RSS IK of p_p (raises a ``KinematicsError`` if p_p is out
+        of the workspace).
+        """
+        c = self._cid
+        qa = np.asarray(q_arm, dtype=float).reshape(6)
+        qc = rss_ik(self.cell.leader, p_p)
+        for i in range(6):
+            pybullet.resetJointState(self.arm, i, float(qa[i]), 0.0, physicsClientId=c)
+            pybullet.resetJointState(self.rss_base, i, float(qc[i]), 0.0, physicsClientId=c)
+        pybullet.resetJointState(
+            self.platform, self._stage_joint, float(theta), 0.0, physicsClientId=c
+        )
+        self._T_pb_pe = rss_fk(self.cell.leader, qc)
+        self._qc = qc
+        self._cmd_arm = np.zeros(6)
+        self._cmd_crank = np.zeros(6)
+        self._cmd_stage = 0.0
+        self.time_s = 0.0
+        self.steps = 0
+        no = np.zeros(6, bool)
+        self.last_limits = LimitFlags(no, no, no, no, False, False)
+        self._place_leader()
+
+    def command(self, qd_arm: ArrayLike, qd_cranks: ArrayLike, thetad: float) -> None:
+        """Joint velocity commands [rad/s] held over the next control interval (clamped there)."""
+        a = np.asarray(qd_arm, dtype=float)
+        k = np.asarray(qd_cranks, dtype=float)
+        if a.shape != (6,) or k.shape != (6,):
+            raise PlantError(
+                f"plant.command: need (6,) arm and (6,) crank velocities, got {a.shape}, {k.shape}"
+            )
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(k)) and math.isfinite(thetad)):
+            raise PlantError(
+                "plant.command: velocity commands must be finite (a controller emitted NaN/inf)"
+            )
+        self._cmd_arm = a.copy()
+        self._cmd_crank = k.copy()
+        self._cmd_stage = float(thetad)
+
+    def step(self) -> LimitFlags:
+        """Advance one control interval in ``substeps`` physics steps; returns the clamping flags.
+
+        The commands are clamped once per interval: to the speed limits, and so that every joint
+        ends the interval inside its position range (q + v dt in [lo, hi]); a joint driven into a
+        limit thus stops at the limit, not past it.
+        """
+        c = self._cid
+        dt = self.config.control_dt
+        q = np.concatenate([self.arm_q(), self.crank_q(), [self.stage_theta()]])
+        v = np.concatenate([self._cmd_arm, self._cmd_crank, [self._cmd_stage]])
+        vs = np.minimum(np.maximum(v, -self._vmax), self._vmax)
+        vp = np.minimum(np.maximum(vs, (self._lo - q) / dt), (self._hi - q) / dt)
+        speed = vs != v
+        pos = np.abs(vp - vs) > 1e-15
+        force = self._force6
+        pybullet.setJointMotorControlArray(
+            self.arm,
+            self._arm_joints,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=vp[:6].tolist(),
+            forces=force,
+            physicsClientId=c,
+        )
+        pybullet.setJointMotorControlArray(
+            self.rss_base,
+            self._crank_joints,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=vp[6:12].tolist(),
+            forces=force,
+            physicsClientId=c,
+        )
+        pybullet.setJointMotorControl2(
+            self.platform,
+            self._stage_joint,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocity=float(vp[12]),
+            force=self.config.motor_force,
+            physicsClientId=c,
+        )
+        for _ in range(self.config.substeps):
+            pybullet.stepSimulation(physicsClientId=c)
+        blocked = self._close_loops()
+        self.time_s += dt
+        self.steps += 1
+        self.last_limits = LimitFlags(
+            speed[:6], pos[:6], speed[6:12], pos[6:12], bool(speed[12] or pos[12]), blocked
+        )
+        return self.last_limits
+
+    def _close_loops(self) -> bool:
+        """Platform pose := 6-RSS FK of the crank angles; returns True if the cranks had to be held."""
+        qc_new = self.crank_q()
+        try:
+            self._T_pb_pe = rss_fk(self.cell.leader, qc_new, self._T_pb_pe)
+            self._qc = qc_new
+            blocked = False
+        except KinematicsError:
+            # No assembly for these crank angles: the real mechanism would jam; hold the cranks.
+            blocked = True
+            for i in range(6):
+                pybullet.resetJointState(
+                    self.rss_base, i, float(self._qc[i]), 0.0, physicsClientId=self._cid
+                )
+        self._place_leader()
+        return blocked
+
+    def _place_leader(self) -> None:
+        """Put platform, rods and mandrel where the crank angles say (the kinematic loop closure)."""
+        c = self._cid
+        T = self._T_pb_pe
+        pybullet.resetBasePositionAndOrientation(
+            self.platform,
+            T[:3, 3].tolist(),
+            quat_xyzw_from_R(T[:3, :3]).tolist(),
+            physicsClientId=c,
+        )
+        C = crank_tips(self.cell.leader, self._qc)
+        P = transform_points(T, self.cell.leader.platform_points_pe)
+        for i, rod in enumerate(self.rods):
+            z = P[i] - C[i]
+            z /= math.sqrt(float(z @ z))
+            # x = (e_y or e_x) cross z, normalised; y = z cross x.
+            x = np.array([z[2], 0.0, -z[0]]) if abs(z[1]) < 0.9 else np.array([0.0, -z[2], z[1]])
+            x /= math.sqrt(float(x @ x))
+            y = np.array(
+                [z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]]
+            )
+            R = np.column_stack([x, y, z])
+            pybullet.resetBasePositionAndOrientation(
+                rod, C[i].tolist(), quat_xyzw_from_R(R).tolist(), physicsClientId=c
+            )
+        self._place_mandrel()
+
+    def _place_mandrel(self) -> None:
+        if self.mandrel is None:
+            return
+        T = self.T_pb_ref()
+        pybullet.resetBasePositionAndOrientation(
+            self.mandrel,
+            T[:3, 3].tolist(),
+            quat_xyzw_from_R(T[:3, :3]).tolist(),
+            physicsClientId=self._cid,
+        )
+
+    # ------------------------------------------------------------------ encoders
+    def arm_q(self) -> Vec:
+        """Arm joint encoders (6,) [rad]."""
+        s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
+        return np.array([x[0] for x in s])
+
+    def arm_qd(self) -> Vec:
+        """Arm joint velocities (6,) [rad/s]."""
+        s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
+        return np.array([x[1] for x in s])
+
+    def crank_q(self) -> Vec:
+        """Crank encoders (6,) [rad]."""
+        s = pybullet.getJointStates(self.rss_base, self._crank_joints, physicsClientId=self._cid)
+        return np.array([x[0] for x in s])
+
+    def stage_theta(self) -> float:
+        """True stage angle [rad] (unwrapped); the sensor layer adds encoder resolution and noise."""
+        return float(
+            pybullet.getJointState(self.platform, self._stage_joint, physicsClientId=self._cid)[0]
+        )
+
+    # ------------------------------------------------------------------ truth
+    def _link_T(self, body: int, link: int) -> Vec:
+        s = pybullet.getLinkState(
+            body, link, computeForwardKinematics=True, physicsClientId=self._cid
+        )
+        return se3(R_from_quat_xyzw(s[5]), s[4])
+
+    def T_pb_pe(self) -> Vec:
+        """True platform pose (4, 4) in F_pb."""
+        return self._T_pb_pe.copy()
+
+    def T_pb_ref(self) -> Vec:
+        """True F_ref pose (4, 4) in F_pb: Eq. 17, T_pb_ref = T_pb_pe Rz(theta).
+
+        Composed here in double precision; pybullet's own stage link pose (``stage_link_T``) agrees
+        to ~1e-7, the precision of its link states, see tests/test_plant.py.
+        """
+        T_pe_ref = np.eye(4)
+        T_pe_ref[:3, :3] = rot_z(self.stage_theta())
+        return self._T_pb_pe @ T_pe_ref
+
+    def stage_link_T(self) -> Vec:
+        """pybullet's own pose (4, 4) of the stage link (a cross-check of ``T_pb_ref``)."""
+        return self._link_T(self.platform, self._stage_joint)
+
+    def T_pb_se(self) -> Vec:
+        """True head tip pose (4, 4) in F_pb: the true cell's FK at pybullet's joint angles.
+
+        pybullet's joint positions are doubles, but its link poses come back rounded to about
+        1e-7 (single precision); composing the true kinematics here keeps the truth exact.
+        ``tip_link_T`` is pybullet's own answer, and the tests hold the two together.
+        """
+        return self.cell.T_pb_sb @ arm_fk(self.cell.arm, self.cell.head, self.arm_q())
+
+    def tip_link_T(self) -> Vec:
+        """pybullet's own pose (4, 4) of the tip link (a cross-check of ``T_pb_se``)."""
+        return self._link_T(self.arm, self._arm_tip_link)
+
+    def truth(self) -> TruthFrames:
+        """Ground-truth poses of every SPEC 2 frame."""
+        return TruthFrames(
+            self.cell.sensor.T_pb_ps.copy(),
+            self.cell.T_pb_sb.copy(),
+            self.T_pb_pe(),
+            self.T_pb_ref(),
+            self.T_pb_se(),
+        )
+
+    def link_poses(self) -> dict[str, Vec]:
+        """World poses (4, 4) of every visible part, keyed by the scene names used by the web twin."""
+        out: dict[str, Vec] = {"follower/base": self.cell.T_pb_sb.copy()}
+        states = pybullet.getLinkStates(
+            self.arm, list(range(7)), computeForwardKinematics=True, physicsClientId=self._cid
+        )
+        for i, s in enumerate(states):
+            name = f"link{i + 1}" if i < 6 else "head"
+            out[f"follower/{name}"] = se3(R_from_quat_xyzw(s[5]), s[4])
+        states = pybullet.getLinkStates(
+            self.rss_base,
+            self._crank_joints,
+            computeForwardKinematics=True,
+            physicsClientId=self._cid,
+        )
+        for i, s in enumerate(states):
+            out[f"leader/crank{i + 1}"] = se3(R_from_quat_xyzw(s[5]), s[4])
+        for i, rod in enumerate(self.rods):
+            p, q = pybullet.getBasePositionAndOrientation(rod, physicsClientId=self._cid)
+            out[f"leader/rod{i + 1}"] = se3(R_from_quat_xyzw(q), p)
+        out["leader/platform"] = self.T_pb_pe()
+        out["leader/stage"] = self.T_pb_ref()
+        return out
+
+    # ------------------------------------------------------------------ queries
+    def ray_test(self, from_pb: ArrayLike, to_pb: ArrayLike) -> RayHits:
+        """Batched segment queries from_pb (N, 3) -> to_pb (N, 3) [m] against every body."""
+        a = np.asarray(from_pb, dtype=float).reshape(-1, 3)
+        b = np.asarray(to_pb, dtype=float).reshape(-1, 3)
+        if a.shape != b.shape:
+            raise PlantError(f"ray_test: from {a.shape} and to {b.shape} differ")
+        n = len(a)
+        hit = np.zeros(n, bool)
+        frac = np.ones(n)
+        body = [""] * n
+        chunk = 16000  # below pybullet's batch limit
+        for k in range(0, n, chunk):
+            res = pybullet.rayTestBatch(
+                a[k : k + chunk].tolist(), b[k : k + chunk].tolist(), physicsClientId=self._cid
+            )
+            for i, r in enumerate(res, start=k):
+                if r[0] >= 0:
+                    hit[i] = True
+                    frac[i] = r[2]
+                    body[i] = self._names.get(r[0], str(r[0]))
+        return RayHits(hit, frac, body)
+
+    def contacts(self, distance_m: float = 0.0) -> list[Contact]:
+        """Closest-point pairs closer than distance_m [m] between the arm and everything else.
+
+        Pairs: every arm link (head included) against the mandrel, the platform/stage, the rods and
+        the leader base. Negative distance = penetration; the head's roller touching the mandrel
+        shows as a distance near 0.
+        """
+        c = self._cid
+        out = []
+        others = [self.platform, self.rss_base, *self.rods]
+        if self.mandrel is not None:
+            others.append(self.mandrel)
+        link_names = ["base"] + [f"link{i}" for i in range(1, 7)] + ["head"]
+        for other in others:
+            for pt in pybullet.getClosestPoints(self.arm, other, distance_m, physicsClientId=c):
+                la = int(pt[3])
+                out.append(
+                    Contact(
+                        f"follower/{link_names[la + 1] if la + 1 < len(link_names) else la}",
+                        self._names[other],
+                        float(pt[8]),
+                        np.asarray(pt[5], dtype=float),
+                    )
+                )
+        return out
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            with contextlib.suppress(pybullet.error):
+                pybullet.disconnect(physicsClientId=self._cid)
+            tmp = getattr(self, "_tmp", None)
+            if tmp is not None:
+                tmp.cleanup()
+
+    def __enter__(self) -> Plant:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        with contextlib.suppress(Exception):
+            self.close()

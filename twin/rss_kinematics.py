@@ -1,0 +1,192 @@
+"""Kinematics of the 6-RSS parallel robot (the leader): closed-form leg IK, Newton FK.
+
+Leg i: an actuated revolute joint on the base at B_i (on the base circle), a crank of length
+``crank_m`` turning about the radial axis through B_i, so its tip
+
+    C_i(q) = B_i + crank_m (cos q u_i + sin q z),        u_i = s_i * (tangent of the base circle)
+
+moves in the vertical plane tangent to the base circle; a rod of length ``rod_m`` between
+spherical joints at C_i and at the platform point P_i = p + R d_i. The loop closes when
+|P_i - C_i| = rod_m.
+
+IK per leg (closed form): with v = P_i - B_i,
+    |v|^2 + l_c^2 - 2 l_c (cos q (v.u_i) + sin q (v.z)) = l_r^2
+    => A cos q + B sin q = C,  A = v.u_i, B = v.z, C = (|v|^2 + l_c^2 - l_r^2) / (2 l_c)
+    => q = atan2(B, A) + branch * acos(C / sqrt(A^2 + B^2)).
+|C| > sqrt(A^2 + B^2) means the rod cannot reach: the pose is outside the workspace of that leg.
+
+FK: Newton on the six loop equations f_i = (|P_i - C_i|^2 - l_r^2) / 2 over the platform twist,
+starting from the previous solution; the Jacobian row of leg i is [(P_i - C_i)^T, ((R d_i) x
+(P_i - C_i))^T] (the rod direction and its moment), which is also the leg's constraint wrench.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twin.cell import ParallelRobot
+from twin.errors import JointLimitError, SingularityError, WorkspaceError
+from twin.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
+
+__all__ = [
+    "LegPoints",
+    "leg_points",
+    "rss_ik",
+    "rss_fk",
+    "rss_fk_pose",
+    "crank_tips",
+    "rss_jacobian_cond",
+]
+
+Vec = NDArray[np.float64]
+
+
+class LegPoints(NamedTuple):
+    """Points of the six legs in F_pb [m]."""
+
+    B: Vec
+    """Base pivots, (6, 3)."""
+    C: Vec
+    """Crank tips (lower spherical joints), (6, 3)."""
+    P: Vec
+    """Platform joints (upper spherical joints), (6, 3)."""
+
+
+def _platform_points(robot: ParallelRobot, T_pb_pe: Vec) -> Vec:
+    """Platform joints P_i in F_pb [m]: (6, 3)."""
+    return robot.platform_points_pe @ T_pb_pe[:3, :3].T + T_pb_pe[:3, 3]
+
+
+def crank_tips(robot: ParallelRobot, q: ArrayLike) -> Vec:
+    """Crank tips C_i(q_i) in F_pb [m]: (6, 3) for crank angles q (6,) [rad]."""
+    qv = np.asarray(q, dtype=float).reshape(6)
+    c = np.cos(qv)[:, None]
+    s = np.sin(qv)[:, None]
+    z = np.array([0.0, 0.0, 1.0])
+    return robot.base_points_pb + robot.crank_m * (c * robot.crank_dirs_pb + s * z)
+
+
+def leg_points(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> LegPoints:
+    """All joint centres of the six legs for crank angles q [rad] and platform pose T_pb_pe."""
+    T = np.asarray(T_pb_pe, dtype=float)
+    return LegPoints(robot.base_points_pb.copy(), crank_tips(robot, q), _platform_points(robot, T))
+
+
+def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -> Vec:
+    """Crank angles q (6,) [rad] that put F_pe at pose p_p = [x, y, z, gamma, beta, alpha] in F_pb.
+
+    Eq. 2: q_p = InvK(p_p). Raises ``WorkspaceError`` naming the first leg whose rod cannot reach
+    (or whose rod would pass too close to the crank line, a near-singular leg), and
+    ``JointLimitError`` naming the leg and the limit when ``check_limits``.
+    """
+    T_pb_pe = T_from_pose(p_p)
+    P = _platform_points(robot, T_pb_pe)
+    v = P - robot.base_points_pb
+    A = np.einsum("ij,ij->i", v, robot.crank_dirs_pb)
+    B = v[:, 2]
+    C = (np.einsum("ij,ij->i", v, v) + robot.crank_m**2 - robot.rod_m**2) / (2.0 * robot.crank_m)
+    rho = np.hypot(A, B)
+    ratio = C / np.maximum(rho, 1e-15)
+    q = np.empty(6)
+    for i in range(6):
+        if not math.isfinite(ratio[i]) or abs(ratio[i]) > 1.0:
+            raise WorkspaceError(
+                f"6-RSS leg {i + 1}: platform pose {np.round(np.asarray(p_p, float), 4).tolist()} "
+                f"needs a rod of {math.dist(P[i], robot.base_points_pb[i]):.4f} m from the base "
+                f"pivot, beyond what crank {robot.crank_m} m + rod {robot.rod_m} m can close; "
+                "bring the pose back towards home"
+            )
+        # acos(+-1) is the stretched/folded leg: the rod is aligned with the crank (a singular leg).
+        if abs(ratio[i]) > 1.0 - robot.singular_margin:
+            raise WorkspaceError(
+                f"6-RSS leg {i + 1}: rod nearly aligned with the crank (|cos| = {abs(ratio[i]):.5f}"
+                f" > {1.0 - robot.singular_margin:.5f}), a singular leg; bring the pose back "
+                "towards home"
+            )
+        q[i] = math.atan2(B[i], A[i]) + robot.branch * math.acos(ratio[i])
+    q = (q + math.pi) % (2.0 * math.pi) - math.pi
+    if check_limits:
+        lo, hi = robot.crank_limits_rad
+        for i in range(6):
+            if not lo <= q[i] <= hi:
+                raise JointLimitError(
+                    f"6-RSS crank {i + 1}: {math.degrees(q[i]):.2f} deg is outside its range "
+                    f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg for platform pose "
+                    f"{np.round(np.asarray(p_p, float), 4).tolist()}"
+                )
+    return q
+
+
+def _residual_and_jacobian(robot: ParallelRobot, C: Vec, T_pb_pe: Vec) -> tuple[Vec, Vec]:
+    """Loop residuals f (6,) [m^2] and their Jacobian (6, 6) w.r.t. the platform twist [v; w]."""
+    Rd = robot.platform_points_pe @ T_pb_pe[:3, :3].T
+    P = Rd + T_pb_pe[:3, 3]
+    r = P - C
+    f = 0.5 * (np.einsum("ij,ij->i", r, r) - robot.rod_m**2)
+    # (R d_i) x r_i, written out: np.cross costs ~20 us per call in this hot loop.
+    m = np.empty_like(r)
+    m[:, 0] = Rd[:, 1] * r[:, 2] - Rd[:, 2] * r[:, 1]
+    m[:, 1] = Rd[:, 2] * r[:, 0] - Rd[:, 0] * r[:, 2]
+    m[:, 2] = Rd[:, 0] * r[:, 1] - Rd[:, 1] * r[:, 0]
+    J = np.hstack([r, m])
+    return f, J
+
+
+def rss_fk(
+    robot: ParallelRobot,
+    q: ArrayLike,
+    T_guess_pb_pe: ArrayLike | None = None,
+    *,
+    tol_m: float = 1e-11,
+    max_iter: int = 30,
+) -> Vec:
+    """Platform pose T_pb_pe (4, 4) for crank angles q (6,) [rad], by Newton from a guess.
+
+    The guess is the last solution (or home). Converges quadratically near a regular pose; raises
+    ``SingularityError`` if the loop Jacobian is singular and ``WorkspaceError`` if Newton does
+    not converge (no assembly near the guess). tol_m: residual tolerance on |P_i - C_i| - rod [m].
+    """
+    Cq = crank_tips(robot, q)
+    T = (
+        T_from_pose([0.0, 0.0, robot.home_height_m, 0.0, 0.0, 0.0])
+        if T_guess_pb_pe is None
+        else np.array(T_guess_pb_pe, dtype=float)
+    )
+    for _ in range(max_iter):
+        f, J = _residual_and_jacobian(robot, Cq, T)
+        # f_i = (|r|^2 - l^2)/2 ~ l * (|r| - l): divide by rod length to compare with tol in metres.
+        if float(np.max(np.abs(f))) / robot.rod_m < tol_m:
+            return T
+        try:
+            dx = np.linalg.solve(J, -f)
+        except np.linalg.LinAlgError:
+            raise SingularityError(
+                f"6-RSS forward kinematics: loop Jacobian singular at crank angles "
+                f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg"
+            ) from None
+        if not np.all(np.isfinite(dx)):
+            raise SingularityError("6-RSS forward kinematics: non-finite Newton step (singular)")
+        step = float(np.linalg.norm(dx))
+        if step > 0.05:  # keep Newton in its basin: at most 5 cm / 0.05 rad per iteration
+            dx *= 0.05 / step
+        T = se3(rotvec_to_R(dx[3:]) @ T[:3, :3], T[:3, 3] + dx[:3])
+    raise WorkspaceError(
+        "6-RSS forward kinematics did not converge for crank angles "
+        f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg (no assembly near the "
+        "previous platform pose)"
+    )
+
+
+def rss_jacobian_cond(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> float:
+    """Condition number of the loop Jacobian at a pose: large means near a parallel singularity."""
+    _, J = _residual_and_jacobian(robot, crank_tips(robot, q), np.asarray(T_pb_pe, dtype=float))
+    return float(np.linalg.cond(J))
+
+
+def rss_fk_pose(robot: ParallelRobot, q: ArrayLike, T_guess_pb_pe: ArrayLike | None = None) -> Vec:
+    """Platform pose vector p_p (6,) [m, rad] for crank angles q: ``pose_from_T(rss_fk(...))``."""
+    return pose_from_T(rss_fk(robot, q, T_guess_pb_pe))

@@ -1,0 +1,142 @@
+"""Kinematics of the serial arm (the follower): FK, geometric Jacobian of the head tip, IK.
+
+Pure functions of the cell (nominal or true); no pybullet. Frames: F_sb is the arm base, link i
+is the frame of joint i after its rotation, F_se is the head tip (``Head.T_l6_se``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twin.cell import Head, SerialArm
+from twin.errors import JointLimitError, SingularityError, WorkspaceError
+from twin.frames import R_to_rotvec, rotvec_to_R
+
+__all__ = [
+    "link_frames",
+    "arm_fk",
+    "arm_jacobian",
+    "manipulability",
+    "check_joint_limits",
+    "ArmIkResult",
+    "arm_ik",
+]
+
+Vec = NDArray[np.float64]
+
+
+def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
+    """Poses T_sb_li (4, 4) of links 1..6 for joint angles q (6,) [rad]."""
+    qv = np.asarray(q, dtype=float).reshape(6)
+    T = np.eye(4)
+    out = []
+    for joint, qi in zip(arm.joints, qv, strict=True):
+        T = T @ joint.T_parent_joint
+        R = rotvec_to_R(np.asarray(joint.axis) * qi)
+        T = T.copy()
+        T[:3, :3] = T[:3, :3] @ R
+        out.append(T)
+    return out
+
+
+def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
+    """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
+    return link_frames(arm, q)[-1] @ head.T_l6_se
+
+
+def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
+    """Geometric Jacobian J_g,s (6, 6) of the head tip in F_sb: [v; w] = J qdot (Eq. 1).
+
+    Column i: [a_i x (p_tip - o_i); a_i] with a_i the joint axis and o_i the joint origin in F_sb.
+    """
+    frames = link_frames(arm, q)
+    p_tip = (frames[-1] @ head.T_l6_se)[:3, 3]
+    J = np.empty((6, 6))
+    for i, (joint, T) in enumerate(zip(arm.joints, frames, strict=True)):
+        a = T[:3, :3] @ np.asarray(joint.axis)
+        J[:3, i] = np.cross(a, p_tip - T[:3, 3])
+        J[3:, i] = a
+    return J
+
+
+def manipulability(J: ArrayLike) -> float:
+    """Yoshikawa manipulability sqrt(det(J J^T)) of a (6, 6) Jacobian [m^3], 0 at a singularity."""
+    m = np.asarray(J, dtype=float)
+    return float(math.sqrt(max(np.linalg.det(m @ m.T), 0.0)))
+
+
+def check_joint_limits(arm: SerialArm, q: ArrayLike) -> Vec:
+    """Return q (6,) [rad] if every joint is inside its range, else raise ``JointLimitError``."""
+    qv = np.asarray(q, dtype=float).reshape(6)
+    for joint, qi in zip(arm.joints, qv, strict=True):
+        if not joint.lower <= qi <= joint.upper:
+            raise JointLimitError(
+                f"arm joint {joint.name}: {math.degrees(qi):.2f} deg is outside its range "
+                f"[{math.degrees(joint.lower):.1f}, {math.degrees(joint.upper):.1f}] deg"
+            )
+    return qv
+
+
+class ArmIkResult(NamedTuple):
+    """Result of ``arm_ik``."""
+
+    q: Vec
+    """Joint angles (6,) [rad]."""
+    iterations: int
+    """Newton iterations used."""
+    manipulability: float
+    """sqrt(det(J J^T)) at the solution [m^3]."""
+
+
+def arm_ik(
+    arm: SerialArm,
+    head: Head,
+    T_sb_se: ArrayLike,
+    q0: ArrayLike,
+    *,
+    tol_m: float = 1e-9,
+    tol_rad: float = 1e-9,
+    max_iter: int = 100,
+    min_manipulability: float = 1e-4,
+) -> ArmIkResult:
+    """Joint angles that put the head tip at T_sb_se (4, 4), by damped Newton from q0 (6,) [rad].
+
+    Raises ``WorkspaceError`` when no solution is found near q0 (out of reach),
+    ``JointLimitError`` naming the joint when the solution leaves a joint range, and
+    ``SingularityError`` when the solution's manipulability is below ``min_manipulability``.
+    """
+    target = np.asarray(T_sb_se, dtype=float)
+    q = np.asarray(q0, dtype=float).reshape(6).copy()
+    err_norm = math.inf
+    for it in range(1, max_iter + 1):
+        T = arm_fk(arm, head, q)
+        e = np.concatenate([target[:3, 3] - T[:3, 3], R_to_rotvec(target[:3, :3] @ T[:3, :3].T)])
+        if np.linalg.norm(e[:3]) < tol_m and np.linalg.norm(e[3:]) < tol_rad:
+            J = arm_jacobian(arm, head, q)
+            w = manipulability(J)
+            if w < min_manipulability:
+                raise SingularityError(
+                    f"arm IK: solution is near a singularity (manipulability {w:.2e} m^3 < "
+                    f"{min_manipulability:.0e}); move the target away from full stretch or from "
+                    "the wrist alignment J4/J6"
+                )
+            check_joint_limits(arm, q)
+            return ArmIkResult(q, it, w)
+        J = arm_jacobian(arm, head, q)
+        # Levenberg-Marquardt step: dq = J^T (J J^T + mu^2 I)^-1 e, robust near singularities.
+        err_norm = float(np.linalg.norm(e))
+        mu2 = min(1e-2, err_norm) ** 2 * 1e-2
+        dq = J.T @ np.linalg.solve(J @ J.T + mu2 * np.eye(6), e)
+        step = float(np.linalg.norm(dq))
+        if step > 0.3:
+            dq *= 0.3 / step
+        q += dq
+    raise WorkspaceError(
+        f"arm IK: head tip target at {np.round(target[:3, 3], 4).tolist()} m in F_sb not reached "
+        f"(residual {err_norm:.2e}) within {max_iter} iterations; it is out of the arm's reach "
+        "from this configuration"
+    )

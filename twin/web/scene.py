@@ -1,0 +1,137 @@
+"""The 3D scene of the web twin: meshes sent once, poses updated per tick.
+
+viser conventions (written once): scene paths under ``/cell``; +Z up; world = F_pb; poses are
+``wxyz`` + position. The scene never reads pybullet: it is handed snapshots (dicts of world poses)
+by the simulation thread and only copies them into handles, inside ``server.atomic()``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+import viser
+from numpy.typing import NDArray
+
+from twin.cell import Cell
+from twin.description import all_parts, sensor_bar_mesh
+from twin.frames import quat_wxyz_from_R
+
+__all__ = ["CellScene"]
+
+Vec = NDArray[np.float64]
+
+
+def _rgb(rgba: tuple[float, float, float, float]) -> tuple[int, int, int]:
+    return (int(rgba[0] * 255), int(rgba[1] * 255), int(rgba[2] * 255))
+
+
+class CellScene:
+    """Robots, stage, mandrel, sensor bar and frames of one cell in a viser scene."""
+
+    def __init__(
+        self, server: viser.ViserServer, cell: Cell, mandrel_mesh: trimesh.Trimesh | None
+    ) -> None:
+        self.server = server
+        self.cell = cell
+        scene = server.scene
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/floor", width=4.0, height=4.0, cell_size=0.25, position=(0.6, 0.0, cell.floor_z_m)
+        )
+        parts = all_parts(cell)
+        self._handles: dict[str, viser.MeshHandle] = {}
+
+        def mesh(path: str, part_name: str) -> None:
+            p = parts[part_name]
+            self._handles[path] = scene.add_mesh_simple(
+                f"/cell/{path}",
+                np.asarray(p.mesh.vertices, np.float32),
+                np.asarray(p.mesh.faces, np.uint32),
+                color=_rgb(p.rgba),
+                flat_shading=True,
+            )
+
+        mesh("follower/base", "base")
+        for i in range(1, 7):
+            mesh(f"follower/link{i}", f"link{i}")
+        mesh("follower/head", "head")
+        mesh("leader/rss_base", "rss_base")
+        for i in range(1, 7):
+            mesh(f"leader/crank{i}", "crank")
+            mesh(f"leader/rod{i}", "rod")
+        mesh("leader/platform", "platform")
+        mesh("leader/stage", "stage")
+        self._mandrel: viser.MeshHandle | None = None
+        if mandrel_mesh is not None:
+            self.set_mandrel(mandrel_mesh)
+        # Sensor bar and its two camera frustums (OpenCV convention, as ours: z fwd, x right, y down).
+        T_pb_ps = cell.sensor.T_pb_ps
+        bar = sensor_bar_mesh(cell)
+        scene.add_mesh_simple(
+            "/cell/sensor/bar",
+            np.asarray(bar.vertices, np.float32),
+            np.asarray(bar.faces, np.uint32),
+            color=(40, 40, 45),
+            wxyz=tuple(quat_wxyz_from_R(T_pb_ps[:3, :3])),
+            position=tuple(T_pb_ps[:3, 3]),
+        )
+        for cam in cell.sensor.cameras:
+            T = T_pb_ps @ cam.T_ps_cam
+            fov = 2.0 * math.atan(0.5 * cam.height / cam.fy)
+            scene.add_camera_frustum(
+                f"/cell/sensor/{cam.name}",
+                fov=fov,
+                aspect=cam.width / cam.height,
+                scale=0.3,
+                thickness=0.004,
+                color=(220, 60, 60),
+                wxyz=tuple(quat_wxyz_from_R(T[:3, :3])),
+                position=tuple(T[:3, 3]),
+            )
+        self.frames = {
+            "F_pb": scene.add_frame("/frames/F_pb", axes_length=0.15, axes_radius=0.006),
+            "F_ps": scene.add_frame(
+                "/frames/F_ps",
+                axes_length=0.15,
+                axes_radius=0.006,
+                wxyz=tuple(quat_wxyz_from_R(T_pb_ps[:3, :3])),
+                position=tuple(T_pb_ps[:3, 3]),
+            ),
+            "F_ref": scene.add_frame("/frames/F_ref", axes_length=0.1, axes_radius=0.004),
+            "F_se": scene.add_frame("/frames/F_se", axes_length=0.08, axes_radius=0.004),
+        }
+
+    def set_mandrel(self, mesh: trimesh.Trimesh) -> None:
+        """Replace the mandrel mesh (in F_ref); sent once, then moved with the stage."""
+        if self._mandrel is not None:
+            self._mandrel.remove()
+        self._mandrel = self.server.scene.add_mesh_simple(
+            "/cell/leader/mandrel",
+            np.asarray(mesh.vertices, np.float32),
+            np.asarray(mesh.faces, np.uint32),
+            color=(205, 190, 160),
+            flat_shading=False,
+        )
+
+    def update(self, poses: dict[str, Vec], T_pb_se: Vec | None = None) -> None:
+        """Copy a snapshot of world poses (4, 4) into the handles, atomically."""
+        with self.server.atomic():
+            for path, T in poses.items():
+                h = self._handles.get(path)
+                if h is not None:
+                    h.wxyz = quat_wxyz_from_R(T[:3, :3])
+                    h.position = T[:3, 3]
+            stage = poses.get("leader/stage")
+            if stage is not None:
+                q = quat_wxyz_from_R(stage[:3, :3])
+                targets: list[viser.MeshHandle | viser.FrameHandle] = [self.frames["F_ref"]]
+                if self._mandrel is not None:
+                    targets.append(self._mandrel)
+                for target in targets:
+                    target.wxyz = q
+                    target.position = stage[:3, 3]
+            if T_pb_se is not None:
+                self.frames["F_se"].wxyz = quat_wxyz_from_R(T_pb_se[:3, :3])
+                self.frames["F_se"].position = T_pb_se[:3, 3]
