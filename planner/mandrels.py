@@ -76,17 +76,26 @@ class YShape:
 
 
 def d_prism_mesh(cell: Cell, d: DPrism = DPrism()) -> trimesh.Trimesh:
-    """Watertight D-prism in F_ref, from the chuck's top face up to ``d.top_z``."""
+    """Watertight D-prism in F_ref, from the chuck's top face up to ``d.top_z``.
+
+    The D is convex, so the caps are triangle fans and no polygon library is needed.
+    """
     z0 = cell.mandrel_seat_z_m
-    half = [
-        (-d.flat_offset + d.radius * math.cos(t), d.radius * math.sin(t))
-        for t in np.linspace(-math.pi / 2, math.pi / 2, SECTIONS // 2 + 1)
-    ]
-    outline = np.array(half)  # the closing edge from the last to the first point is the flat side
-    poly = trimesh.path.polygons.Polygon(outline)
-    mesh = trimesh.creation.extrude_polygon(poly, height=d.top_z - z0)
-    mesh.apply_translation([0.0, 0.0, z0])
-    return mesh
+    t = np.linspace(-math.pi / 2, math.pi / 2, SECTIONS // 2 + 1)
+    # Counter-clockwise seen from +z: round side from -y to +y; the closing edge is the flat side.
+    ring = np.column_stack([-d.flat_offset + d.radius * np.cos(t), d.radius * np.sin(t)])
+    n = len(ring)
+    verts = np.vstack(
+        [np.column_stack([ring, np.full(n, z0)]), np.column_stack([ring, np.full(n, d.top_z)])]
+    )
+    faces = []
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [[i, j, n + j], [i, n + j, n + i]]  # side quad, outward normal
+    for i in range(1, n - 1):
+        faces.append([0, i + 1, i])  # bottom cap, normal -z
+        faces.append([n, n + i, n + i + 1])  # top cap, normal +z
+    return trimesh.Trimesh(verts, np.array(faces), process=True)
 
 
 def y_shape_mesh(cell: Cell, y: YShape = YShape()) -> trimesh.Trimesh:

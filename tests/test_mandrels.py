@@ -25,7 +25,11 @@ def test_builtin_mandrel_is_watertight_and_seated(name: str, cell: Cell) -> None
 def test_d_prism_contains_the_stage_axis(cell: Cell) -> None:
     """The stage axis passes through the D-prism (so the course azimuth is monotonic)."""
     m = builtin_mandrel("d_prism", cell)
-    assert m.mesh.contains(np.array([[0.0, 0.0, 0.25]]))[0]
+    assert m.mesh.is_convex
+    # Inside a convex solid: behind every face plane.
+    p = np.array([0.0, 0.0, 0.25])
+    v0 = m.mesh.triangles[:, 0, :]
+    assert np.all(np.einsum("ij,ij->i", p - v0, m.mesh.face_normals) < 0)
 
 
 def test_unknown_mandrel_is_a_mesh_error(cell: Cell) -> None:
