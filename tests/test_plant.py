@@ -58,13 +58,13 @@ def test_platform_pose_is_fk_of_the_cranks(plant: Plant, cell: Cell) -> None:
 
 
 def test_f_ref_is_f_pe_turned_by_the_stage_angle(plant: Plant) -> None:
-    """Eq. 17: T_pe_ref = Rz(theta), same origin as F_pe, at the plant's stage angle."""
+    """Eq. 17: T_pe_ref = Rz(theta)^T, same origin as F_pe, at the plant's stage angle."""
     plant.command(np.zeros(6), np.full(6, 0.05), 0.7)
     for _ in range(10):
         plant.step()
     tr = plant.truth()
     T_pe_ref = np.linalg.inv(tr.T_pb_pe) @ tr.T_pb_ref
-    np.testing.assert_allclose(T_pe_ref[:3, :3], rot_z(plant.stage_theta()), atol=1e-9)
+    np.testing.assert_allclose(T_pe_ref[:3, :3], rot_z(plant.stage_theta()).T, atol=1e-9)
     np.testing.assert_allclose(T_pe_ref[:3, 3], 0.0, atol=1e-9)
     assert plant.stage_theta() == pytest.approx(0.7 * 0.3, rel=1e-6)
     np.testing.assert_allclose(plant.stage_link_T(), tr.T_pb_ref, atol=1e-6)

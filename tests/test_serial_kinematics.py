@@ -96,7 +96,10 @@ def test_joint_limit_error_names_the_joint(cell: Cell) -> None:
 
 
 def test_manipulability_vanishes_at_wrist_singularity(cell: Cell) -> None:
-    """With J5 = 0 (J4 and J6 aligned) the Jacobian loses rank."""
+    """With J5 = 0 (J4 and J6 aligned) the Jacobian loses rank; at home it is well conditioned."""
     q = np.array(cell.arm.home_q)
+    assert manipulability(arm_jacobian(cell.arm, cell.head, q)) > 0.05
     q[4] = 0.0
-    assert manipulability(arm_jacobian(cell.arm, cell.head, q)) < 1e-9
+    J = arm_jacobian(cell.arm, cell.head, q)
+    assert manipulability(J) < 1e-6  # sqrt(det) of a rank-5 matrix: rounding leaves ~1e-9
+    assert np.linalg.svd(J, compute_uv=False)[-1] < 1e-12

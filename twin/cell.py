@@ -228,7 +228,12 @@ class ParallelRobot:
 
 @dataclass(frozen=True)
 class RotaryStage:
-    """The rotary stage on the platform: F_ref = F_pe turned by theta about z (Eq. 17)."""
+    """The rotary stage on the platform: F_ref = F_pe turned by theta about -z.
+
+    Eq. 17 (as the paper writes it): T_pe_ref = [[Rz(theta)^T, 0], [0, 1]]. With that sign,
+    Eq. 19's theta_d = atan2(y_r, x_r) brings a point at azimuth theta_d in F_ref to azimuth 0 in
+    F_pe, i.e. to the +x side of the leader, where the follower stands.
+    """
 
     radius: float = 0.12
     """Stage body radius [m]."""
@@ -412,53 +417,74 @@ def m20ia_arm() -> SerialArm:
 
 
 def _head() -> Head:
-    """Head 0.25 m from the flange; tip frame z along the tool (link 6 +x), x along link 6 +z."""
+    """Head 0.25 m from the flange; tip frame z along the tool (link 6 +x), x along link 6 +z.
+
+    Reflectors sit on the body's four long faces (normals +-x_se, +-y_se), half of them on 12 mm
+    posts so that each face's set is not coplanar; positions in F_se.
+    """
+    length, width, height = 0.20, 0.09, 0.11  # along the tool, along y_l6, along z_l6 [m]
+    hx, hy = 0.5 * height, 0.5 * width  # half extents along x_se (= z_l6) and y_se (= -y_l6)
+    post = 0.012
     refl: list[Reflector] = []
-    # Two side plates (normals +-x_se) and a top plate (normal -y_se); posts of two heights make
-    # every plate's set non-coplanar.
-    for sx in (1.0, -1.0):
+    for s in (1.0, -1.0):
         for k, (y, z) in enumerate(
             [
                 (-0.03, -0.07),
-                (0.03, -0.09),
+                (0.03, -0.095),
                 (-0.03, -0.14),
-                (0.03, -0.16),
+                (0.03, -0.165),
                 (-0.02, -0.21),
-                (0.025, -0.22),
+                (0.025, -0.225),
             ]
         ):
-            post = 0.012 if k % 2 else 0.0
-            refl.append(Reflector((sx * (0.045 + post), y, z), (sx, 0.0, 0.0)))
-    for k, (x, z) in enumerate([(-0.03, -0.08), (0.03, -0.11), (-0.025, -0.17), (0.03, -0.21)]):
-        post = 0.012 if k % 2 else 0.0
-        refl.append(Reflector((x, -(0.055 + post), z), (0.0, -1.0, 0.0)))
-        refl.append(Reflector((x, 0.055 + post, z), (0.0, 1.0, 0.0)))
+            refl.append(Reflector((s * (hx + (post if k % 2 else 0.0)), y, z), (s, 0.0, 0.0)))
+    for s in (1.0, -1.0):
+        for k, (x, z) in enumerate(
+            [(-0.035, -0.08), (0.035, -0.11), (-0.03, -0.17), (0.035, -0.215)]
+        ):
+            refl.append(Reflector((x, s * (hy + (post if k % 2 else 0.0)), z), (0.0, s, 0.0)))
     # Rotation mapping z_se -> +x_l6 and x_se -> +z_l6: columns [x_se, y_se, z_se] in link 6.
     R_l6_se = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
     g, b, a = _zyx(R_l6_se)
     return Head(
         tip_pose_l6=(0.25, 0.0, 0.0, g, b, a),
-        body_size=(0.20, 0.09, 0.11),
+        body_size=(length, width, height),
         roller_radius=0.02,
         roller_width=0.05,
         reflectors=tuple(refl),
     )
 
 
-def _platform_reflectors(robot_radius: float) -> tuple[Reflector, ...]:
-    """Twelve rim targets, every 30 deg, on posts of two heights, facing out and 35 deg up."""
+def _platform_reflectors(plate_radius: float) -> tuple[Reflector, ...]:
+    """Eighteen targets in F_pe: twelve on the plate's rim every 30 deg (facing out, 20 deg up) and
+    six on 8 mm posts on the top face near the rim every 60 deg (facing 40 deg out from vertical)."""
     out = []
-    tilt = math.radians(35.0)
+    rim_tilt, top_tilt = math.radians(20.0), math.radians(40.0)
     for k in range(12):
         t = math.radians(30.0 * k)
-        z = 0.015 if k % 2 else -0.005
-        n = (math.cos(t) * math.cos(tilt), math.sin(t) * math.cos(tilt), math.sin(tilt))
-        out.append(Reflector((robot_radius * math.cos(t), robot_radius * math.sin(t), z), n))
+        c, s = math.cos(t), math.sin(t)
+        r = plate_radius + 0.002
+        out.append(
+            Reflector(
+                (r * c, r * s, -0.01),
+                (c * math.cos(rim_tilt), s * math.cos(rim_tilt), math.sin(rim_tilt)),
+            )
+        )
+    for k in range(6):
+        t = math.radians(60.0 * k + 15.0)
+        c, s = math.cos(t), math.sin(t)
+        r = plate_radius - 0.015
+        out.append(
+            Reflector(
+                (r * c, r * s, 0.008),
+                (c * math.sin(top_tilt), s * math.sin(top_tilt), math.cos(top_tilt)),
+            )
+        )
     return tuple(out)
 
 
 def nominal_cell() -> Cell:
     """The nominal cell: what controllers and planners believe (SPEC 1, 3)."""
     leader = ParallelRobot()
-    leader = ParallelRobot(reflectors=_platform_reflectors(leader.platform_plate_radius - 0.01))
+    leader = ParallelRobot(reflectors=_platform_reflectors(leader.platform_plate_radius))
     return Cell(arm=m20ia_arm(), head=_head(), leader=leader)

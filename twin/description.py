@@ -355,7 +355,7 @@ def urdfs(cell: Cell, mesh_dir: str = "meshes", parts_cell: Cell | None = None) 
         "stage",
         (0, 0, 0),
         (0, 0, 0),
-        (0.0, 0.0, 1.0),
+        (0.0, 0.0, -1.0),  # Eq. 17: T_pe_ref = Rz(theta)^T, a positive theta turns about -z
         (st.limits_rad[0], st.limits_rad[1], st.vmax),
     )
     pf += "</robot>\n"

@@ -288,6 +288,34 @@ class Plant:
         pybullet.setCollisionFilterPair(self.mandrel, self.platform, -1, 0, 0, physicsClientId=c)
         self._place_mandrel()
 
+    def add_obstacle_box(
+        self, half_extents_m: ArrayLike, T_pb_box: ArrayLike, name: str = "obstacle"
+    ) -> int:
+        """Place a static box (half extents [m], pose (4, 4) in F_pb) in the cell; returns its id.
+
+        For occlusion studies: it blocks lines of sight and shows in contact queries' ray tests.
+        """
+        c = self._cid
+        he = np.asarray(half_extents_m, dtype=float).reshape(3)
+        T = np.asarray(T_pb_box, dtype=float)
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=he.tolist(), physicsClientId=c
+        )
+        body = pybullet.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            basePosition=T[:3, 3].tolist(),
+            baseOrientation=quat_xyzw_from_R(T[:3, :3]).tolist(),
+            physicsClientId=c,
+        )
+        self._names[body] = name
+        return body
+
+    def remove_body(self, body: int) -> None:
+        """Remove a body added by ``add_obstacle_box``."""
+        pybullet.removeBody(body, physicsClientId=self._cid)
+        self._names.pop(body, None)
+
     # ------------------------------------------------------------------ state
     def reset(self, q_arm: ArrayLike, p_p: ArrayLike, theta: float = 0.0) -> None:
         """Put the plant at rest: arm joints q_arm (6,) [rad], platform at pose p_p, stage at theta [rad].
@@ -470,13 +498,13 @@ class Plant:
         return self._T_pb_pe.copy()
 
     def T_pb_ref(self) -> Vec:
-        """True F_ref pose (4, 4) in F_pb: Eq. 17, T_pb_ref = T_pb_pe Rz(theta).
+        """True F_ref pose (4, 4) in F_pb: Eq. 17, T_pb_ref = T_pb_pe Rz(theta)^T.
 
         Composed here in double precision; pybullet's own stage link pose (``stage_link_T``) agrees
         to ~1e-7, the precision of its link states, see tests/test_plant.py.
         """
         T_pe_ref = np.eye(4)
-        T_pe_ref[:3, :3] = rot_z(self.stage_theta())
+        T_pe_ref[:3, :3] = rot_z(-self.stage_theta())
         return self._T_pb_pe @ T_pe_ref
 
     def stage_link_T(self) -> Vec:

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.cell import Head, SerialArm
 from twin.errors import JointLimitError, SingularityError, WorkspaceError
-from twin.frames import R_to_rotvec, rotvec_to_R
+from twin.frames import R_to_rotvec, rot_x, rot_y, rot_z, rotvec_to_R
 
 __all__ = [
     "link_frames",
@@ -36,11 +36,21 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
     out = []
     for joint, qi in zip(arm.joints, qv, strict=True):
         T = T @ joint.T_parent_joint
-        R = rotvec_to_R(np.asarray(joint.axis) * qi)
-        T = T.copy()
-        T[:3, :3] = T[:3, :3] @ R
+        T[:3, :3] = T[:3, :3] @ _axis_rotation(joint.axis, float(qi))
         out.append(T)
     return out
+
+
+def _axis_rotation(axis: tuple[float, float, float], q: float) -> Vec:
+    """Rotation (3, 3) by q [rad] about a unit axis; closed forms for the signed basis axes."""
+    ax, ay, az = axis
+    if ay == 0.0 and az == 0.0:
+        return rot_x(q * ax)
+    if ax == 0.0 and az == 0.0:
+        return rot_y(q * ay)
+    if ax == 0.0 and ay == 0.0:
+        return rot_z(q * az)
+    return rotvec_to_R(np.asarray(axis) * q)
 
 
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:

@@ -14,7 +14,7 @@
   <joint name="stage" type="revolute">
     <parent link="platform"/><child link="stage"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="0 0 1"/>
+    <axis xyz="0 0 -1"/>
     <limit lower="-25.1327412287" upper="25.1327412287" velocity="1.5" effort="100000"/>
     <dynamics damping="0" friction="0"/>
   </joint>

@@ -1,0 +1,17 @@
+"""Run every benchmark under tests/bench and print one JSON line each (``make bench``)."""
+
+from __future__ import annotations
+
+import os
+
+from tests.bench import bench_sensing
+
+
+def main() -> None:
+    """Run the benchmarks in turn."""
+    print(f"# {os.cpu_count()} CPUs")
+    bench_sensing.main()
+
+
+if __name__ == "__main__":
+    main()

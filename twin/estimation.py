@@ -1,0 +1,209 @@
+"""Kalman filtering of the measured poses and of the stage angle (Sec. 3.2, Eq. 6-14).
+
+Each measured object gets a 12-state constant-velocity filter (``filterpy.kalman.KalmanFilter``)
+
+    m = [x, xdot, y, ydot, z, zdot, gamma, gammadot, beta, betadot, alpha, alphadot]
+
+    Eq. 6-7:   m(k+1) = A m(k) + w,  z(k) = C m(k) + v,   A = blockdiag([[1, dt], [0, 1]] x 6)
+    Eq. 8-14:  the standard predict / update recursion (filterpy's).
+
+observing the 6-DOF measured pose. Angle innovations are wrapped to [-pi, pi) (the state's angles
+stay continuous through +-pi). A dropout runs the prediction only.
+
+**Orientation chart.** ZYX angles lock at beta = +-pi/2, and a head seen from the sensor can sit
+near that (its course tangent along F_ps's z axis gives beta of about -68 deg at home). Each filter
+therefore works in a chart of its own: its angles are the ZYX angles of R_pre R R_post, with R_pre
+and R_post constant (``OrientationChart``). The sensing layer anchors the chart at the object's
+home orientation and turns it so that the head's roll about its binormal y_se (how it turns when
+it follows a curved surface) is the chart's gamma, which never locks; beta there is the spin about
+the tool axis, which the courses keep small. Positions are not affected.
+
+Noise covariances come from the configuration, not from tuning:
+
+* R (measurement): the sensor's own pixel noise propagated through triangulation and the rigid fit
+  at the object's home pose (``PhotogrammetrySensor.pose_covariance``).
+* Q (process): a white-noise acceleration model whose standard deviations are the largest
+  accelerations the objects are expected to have (``EstimatorConfig``), per axis.
+
+The stage angle gets a 2-state filter [theta, thetadot] whose R is the encoder's noise variance
+plus its quantisation variance (resolution^2 / 12).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.common import Q_discrete_white_noise
+from filterpy.kalman import KalmanFilter
+from numpy.typing import NDArray
+from scipy.linalg import block_diag
+
+from twin.errors import CellConfigError
+from twin.frames import T_from_pose, pose_from_T, wrap_angle
+
+__all__ = ["EstimatorConfig", "OrientationChart", "PoseFilter", "StageFilter"]
+
+Vec = NDArray[np.float64]
+_POS = np.arange(0, 12, 2)
+"""Indices of the pose components in the state (the velocities sit at odd indices)."""
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Process-noise model of the filters: the accelerations the motion is expected to reach."""
+
+    accel_linear: float = 0.01
+    """Std of the objects' linear acceleration [m/s^2]. Courses run at <= 0.02 m/s and change
+    speed over seconds; the stage, not the head, turns the part round the corners."""
+    accel_angular: float = 0.02
+    """Std of the objects' angular acceleration [rad/s^2] (the leader tilts by at most 0.26 rad
+    over a course; the head turns slowly in the world because the stage turns the part)."""
+    accel_stage: float = 0.5
+    """Std of the stage's angular acceleration [rad/s^2]."""
+    initial_velocity_std: float = 0.05
+    """Std of the velocity at initialisation [m/s or rad/s]: the cell may already be moving."""
+
+    def __post_init__(self) -> None:
+        for name in ("accel_linear", "accel_angular", "accel_stage", "initial_velocity_std"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise CellConfigError(f"estimator: {name} must be finite and > 0, got {v}")
+
+
+@dataclass(frozen=True)
+class OrientationChart:
+    """Filter coordinates of a pose: position unchanged, angles = ZYX of R_pre @ R @ R_post."""
+
+    R_pre: Vec
+    """(3, 3) constant rotation applied on the left."""
+    R_post: Vec
+    """(3, 3) constant rotation applied on the right."""
+
+    @staticmethod
+    def identity() -> OrientationChart:
+        """The plain ZYX angles of R."""
+        return OrientationChart(np.eye(3), np.eye(3))
+
+    def to_chart(self, T: Vec) -> Vec:
+        """(4, 4) pose -> chart coordinates (6,) [m, rad]."""
+        M = np.eye(4)
+        M[:3, :3] = self.R_pre @ T[:3, :3] @ self.R_post
+        M[:3, 3] = T[:3, 3]
+        return pose_from_T(M)
+
+    def from_chart(self, x: Vec) -> Vec:
+        """Chart coordinates (6,) -> (4, 4) pose."""
+        M = T_from_pose(x)
+        M[:3, :3] = self.R_pre.T @ M[:3, :3] @ self.R_post.T
+        return M
+
+
+class PoseFilter:
+    """12-state constant-velocity Kalman filter of one object's pose (Eq. 6-14)."""
+
+    def __init__(
+        self, dt: float, R_pose: Vec, config: EstimatorConfig, chart: OrientationChart | None = None
+    ) -> None:
+        """dt: sample interval [s]; R_pose: (6, 6) covariance of the measured chart coordinates."""
+        self.dt = dt
+        self.chart = chart or OrientationChart.identity()
+        kf = KalmanFilter(dim_x=12, dim_z=6)
+        kf.F = block_diag(*([np.array([[1.0, dt], [0.0, 1.0]])] * 6))
+        H = np.zeros((6, 12))
+        H[np.arange(6), _POS] = 1.0
+        kf.H = H
+        kf.R = np.asarray(R_pose, dtype=float).copy()
+        q_lin = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_linear**2)
+        q_ang = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_angular**2)
+        kf.Q = block_diag(q_lin, q_lin, q_lin, q_ang, q_ang, q_ang)
+        self._kf = kf
+        self._v0 = config.initial_velocity_std
+        self.initialized = False
+
+    def step(self, T_meas: Vec | None) -> None:
+        """One sample: predict, then update with the measured pose (4, 4), or predict only (None)."""
+        kf = self._kf
+        if not self.initialized:
+            if T_meas is None:
+                return
+            x = np.zeros(12)
+            x[_POS] = self.chart.to_chart(T_meas)
+            kf.x = x
+            P = np.zeros((12, 12))
+            P[np.ix_(_POS, _POS)] = kf.R
+            P[_POS + 1, _POS + 1] = self._v0**2
+            kf.P = P
+            self.initialized = True
+            return
+        kf.predict()
+        if T_meas is None:
+            return
+        z = self.chart.to_chart(T_meas)
+        pred = kf.H @ kf.x
+        # Wrapped angle innovation: hand filterpy a measurement that lies within pi of the
+        # prediction, so its z - Hx is the wrapped innovation and the state stays continuous.
+        z[3:] = pred[3:] + wrap_angle(z[3:] - pred[3:])
+        kf.update(z)
+
+    @property
+    def T(self) -> Vec:
+        """Filtered pose as (4, 4)."""
+        return self.chart.from_chart(self._kf.x[_POS])
+
+    def T_ahead(self, dt_ahead: float) -> Vec:
+        """Pose (4, 4) the constant-velocity model predicts dt_ahead [s] from now."""
+        x = self._kf.x
+        return self.chart.from_chart(x[_POS] + dt_ahead * x[_POS + 1])
+
+    @property
+    def chart_state(self) -> Vec:
+        """Filtered chart coordinates (6,) [m, rad] (angles continuous, not wrapped)."""
+        return self._kf.x[_POS].copy()
+
+    @property
+    def chart_rates(self) -> Vec:
+        """Filtered chart rates (6,) [m/s, rad/s]."""
+        return self._kf.x[_POS + 1].copy()
+
+    @property
+    def P_pose(self) -> Vec:
+        """Covariance (6, 6) of the chart coordinates' estimate."""
+        return self._kf.P[np.ix_(_POS, _POS)].copy()
+
+
+class StageFilter:
+    """2-state constant-velocity filter of the stage angle theta (theta_f of Eq. 17)."""
+
+    def __init__(self, dt: float, var_meas: float, config: EstimatorConfig) -> None:
+        """dt [s]; var_meas: encoder noise + quantisation variance [rad^2]."""
+        kf = KalmanFilter(dim_x=2, dim_z=1)
+        kf.F = np.array([[1.0, dt], [0.0, 1.0]])
+        kf.H = np.array([[1.0, 0.0]])
+        kf.R = np.array([[max(var_meas, 1e-18)]])
+        kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_stage**2)
+        self._kf = kf
+        self._v0 = config.initial_velocity_std
+        self.initialized = False
+
+    def step(self, theta_meas: float) -> None:
+        """One sample with the encoder reading [rad] (unwrapped)."""
+        kf = self._kf
+        if not self.initialized:
+            kf.x = np.array([theta_meas, 0.0])
+            kf.P = np.diag([kf.R[0, 0], self._v0**2])
+            self.initialized = True
+            return
+        kf.predict()
+        kf.update(np.array([theta_meas]))
+
+    @property
+    def theta(self) -> float:
+        """Filtered stage angle [rad] (unwrapped)."""
+        return float(self._kf.x[0])
+
+    @property
+    def rate(self) -> float:
+        """Filtered stage speed [rad/s]."""
+        return float(self._kf.x[1])

@@ -1,0 +1,213 @@
+"""Everything the controllers may know at sample k, in one call: ``Sensing.sample(plant)``.
+
+Sense (photogrammetry + stage encoder + joint encoders) -> estimate (Kalman filters) -> derive:
+
+* Eq. 15:     T_pb_pe = inv(T_ps_pb) T_ps_pe             (leader pose p_p, filtered)
+* Eq. 16-18:  T_ref_se = inv(T_pe_ref(theta_f)) inv(T_ps_pe) T_ps_se,  T_pe_ref = [Rz(theta)^T]
+              (relative pose p_r,s and R_ref_se, filtered; and the same from the raw measurement)
+
+Nothing of the true cell leaks through ``Observation``: it carries measurements, estimates and
+encoder readings only. The serial base calibration T_pb_sb is never used here, which is why the
+relative pose stays right when that calibration is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.cell import Cell
+from twin.errors import CellConfigError
+from twin.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
+from twin.frames import T_from_pose, pose_from_T, rot_x, rot_z, se3, se3_inv
+from twin.plant import Plant
+from twin.sensor import Measurement, PhotogrammetrySensor, SensorConfig
+from twin.serial_kinematics import arm_fk
+
+__all__ = ["EncoderConfig", "SensingConfig", "Observation", "Sensing", "T_pe_ref"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """The rotary stage's encoder."""
+
+    stage_resolution_rad: float = 2.0 * math.pi / 2**20
+    """Quantisation step [rad] (20 bits per turn: 6 urad)."""
+    stage_noise_rad: float = 2e-6
+    """Std of the reading noise [rad]."""
+    seed: int = 0
+    """Seed of the reading noise."""
+
+    def __post_init__(self) -> None:
+        for name in ("stage_resolution_rad", "stage_noise_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise CellConfigError(f"encoder: {name} must be finite and >= 0, got {v}")
+
+    @property
+    def variance(self) -> float:
+        """Reading variance [rad^2]: noise plus uniform quantisation (step^2 / 12)."""
+        return self.stage_noise_rad**2 + self.stage_resolution_rad**2 / 12.0
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """Sensor, estimator and encoder settings, and the sample interval."""
+
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    """Photogrammetry noise, visibility and injections."""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    """Kalman process-noise model."""
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    """Stage encoder."""
+    dt: float = 0.03
+    """Sample interval [s]."""
+
+
+def T_pe_ref(theta: float) -> Vec:
+    """Eq. 17: pose (4, 4) of F_ref in F_pe for stage angle theta [rad]: [[Rz(theta)^T, 0], [0, 1]]."""
+    return se3(rot_z(theta).T, (0.0, 0.0, 0.0))
+
+
+class Observation(NamedTuple):
+    """What the controllers may know at one sample. Filtered values are None until first measured."""
+
+    k: int
+    """Sample index."""
+    T_ps_pe: Vec | None
+    """(4, 4) filtered platform pose in F_ps."""
+    T_ps_se: Vec | None
+    """(4, 4) filtered head tip pose in F_ps."""
+    theta: float
+    """Filtered stage angle theta_f [rad] (unwrapped)."""
+    theta_rate: float
+    """Filtered stage speed [rad/s]."""
+    p_p: Vec | None
+    """(6,) filtered leader pose, F_pe in F_pb (Eq. 15) [m, rad]."""
+    T_ref_se: Vec | None
+    """(4, 4) filtered relative pose, F_se in F_ref (Eq. 16-18)."""
+    p_rs: Vec | None
+    """(6,) filtered relative pose vector [m, rad]."""
+    T_ps_pe_next: Vec | None
+    """(4, 4) platform pose the filter predicts for the next sample (constant velocity)."""
+    T_ps_se_next: Vec | None
+    """(4, 4) head pose the filter predicts for the next sample."""
+    p_rs_measured: Vec | None
+    """(6,) relative pose from this sample's raw measurement and encoder (None on a dropout)."""
+    theta_measured: float
+    """Raw stage encoder reading [rad]."""
+    measurement: Measurement
+    """Raw photogrammetry result (poses, visible reflector sets, dropout reasons)."""
+    q_arm: Vec
+    """(6,) arm joint encoders [rad]."""
+    q_cranks: Vec
+    """(6,) crank encoders [rad]."""
+
+    @property
+    def dropout(self) -> dict[str, bool]:
+        """Per object: no pose measured this sample."""
+        return {
+            "platform": self.measurement.platform.T_ps_obj is None,
+            "head": self.measurement.head.T_ps_obj is None,
+        }
+
+    @property
+    def visible(self) -> dict[str, NDArray[np.bool_]]:
+        """Per object: the reflectors seen by both cameras."""
+        return {
+            "platform": self.measurement.platform.visible,
+            "head": self.measurement.head.visible,
+        }
+
+
+def _relative(T_ps_pe: Vec, T_ps_se: Vec, theta: float) -> Vec:
+    """Eq. 16-18: T_ref_se = inv(T_pe_ref(theta)) inv(T_ps_pe) T_ps_se."""
+    return se3_inv(T_pe_ref(theta)) @ se3_inv(T_ps_pe) @ T_ps_se
+
+
+class Sensing:
+    """Sensor, encoders and filters of one cell; ``sample(plant)`` once per control interval.
+
+    Built from the *nominal* cell (camera calibration, T_ps_pb, reflector model, nominal home
+    poses for the noise propagation); the true cell is only reached through the plant's physics.
+    """
+
+    def __init__(self, cell: Cell, config: SensingConfig | None = None) -> None:
+        self.cell = cell
+        self.config = cfg = config or SensingConfig()
+        if not cfg.dt > 0:
+            raise CellConfigError(f"sensing: dt must be > 0 s, got {cfg.dt}")
+        self.sensor = PhotogrammetrySensor(cell, cfg.sensor)
+        T_ps_pb = cell.sensor.T_ps_pb
+        T_home = {
+            "platform": T_ps_pb @ T_from_pose(cell.leader.home_pose),
+            "head": T_ps_pb @ cell.T_pb_sb @ arm_fk(cell.arm, cell.head, cell.arm.home_q),
+        }
+        # Charts anchored at home; the head's is turned so its roll about y_se is the chart's gamma.
+        P = {"platform": np.eye(3), "head": rot_x(-math.pi / 2)}
+        self.filters: dict[str, PoseFilter] = {}
+        for obj in ("platform", "head"):
+            chart = OrientationChart(P[obj].T @ T_home[obj][:3, :3].T, P[obj])
+            sigma_floor = 1e-12 * np.eye(6)  # keeps R positive definite when the noise is zero
+            R = self.sensor.pose_covariance(obj, T_home[obj], chart.to_chart) + sigma_floor
+            self.filters[obj] = PoseFilter(cfg.dt, R, cfg.estimator, chart)
+        self.stage_filter = StageFilter(cfg.dt, cfg.encoder.variance, cfg.estimator)
+        self._rng = np.random.default_rng([cfg.encoder.seed, 31])
+        self._T_ps_pb = T_ps_pb
+        self._T_pb_ps = cell.sensor.T_pb_ps
+        self.k = 0
+
+    def read_stage_encoder(self, theta_true: float) -> float:
+        """Encoder reading [rad]: quantised to the resolution, plus noise."""
+        enc = self.config.encoder
+        q = enc.stage_resolution_rad
+        reading = round(theta_true / q) * q if q > 0 else theta_true
+        if enc.stage_noise_rad > 0:
+            reading += float(self._rng.normal(0.0, enc.stage_noise_rad))
+        return reading
+
+    def sample(self, plant: Plant) -> Observation:
+        """Sense, estimate and derive at the plant's current state (one control sample)."""
+        meas = self.sensor.measure(plant)
+        theta_meas = self.read_stage_encoder(plant.stage_theta())
+        q_arm = plant.arm_q()
+        q_cranks = plant.crank_q()
+        fp, fh = self.filters["platform"], self.filters["head"]
+        fp.step(meas.platform.T_ps_obj)
+        fh.step(meas.head.T_ps_obj)
+        self.stage_filter.step(theta_meas)
+        theta = self.stage_filter.theta
+        dt = self.config.dt
+        T_pe = fp.T if fp.initialized else None
+        T_se = fh.T if fh.initialized else None
+        # Eq. 15: T_pb_pe = inv(T_ps_pb) T_ps_pe.
+        p_p = pose_from_T(self._T_pb_ps @ T_pe) if T_pe is not None else None
+        T_rel = _relative(T_pe, T_se, theta) if (T_pe is not None and T_se is not None) else None
+        p_meas = None
+        if meas.platform.T_ps_obj is not None and meas.head.T_ps_obj is not None:
+            p_meas = pose_from_T(_relative(meas.platform.T_ps_obj, meas.head.T_ps_obj, theta_meas))
+        obs = Observation(
+            k=self.k,
+            T_ps_pe=T_pe,
+            T_ps_se=T_se,
+            theta=theta,
+            theta_rate=self.stage_filter.rate,
+            p_p=p_p,
+            T_ref_se=T_rel,
+            p_rs=pose_from_T(T_rel) if T_rel is not None else None,
+            T_ps_pe_next=fp.T_ahead(dt) if fp.initialized else None,
+            T_ps_se_next=fh.T_ahead(dt) if fh.initialized else None,
+            p_rs_measured=p_meas,
+            theta_measured=theta_meas,
+            measurement=meas,
+            q_arm=q_arm,
+            q_cranks=q_cranks,
+        )
+        self.k += 1
+        return obs

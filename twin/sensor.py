@@ -1,0 +1,398 @@
+"""Photogrammetry measurement (Sec. 2.4, Eq. 3-5): reflectors -> two pinhole views -> pose.
+
+Per sample and object (the platform F_pe, the head F_se):
+
+1. Eq. 4-5: the true pose places the object's *true* reflectors in F_ps.
+2. Visibility: a reflector counts when it projects inside both images, faces both cameras within
+   the retro-reflector cone, and both lines of sight are clear (the plant's batched ray test
+   against robots, stage, rods and mandrel).
+3. Eq. 3: each camera projects it with its intrinsics C_j; Gaussian pixel noise is added.
+4. Each visible reflector is triangulated from its two noisy pixels (midpoint of the two rays).
+5. The object's pose is the least-squares rigid fit (Kabsch) of the *model* reflector positions to
+   the triangulated points, from at least ``min_reflectors`` of them; fewer gives a dropout for that
+   object this sample, never a made-up pose.
+
+The reflector model error of SPEC 3 is here: the true reflectors are the model ones displaced by a
+common tool offset (head only) and a per-reflector scatter, both seeded, so a perfect measurement
+of the true reflectors still yields a pose off by the model error. Latency delays the whole
+measurement by N samples; random dropouts remove an object's measurement with a probability.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.cell import Cell, Reflector
+from twin.errors import CellConfigError
+from twin.frames import se3, se3_inv, transform_points, wrap_angle
+from twin.plant import Plant
+
+__all__ = [
+    "SensorConfig",
+    "ObjectMeasurement",
+    "Measurement",
+    "PhotogrammetrySensor",
+    "kabsch",
+    "OBJECTS",
+]
+
+Vec = NDArray[np.float64]
+OBJECTS = ("platform", "head")
+"""Measured objects: the leader's platform (F_pe) and the fiber head (F_se)."""
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Photogrammetry noise, visibility and injections."""
+
+    pixel_noise_px: float = 0.02
+    """Standard deviation of each image coordinate [px] at noise_scale 1 (sub-pixel centroiding of
+    retro-reflective targets); at 2.8 m it gives about 0.03 mm lateral and 0.09 mm depth scatter
+    per reflector."""
+    noise_scale: float = 1.0
+    """Multiplies pixel_noise_px [-] (the CLI's --noise-scale)."""
+    visibility_cone_deg: float = 70.0
+    """A reflector is seen only within this angle of its facing direction [deg]."""
+    min_reflectors: int = 4
+    """Fewest visible reflectors for a pose fit (>= 4, Sec. 2.4)."""
+    latency_samples: int = 0
+    """Measurement delay [samples]."""
+    dropout_prob: float = 0.0
+    """Probability that an object's measurement is lost in a sample [-]."""
+    reflector_error_m: float = 0.0
+    """Std of each true reflector's displacement from its model position [m] (model error)."""
+    tool_offset_error_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Common displacement of the true head reflectors from the model, in F_se [m]: the head's
+    tool calibration error. The fit then reports the tip at this offset from the true tip."""
+    los_margin_m: float = 0.003
+    """Rays stop this far before the reflector so its own mounting surface does not hide it [m]."""
+    seed: int = 0
+    """Seed of the noise, dropout and model-error draws."""
+
+    def __post_init__(self) -> None:
+        for name in ("pixel_noise_px", "noise_scale", "reflector_error_m", "los_margin_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise CellConfigError(f"sensor: {name} must be finite and >= 0, got {v}")
+        if not 0.0 < self.visibility_cone_deg <= 90.0:
+            raise CellConfigError(
+                f"sensor: visibility_cone_deg must be in (0, 90], got {self.visibility_cone_deg}"
+            )
+        if self.min_reflectors < 4:
+            raise CellConfigError(
+                f"sensor: min_reflectors must be >= 4 for a unique pose, got {self.min_reflectors}"
+            )
+        if not (isinstance(self.latency_samples, int) and self.latency_samples >= 0):
+            raise CellConfigError(
+                f"sensor: latency_samples must be an integer >= 0, got {self.latency_samples}"
+            )
+        if not 0.0 <= self.dropout_prob <= 1.0:
+            raise CellConfigError(
+                f"sensor: dropout_prob must be in [0, 1], got {self.dropout_prob}"
+            )
+        if not all(math.isfinite(v) for v in self.tool_offset_error_m):
+            raise CellConfigError("sensor: tool_offset_error_m must be finite")
+
+    @property
+    def sigma_px(self) -> float:
+        """Effective pixel noise [px]."""
+        return self.pixel_noise_px * self.noise_scale
+
+
+class ObjectMeasurement(NamedTuple):
+    """One object's measurement in one sample."""
+
+    T_ps_obj: Vec | None
+    """(4, 4) measured pose in F_ps, or None on a dropout."""
+    visible: NDArray[np.bool_]
+    """(N,) which of the object's reflectors were seen by both cameras."""
+    rms_residual_m: float
+    """RMS distance of the fitted model to the triangulated points [m] (nan on a dropout)."""
+    reason: str
+    """'' when measured; why not otherwise ('3 reflectors visible (< 4)', 'random dropout')."""
+
+
+class Measurement(NamedTuple):
+    """Both objects' measurements for one sample (possibly delayed by the latency)."""
+
+    platform: ObjectMeasurement
+    """The leader's platform, pose of F_pe."""
+    head: ObjectMeasurement
+    """The fiber head, pose of F_se."""
+
+
+def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
+    """Least-squares rigid transform T_ps_o (4, 4) mapping model points (N, 3) onto measured (N, 3).
+
+    Kabsch/Umeyama without scale: R = V diag(1, 1, det(V U^T)) U^T from the SVD of the
+    cross-covariance, which guarantees a proper rotation even for noisy, nearly planar sets.
+    """
+    ca = model_o.mean(axis=0)
+    cb = measured_ps.mean(axis=0)
+    H = (model_o - ca).T @ (measured_ps - cb)
+    U, _, Vt = np.linalg.svd(H)
+    d = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0 else -1.0
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return se3(R, cb - R @ ca)
+
+
+class _Object:
+    """Model and true reflector sets of one object, as arrays."""
+
+    def __init__(self, reflectors: tuple[Reflector, ...], true_offsets: Vec) -> None:
+        self.model = np.array([r.position for r in reflectors], dtype=float)
+        self.true = self.model + true_offsets
+        n = np.array([r.normal for r in reflectors], dtype=float)
+        self.normals = n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+class PhotogrammetrySensor:
+    """The two-camera bar of a cell: ``measure(plant)`` returns this sample's ``Measurement``.
+
+    Only ``measure`` reads the plant (true poses and ray tests), as the physics of measuring; what
+    it returns is what a real C-Track would report.
+    """
+
+    def __init__(self, cell: Cell, config: SensorConfig | None = None) -> None:
+        self.cell = cell
+        self.config = cfg = config or SensorConfig()
+        head, lead = cell.head.reflectors, cell.leader.reflectors
+        for name, refl in (("head", head), ("platform", lead)):
+            if len(refl) < cfg.min_reflectors:
+                raise CellConfigError(
+                    f"sensor: the {name} carries {len(refl)} reflectors; at least {cfg.min_reflectors} "
+                    "are needed for a pose (add reflectors to the cell)"
+                )
+            pts = np.array([r.position for r in refl])
+            if np.linalg.matrix_rank(pts - pts.mean(axis=0), tol=1e-4) < 3:
+                raise CellConfigError(
+                    f"sensor: the {name}'s reflectors are coplanar or collinear; spread them in 3D"
+                )
+        rng = np.random.default_rng([cfg.seed, 17])
+        off_head = rng.normal(0.0, cfg.reflector_error_m, (len(head), 3)) + np.asarray(
+            cfg.tool_offset_error_m
+        )
+        off_lead = rng.normal(0.0, cfg.reflector_error_m, (len(lead), 3))
+        self._objects = {"platform": _Object(lead, off_lead), "head": _Object(head, off_head)}
+        self._rng = np.random.default_rng([cfg.seed, 23])
+        self._queue: deque[Measurement] = deque()
+        self._cos_cone = math.cos(math.radians(cfg.visibility_cone_deg))
+        T_pb_ps = cell.sensor.T_pb_ps
+        self.T_ps_pb = cell.sensor.T_ps_pb
+        self._cams = []
+        for cam in cell.sensor.cameras:
+            T_ps_cam = cam.T_ps_cam
+            self._cams.append(
+                (
+                    cam,
+                    se3_inv(T_ps_cam),
+                    T_ps_cam,
+                    (T_pb_ps @ T_ps_cam)[:3, 3],
+                    np.linalg.inv(cam.K),
+                )
+            )
+        self._check_geometry()
+
+    def _check_geometry(self) -> None:
+        """Both cameras must see the platform and the head region at home: else the bar is misplaced."""
+        T_ps_pb = self.T_ps_pb
+        lr = self.cell.leader
+        targets = {
+            "platform centre": np.array([0.0, 0.0, lr.home_height_m]),
+            "course region": np.array([0.0, 0.0, lr.home_height_m + 0.25]),
+        }
+        for what, p_pb in targets.items():
+            p_ps = transform_points(T_ps_pb, p_pb)
+            for cam, T_cam_ps, _, _, _ in self._cams:
+                pc = transform_points(T_cam_ps, p_ps)[0]
+                u = cam.fx * pc[0] / pc[2] + cam.cx if pc[2] > 0 else -1.0
+                v = cam.fy * pc[1] / pc[2] + cam.cy if pc[2] > 0 else -1.0
+                if not (pc[2] > 0 and 0 <= u < cam.width and 0 <= v < cam.height):
+                    raise CellConfigError(
+                        f"sensor: the {cam.name} camera cannot see the {what} ({p_pb.tolist()} m in F_pb); "
+                        "move the sensor bar (eye_pb, target_pb) so it looks at the cell"
+                    )
+
+    # ------------------------------------------------------------------ measuring
+    def measure(self, plant: Plant) -> Measurement:
+        """Measure both objects at the plant's current state; returns the (possibly delayed) result."""
+        T_ps_pb = self.T_ps_pb
+        T_ps = {"platform": T_ps_pb @ plant.T_pb_pe(), "head": T_ps_pb @ plant.T_pb_se()}
+        # Reflector positions and normals in F_ps and F_pb.
+        pts_ps = {k: transform_points(T_ps[k], o.true) for k, o in self._objects.items()}
+        nrm_ps = {k: o.normals @ T_ps[k][:3, :3].T for k, o in self._objects.items()}
+        all_pts = np.vstack([pts_ps[k] for k in OBJECTS])
+        all_nrm = np.vstack([nrm_ps[k] for k in OBJECTS])
+        n_all = len(all_pts)
+        ok = np.ones(n_all, bool)
+        pix = []
+        ray_from, ray_to = [], []
+        T_pb_ps = self.cell.sensor.T_pb_ps
+        pts_pb = transform_points(T_pb_ps, all_pts)
+        for cam, T_cam_ps, T_ps_cam, c_pb, _ in self._cams:
+            pc = transform_points(T_cam_ps, all_pts)
+            z = pc[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = cam.fx * pc[:, 0] / z + cam.cx
+                v = cam.fy * pc[:, 1] / z + cam.cy
+            ok &= (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+            to_cam = T_ps_cam[:3, 3] - all_pts
+            dist = np.linalg.norm(to_cam, axis=1)
+            ok &= np.einsum("ij,ij->i", all_nrm, to_cam) > self._cos_cone * dist
+            pix.append(np.column_stack([u, v]))
+            d = pts_pb - c_pb
+            dn = np.linalg.norm(d, axis=1, keepdims=True)
+            ray_from.append(np.broadcast_to(c_pb, d.shape))
+            ray_to.append(pts_pb - d / dn * self.config.los_margin_m)
+        # Line of sight only for the candidates, both cameras in one batch.
+        idx = np.flatnonzero(ok)
+        if len(idx):
+            fr = np.vstack([ray_from[0][idx], ray_from[1][idx]])
+            to = np.vstack([ray_to[0][idx], ray_to[1][idx]])
+            hits = plant.ray_test(fr, to).hit
+            blocked = hits[: len(idx)] | hits[len(idx) :]
+            ok[idx[blocked]] = False
+        sigma = self.config.sigma_px
+        if sigma > 0:
+            noise = self._rng.normal(0.0, sigma, (2, n_all, 2))
+            noisy = [pix[0] + noise[0], pix[1] + noise[1]]
+        else:
+            noisy = pix
+        tri = self._triangulate(noisy)
+        out = {}
+        start = 0
+        for k in OBJECTS:
+            o = self._objects[k]
+            n = len(o.model)
+            vis = ok[start : start + n]
+            out[k] = self._fit(o, vis, tri[start : start + n])
+            start += n
+        m = Measurement(out["platform"], out["head"])
+        return self._delay(self._drop(m))
+
+    def _triangulate(self, pix: list[Vec]) -> Vec:
+        """Midpoint of the two viewing rays of each point's noisy pixels, in F_ps (N, 3) [m]."""
+        (_, _, T0, _, Kinv0), (_, _, T1, _, Kinv1) = self._cams
+        ones = np.ones((len(pix[0]), 1))
+        d0 = (np.hstack([pix[0], ones]) @ Kinv0.T) @ T0[:3, :3].T
+        d1 = (np.hstack([pix[1], ones]) @ Kinv1.T) @ T1[:3, :3].T
+        c0, c1 = T0[:3, 3], T1[:3, 3]
+        w = c0 - c1
+        a = np.einsum("ij,ij->i", d0, d0)
+        b = np.einsum("ij,ij->i", d0, d1)
+        c = np.einsum("ij,ij->i", d1, d1)
+        dd = d0 @ w
+        e = d1 @ w
+        den = a * c - b * b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (b * e - c * dd) / den
+            t = (a * e - b * dd) / den
+        return 0.5 * ((c0 + s[:, None] * d0) + (c1 + t[:, None] * d1))
+
+    def _fit(self, o: _Object, vis: NDArray[np.bool_], tri: Vec) -> ObjectMeasurement:
+        n = int(vis.sum())
+        if n < self.config.min_reflectors:
+            return ObjectMeasurement(
+                None,
+                vis.copy(),
+                math.nan,
+                f"{n} reflectors visible (< {self.config.min_reflectors})",
+            )
+        T = kabsch(o.model[vis], tri[vis])
+        res = transform_points(T, o.model[vis]) - tri[vis]
+        return ObjectMeasurement(T, vis.copy(), float(np.sqrt(np.mean(np.sum(res**2, axis=1)))), "")
+
+    def _drop(self, m: Measurement) -> Measurement:
+        p = self.config.dropout_prob
+        if p <= 0.0:
+            return m
+        objs = []
+        for om in m:
+            if om.T_ps_obj is not None and self._rng.random() < p:
+                om = ObjectMeasurement(None, om.visible, math.nan, "random dropout")
+            objs.append(om)
+        return Measurement(*objs)
+
+    def _delay(self, m: Measurement) -> Measurement:
+        """Return the measurement taken latency_samples ago (dropouts until the pipe fills)."""
+        n = self.config.latency_samples
+        if n == 0:
+            return m
+        self._queue.append(m)
+        if len(self._queue) <= n:
+            empty = [
+                ObjectMeasurement(
+                    None, np.zeros_like(om.visible), math.nan, "latency: no sample yet"
+                )
+                for om in m
+            ]
+            return Measurement(*empty)
+        return self._queue.popleft()
+
+    def pose_covariance(self, obj: str, T_ps_obj: Vec, to_coords: Callable[[Vec], Vec]) -> Vec:
+        """Covariance (6, 6) of ``to_coords(measured pose)`` for ``obj`` at pose T_ps_obj (4, 4).
+
+        First-order propagation of the configured pixel noise: Sigma = sigma_px^2 J J^T, with J the
+        derivative of triangulation + rigid fit + coordinates w.r.t. all pixel coordinates of the
+        reflectors visible there (field of view and cone; occlusion is not considered).
+        """
+        o = self._objects[obj]
+        pts = transform_points(T_ps_obj, o.model)
+        nrm = o.normals @ T_ps_obj[:3, :3].T
+        ok = np.ones(len(pts), bool)
+        pix = []
+        for cam, T_cam_ps, T_ps_cam, _, _ in self._cams:
+            pc = transform_points(T_cam_ps, pts)
+            z = pc[:, 2]
+            u = cam.fx * pc[:, 0] / z + cam.cx
+            v = cam.fy * pc[:, 1] / z + cam.cy
+            ok &= (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+            to_cam = T_ps_cam[:3, 3] - pts
+            ok &= np.einsum("ij,ij->i", nrm, to_cam) > self._cos_cone * np.linalg.norm(
+                to_cam, axis=1
+            )
+            pix.append(np.column_stack([u, v]))
+        if ok.sum() < self.config.min_reflectors:
+            raise CellConfigError(
+                f"sensor: only {int(ok.sum())} of the {obj}'s reflectors face both cameras at its home "
+                f"pose (need {self.config.min_reflectors}); turn the reflectors or move the sensor bar"
+            )
+        model = o.model[ok]
+        base = [p[ok] for p in pix]
+
+        def coords(px: list[Vec]) -> Vec:
+            return to_coords(kabsch(model, self._triangulate(px)))
+
+        h = 1e-3  # [px]
+        cols = []
+        for j in range(2):
+            for i in range(len(model)):
+                for c in range(2):
+                    plus = [b.copy() for b in base]
+                    minus = [b.copy() for b in base]
+                    plus[j][i, c] += h
+                    minus[j][i, c] -= h
+                    d = coords(plus) - coords(minus)
+                    d[3:] = wrap_angle(d[3:])
+                    cols.append(d / (2 * h))
+        J = np.column_stack(cols)
+        return self.config.sigma_px**2 * (J @ J.T)
+
+    def reflector_counts(self) -> dict[str, int]:
+        """Number of reflectors per object."""
+        return {k: len(o.model) for k, o in self._objects.items()}
+
+    def model_points(self, obj: str) -> Vec:
+        """Model reflector positions (N, 3) of 'platform' (F_pe) or 'head' (F_se) [m]."""
+        return self._objects[obj].model.copy()
+
+    def model_normals(self, obj: str) -> Vec:
+        """Model reflector facing directions (N, 3) in the object frame."""
+        return self._objects[obj].normals.copy()
