@@ -5,35 +5,11 @@ One simulation thread owns pybullet; the viser page only shows snapshots of it.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import threading
 import time
 
 from twin.errors import TwinError
-
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 8080
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Command-line options (SPEC 11)."""
-    p = argparse.ArgumentParser(
-        prog="app.py", description="Digital twin of a two-robot AFP cell (PBLF)."
-    )
-    p.add_argument(
-        "--host", default=DEFAULT_HOST, help="address to bind the web twin to (default 127.0.0.1)"
-    )
-    p.add_argument(
-        "--port",
-        type=int,
-        default=DEFAULT_PORT,
-        help="port of the web twin (default 8080; 0 = any free)",
-    )
-    p.add_argument(
-        "--mandrel", default="d_prism", choices=["d_prism", "y_shape"], help="mandrel on the chuck"
-    )
-    return p
 
 
 def serve(host: str, port: int, mandrel: str, stop: threading.Event | None = None) -> None:
@@ -74,9 +50,15 @@ def serve(host: str, port: int, mandrel: str, stop: threading.Event | None = Non
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
+    from twin.headless import build_parser
+    from twin.headless import main as headless_main
+
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    if args.headless:
+        return headless_main(argv)
     try:
-        serve(args.host, args.port, args.mandrel)
+        serve(args.host, args.port, args.mandrel or "d_prism")
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,13 +1,17 @@
-"""Mandrels: the two paper parts (SPEC 10) as meshes in F_ref, seated on the chuck.
+"""Built-in mandrels: the two paper parts (SPEC 10) as meshes in F_ref, seated on the chuck.
 
 A mandrel mesh is given in F_ref [m] (z along the stage axis, z = 0 at the platform centre); its
-lowest point sits on the chuck's top face at ``Cell.mandrel_seat_z_m``.
+lowest point sits on the chuck's top face at ``Cell.mandrel_seat_z_m``. The geometry is held as
+exact curves (``DPrism.outline``, ``YShape.spine``) that both the mesh and the built-in courses
+(``planner/courses.py``) use, so a course lies on its mandrel by construction.
 
-* ``d_prism``: a D-shaped prism standing on the chuck. Its flat side is the plane x = -flat_offset,
-  its round side a half cylinder of radius ``radius`` about (-flat_offset, 0). The stage axis lies
-  inside the D, so the azimuth of any point of its outline grows monotonically around it (Eq. 19).
-* ``y_shape``: a Y-shaped tube. A vertical stem on the chuck carries, at height ``axis_z``, a trunk
-  along F_ref's y axis (y < 0) that forks at the origin into two branches in the x-y plane.
+* ``d_prism``: a D-shaped prism standing on the chuck: a half cylinder of radius ``radius`` about
+  (-flat_offset, 0), closed by the flat side x = -flat_offset; the two edges are rounded with
+  ``fillet`` so the head can follow the outline without a 90 deg jump. The stage axis lies inside
+  the D, so the azimuth of the outline grows monotonically around it (Eq. 19).
+* ``y_shape``: a Y of tubes of radius ``tube_radius`` whose axes lie at height ``axis_z``: a trunk
+  along F_ref's -y that bends smoothly (bend radius ``bend_radius``) into the right branch, a
+  straight left branch from the fork, and a vertical stem from the chuck to the trunk's start.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 import trimesh
+from numpy.typing import NDArray
 
 from twin.cell import Cell
 from twin.errors import MeshError
@@ -26,12 +31,14 @@ __all__ = [
     "Mandrel",
     "DPrism",
     "YShape",
+    "OutlineSample",
     "d_prism_mesh",
     "y_shape_mesh",
     "builtin_mandrel",
     "BUILTIN_MANDRELS",
 ]
 
+Vec = NDArray[np.float64]
 SECTIONS = 96
 """Facets around curved surfaces: at a 90 mm radius the chord error is 0.05 mm."""
 
@@ -42,7 +49,53 @@ class Mandrel(NamedTuple):
     name: str
     """Built-in name or the file it came from."""
     mesh: trimesh.Trimesh
-    """Watertight (built-ins) triangle mesh in F_ref [m]."""
+    """Triangle mesh in F_ref [m]."""
+
+
+class OutlineSample(NamedTuple):
+    """A curve sampled by arc length."""
+
+    s: Vec
+    """(N,) arc length [m]."""
+    p: Vec
+    """(N, 2) or (N, 3) points [m]."""
+    t: Vec
+    """Unit tangents, same shape as p."""
+    n: Vec
+    """Unit outward normals (in the plane for 2D outlines; 'right' of the spine for 3D spines)."""
+
+
+def _arc(c: Vec, r: float, a0: float, a1: float, ds: float) -> tuple[Vec, Vec, Vec]:
+    n = max(2, int(math.ceil(abs(a1 - a0) * r / ds)) + 1)
+    a = np.linspace(a0, a1, n)
+    sgn = 1.0 if a1 > a0 else -1.0
+    radial = np.column_stack([np.cos(a), np.sin(a)])
+    p = c + r * radial
+    t = sgn * np.column_stack([-np.sin(a), np.cos(a)])
+    return p, t, radial
+
+
+def _line(p0: Vec, p1: Vec, ds: float, normal: Vec) -> tuple[Vec, Vec, Vec]:
+    n = max(2, int(math.ceil(np.linalg.norm(p1 - p0) / ds)) + 1)
+    w = np.linspace(0.0, 1.0, n)[:, None]
+    d = (p1 - p0) / np.linalg.norm(p1 - p0)
+    return p0 + w * (p1 - p0), np.tile(d, (n, 1)), np.tile(normal, (n, 1))
+
+
+def _join(pieces: list[tuple[Vec, Vec, Vec]]) -> OutlineSample:
+    ps, ts, ns = [pieces[0][0]], [pieces[0][1]], [pieces[0][2]]
+    for p, t, n in pieces[1:]:
+        ps.append(p[1:])  # each piece starts where the last ended
+        ts.append(t[1:])
+        ns.append(n[1:])
+    p, t, n = np.vstack(ps), np.vstack(ts), np.vstack(ns)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    return OutlineSample(
+        s,
+        p,
+        t / np.linalg.norm(t, axis=1, keepdims=True),
+        n / np.linalg.norm(n, axis=1, keepdims=True),
+    )
 
 
 @dataclass(frozen=True)
@@ -53,70 +106,159 @@ class DPrism:
     """Radius of the round side [m]."""
     flat_offset: float = 0.03
     """Distance of the flat side behind the stage axis [m] (keeps the axis inside the D)."""
+    fillet: float = 0.02
+    """Radius of the two rounded edges between the round and the flat side [m]."""
     top_z: float = 0.34
     """Height of the top face in F_ref [m] (courses run at 0.23-0.28 m)."""
+
+    def outline(self, ds: float = 5e-4) -> OutlineSample:
+        """The D's outline in the x-y plane, counter-clockwise seen from +z, by arc length.
+
+        Starts where the flat side meets the lower fillet: lower fillet, round side, upper fillet,
+        flat side back to the start (a closed curve; the last point repeats the first).
+        """
+        R, rf, x0 = self.radius, self.fillet, -self.flat_offset
+        yf = math.sqrt((R - rf) ** 2 - rf**2)  # fillet centres at (x0 + rf, +-yf)
+        phi0 = math.atan2(yf, rf)  # direction of the upper fillet centre from the D's centre
+        c = np.array([x0, 0.0])
+        lower, upper = np.array([x0 + rf, -yf]), np.array([x0 + rf, yf])
+        return _join(
+            [
+                _arc(lower, rf, -math.pi, -phi0, ds),
+                _arc(c, R, -phi0, phi0, ds),
+                _arc(upper, rf, phi0, math.pi, ds),
+                _line(np.array([x0, yf]), np.array([x0, -yf]), ds, np.array([-1.0, 0.0])),
+            ]
+        )
 
 
 @dataclass(frozen=True)
 class YShape:
-    """The experiment's Y-shaped tube (SPEC 10, Fig. 9)."""
+    """The experiment's Y-shaped tube (SPEC 10, Fig. 9).
+
+    The trunk lies along F_ref's -y, from just behind the stem (which the chuck holds at the
+    stage axis) out to the fork, so the courses on it stay clear of the stage axis, where Eq. 19's
+    azimuth would spin the stage. At the fork the trunk bends smoothly into the right branch
+    (right of the travel direction -y, i.e. towards -x); the left branch leaves straight.
+    """
 
     tube_radius: float = 0.03
     """Radius of trunk and branches [m]."""
     axis_z: float = 0.255
     """Height of the tube axes in F_ref [m]."""
-    trunk_length: float = 0.17
-    """Trunk length along -y from the fork at the origin [m]."""
-    branch_length: float = 0.15
-    """Length of each branch from the fork [m]."""
+    trunk_start_y: float = 0.03
+    """Trunk start on F_ref's y axis [m]."""
+    fork_y: float = -0.14
+    """Fork position on F_ref's y axis [m] (the trunk runs along -y to it)."""
+    bend_radius: float = 0.08
+    """Bend radius of the trunk into the right branch [m] (> tube_radius)."""
     branch_angle_deg: float = 30.0
-    """Angle of each branch from +y, in the x-y plane [deg]."""
+    """Angle of each branch from -y in the x-y plane [deg]."""
+    branch_length: float = 0.10
+    """Straight length of each branch beyond the fork (the right one beyond its bend) [m]."""
     stem_radius: float = 0.025
     """Radius of the vertical stem held by the chuck [m]."""
+
+    def spine(self, ds: float = 5e-4) -> OutlineSample:
+        """Axis of trunk + bend + right branch in F_ref (3D, z = axis_z), with n = t x z ('right')."""
+        a = math.radians(self.branch_angle_deg)
+        Rb = self.bend_radius
+        f = np.array([0.0, self.fork_y])
+        c = f + np.array([-Rb, 0.0])  # bend centre: heading -y, the trunk turns right (towards -x)
+        p_end = c + Rb * np.array([math.cos(a), -math.sin(a)])
+        u = np.array([-math.sin(a), -math.cos(a)])
+        pieces = [
+            _line(np.array([0.0, self.trunk_start_y]), f, ds, np.array([-1.0, 0.0])),
+            _arc(c, Rb, 0.0, -a, ds),
+            _line(p_end, p_end + self.branch_length * u, ds, np.array([u[1], -u[0]])),
+        ]
+        o = _join(pieces)
+        z = np.full((len(o.s), 1), self.axis_z)
+        p3 = np.hstack([o.p, z])
+        t3 = np.hstack([o.t, np.zeros_like(z)])
+        right = np.cross(t3, [0.0, 0.0, 1.0])  # horizontal, to the right of the travel direction
+        return OutlineSample(o.s, p3, t3, right / np.linalg.norm(right, axis=1, keepdims=True))
+
+    def left_branch(self) -> tuple[Vec, Vec]:
+        """Start and end [m] of the straight left branch's axis."""
+        a = math.radians(self.branch_angle_deg)
+        p0 = np.array([0.0, self.fork_y, self.axis_z])
+        return p0, p0 + (self.branch_length + self.bend_radius * a) * np.array(
+            [math.sin(a), -math.cos(a), 0.0]
+        )
 
 
 def d_prism_mesh(cell: Cell, d: DPrism = DPrism()) -> trimesh.Trimesh:
     """Watertight D-prism in F_ref, from the chuck's top face up to ``d.top_z``.
 
-    The D is convex, so the caps are triangle fans and no polygon library is needed.
+    The D is convex, so the caps are triangle fans round its centroid and no polygon library is
+    needed.
     """
     z0 = cell.mandrel_seat_z_m
-    t = np.linspace(-math.pi / 2, math.pi / 2, SECTIONS // 2 + 1)
-    # Counter-clockwise seen from +z: round side from -y to +y; the closing edge is the flat side.
-    ring = np.column_stack([-d.flat_offset + d.radius * np.cos(t), d.radius * np.sin(t)])
+    # 1 mm steps: the chord error is 0.001 mm on the round side and 0.006 mm on the fillets.
+    o = d.outline(ds=1e-3)
+    ring = o.p[:-1]  # counter-clockwise, without the repeated closing point
     n = len(ring)
+    centre = ring.mean(axis=0)
     verts = np.vstack(
-        [np.column_stack([ring, np.full(n, z0)]), np.column_stack([ring, np.full(n, d.top_z)])]
+        [
+            np.column_stack([ring, np.full(n, z0)]),
+            np.column_stack([ring, np.full(n, d.top_z)]),
+            [[centre[0], centre[1], z0], [centre[0], centre[1], d.top_z]],
+        ]
     )
+    c0, c1 = 2 * n, 2 * n + 1
     faces = []
     for i in range(n):
         j = (i + 1) % n
         faces += [[i, j, n + j], [i, n + j, n + i]]  # side quad, outward normal
-    for i in range(1, n - 1):
-        faces.append([0, i + 1, i])  # bottom cap, normal -z
-        faces.append([n, n + i, n + i + 1])  # top cap, normal +z
+        faces.append([c0, j, i])  # bottom cap fan from the centre (no sliver triangles), normal -z
+        faces.append([c1, n + i, n + j])  # top cap, normal +z
     return trimesh.Trimesh(verts, np.array(faces), process=True)
 
 
+def _swept_tube(spine: OutlineSample, r: float) -> trimesh.Trimesh:
+    """Closed tube of radius r [m] swept along a planar spine (frames: right n, up z)."""
+    k = SECTIONS
+    ang = np.linspace(0.0, 2 * math.pi, k, endpoint=False)
+    up = np.array([0.0, 0.0, 1.0])
+    rings = [
+        p + r * (np.cos(ang)[:, None] * up + np.sin(ang)[:, None] * n)
+        for p, n in zip(spine.p, spine.n, strict=True)
+    ]
+    verts = np.vstack([*rings, spine.p[0], spine.p[-1]])
+    m = len(rings)
+    faces = []
+    for i in range(m - 1):
+        for j in range(k):
+            a, b = i * k + j, i * k + (j + 1) % k
+            c, d = a + k, b + k
+            faces += [[a, c, b], [b, c, d]]
+    s0, s1 = m * k, m * k + 1
+    for j in range(k):
+        faces.append([s0, j, (j + 1) % k])
+        faces.append([s1, (m - 1) * k + (j + 1) % k, (m - 1) * k + j])
+    mesh = trimesh.Trimesh(verts, np.array(faces), process=True)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
 def y_shape_mesh(cell: Cell, y: YShape = YShape()) -> trimesh.Trimesh:
-    """Watertight Y tube in F_ref: stem on the chuck, trunk along -y, two branches to +y."""
+    """Watertight Y in F_ref: swept trunk-and-right-branch, left branch, stem on the chuck."""
     z0 = cell.mandrel_seat_z_m
     r = y.tube_radius
+    # Spine sampled every ~3 deg of bend (straight parts need no inner rings but get a few).
+    main = _swept_tube(y.spine(ds=y.bend_radius * math.radians(3.0)), r)
+    p0, p1 = y.left_branch()
     parts = [
+        main,
+        trimesh.creation.cylinder(radius=r, segment=[p0, p1], sections=SECTIONS),
+        trimesh.creation.icosphere(subdivisions=3, radius=r).apply_translation(p0),
         trimesh.creation.cylinder(
             radius=y.stem_radius, segment=[[0, 0, z0], [0, 0, y.axis_z]], sections=SECTIONS
         ),
-        trimesh.creation.cylinder(
-            radius=r, segment=[[0, -y.trunk_length, y.axis_z], [0, 0, y.axis_z]], sections=SECTIONS
-        ),
-        trimesh.creation.icosphere(subdivisions=3, radius=r).apply_translation([0, 0, y.axis_z]),
     ]
-    for s in (-1.0, 1.0):
-        a = math.radians(y.branch_angle_deg)
-        end = [s * y.branch_length * math.sin(a), y.branch_length * math.cos(a), y.axis_z]
-        parts.append(
-            trimesh.creation.cylinder(radius=r, segment=[[0, 0, y.axis_z], end], sections=SECTIONS)
-        )
     return trimesh.boolean.union(parts, engine="manifold")
 
 

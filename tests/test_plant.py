@@ -111,12 +111,13 @@ def test_ray_test_sees_the_mandrel_and_free_space(plant: Plant) -> None:
 
 
 def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
-    """At home the roller is about 40 mm from the D-prism's round side, and reported so."""
+    """At home the head's fork (the roller is not a collision shape) is 60 mm from the D-prism."""
     pairs = [
         c for c in plant.contacts(0.1) if c.body_a == "follower/head" and c.body_b == "mandrel"
     ]
     assert pairs
-    assert min(c.distance for c in pairs) == pytest.approx(0.04, abs=0.003)
+    # Tip 40 mm from the round side; the fork ends one roller radius (20 mm) behind the tip.
+    assert min(c.distance for c in pairs) == pytest.approx(0.06, abs=0.002)
     assert not [c for c in plant.contacts(0.0) if c.distance < 0]
 
 

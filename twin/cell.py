@@ -135,6 +135,10 @@ class Head:
     """Compaction roller width along y_se [m]."""
     reflectors: tuple[Reflector, ...]
     """Targets on the head, positions in F_se."""
+    plate_x: float = 0.02
+    """Position of the back reflector plate along the tool (link 6 x) [m]."""
+    plate_half_size: float = 0.115
+    """Half side of the square back plate [m]."""
 
     @cached_property
     def T_l6_se(self) -> Vec:
@@ -419,11 +423,16 @@ def m20ia_arm() -> SerialArm:
 def _head() -> Head:
     """Head 0.25 m from the flange; tip frame z along the tool (link 6 +x), x along link 6 +z.
 
-    Reflectors sit on the body's four long faces (normals +-x_se, +-y_se), half of them on 12 mm
-    posts so that each face's set is not coplanar; positions in F_se.
+    Reflectors (positions in F_se): six on each of the body's faces normal to +-x_se, four on each
+    face normal to +-y_se, half of them on 12 mm posts so no face's set is coplanar; two on each
+    long edge facing diagonally; and twelve on the square back plate near the flange, facing back
+    and 35 deg outwards on a 0.105 m circle (outside the wrist's silhouette), for when the head
+    points away from the sensor.
     """
     length, width, height = 0.20, 0.09, 0.11  # along the tool, along y_l6, along z_l6 [m]
     hx, hy = 0.5 * height, 0.5 * width  # half extents along x_se (= z_l6) and y_se (= -y_l6)
+    tip = 0.25
+    plate_x = 0.02  # back plate position along link 6 x [m]; z_se = plate_x - tip
     post = 0.012
     refl: list[Reflector] = []
     for s in (1.0, -1.0):
@@ -433,25 +442,47 @@ def _head() -> Head:
                 (0.03, -0.095),
                 (-0.03, -0.14),
                 (0.03, -0.165),
-                (-0.02, -0.21),
-                (0.025, -0.225),
+                (-0.02, -0.19),
+                (0.025, -0.2),
             ]
         ):
             refl.append(Reflector((s * (hx + (post if k % 2 else 0.0)), y, z), (s, 0.0, 0.0)))
     for s in (1.0, -1.0):
         for k, (x, z) in enumerate(
-            [(-0.035, -0.08), (0.035, -0.11), (-0.03, -0.17), (0.035, -0.215)]
+            [(-0.035, -0.08), (0.035, -0.11), (-0.03, -0.16), (0.035, -0.195)]
         ):
             refl.append(Reflector((x, s * (hy + (post if k % 2 else 0.0)), z), (0.0, s, 0.0)))
+    for sx in (1.0, -1.0):  # on the four long edges, facing diagonally out
+        for sy in (1.0, -1.0):
+            for k, z in enumerate((-0.105, -0.175)):
+                d = 0.004 + (0.008 if k % 2 else 0.0)
+                refl.append(
+                    Reflector((sx * (hx + d), sy * (hy + d), z), (sx * 0.7071, sy * 0.7071, 0.0))
+                )
+    tilt = math.radians(35.0)
+    for k in range(12):  # on the back plate, round the wrist, facing back and out
+        a = math.radians(30.0 * k + 15.0)
+        c, s_ = math.cos(a), math.sin(a)
+        z = (
+            plate_x - tip - 0.004 - (0.008 if k % 2 else 0.0)
+        )  # just in front of the plate, on posts
+        refl.append(
+            Reflector(
+                (0.105 * c, 0.105 * s_, z),
+                (math.sin(tilt) * c, math.sin(tilt) * s_, -math.cos(tilt)),
+            )
+        )
     # Rotation mapping z_se -> +x_l6 and x_se -> +z_l6: columns [x_se, y_se, z_se] in link 6.
     R_l6_se = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
-    g, b, a = _zyx(R_l6_se)
+    g, b, a_ = _zyx(R_l6_se)
     return Head(
-        tip_pose_l6=(0.25, 0.0, 0.0, g, b, a),
+        tip_pose_l6=(tip, 0.0, 0.0, g, b, a_),
         body_size=(length, width, height),
         roller_radius=0.02,
         roller_width=0.05,
         reflectors=tuple(refl),
+        plate_x=plate_x,
+        plate_half_size=0.115,
     )
 
 

@@ -57,6 +57,14 @@ class Part:
     """Display colour."""
     mass: float
     """Mass [kg] (inertia is a solid box estimate of the mesh bounds)."""
+    collision: tuple[trimesh.Trimesh, ...] = ()
+    """Collision pieces, each made convex by pybullet separately (default: the mesh itself).
+    Several pieces keep hollows between them, which one convex hull would fill."""
+
+    @property
+    def collision_meshes(self) -> tuple[trimesh.Trimesh, ...]:
+        """The pieces pybullet collides with."""
+        return self.collision or (self.mesh,)
 
 
 def _box(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> trimesh.Trimesh:
@@ -98,10 +106,6 @@ def arm_parts(cell: Cell) -> list[Part]:
     d4 = j[4].origin_xyz[0]
     d6 = j[5].origin_xyz[0]
     floor = cell.floor_z_m
-    h = cell.head
-    L, W, H = h.body_size
-    tip_x = h.tip_pose_l6[0]
-    r = h.roller_radius
     parts = [
         Part(
             "base",
@@ -154,25 +158,33 @@ def arm_parts(cell: Cell) -> list[Part]:
             3.0,
         ),
         Part("link6", _cyl(0.045, (-0.012, 0, 0), (0.0, 0, 0)), DARK, 0.5),
-        Part(
-            "head",
-            _union(
-                _box((0.0, -0.5 * W, -0.5 * H), (L, 0.5 * W, 0.5 * H)),
-                _box(
-                    (L - 0.01, -0.5 * h.roller_width - 0.008, -0.015),
-                    (tip_x - r, 0.5 * h.roller_width + 0.008, 0.015),
-                ),
-                _cyl(
-                    r,
-                    (tip_x - r, -0.5 * h.roller_width, 0.0),
-                    (tip_x - r, 0.5 * h.roller_width, 0.0),
-                ),
-            ),
-            BLUE,
-            4.0,
-        ),
+        _head_part(cell),
     ]
     return parts
+
+
+def _head_part(cell: Cell) -> Part:
+    """The head in link-6 coordinates: body, roller fork, roller, and the back reflector plate.
+
+    Collision pieces: body, fork and plate (separate hulls, so the reflectors on the body's faces
+    stay outside them). The roller is left out of collision on purpose: it touches the mandrel by
+    design, and the contact queries then report only parts of the head that must not touch it.
+    """
+    h = cell.head
+    L, W, H = h.body_size
+    tip_x = h.tip_pose_l6[0]
+    r = h.roller_radius
+    body = _box((0.0, -0.5 * W, -0.5 * H), (L, 0.5 * W, 0.5 * H))
+    fork = _box(
+        (L - 0.01, -0.5 * h.roller_width - 0.008, -0.015),
+        (tip_x - r, 0.5 * h.roller_width + 0.008, 0.015),
+    )
+    roller = _cyl(
+        r, (tip_x - r, -0.5 * h.roller_width, 0.0), (tip_x - r, 0.5 * h.roller_width, 0.0)
+    )
+    s = h.plate_half_size
+    plate = _box((h.plate_x - 0.002, -s, -s), (h.plate_x + 0.002, s, s))
+    return Part("head", _union(body, fork, roller, plate), BLUE, 4.0, (body, fork, plate))
 
 
 def leader_parts(cell: Cell) -> list[Part]:
@@ -246,12 +258,21 @@ def _link_xml(part: Part | None, name: str, mesh_dir: str) -> str:
         )
     r, g, b, a = part.rgba
     geom = f'<geometry><mesh filename="{mesh_dir}/{part.name}.obj"/></geometry>'
+    if part.collision:
+        stems = [f"{part.name}_c{i}" for i in range(len(part.collision))]
+    else:
+        stems = [part.name]
+    coll = "".join(
+        f'    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="{mesh_dir}/{st}.obj"/></geometry></collision>\n'
+        for st in stems
+    )
     return (
         f'  <link name="{name}">\n'
         + _inertia_xml(part)
         + f'    <visual><origin xyz="0 0 0" rpy="0 0 0"/>{geom}'
         f'<material name="{part.name}_mat"><color rgba="{r:.3g} {g:.3g} {b:.3g} {a:.3g}"/></material></visual>\n'
-        f'    <collision><origin xyz="0 0 0" rpy="0 0 0"/>{geom}</collision>\n  </link>\n'
+        + coll
+        + "  </link>\n"
     )
 
 
@@ -373,7 +394,11 @@ def all_parts(cell: Cell) -> dict[str, Part]:
 
 def mesh_files(cell: Cell) -> dict[str, trimesh.Trimesh]:
     """Every mesh file of the descriptions, keyed by file stem."""
-    out = {name: p.mesh for name, p in all_parts(cell).items()}
+    out = {}
+    for name, p in all_parts(cell).items():
+        out[name] = p.mesh
+        for i, piece in enumerate(p.collision):
+            out[f"{name}_c{i}"] = piece
     out["sensor_bar"] = sensor_bar_mesh(cell)
     return out
 

@@ -30,10 +30,10 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-import pybullet
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from twin.bullet import pybullet
 from twin.cell import Cell, nominal_cell
 from twin.description import mesh_files, mesh_obj_text, urdfs
 from twin.errors import CellConfigError, KinematicsError, PlantError
@@ -216,13 +216,15 @@ class Plant:
         ]
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
-                # pybullet's default 0.04 link damping would act as drag on the servos.
+                # pybullet's default 0.04 link damping would act as drag on the servos; a zero
+                # collision margin keeps closest-point distances true (the default adds ~1 mm).
                 pybullet.changeDynamics(
                     body,
                     link,
                     linearDamping=0.0,
                     angularDamping=0.0,
                     jointDamping=0.0,
+                    collisionMargin=0.0,
                     physicsClientId=c,
                 )
         arm, lr, st = self.cell.arm, self.cell.leader, self.cell.stage

@@ -79,9 +79,11 @@
     <dynamics damping="0" friction="0"/>
   </joint>
   <link name="head">
-    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="4"/><inertia ixx="0.00673333" ixy="0" ixz="0" iyy="0.0248667" iyz="0" izz="0.0235333"/></inertial>
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="4"/><inertia ixx="0.0352667" ixy="0" ixz="0" iyy="0.0384667" iyz="0" izz="0.0384667"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="meshes/head.obj"/></geometry><material name="head_mat"><color rgba="0.2 0.45 0.8 1"/></material></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="meshes/head.obj"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="meshes/head_c0.obj"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="meshes/head_c1.obj"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><mesh filename="meshes/head_c2.obj"/></geometry></collision>
   </link>
   <joint name="head_mount" type="fixed">
     <parent link="link6"/><child link="head"/>
