@@ -28,7 +28,7 @@ from planner.otp import Plan
 from planner.trajectory import RelativeTrajectory
 from twin.cell import Cell
 from twin.errors import JointLimitError, KinematicsError
-from twin.frames import T_from_pose, se3_inv
+from twin.frames import T_from_pose, T_ra, se3_inv
 from twin.plant import Plant
 from twin.rss_kinematics import rss_ik
 from twin.sensing import T_pe_ref
@@ -103,13 +103,6 @@ class FeasibilityReport(NamedTuple):
     def first_failure(self) -> Finding | None:
         """The first error-kind finding, or None."""
         return next((f for f in self.findings if f.kind != "clearance"), None)
-
-
-def T_ra(gamma: float, beta: float) -> Vec:
-    """Eq. 33: w = T_ra [gammadot, betadot, alphadot] for R = Rz(gamma) Ry(beta) Rx(alpha): (3, 3)."""
-    cg, sg = math.cos(gamma), math.sin(gamma)
-    cb, sb = math.cos(beta), math.sin(beta)
-    return np.array([[0.0, -sg, cg * cb], [0.0, cg, sg * cb], [1.0, 0.0, -sb]])
 
 
 class ArmSweep(NamedTuple):

@@ -7,8 +7,9 @@ exact curves (``DPrism.outline``, ``YShape.spine``) that both the mesh and the b
 
 * ``d_prism``: a D-shaped prism standing on the chuck: a half cylinder of radius ``radius`` about
   (-flat_offset, 0), closed by the flat side x = -flat_offset; the two edges are rounded with
-  ``fillet`` so the head can follow the outline without a 90 deg jump. The stage axis lies inside
-  the D, so the azimuth of the outline grows monotonically around it (Eq. 19).
+  ``fillet`` so the head can follow the outline without a 90 deg jump; the whole D turned about the
+  stage axis so the course starts on +x. The stage axis lies inside the D, so the azimuth of the
+  outline grows monotonically around it (Eq. 19).
 * ``y_shape``: a Y of tubes of radius ``tube_radius`` whose axes lie at height ``axis_z``: a trunk
   along F_ref's -y that bends smoothly (bend radius ``bend_radius``) into the right branch, a
   straight left branch from the fork, and a vertical stem from the chuck to the trunk's start.
@@ -110,6 +111,10 @@ class DPrism:
     """Radius of the two rounded edges between the round and the flat side [m]."""
     top_z: float = 0.34
     """Height of the top face in F_ref [m] (courses run at 0.23-0.28 m)."""
+    turn_deg: float | None = None
+    """Turn of the whole D about the stage axis [deg]; None turns it so that the outline's start
+    (where the flat side meets the round part) lies on F_ref's +x axis: the course then starts and
+    ends with theta_d = 0 (mod 2 pi) and F_ref aligned with F_pe, as Table 2's errors suggest."""
 
     def outline(self, ds: float = 5e-4) -> OutlineSample:
         """The D's outline in the x-y plane, counter-clockwise seen from +z, by arc length.
@@ -122,7 +127,7 @@ class DPrism:
         phi0 = math.atan2(yf, rf)  # direction of the upper fillet centre from the D's centre
         c = np.array([x0, 0.0])
         lower, upper = np.array([x0 + rf, -yf]), np.array([x0 + rf, yf])
-        return _join(
+        o = _join(
             [
                 _arc(lower, rf, -math.pi, -phi0, ds),
                 _arc(c, R, -phi0, phi0, ds),
@@ -130,6 +135,13 @@ class DPrism:
                 _line(np.array([x0, yf]), np.array([x0, -yf]), ds, np.array([-1.0, 0.0])),
             ]
         )
+        turn = (
+            -math.atan2(o.p[0, 1], o.p[0, 0])
+            if self.turn_deg is None
+            else math.radians(self.turn_deg)
+        )
+        Rz = np.array([[math.cos(turn), -math.sin(turn)], [math.sin(turn), math.cos(turn)]])
+        return OutlineSample(o.s, o.p @ Rz.T, o.t @ Rz.T, o.n @ Rz.T)
 
 
 @dataclass(frozen=True)

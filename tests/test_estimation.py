@@ -32,9 +32,10 @@ def _err(f: PoseFilter, x: np.ndarray) -> np.ndarray:
 
 
 def test_filter_reduces_scatter_without_bias() -> None:
-    """On constant-velocity motion the filter cuts the scatter by at least 40 %, with its mean near 0."""
+    """On constant-velocity motion (and a motion model of 0.01 m/s^2, 0.02 rad/s^2) the filter cuts
+    the scatter by at least 40 %, with its mean near 0."""
     rng = np.random.default_rng(10)
-    f = PoseFilter(DT, np.diag(SIGMA**2), EstimatorConfig())
+    f = PoseFilter(DT, np.diag(SIGMA**2), EstimatorConfig(accel_linear=0.01, accel_angular=0.02))
     raw, filt = [], []
     for k in range(1000):
         x = _truth(k)

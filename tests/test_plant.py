@@ -111,7 +111,12 @@ def test_ray_test_sees_the_mandrel_and_free_space(plant: Plant) -> None:
 
 
 def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
-    """At home the head's fork (the roller is not a collision shape) is 60 mm from the D-prism."""
+    """With the D's round side towards the head, its fork (the roller is not a collision shape) is 60 mm away."""
+    from planner.mandrels import DPrism
+
+    p0 = DPrism(turn_deg=0.0).outline().p[0]
+    turn = -np.arctan2(p0[1], p0[0])  # the D is turned by this; theta = turn faces its apex to +x
+    plant.reset(plant.cell.arm.home_q, plant.cell.leader.home_pose, float(turn))
     pairs = [
         c for c in plant.contacts(0.1) if c.body_a == "follower/head" and c.body_b == "mandrel"
     ]

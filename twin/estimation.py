@@ -54,12 +54,13 @@ _POS = np.arange(0, 12, 2)
 class EstimatorConfig:
     """Process-noise model of the filters: the accelerations the motion is expected to reach."""
 
-    accel_linear: float = 0.01
-    """Std of the objects' linear acceleration [m/s^2]. Courses run at <= 0.02 m/s and change
-    speed over seconds; the stage, not the head, turns the part round the corners."""
-    accel_angular: float = 0.02
-    """Std of the objects' angular acceleration [rad/s^2] (the leader tilts by at most 0.26 rad
-    over a course; the head turns slowly in the world because the stage turns the part)."""
+    accel_linear: float = 0.05
+    """Std of the objects' linear acceleration [m/s^2]. Courses run at <= 0.02 m/s; the built-in
+    plans ask up to 0.03-0.16 m/s^2 of the head in the world (99th percentile 0.03-0.04)."""
+    accel_angular: float = 0.3
+    """Std of the objects' angular acceleration [rad/s^2]. The head turns at up to 0.9 rad/s at
+    the semicircle's fillets, reached within a few samples; with 0.02 rad/s^2 the filter lagged
+    there by up to 10 mm (measured), with 0.3 the lag vanishes and the noise is still cut."""
     accel_stage: float = 0.5
     """Std of the stage's angular acceleration [rad/s^2]."""
     initial_velocity_std: float = 0.05

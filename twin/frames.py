@@ -39,6 +39,8 @@ __all__ = [
     "rotvec_to_R",
     "R_to_rotvec",
     "skew",
+    "T_ra",
+    "damped_inverse",
 ]
 
 Mat = NDArray[np.float64]
@@ -230,3 +232,28 @@ def R_from_quat_wxyz(q: ArrayLike) -> Mat:
     """Rotation (3, 3) of a quaternion in viser order [w, x, y, z]."""
     w, x, y, z = (float(c) for c in np.asarray(q, dtype=float).reshape(4))
     return R_from_quat_xyzw([x, y, z, w])
+
+
+def T_ra(gamma: float, beta: float) -> Mat:
+    """Eq. 33: angular velocity w = T_ra [gammadot, betadot, alphadot] for R = Rz Ry Rx: (3, 3).
+
+    Columns: the z axis, Rz(gamma)'s y axis, Rz(gamma) Ry(beta)'s x axis. Singular at beta = +-pi/2.
+    """
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    cb, sb = math.cos(beta), math.sin(beta)
+    return np.array([[0.0, -sg, cg * cb], [0.0, cg, sg * cb], [1.0, 0.0, -sb]])
+
+
+def damped_inverse(J: ArrayLike, max_cond: float = 1e4) -> tuple[Mat, bool]:
+    """Inverse of a square J, damped when its condition number exceeds max_cond.
+
+    Damped least squares through the SVD: 1/s_i becomes s_i / (s_i^2 + mu^2) with
+    mu = s_max / max_cond, so no singular value is inverted to more than max_cond / (2 s_max) and
+    the result never holds NaN. Returns (inverse, damped?).
+    """
+    m = np.asarray(J, dtype=float)
+    U, s, Vt = np.linalg.svd(m)
+    if s[-1] > 0 and s[0] / s[-1] <= max_cond:
+        return (Vt.T / s) @ U.T, False
+    mu = s[0] / max_cond if s[0] > 0 else 1e-12
+    return (Vt.T * (s / (s * s + mu * mu))) @ U.T, True

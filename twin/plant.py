@@ -16,7 +16,9 @@ forces are simulated, which the kinematic controllers of the paper do not need (
 0.02 m/s, SPEC 1). The mandrel is a static concave mesh placed at F_ref the same way.
 
 Gravity is off: the arm's and cranks' servos are stiff velocity loops (industrial drives hold
-their joints), so joint motion is what the commands and limits say.
+their joints), so joint motion is what the commands and limits say. Bodies never push each other:
+contact between the head and the mandrel is something ``contacts()`` reports, not a force that
+would fight the servos (the paper's controllers are kinematic).
 """
 
 from __future__ import annotations
@@ -244,6 +246,7 @@ class Plant:
         self.mandrel: int | None = None
         self.mandrel_name = ""
         self._T_pb_pe = np.eye(4)  # set by reset(); only needed here to place a mandrel
+        self._tip_cache: tuple[Vec, Vec] | None = None  # (arm_q, T_pb_se) of the last truth query
         self._names = {
             self.arm: "follower",
             self.rss_base: "leader_base",
@@ -251,15 +254,9 @@ class Plant:
         }
         for i, r in enumerate(self.rods):
             self._names[r] = f"rod{i + 1}"
-        # Rods and platform never collide with the cranks/base they are jointed to: no contact pairs.
-        for body in (self.rss_base, self.platform, *self.rods):
-            for other in (self.rss_base, self.platform, *self.rods):
-                if body < other:
-                    for la in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
-                        for lb in range(-1, pybullet.getNumJoints(other, physicsClientId=c)):
-                            pybullet.setCollisionFilterPair(
-                                body, other, la, lb, 0, physicsClientId=c
-                            )
+        self._bodies: list[int] = []
+        for body in (self.arm, self.rss_base, self.platform, *self.rods):
+            self._no_contact_response(body)
         if mandrel_mesh is not None:
             self.set_mandrel(mandrel_mesh)
 
@@ -269,6 +266,7 @@ class Plant:
         if self.mandrel is not None:
             pybullet.removeBody(self.mandrel, physicsClientId=c)
             del self._names[self.mandrel]
+            self._bodies.remove(self.mandrel)
             self.mandrel = None
         v = np.asarray(mesh.vertices, dtype=float)
         f = np.asarray(mesh.faces, dtype=np.int32)
@@ -286,9 +284,23 @@ class Plant:
         )
         self.mandrel_name = name
         self._names[self.mandrel] = "mandrel"
-        # The mandrel sits in the chuck: no contact pair with stage/chuck.
-        pybullet.setCollisionFilterPair(self.mandrel, self.platform, -1, 0, 0, physicsClientId=c)
+        self._no_contact_response(self.mandrel)
         self._place_mandrel()
+
+    def _no_contact_response(self, body: int) -> None:
+        """Take a new body out of the dynamics' contact pairs with every body already there.
+
+        The twin is kinematic (SPEC 4: velocity servos at 0.02 m/s): a head driven into the
+        mandrel must be *reported* by ``contacts()``, not pushed back by contact forces fighting
+        the servos. Ray tests and closest-point queries ignore these pair filters.
+        """
+        c = self._cid
+        links_new = range(-1, pybullet.getNumJoints(body, physicsClientId=c))
+        for other in self._bodies:
+            for lb in range(-1, pybullet.getNumJoints(other, physicsClientId=c)):
+                for la in links_new:
+                    pybullet.setCollisionFilterPair(body, other, la, lb, 0, physicsClientId=c)
+        self._bodies.append(body)
 
     def add_obstacle_box(
         self, half_extents_m: ArrayLike, T_pb_box: ArrayLike, name: str = "obstacle"
@@ -311,12 +323,15 @@ class Plant:
             physicsClientId=c,
         )
         self._names[body] = name
+        self._no_contact_response(body)
         return body
 
     def remove_body(self, body: int) -> None:
         """Remove a body added by ``add_obstacle_box``."""
         pybullet.removeBody(body, physicsClientId=self._cid)
         self._names.pop(body, None)
+        if body in self._bodies:
+            self._bodies.remove(body)
 
     # ------------------------------------------------------------------ state
     def reset(self, q_arm: ArrayLike, p_p: ArrayLike, theta: float = 0.0) -> None:
@@ -520,7 +535,13 @@ class Plant:
         1e-7 (single precision); composing the true kinematics here keeps the truth exact.
         ``tip_link_T`` is pybullet's own answer, and the tests hold the two together.
         """
-        return self.cell.T_pb_sb @ arm_fk(self.cell.arm, self.cell.head, self.arm_q())
+        q = self.arm_q()
+        cached = self._tip_cache
+        if cached is not None and np.array_equal(cached[0], q):
+            return cached[1].copy()
+        T = self.cell.T_pb_sb @ arm_fk(self.cell.arm, self.cell.head, q)
+        self._tip_cache = (q, T)
+        return T.copy()
 
     def tip_link_T(self) -> Vec:
         """pybullet's own pose (4, 4) of the tip link (a cross-check of ``T_pb_se``)."""

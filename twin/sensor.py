@@ -198,6 +198,13 @@ class PhotogrammetrySensor:
                     np.linalg.inv(cam.K),
                 )
             )
+        # Stacked camera data for the vectorised measurement.
+        self._R_cam_ps = np.array([c[1][:3, :3] for c in self._cams])
+        self._t_cam_ps = np.array([c[1][:3, 3] for c in self._cams])
+        self._c_ps = np.array([c[2][:3, 3] for c in self._cams])
+        self._c_pb = np.array([c[3] for c in self._cams])
+        self._f = np.array([[c[0].fx, c[0].fy, c[0].cx, c[0].cy] for c in self._cams])
+        self._size = np.array([[c[0].width, c[0].height] for c in self._cams], dtype=float)
         self._check_geometry()
 
     def _check_geometry(self) -> None:
@@ -224,57 +231,49 @@ class PhotogrammetrySensor:
     def measure(self, plant: Plant) -> Measurement:
         """Measure both objects at the plant's current state; returns the (possibly delayed) result."""
         T_ps_pb = self.T_ps_pb
-        T_ps = {"platform": T_ps_pb @ plant.T_pb_pe(), "head": T_ps_pb @ plant.T_pb_se()}
-        # Reflector positions and normals in F_ps and F_pb.
-        pts_ps = {k: transform_points(T_ps[k], o.true) for k, o in self._objects.items()}
-        nrm_ps = {k: o.normals @ T_ps[k][:3, :3].T for k, o in self._objects.items()}
-        all_pts = np.vstack([pts_ps[k] for k in OBJECTS])
-        all_nrm = np.vstack([nrm_ps[k] for k in OBJECTS])
-        n_all = len(all_pts)
-        ok = np.ones(n_all, bool)
-        pix = []
-        ray_from, ray_to = [], []
-        T_pb_ps = self.cell.sensor.T_pb_ps
-        pts_pb = transform_points(T_pb_ps, all_pts)
-        for cam, T_cam_ps, T_ps_cam, c_pb, _ in self._cams:
-            pc = transform_points(T_cam_ps, all_pts)
-            z = pc[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = cam.fx * pc[:, 0] / z + cam.cx
-                v = cam.fy * pc[:, 1] / z + cam.cy
-            ok &= (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-            to_cam = T_ps_cam[:3, 3] - all_pts
-            dist = np.linalg.norm(to_cam, axis=1)
-            ok &= np.einsum("ij,ij->i", all_nrm, to_cam) > self._cos_cone * dist
-            pix.append(np.column_stack([u, v]))
-            d = pts_pb - c_pb
-            dn = np.linalg.norm(d, axis=1, keepdims=True)
-            ray_from.append(np.broadcast_to(c_pb, d.shape))
-            ray_to.append(pts_pb - d / dn * self.config.los_margin_m)
-        # Line of sight only for the candidates, both cameras in one batch.
+        T_pe = T_ps_pb @ plant.T_pb_pe()
+        T_se = T_ps_pb @ plant.T_pb_se()
+        op, oh = self._objects["platform"], self._objects["head"]
+        # True reflectors and their facing directions in F_ps, both objects stacked: (n, 3).
+        pts = np.vstack(
+            [op.true @ T_pe[:3, :3].T + T_pe[:3, 3], oh.true @ T_se[:3, :3].T + T_se[:3, 3]]
+        )
+        nrm = np.vstack([op.normals @ T_pe[:3, :3].T, oh.normals @ T_se[:3, :3].T])
+        n_all = len(pts)
+        # Both cameras at once: (2, n, 3) in the camera frames (Eq. 3 before the intrinsics).
+        pc = np.einsum("cij,nj->cni", self._R_cam_ps, pts) + self._t_cam_ps[:, None, :]
+        z = pc[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self._f[:, 0:1] * pc[:, :, 0] / z + self._f[:, 2:3]
+            v = self._f[:, 1:2] * pc[:, :, 1] / z + self._f[:, 3:4]
+        inside = (z > 0) & (u >= 0) & (u < self._size[:, 0:1]) & (v >= 0) & (v < self._size[:, 1:2])
+        to_cam = self._c_ps[:, None, :] - pts[None]
+        facing = np.einsum("nj,cnj->cn", nrm, to_cam) > self._cos_cone * np.linalg.norm(
+            to_cam, axis=2
+        )
+        ok = np.all(inside & facing, axis=0)
+        # Lines of sight, only for the candidates, both cameras in one batch (in F_pb).
         idx = np.flatnonzero(ok)
         if len(idx):
-            fr = np.vstack([ray_from[0][idx], ray_from[1][idx]])
-            to = np.vstack([ray_to[0][idx], ray_to[1][idx]])
-            hits = plant.ray_test(fr, to).hit
-            blocked = hits[: len(idx)] | hits[len(idx) :]
-            ok[idx[blocked]] = False
+            T_pb_ps = self.cell.sensor.T_pb_ps
+            p_pb = pts[idx] @ T_pb_ps[:3, :3].T + T_pb_ps[:3, 3]
+            d = p_pb[None] - self._c_pb[:, None, :]  # (2, m, 3)
+            to = (
+                p_pb[None] - d / np.linalg.norm(d, axis=2, keepdims=True) * self.config.los_margin_m
+            )
+            fr = np.repeat(self._c_pb, len(idx), axis=0)
+            hits = plant.ray_test(fr, to.reshape(-1, 3)).hit
+            ok[idx[hits[: len(idx)] | hits[len(idx) :]]] = False
+        sel = np.flatnonzero(ok)
+        uv = np.stack([u[:, sel], v[:, sel]], axis=2)  # (2, m, 2) pixels of the visible points
         sigma = self.config.sigma_px
         if sigma > 0:
-            noise = self._rng.normal(0.0, sigma, (2, n_all, 2))
-            noisy = [pix[0] + noise[0], pix[1] + noise[1]]
-        else:
-            noisy = pix
-        tri = self._triangulate(noisy)
-        out = {}
-        start = 0
-        for k in OBJECTS:
-            o = self._objects[k]
-            n = len(o.model)
-            vis = ok[start : start + n]
-            out[k] = self._fit(o, vis, tri[start : start + n])
-            start += n
-        m = Measurement(out["platform"], out["head"])
+            uv = uv + self._rng.normal(0.0, sigma, uv.shape)
+        tri = np.full((n_all, 3), np.nan)
+        if len(sel):
+            tri[sel] = self._triangulate([uv[0], uv[1]])
+        n_p = len(op.model)
+        m = Measurement(self._fit(op, ok[:n_p], tri[:n_p]), self._fit(oh, ok[n_p:], tri[n_p:]))
         return self._delay(self._drop(m))
 
     def _triangulate(self, pix: list[Vec]) -> Vec:

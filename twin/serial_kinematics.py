@@ -20,6 +20,7 @@ __all__ = [
     "link_frames",
     "arm_fk",
     "arm_jacobian",
+    "arm_fk_and_jacobian",
     "manipulability",
     "check_joint_limits",
     "ArmIkResult",
@@ -63,14 +64,24 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 
     Column i: [a_i x (p_tip - o_i); a_i] with a_i the joint axis and o_i the joint origin in F_sb.
     """
+    return arm_fk_and_jacobian(arm, head, q)[1]
+
+
+def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
+    """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
     frames = link_frames(arm, q)
-    p_tip = (frames[-1] @ head.T_l6_se)[:3, 3]
+    T_tip = frames[-1] @ head.T_l6_se
+    p_tip = T_tip[:3, 3]
     J = np.empty((6, 6))
     for i, (joint, T) in enumerate(zip(arm.joints, frames, strict=True)):
         a = T[:3, :3] @ np.asarray(joint.axis)
-        J[:3, i] = np.cross(a, p_tip - T[:3, 3])
+        r = p_tip - T[:3, 3]
+        # a x r, written out (np.cross costs ~20 us per call here).
+        J[0, i] = a[1] * r[2] - a[2] * r[1]
+        J[1, i] = a[2] * r[0] - a[0] * r[2]
+        J[2, i] = a[0] * r[1] - a[1] * r[0]
         J[3:, i] = a
-    return J
+    return T_tip, J
 
 
 def manipulability(J: ArrayLike) -> float:

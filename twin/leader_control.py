@@ -1,0 +1,74 @@
+"""The leader's PD law in joint space (Eq. 26-28), and the same PD on the rotary stage.
+
+Eq. 26: q_d,p = InvK(p_d,p(k));  Eq. 27: q_p = InvK(p_p(k)) from the *measured* platform pose;
+Eq. 28: e_p = q_d,p - q_p,  u_p = k_p1 e_p(k) + k_p2 (e_p(k) - e_p(k-1)).
+The stage tracks theta_d with the same gains on the filtered encoder angle. The same leader runs
+in every method (SOTS only shifts its set-point).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from twin.cell import ParallelRobot
+from twin.errors import KinematicsError
+from twin.gains import Gains
+from twin.rss_kinematics import rss_ik
+
+__all__ = ["LeaderCommand", "LeaderPD"]
+
+Vec = NDArray[np.float64]
+
+
+class LeaderCommand(NamedTuple):
+    """One sample's leader command."""
+
+    u_cranks: Vec
+    """(6,) crank displacement wanted over the next sample [rad] (Eq. 28)."""
+    u_stage: float
+    """Stage displacement wanted over the next sample [rad]."""
+    q_measured: Vec
+    """(6,) crank angles of the measured platform pose (Eq. 27) [rad] (encoders if unmeasured)."""
+
+
+class LeaderPD:
+    """Eq. 26-28 for the 6-RSS cranks, and the stage PD."""
+
+    def __init__(self, robot: ParallelRobot, gains: Gains) -> None:
+        self.robot = robot
+        self.gains = gains
+        self._e_prev: Vec | None = None
+        self._e_stage_prev: float | None = None
+
+    def step(
+        self,
+        p_dp: ArrayLike,
+        theta_d: float,
+        p_p_measured: Vec | None,
+        q_encoders: Vec,
+        theta_f: float,
+    ) -> LeaderCommand:
+        """Command for desired leader pose p_dp (6,) and stage angle theta_d [rad].
+
+        p_p_measured: filtered platform pose (Eq. 15) or None before the first measurement, when
+        the crank encoders stand in for Eq. 27.
+        """
+        g = self.gains
+        q_d = rss_ik(self.robot, p_dp, check_limits=False)  # Eq. 26
+        q_p = q_encoders
+        if p_p_measured is not None:
+            try:
+                q_p = rss_ik(self.robot, p_p_measured, check_limits=False)  # Eq. 27
+            except KinematicsError:
+                q_p = q_encoders  # a measurement outside the model's workspace: trust the encoders
+        e = q_d - q_p
+        de = np.zeros(6) if self._e_prev is None else e - self._e_prev
+        u = g.k_p1 * e + g.k_p2 * de  # Eq. 28
+        self._e_prev = e
+        e_s = theta_d - theta_f
+        de_s = 0.0 if self._e_stage_prev is None else e_s - self._e_stage_prev
+        self._e_stage_prev = e_s
+        return LeaderCommand(u, g.k_p1 * e_s + g.k_p2 * de_s, q_p)
