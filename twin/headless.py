@@ -16,7 +16,7 @@ import math
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, NoReturn
 
 import numpy as np
 
@@ -90,11 +90,16 @@ PRESETS: dict[str, dict[str, object]] = {
 """Scenario presets; explicit options override them."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: 'error: ...' on stderr and exit 2, no usage dump."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {message} (see python app.py --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The options of SPEC 11 (web and headless)."""
-    p = argparse.ArgumentParser(
-        prog="app.py", description="Digital twin of a two-robot AFP cell (PBLF)."
-    )
+    p = _Parser(prog="app.py", description="Digital twin of a two-robot AFP cell (PBLF).")
     p.add_argument(
         "--host", default="127.0.0.1", help="address of the web twin (default 127.0.0.1)"
     )
