@@ -71,8 +71,6 @@ def test_observation_carries_no_truth() -> None:
         "p_p",
         "T_ref_se",
         "p_rs",
-        "T_ps_pe_next",
-        "T_ps_se_next",
         "p_rs_measured",
         "theta_measured",
         "measurement",

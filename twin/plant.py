@@ -60,8 +60,10 @@ class PlantConfig:
 
     control_dt: float = 0.03
     """Control interval [s] (the C-Track's fastest sample)."""
-    substeps: int = 6
-    """Physics steps per control interval (6 -> 5 ms steps); dt_phys = control_dt / substeps."""
+    substeps: int = 3
+    """Physics steps per control interval (3 -> 10 ms steps); dt_phys = control_dt / substeps.
+    The joints move at constant commanded rates within an interval and nothing collides
+    dynamically, so more steps change nothing measurable (the tests hold 1e-5 rad either way)."""
     motor_force: float = 1.0e6
     """Servo force/torque limit [N m]: stiff enough that joints move at the commanded speed."""
     solver_iterations: int = 50

@@ -94,10 +94,6 @@ class Observation(NamedTuple):
     """(4, 4) filtered relative pose, F_se in F_ref (Eq. 16-18)."""
     p_rs: Vec | None
     """(6,) filtered relative pose vector [m, rad]."""
-    T_ps_pe_next: Vec | None
-    """(4, 4) platform pose the filter predicts for the next sample (constant velocity)."""
-    T_ps_se_next: Vec | None
-    """(4, 4) head pose the filter predicts for the next sample."""
     p_rs_measured: Vec | None
     """(6,) relative pose from this sample's raw measurement and encoder (None on a dropout)."""
     theta_measured: float
@@ -201,8 +197,6 @@ class Sensing:
             p_p=p_p,
             T_ref_se=T_rel,
             p_rs=pose_from_T(T_rel) if T_rel is not None else None,
-            T_ps_pe_next=fp.T_ahead(dt) if fp.initialized else None,
-            T_ps_se_next=fh.T_ahead(dt) if fh.initialized else None,
             p_rs_measured=p_meas,
             theta_measured=theta_meas,
             measurement=meas,

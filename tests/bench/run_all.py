@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import os
 
-from tests.bench import bench_sensing
+from tests.bench import bench_loop, bench_sensing
 
 
 def main() -> None:
     """Run the benchmarks in turn."""
     print(f"# {os.cpu_count()} CPUs")
     bench_sensing.main()
+    bench_loop.main()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,100 @@
+"""Benchmark: cost of the closed loop per control sample, split by stage; real-time factors.
+
+Run: ``make bench`` or ``python -m tests.bench.bench_loop``. For each method on the paper-sim
+scenario it reports the wall time per 30 ms sample split into physics (plant.step), sensing (the
+photogrammetry measurement), estimation (the rest of the sensing call: encoders, Kalman filters,
+derived poses), control (leader and follower laws) and the rest (recording the truth); the
+real-time factor; the ratio of the loop's cost to bare pybullet stepping of the same scene over the
+same simulated time; and the wall time of three methods run side by side in parallel processes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+from twin.bullet import pybullet
+from twin.experiment import prepare, run_methods
+from twin.gains import gains_preset
+from twin.headless import PRESETS, Scenario
+from twin.loop import ClosedLoop, LoopConfig
+
+
+def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    def wrapper(*a: Any, **k: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            acc[key] += time.perf_counter() - t
+
+    return wrapper
+
+
+def bench_method(prep: Any, method: str) -> dict[str, float]:
+    """Per-sample split [ms] and real-time factor of one method's full run."""
+    sc = prep.scenario
+    cfg = LoopConfig(
+        method=method, gains=gains_preset(sc.gains), settle_s=sc.settle_s, hold_s=sc.hold_s
+    )
+    loop = ClosedLoop(
+        prep.true, prep.nominal, prep.run_plan, cfg, mandrel_mesh=prep.loaded.mandrel.mesh
+    )
+    acc: dict[str, float] = defaultdict(float)
+    loop.plant.step = _timed(acc, "physics", loop.plant.step)  # type: ignore[method-assign]
+    loop.sensing.sensor.measure = _timed(acc, "sensing", loop.sensing.sensor.measure)  # type: ignore[method-assign]
+    loop.sensing.sample = _timed(acc, "sensing+estimation", loop.sensing.sample)  # type: ignore[method-assign]
+    loop.leader.step = _timed(acc, "control", loop.leader.step)  # type: ignore[method-assign]
+    for f in (loop.pblf, loop.nonc):
+        if f is not None:
+            f.step = _timed(acc, "control", f.step)  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    n = 0
+    while not loop.done:
+        loop.step()
+        n += 1
+    wall = time.perf_counter() - t0
+    # Bare pybullet: the same scene, the same number of physics steps, nothing else.
+    cid = loop.plant._cid
+    t1 = time.perf_counter()
+    for _ in range(n * loop.plant.config.substeps):
+        pybullet.stepSimulation(physicsClientId=cid)
+    bare = time.perf_counter() - t1
+    loop.close()
+    ms = 1e3 / n
+    est = acc["sensing+estimation"] - acc["sensing"]
+    rest = wall - acc["physics"] - acc["sensing+estimation"] - acc["control"]
+    return {
+        "sample_ms": round(wall * ms, 3),
+        "physics_ms": round(acc["physics"] * ms, 3),
+        "sensing_ms": round(acc["sensing"] * ms, 3),
+        "estimation_ms": round(est * ms, 3),
+        "control_ms": round(acc["control"] * ms, 3),
+        "rest_ms": round(rest * ms, 3),
+        "realtime_factor": round(n * 0.03 / wall, 1),
+        "loop_over_bare_pybullet": round(wall / bare, 1),
+    }
+
+
+def main() -> None:
+    """Print one JSON line per method, and one for the parallel run."""
+    sc = Scenario(**{"preset": "paper-sim", **PRESETS["paper-sim"]})  # type: ignore[arg-type]
+    prep = prepare(sc)
+    for m in ("pblf", "pblf_ff", "nonc", "sots"):
+        print(json.dumps({"bench": "loop", "method": m, **bench_method(prep, m)}), flush=True)
+    methods = ("pblf", "nonc", "sots")
+    t0 = time.perf_counter()
+    results = run_methods(prep, methods, parallel=True)
+    par = time.perf_counter() - t0
+    serial = sum(w for _, w in results.values())
+    sim = len(next(iter(results.values()))[0].t) * 0.03
+    print(json.dumps({"bench": "loop_parallel", "methods": list(methods), "cpus": os.cpu_count(), "wall_s": round(par, 2),
+                      "sum_of_method_walls_s": round(serial, 2), "simulated_s_each": round(sim, 2)}))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
