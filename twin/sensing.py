@@ -179,7 +179,6 @@ class Sensing:
         fh.step(meas.head.T_ps_obj)
         self.stage_filter.step(theta_meas)
         theta = self.stage_filter.theta
-        dt = self.config.dt
         T_pe = fp.T if fp.initialized else None
         T_se = fh.T if fh.initialized else None
         # Eq. 15: T_pb_pe = inv(T_ps_pb) T_ps_pe.
