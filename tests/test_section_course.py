@@ -49,7 +49,10 @@ def test_a_plane_that_misses_the_part_is_a_clear_error(cell: Cell) -> None:
 def test_open_sections_work() -> None:
     """An open surface (a half cylinder sheet) gives an open course end to end."""
     cyl = trimesh.creation.cylinder(radius=0.05, height=0.2, sections=64)
-    half = cyl.slice_plane([0, 0, 0], [1, 0, 0])
+    # Keep the side faces with x > 0: an open half-cylinder sheet (no caps).
+    c = cyl.triangles_center
+    keep = (c[:, 0] > 0) & (np.abs(cyl.face_normals[:, 2]) < 0.5)
+    half = trimesh.Trimesh(cyl.vertices, cyl.faces[keep], process=True)
     half.apply_translation([0, 0, 0.25])
     P, _, closed = section_curves(half, [0, 0, 0.25], [0, 0, 1])[0]
     assert not closed and np.ptp(P[:, 1]) == pytest.approx(0.1, abs=1e-6)
