@@ -12,30 +12,28 @@ import time
 from twin.errors import TwinError
 
 
-def serve(host: str, port: int, mandrel: str, stop: threading.Event | None = None) -> None:
+def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set)."""
     import viser
 
     from planner.mandrels import builtin_mandrel
     from twin.cell import nominal_cell
-    from twin.plant import Plant
+    from twin.web.panel import Panel
     from twin.web.scene import CellScene
+    from twin.web.session import Session
 
     cell = nominal_cell()
-    m = builtin_mandrel(mandrel, cell)
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
     # The share button would publish the cell through a public relay: off.
-    server.gui.configure_theme(show_share_button=False, dark_mode=False)
-    server.initial_camera.position = (2.9, -3.4, 2.1)
-    server.initial_camera.look_at = (0.55, -0.6, 0.45)
+    server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
+    server.initial_camera.position = (1.75, -1.85, 1.25)
+    server.initial_camera.look_at = (0.4, 0.0, 0.45)
     server.initial_camera.up = (0.0, 0.0, 1.0)
-    server.gui.add_markdown(
-        "**AFP cell digital twin**: 6-RSS leader with rotary stage and mandrel, "
-        "Fanuc M-20iA follower with the fiber placement head, photogrammetry bar."
-    )
-    plant = Plant(cell, m.mesh)
-    scene = CellScene(server, cell, m.mesh)
-    scene.update(plant.link_poses(), plant.T_pb_se())
+    scene = CellScene(server, cell, builtin_mandrel("d_prism", cell).mesh)
+    panel = Panel(server, cell, scene)
+    session = Session(cell, panel.on_scene, panel.on_plots)
+    panel.bind(session)
+    session.start()
     print(f"AFP twin serving at http://{host}:{server.get_port()}", flush=True)
     stop = stop or threading.Event()
     try:
@@ -44,7 +42,7 @@ def serve(host: str, port: int, mandrel: str, stop: threading.Event | None = Non
     except KeyboardInterrupt:
         pass
     finally:
-        plant.close()
+        session.stop()
         server.stop()
 
 
@@ -58,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.headless:
         return headless_main(argv)
     try:
-        serve(args.host, args.port, args.mandrel or "d_prism")
+        serve(args.host, args.port)
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

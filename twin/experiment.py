@@ -47,9 +47,12 @@ class Prepared(NamedTuple):
     course_samples: int
 
 
-def prepare(sc: Scenario) -> Prepared:
-    """Trajectory, mandrel, OTP plan, the arm's start, and the true cell of a scenario."""
-    ld = load_scenario(sc)
+def prepare(sc: Scenario, loaded: Loaded | None = None) -> Prepared:
+    """Trajectory, mandrel, OTP plan, the arm's start, and the true cell of a scenario.
+
+    loaded: an already loaded trajectory/mandrel/plan (the web twin's uploads); else from sc.
+    """
+    ld = loaded or load_scenario(sc)
     cell = ld.cell
     tr, plan = ld.trajectory, ld.plan
     T_ref_se = tr.matrices()

@@ -158,6 +158,7 @@ class Sensing:
         self._T_ps_pb = T_ps_pb
         self._T_pb_ps = cell.sensor.T_pb_ps
         self.k = 0
+        self.last_measurement: Measurement | None = None
 
     def read_stage_encoder(self, theta_true: float) -> float:
         """Encoder reading [rad]: quantised to the resolution, plus noise."""
@@ -171,6 +172,7 @@ class Sensing:
     def sample(self, plant: Plant) -> Observation:
         """Sense, estimate and derive at the plant's current state (one control sample)."""
         meas = self.sensor.measure(plant)
+        self.last_measurement = meas
         theta_meas = self.read_stage_encoder(plant.stage_theta())
         q_arm = plant.arm_q()
         q_cranks = plant.crank_q()

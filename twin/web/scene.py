@@ -8,6 +8,7 @@ by the simulation thread and only copies them into handles, inside ``server.atom
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -16,7 +17,7 @@ from numpy.typing import NDArray
 
 from twin.cell import Cell
 from twin.description import all_parts, sensor_bar_mesh
-from twin.frames import quat_wxyz_from_R
+from twin.frames import quat_wxyz_from_R, se3_inv
 
 __all__ = ["CellScene"]
 
@@ -35,6 +36,7 @@ class CellScene:
     ) -> None:
         self.server = server
         self.cell = cell
+        self._T_se_l6 = se3_inv(cell.head.T_l6_se)
         scene = server.scene
         scene.set_up_direction("+z")
         scene.add_grid(
@@ -64,6 +66,7 @@ class CellScene:
         mesh("leader/platform", "platform")
         mesh("leader/stage", "stage")
         self._mandrel: viser.MeshHandle | None = None
+        self._mandrel_mesh: trimesh.Trimesh | None = None
         if mandrel_mesh is not None:
             self.set_mandrel(mandrel_mesh)
         # Sensor bar and its two camera frustums (OpenCV convention, as ours: z fwd, x right, y down).
@@ -101,12 +104,108 @@ class CellScene:
             ),
             "F_ref": scene.add_frame("/frames/F_ref", axes_length=0.1, axes_radius=0.004),
             "F_se": scene.add_frame("/frames/F_se", axes_length=0.08, axes_radius=0.004),
+            # The serial base as calibrated (nominal) and as it is (true): the calibration error.
+            "F_sb_nominal": scene.add_frame(
+                "/frames/F_sb_nominal",
+                axes_length=0.2,
+                axes_radius=0.005,
+                wxyz=tuple(quat_wxyz_from_R(cell.T_pb_sb[:3, :3])),
+                position=tuple(cell.T_pb_sb[:3, 3]),
+            ),
+            "F_sb_true": scene.add_frame(
+                "/frames/F_sb_true", axes_length=0.2, axes_radius=0.008, origin_color=(255, 0, 0)
+            ),
         }
+        # Paths live in F_ref: they move with the stage.
+        self.ref = scene.add_frame("/cell/ref", show_axes=False)
+        self._desired: viser.LineSegmentsHandle | None = None
+        self._laid: viser.LineSegmentsHandle | None = None
+        n_refl = len(cell.head.reflectors) + len(cell.leader.reflectors)
+        self._refl = scene.add_point_cloud(
+            "/cell/reflectors",
+            np.zeros((n_refl, 3), np.float32),
+            np.zeros((n_refl, 3), np.uint8),
+            point_size=0.012,
+            point_shape="circle",
+        )
+        self._ghosts: dict[str, viser.MeshHandle] = {}
+        self._head_mesh = parts["head"].mesh
+
+    def set_desired_path(self, points_ref: Vec, bad: NDArray[np.bool_]) -> None:
+        """The desired course in F_ref (blue; red where the feasibility preview found a problem)."""
+        if self._desired is not None:
+            self._desired.remove()
+        p = np.asarray(points_ref, np.float32)
+        seg = np.stack([p[:-1], p[1:]], axis=1)
+        col = np.tile(np.array([40, 90, 220], np.uint8), (len(seg), 2, 1))
+        col[np.asarray(bad)[:-1]] = (230, 30, 30)
+        self._desired = self.server.scene.add_line_segments(
+            "/cell/ref/desired", seg, col, thickness=0.002
+        )
+
+    def set_laid_path(self, points_ref: Vec, err_mm: Vec) -> None:
+        """The laid course (true tip in F_ref), green below 0.2 mm, yellow below 1 mm, red above."""
+        if self._laid is not None:
+            self._laid.remove()
+        p = np.asarray(points_ref, np.float32)
+        seg = np.stack([p[:-1], p[1:]], axis=1)
+        e = np.asarray(err_mm)[1:]
+        col = np.where(
+            (e < 0.2)[:, None],
+            [40, 180, 60],
+            np.where((e < 1.0)[:, None], [240, 200, 30], [230, 40, 40]),
+        ).astype(np.uint8)
+        self._laid = self.server.scene.add_line_segments(
+            "/cell/ref/laid", seg, np.repeat(col[:, None, :], 2, axis=1), thickness=0.003
+        )
+
+    def update_reflectors(self, truth: Any, sensor: Any, meas: Any) -> None:
+        """Reflectors where they truly are; green when seen by both cameras, red when hidden."""
+        pts = [
+            sensor.model_points("platform") @ truth.T_pb_pe[:3, :3].T + truth.T_pb_pe[:3, 3],
+            sensor.model_points("head") @ truth.T_pb_se[:3, :3].T + truth.T_pb_se[:3, 3],
+        ]
+        P = np.vstack(pts).astype(np.float32)
+        if meas is None:
+            vis = np.zeros(len(P), bool)
+        else:
+            vis = np.concatenate([meas.platform.visible, meas.head.visible])
+        C = np.where(
+            vis[:, None], np.array([30, 220, 60], np.uint8), np.array([220, 40, 40], np.uint8)
+        ).astype(np.uint8)
+        self._refl.points = P
+        self._refl.colors = C
+        self.frames["F_sb_true"].wxyz = quat_wxyz_from_R(truth.T_pb_sb[:3, :3])
+        self.frames["F_sb_true"].position = truth.T_pb_sb[:3, 3]
+
+    def update_ghosts(self, heads: dict[str, Vec]) -> None:
+        """Translucent heads of the methods not shown (Compare)."""
+        for m in list(self._ghosts):
+            if m not in heads:
+                self._ghosts.pop(m).remove()
+        for m, T_pb_se in heads.items():
+            h = self._ghosts.get(m)
+            if h is None:
+                h = self.server.scene.add_mesh_simple(
+                    f"/cell/ghost/{m}",
+                    np.asarray(self._head_mesh.vertices, np.float32),
+                    np.asarray(self._head_mesh.faces, np.uint32),
+                    color=(150, 150, 150),
+                    opacity=0.35,
+                )
+                self._ghosts[m] = h
+            # The head mesh is in link-6 coordinates: place it from the tip pose.
+            T = T_pb_se @ self._T_se_l6
+            h.wxyz = quat_wxyz_from_R(T[:3, :3])
+            h.position = T[:3, 3]
 
     def set_mandrel(self, mesh: trimesh.Trimesh) -> None:
         """Replace the mandrel mesh (in F_ref); sent once, then moved with the stage."""
         if self._mandrel is not None:
+            if self._mandrel_mesh is mesh:
+                return
             self._mandrel.remove()
+        self._mandrel_mesh = mesh
         self._mandrel = self.server.scene.add_mesh_simple(
             "/cell/leader/mandrel",
             np.asarray(mesh.vertices, np.float32),
@@ -126,7 +225,10 @@ class CellScene:
             stage = poses.get("leader/stage")
             if stage is not None:
                 q = quat_wxyz_from_R(stage[:3, :3])
-                targets: list[viser.MeshHandle | viser.FrameHandle] = [self.frames["F_ref"]]
+                targets: list[viser.MeshHandle | viser.FrameHandle] = [
+                    self.frames["F_ref"],
+                    self.ref,
+                ]
                 if self._mandrel is not None:
                     targets.append(self._mandrel)
                 for target in targets:

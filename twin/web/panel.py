@@ -1,0 +1,554 @@
+"""The web twin's control panel and the per-tick scene and plot updates.
+
+Callbacks only validate input and post commands to the ``Session``; parsing an upload happens in
+the callback (pure Python, no physics) so a bad file is refused with a notification before the
+simulation thread ever sees it, and the running scenario stays as it was.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import viser
+from viser import uplot
+
+from planner.courses import BUILTIN_TRAJECTORIES
+from planner.mandrel_io import MAX_MESH_BYTES, MandrelPlacement, load_mandrel
+from planner.mandrels import BUILTIN_MANDRELS
+from planner.section_course import course_from_section
+from planner.trajectory import TrajectoryLimits
+from planner.trajectory_io import MAX_FILE_BYTES, parse_trajectory
+from twin.cell import Cell
+from twin.errors import TwinError
+from twin.follower_pblf import J_w
+from twin.frames import pose_from_T
+from twin.gains import GAIN_PRESETS, Gains
+from twin.loop import METHODS
+from twin.metrics import AXES
+from twin.serial_kinematics import arm_fk
+from twin.stability import stability_check
+from twin.web.scene import CellScene
+from twin.web.session import SPEEDS, Session
+
+__all__ = ["Panel"]
+
+COLORS = {"pblf": "#1f77b4", "pblf_ff": "#ff7f0e", "nonc": "#2ca02c", "sots": "#d62728"}
+LABELS = {
+    "pblf": "PBLF",
+    "pblf_ff": "PBLF-FF",
+    "nonc": "Non-C",
+    "sots": "SOTS (reconstruction)",
+    "compare": "Compare all four",
+}
+
+
+def _series(label: str, color: str, points: bool = False) -> uplot.Series:
+    if points:
+        return uplot.Series(
+            label=label, stroke=color, width=0, points={"show": True, "size": 5, "fill": color}
+        )
+    return uplot.Series(label=label, stroke=color, width=1.5)
+
+
+class Panel:
+    """All GUI elements of the twin, and the two publish hooks the session calls."""
+
+    def __init__(self, server: viser.ViserServer, cell: Cell, scene: CellScene) -> None:
+        self.server = server
+        self.cell = cell
+        self.scene = scene
+        self.session: Session | None = None
+        gui = server.gui
+        gui.add_markdown(
+            "**AFP cell digital twin** (PBLF, Zhang et al. 2023). Sim runs server-side; all pages share it."
+        )
+        self.status = gui.add_markdown("status: loading")
+        with gui.add_folder("Run"):
+            self.method = gui.add_dropdown(
+                "Method", [LABELS[m] for m in (*METHODS, "compare")], initial_value=LABELS["pblf"]
+            )
+            self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="real time")
+            self.run = gui.add_button("Run", color="green")
+            self.pause = gui.add_button("Pause")
+            self.step = gui.add_button("Step")
+            self.reset = gui.add_button("Reset")
+        with gui.add_folder("Plots"):
+            empty = (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.full(1, np.nan))
+            xs = {"x": uplot.Scale(time=False)}  # seconds of simulated time, not clock time
+            self.plot_pos = gui.add_uplot(
+                empty,
+                (
+                    uplot.Series(label="t [s]"),
+                    _series("x [mm]", "#d62728"),
+                    _series("y [mm]", "#2ca02c"),
+                    _series("z [mm]", "#1f77b4"),
+                    _series("dropout", "#000000", True),
+                ),
+                title="relative position error [mm]",
+                scales=xs,
+                aspect=1.6,
+            )
+            self.plot_ang = gui.add_uplot(
+                empty[:4],
+                (
+                    uplot.Series(label="t [s]"),
+                    _series("gamma [deg]", "#d62728"),
+                    _series("beta [deg]", "#2ca02c"),
+                    _series("alpha [deg]", "#1f77b4"),
+                ),
+                title="relative orientation error [deg]",
+                scales=xs,
+                aspect=1.6,
+            )
+            self.plot_leader = gui.add_uplot(
+                empty[:4],
+                (
+                    uplot.Series(label="t [s]"),
+                    _series("x [mm]", "#d62728"),
+                    _series("y [mm]", "#2ca02c"),
+                    _series("z [mm]", "#1f77b4"),
+                ),
+                title="leader position error [mm]",
+                scales=xs,
+                aspect=1.6,
+            )
+            self.plot_cmp = gui.add_uplot(
+                (np.zeros(1),) + tuple(np.zeros(1) for _ in METHODS),
+                (uplot.Series(label="t [s]"), *(_series(LABELS[m], COLORS[m]) for m in METHODS)),
+                title="Compare: |relative position error| [mm]",
+                scales=xs,
+                aspect=1.6,
+            )
+        with gui.add_folder("Results"):
+            self.results = gui.add_markdown("Run a course to the end to see the results.")
+            self.dl_summary = gui.add_button("Download summary.json", disabled=True)
+            self.dl_csv = gui.add_button("Download CSVs (zip)", disabled=True)
+        with gui.add_folder("Course and mandrel", expand_by_default=False):
+            self.traj = gui.add_dropdown(
+                "Trajectory", list(BUILTIN_TRAJECTORIES), initial_value="semicircle"
+            )
+            self.traj_upload = gui.add_upload_button(
+                "Upload trajectory (CSV/JSON)", mime_type="*/*"
+            )
+            self.mandrel = gui.add_dropdown(
+                "Mandrel", list(BUILTIN_MANDRELS), initial_value="d_prism"
+            )
+            self.mandrel_units = gui.add_dropdown(
+                "Mandrel file units", ["mm", "m"], initial_value="mm"
+            )
+            self.mandrel_upload = gui.add_upload_button(
+                "Upload mandrel (STL/OBJ/PLY/GLB)", mime_type="*/*"
+            )
+            self.cut_origin = gui.add_vector3(
+                "Section plane point [m]", (0.0, 0.0, 0.255), step=0.005
+            )
+            self.cut_normal = gui.add_vector3("Section plane normal", (0.0, 0.0, 1.0), step=0.1)
+            self.cut = gui.add_button("Cut a course from the mandrel")
+            self.course_label = gui.add_markdown("course: semicircle on d_prism")
+        with gui.add_folder("Injected errors", expand_by_default=False):
+            self.calib_t = gui.add_vector3(
+                "Base error dx, dy, dz [mm]", (20.0, 20.0, 0.0), step=0.5
+            )
+            self.calib_r = gui.add_vector3(
+                "Base error rx, ry, rz [deg]", (0.0, 0.0, 0.0), step=0.05
+            )
+            self.arm_err = gui.add_number(
+                "Arm kinematic error [mm]", 0.0, min=0.0, max=5.0, step=0.05
+            )
+            self.noise = gui.add_number("Sensor noise scale [-]", 1.0, min=0.0, max=20.0, step=0.1)
+            self.latency = gui.add_number("Sensor latency [samples]", 0, min=0, max=20, step=1)
+            self.dropout = gui.add_number(
+                "Dropout probability [-]", 0.0, min=0.0, max=0.95, step=0.05
+            )
+            self.apply = gui.add_button("Apply errors (resets the run)")
+        with gui.add_folder("Gains", expand_by_default=False):
+            self.gain_preset = gui.add_dropdown("Preset", list(GAIN_PRESETS), initial_value="sim")
+            g = GAIN_PRESETS["sim"]
+            self.gain_fields = {
+                name: gui.add_number(f"{name} [-]", getattr(g, name), min=0.0, max=2.0, step=0.01)
+                for name in (
+                    "k_p1",
+                    "k_p2",
+                    "k_s1",
+                    "k_s2",
+                    "lam",
+                    "k_s3",
+                    "k_s4",
+                    "sots_w_f",
+                    "sots_w_l",
+                )
+            }
+            self.apply_gains = gui.add_button("Apply gains (resets the run)")
+            self.stability = gui.add_markdown("")
+        with gui.add_folder("Plan preview", expand_by_default=False):
+            self.plot_plan = gui.add_uplot(
+                empty[:4],
+                (
+                    uplot.Series(label="t [s]"),
+                    _series("theta_d [deg]", "#9467bd"),
+                    _series("z_p - z_0 [mm]", "#8c564b"),
+                    _series("beta_p [deg x 10]", "#e377c2"),
+                ),
+                title="OTP plan",
+                scales=xs,
+                aspect=1.6,
+            )
+            self.scrub = gui.add_slider(
+                "Scrub plan [sample]", min=0, max=1, step=1, initial_value=0
+            )
+            self.findings = gui.add_markdown("")
+        with gui.add_folder("View", expand_by_default=False):
+            self.show_frames = gui.add_checkbox(
+                "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True
+            )
+        self._shown_results: object = None
+        self._shown_plan: object = None
+        self._laid_n = -1
+
+    # ------------------------------------------------------------------ wiring
+    def bind(self, session: Session) -> None:
+        """Connect the callbacks to a session."""
+        self.session = session
+        s = session
+
+        def method_key() -> str:
+            return next(k for k, v in LABELS.items() if v == self.method.value)
+
+        @self.run.on_click
+        def _(_: Any) -> None:
+            s.post("run")
+
+        @self.pause.on_click
+        def _(_: Any) -> None:
+            s.post("pause")
+
+        @self.step.on_click
+        def _(_: Any) -> None:
+            s.post("step")
+
+        @self.reset.on_click
+        def _(_: Any) -> None:
+            s.post("reset")
+
+        @self.method.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.method = method_key()
+            s.post("settings")
+
+        @self.speed.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.speed = self.speed.value
+
+        @self.traj.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.scenario = replace(
+                    s.settings.scenario,
+                    trajectory=self.traj.value,
+                    mandrel=BUILTIN_TRAJECTORIES[self.traj.value][0],
+                )
+            self.mandrel.value = BUILTIN_TRAJECTORIES[self.traj.value][0]  # type: ignore[misc]  # viser's setter is untyped
+            s.post("builtin")
+
+        @self.mandrel.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                if s.settings.scenario.mandrel == self.mandrel.value:
+                    return
+                s.settings.scenario = replace(s.settings.scenario, mandrel=self.mandrel.value)
+            s.post("builtin")
+
+        @self.traj_upload.on_upload
+        def _(event: Any) -> None:
+            f = self.traj_upload.value
+            client = event.client
+            if len(f.content) > MAX_FILE_BYTES:
+                self._notify(
+                    client,
+                    "Trajectory refused",
+                    f"{f.name}: {len(f.content) / 2**20:.1f} MiB is over the {MAX_FILE_BYTES // 2**20} MiB limit",
+                    error=True,
+                )
+                return
+            try:
+                traj = parse_trajectory(f.content, f.name)
+                traj.check_limits(TrajectoryLimits(), 0.03)
+                traj = traj.resample(0.03)
+            except TwinError as e:
+                self._notify(client, "Trajectory refused", str(e), error=True)
+                return
+            s.post("trajectory", traj)
+            self._notify(
+                client,
+                "Trajectory loaded",
+                f"{f.name}: {len(traj)} samples, {traj.duration:.1f} s; planning...",
+            )
+
+        @self.mandrel_upload.on_upload
+        def _(event: Any) -> None:
+            f = self.mandrel_upload.value
+            client = event.client
+            if len(f.content) > MAX_MESH_BYTES:
+                self._notify(
+                    client,
+                    "Mandrel refused",
+                    f"{f.name}: over the {MAX_MESH_BYTES // 2**20} MiB limit",
+                    error=True,
+                )
+                return
+            try:
+                lm = load_mandrel(
+                    f.content, f.name, self.cell, MandrelPlacement(units=self.mandrel_units.value)
+                )
+            except TwinError as e:
+                self._notify(client, "Mandrel refused", str(e), error=True)
+                return
+            s.post("mandrel", lm.mandrel)
+            self._notify(
+                client,
+                "Mandrel loaded",
+                f"{f.name}: {len(lm.mandrel.mesh.faces)} triangles. " + " ".join(lm.warnings),
+            )
+
+        @self.cut.on_click
+        def _(event: Any) -> None:
+            ld = s.loaded
+            if ld is None or ld.mandrel is None:
+                self._notify(event.client, "No mandrel", "load a mandrel first", error=True)
+                return
+            try:
+                traj = course_from_section(
+                    ld.mandrel.mesh,
+                    self.cut_origin.value,
+                    self.cut_normal.value,
+                    name=f"section of {ld.mandrel.name}",
+                )
+            except TwinError as e:
+                self._notify(event.client, "Cannot cut a course", str(e), error=True)
+                return
+            s.post("trajectory", traj)
+
+        @self.apply.on_click
+        def _(_: Any) -> None:
+            cal = (*self.calib_t.value, *self.calib_r.value)
+            with s.lock:
+                s.settings.scenario = replace(
+                    s.settings.scenario,
+                    calib_error_mm_deg=tuple(float(v) for v in cal),  # type: ignore[arg-type]
+                    arm_error_mm=float(self.arm_err.value),
+                    noise_scale=float(self.noise.value),
+                    latency=int(self.latency.value),
+                    dropout=float(self.dropout.value),
+                )
+            s.post("settings")
+
+        @self.gain_preset.on_update
+        def _(_: Any) -> None:
+            g = GAIN_PRESETS[self.gain_preset.value]
+            for name, h in self.gain_fields.items():
+                h.value = getattr(g, name)  # type: ignore[misc]  # viser's setter is untyped
+            self._update_stability()
+
+        @self.apply_gains.on_click
+        def _(event: Any) -> None:
+            try:
+                g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
+            except TwinError as e:
+                self._notify(event.client, "Gains refused", str(e), error=True)
+                return
+            with s.lock:
+                s.settings.gains = g
+                s.settings.scenario = replace(s.settings.scenario, gains=self.gain_preset.value)
+            self._update_stability()
+            s.post("settings")
+
+        for h in self.gain_fields.values():
+            h.on_update(lambda _: self._update_stability())
+
+        @self.scrub.on_update
+        def _(_: Any) -> None:
+            s.post("preview", int(self.scrub.value))
+
+        @self.dl_summary.on_click
+        def _(event: Any) -> None:
+            data = s.downloads.get("summary.json")
+            if data:
+                event.client.send_file_download("summary.json", data)
+
+        @self.dl_csv.on_click
+        def _(event: Any) -> None:
+            data = s.downloads.get("runs.zip")
+            if data:
+                event.client.send_file_download("runs.zip", data)
+
+        @self.show_frames.on_update
+        def _(_: Any) -> None:
+            for h in self.scene.frames.values():
+                h.visible = self.show_frames.value
+
+        self._update_stability()
+
+    def _notify(
+        self, client: viser.ClientHandle | None, title: str, body: str, error: bool = False
+    ) -> None:
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            c.add_notification(
+                title,
+                body,
+                color="red" if error else "green",
+                auto_close_seconds=None if error else 6.0,
+            )
+
+    def _update_stability(self) -> None:
+        try:
+            g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
+        except TwinError as e:
+            self.stability.content = f"invalid gains: {e}"
+            return
+        q = np.array(self.cell.arm.home_q)
+        T = arm_fk(self.cell.arm, self.cell.head, q)
+        r = stability_check(g, J_w(self.cell, q, T[:3, :3], pose_from_T(T)))
+        verdict = "stable" if r.recursion_stable else "**UNSTABLE**"
+        paper = "hold" if r.paper_conditions_hold else "do not hold"
+        self.stability.content = (
+            f"Real error recursion: spectral radius **{r.spectral_radius:.3f}** ({verdict}). "
+            f"Paper's conditions (Eq. 45-51) {paper} (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}). "
+            f"Unfed frame motion lags {r.lag_per_speed_s * 20:.1f} mm at 20 mm/s."
+        )
+
+    # ------------------------------------------------------------------ publish hooks (simulation thread)
+    def on_scene(self, s: Session) -> None:
+        """Copy the shown plant's state into the scene (called by the simulation thread)."""
+        loop = s.loops.get(s.shown)
+        if loop is None:
+            return
+        plant = loop.plant
+        poses = plant.link_poses()
+        truth = plant.truth()
+        sensor = loop.sensing.sensor
+        meas = loop.sensing.last_measurement
+        ghosts = {m: lp.plant.T_pb_se() for m, lp in s.loops.items() if m != s.shown}
+        laid = None
+        samples = s.samples.get(s.shown, [])
+        if len(samples) != self._laid_n and (len(samples) % 10 == 0 or not s.running):
+            self._laid_n = len(samples)
+            course = [x for x in samples if x.phase >= 1]
+            if len(course) > 1:
+                from twin.frames import T_from_pose
+
+                pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
+                err = np.linalg.norm(pose_errors_mm(course), axis=1)
+                laid = (pts, err)
+        self.scene.update(poses, truth.T_pb_se)
+        with self.server.atomic():
+            self.scene.update_reflectors(truth, sensor, meas)
+            self.scene.update_ghosts(ghosts)
+            if laid is not None:
+                self.scene.set_laid_path(*laid)
+
+    def on_plots(self, s: Session) -> None:
+        """Plots, status, plan and results (10 Hz, simulation thread)."""
+        self.status.content = f"status: {s.status}"
+        a = s.plot_arrays()
+        if "t" in a:
+            t, e, el = a["t"], a["e"], a["leader"]
+            drop = np.where(a["dropout"], 0.0, np.nan)
+            self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2], drop)
+            self.plot_ang.data = (t, e[:, 3], e[:, 4], e[:, 5])
+            self.plot_leader.data = (t, el[:, 0], el[:, 1], el[:, 2])
+            cols = []
+            for m in METHODS:
+                v = a.get(f"norm_{m}")
+                cols.append(v if v is not None and len(v) == len(t) else np.full(len(t), np.nan))
+            self.plot_cmp.data = (t, *cols)
+        if s.loaded is not None and self._shown_plan is not s.loaded:
+            self._shown_plan = s.loaded
+            self._show_plan(s)
+        if s.summary is not None and self._shown_results is not s.summary:
+            self._shown_results = s.summary
+            self.results.content = results_markdown(s.summary)
+            self.dl_summary.disabled = False
+            self.dl_csv.disabled = False
+        elif s.summary is None and self._shown_results is not None:
+            self._shown_results = None
+            self.results.content = "Run a course to the end to see the results."
+            self.dl_summary.disabled = True
+            self.dl_csv.disabled = True
+
+    def _show_plan(self, s: Session) -> None:
+        ld = s.loaded
+        assert ld is not None
+        plan = ld.plan
+        self.plot_plan.data = (
+            plan.t,
+            np.degrees(plan.theta_d),
+            (plan.p_dp[:, 2] - plan.p_dp[0, 2]) * 1e3,
+            np.degrees(plan.p_dp[:, 4]) * 10,
+        )
+        self.scrub.max = max(1, len(plan.t) - 1)
+        self.course_label.content = f"course: {ld.trajectory.name} on {ld.mandrel.name if ld.mandrel else 'no mandrel'} ({ld.trajectory.duration:.1f} s)"
+        rep = s.report
+        bad = np.zeros(len(plan.t), bool)
+        if rep is None or not rep.findings:
+            self.findings.content = "Feasibility: **all samples pass** (leader workspace, arm reach and limits, singularity, clearance, reflectors in view)."
+        else:
+            kinds: dict[str, list[int]] = {}
+            for f in rep.findings:
+                kinds.setdefault(f.kind, []).append(f.k)
+                if f.kind != "clearance":
+                    bad[f.k] = True
+            lines = [f"Feasibility: **{'feasible' if rep.feasible else 'NOT feasible'}**"]
+            for kind, ks in kinds.items():
+                lines.append(
+                    f"- {kind}: {len(ks)} samples, first at {ks[0]} (t = {plan.t[ks[0]]:.2f} s)"
+                )
+            ff = rep.first_failure
+            if ff is not None:
+                lines.append(f"- first failure: {ff.detail}")
+            self.findings.content = "\n".join(lines)
+        self.scene.set_desired_path(ld.trajectory.positions, bad)
+        if ld.mandrel is not None:
+            self.scene.set_mandrel(ld.mandrel.mesh)
+
+
+def pose_errors_mm(samples: list[Any]) -> np.ndarray:
+    """Position errors [mm] (N, 3) of recorded samples."""
+    from twin.metrics import pose_errors
+
+    e = pose_errors(np.array([x.p_rs_d for x in samples]), np.array([x.p_rs_true for x in samples]))
+    return e[:, :3]
+
+
+def results_markdown(summary: dict[str, Any]) -> str:
+    """Tables like the paper's 2-4: per method, MAE / RMSE / steady per axis; reductions vs Non-C."""
+    lines = [
+        "**Relative error (true)**, course MAE / RMSE and steady (last second of the hold):",
+        "",
+    ]
+    lines.append("| method | " + " | ".join(AXES) + " |")
+    lines.append("|---|" + "---|" * len(AXES))
+    for m, d in summary["methods"].items():
+        rel = d["relative"]
+        for st in ("mae", "rmse", "steady"):
+            lines.append(f"| {m} {st} | " + " | ".join(f"{rel[st][a]:.3f}" for a in AXES) + " |")
+    red = summary.get("reduction_vs_nonc_pct") or {}
+    if red:
+        lines += [
+            "",
+            "**Reduction vs Non-C** (mean of per-axis 1 - m/m_NonC):",
+            "",
+            "| method | MAE pos | MAE ori | RMSE pos | RMSE ori |",
+            "|---|---|---|---|---|",
+        ]
+        for m, r in red.items():
+            lines.append(
+                f"| {m} | {r['mae_position']:.1f} % | {r['mae_orientation']:.1f} % | {r['rmse_position']:.1f} % | {r['rmse_orientation']:.1f} % |"
+            )
+    lines.append("")
+    lines.append("SOTS is our reconstruction of the method (its paper is not available to us).")
+    return "\n".join(lines)
