@@ -26,8 +26,8 @@ def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
-    server.initial_camera.position = (1.75, -1.85, 1.25)
-    server.initial_camera.look_at = (0.4, 0.0, 0.45)
+    server.initial_camera.position = (1.05, -1.95, 1.15)
+    server.initial_camera.look_at = (0.35, 0.0, 0.45)
     server.initial_camera.up = (0.0, 0.0, 1.0)
     scene = CellScene(server, cell, builtin_mandrel("d_prism", cell).mesh)
     panel = Panel(server, cell, scene)

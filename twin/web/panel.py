@@ -78,17 +78,27 @@ class Panel:
             empty = (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.full(1, np.nan))
             xs = {"x": uplot.Scale(time=False)}  # seconds of simulated time, not clock time
             self.plot_pos = gui.add_uplot(
-                empty,
+                empty[:4],
                 (
                     uplot.Series(label="t [s]"),
                     _series("x [mm]", "#d62728"),
                     _series("y [mm]", "#2ca02c"),
                     _series("z [mm]", "#1f77b4"),
-                    _series("dropout", "#000000", True),
                 ),
                 title="relative position error [mm]",
                 scales=xs,
                 aspect=1.6,
+            )
+            self.plot_drop = gui.add_uplot(
+                empty[:3],
+                (
+                    uplot.Series(label="t [s]"),
+                    _series("platform lost", "#000000"),
+                    _series("head lost", "#9467bd"),
+                ),
+                title="measurement dropouts [1 = lost]",
+                scales=xs,
+                aspect=4.0,
             )
             self.plot_ang = gui.add_uplot(
                 empty[:4],
@@ -453,12 +463,14 @@ class Panel:
 
     def on_plots(self, s: Session) -> None:
         """Plots, status, plan and results (10 Hz, simulation thread)."""
-        self.status.content = f"status: {s.status}"
         a = s.plot_arrays()
+        n_plotted = len(a["t"]) if "t" in a else 0
+        self.status.content = f"status: {s.status} | plotted samples: {n_plotted}"
         if "t" in a:
             t, e, el = a["t"], a["e"], a["leader"]
-            drop = np.where(a["dropout"], 0.0, np.nan)
-            self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2], drop)
+            self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
+            d = a["dropout"].astype(float)
+            self.plot_drop.data = (t, d[:, 0], d[:, 1])
             self.plot_ang.data = (t, e[:, 3], e[:, 4], e[:, 5])
             self.plot_leader.data = (t, el[:, 0], el[:, 1], el[:, 2])
             cols = []

@@ -320,7 +320,7 @@ class Session:
             t = np.array([x.t for x in s])
             e = pose_errors(np.array([x.p_rs_d for x in s]), np.array([x.p_rs_true for x in s]))
             el = pose_errors(np.array([x.p_dp_plan for x in s]), np.array([x.p_p_true for x in s]))
-            drop = np.array([x.dropout[0] or x.dropout[1] for x in s])
+            drop = np.array([x.dropout for x in s])  # (N, 2): platform, head
             out = {"t": t, "e": e, "leader": el, "dropout": drop}
         for m, ss in self.samples.items():
             ss = ss[-BUFFER:]

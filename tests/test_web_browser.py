@@ -1,0 +1,130 @@
+"""The web twin in a real browser (Playwright driving Debian's Chromium) against a real server."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from planner.courses import semicircle
+from planner.trajectory_io import save_csv
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, app_server, require_chromium
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def twin() -> Iterator[tuple[str, Any]]:
+    """A running app.py and a Chromium."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with app_server() as (url, _proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            yield url, browser
+        finally:
+            browser.close()
+
+
+def _page(browser: Any, url: str) -> Any:
+    page = browser.new_page(viewport={"width": 1100, "height": 760})
+    page.goto(url)
+    page.get_by_text(re.compile(r"^status: (ready|paused|finished|running)")).wait_for(
+        timeout=90_000
+    )
+    return page
+
+
+def _reset(page: Any) -> None:
+    page.get_by_role("button", name="Reset", exact=True).click()
+    page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=90_000)
+
+
+def _status(page: Any) -> str:
+    return str(page.get_by_text(re.compile(r"^status:")).first.inner_text())
+
+
+def _plotted(page: Any) -> int:
+    m = re.search(r"plotted samples: (\d+)", _status(page))
+    return int(m.group(1)) if m else 0
+
+
+def _choose(page: Any, current: str, option: str) -> None:
+    page.locator(f"input[value='{current}']").first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, Any]) -> None:
+    """Run on one page: the plots fill, sim time advances, and a page opened mid-run shows the same run."""
+    url, browser = twin
+    page = _page(browser, url)
+    _reset(page)
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.wait_for_function(
+        "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
+    )
+    assert "running" in _status(page)
+    second = browser.new_page(viewport={"width": 900, "height": 600})
+    second.goto(url)
+    second.get_by_text(re.compile(r"status: running")).wait_for(timeout=60_000)
+    second.wait_for_function(
+        "() => /plotted samples: \\d{2,}/.test(document.body.innerText)", timeout=60_000
+    )
+    n1, n2 = _plotted(page), _plotted(second)
+    assert n1 > 30 and n2 > 30
+    SCREENSHOTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / "running.png"))
+    second.screenshot(path=str(SCREENSHOTS / "second_page.png"))
+    page.get_by_role("button", name="Pause", exact=True).click()
+    page.get_by_text(re.compile(r"status: paused")).wait_for(timeout=30_000)
+    second.close()
+    page.close()
+
+
+def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) -> None:
+    """A bad CSV gives a notification with line and column and keeps the course; a good one loads."""
+    url, browser = twin
+    page = _page(browser, url)
+    _reset(page)
+    bad = tmp_path / "bad.csv"
+    bad.write_text(
+        "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,60,0,255,0,0,0\n1,61,oops,255,0,0,0\n"
+    )
+    page.locator("input[type=file]").first.set_input_files(str(bad))
+    page.get_by_text("Trajectory refused").wait_for(timeout=30_000)
+    page.get_by_text(
+        re.compile(r"bad.csv, line 3, column 3 \(y_mm\): 'oops' is not a number")
+    ).wait_for(timeout=10_000)
+    assert page.get_by_text(re.compile(r"course: semicircle on d_prism")).count() == 1
+    page.screenshot(path=str(SCREENSHOTS / "bad_upload.png"))
+    good = tmp_path / "my_course.csv"
+    save_csv(semicircle(height=0.25), good)
+    page.locator("input[type=file]").first.set_input_files(str(good))
+    page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
+    # The course label sits in a collapsed folder: wait for it in the DOM, not on screen.
+    page.get_by_text(re.compile(r"course: my_course.csv on d_prism \(23")).wait_for(
+        state="attached", timeout=60_000
+    )
+    page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=90_000)
+    page.close()
+
+
+def test_compare_produces_a_results_table_with_all_four_methods(twin: tuple[str, Any]) -> None:
+    """Compare at full speed runs the four methods side by side and ends with their results table."""
+    url, browser = twin
+    page = _page(browser, url)
+    _reset(page)
+    _choose(page, "PBLF", "Compare all four")
+    _choose(page, "real time", "as fast as possible")
+    page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=60_000)
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.get_by_text(re.compile(r"status: finished")).wait_for(timeout=240_000)
+    for m in ("pblf mae", "pblf_ff mae", "nonc mae", "sots mae"):
+        page.get_by_text(m, exact=True).first.wait_for(timeout=10_000)
+    page.get_by_text("Reduction vs Non-C", exact=False).first.wait_for(timeout=10_000)
+    page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
+    page.close()
