@@ -8,12 +8,13 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from typing import Any
 
 from twin.errors import TwinError
 
 
-def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
-    """Run the web twin until interrupted (or until ``stop`` is set)."""
+def build_twin(host: str, port: int) -> tuple[Any, Any]:
+    """The viser server, scene, panel and simulation session of the web twin (started)."""
     import viser
 
     from planner.mandrels import builtin_mandrel
@@ -34,6 +35,12 @@ def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
     session = Session(cell, panel.on_scene, panel.on_plots)
     panel.bind(session)
     session.start()
+    return server, session
+
+
+def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
+    """Run the web twin until interrupted (or until ``stop`` is set)."""
+    server, session = build_twin(host, port)
     print(f"AFP twin serving at http://{host}:{server.get_port()}", flush=True)
     stop = stop or threading.Event()
     try:

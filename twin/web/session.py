@@ -82,6 +82,7 @@ class Session:
         self.downloads: dict[str, bytes] = {}
         self.scene_ticks = 0
         self.preview_k = 0
+        self._previewed = False  # a plan preview posed the plant: the next run starts afresh
         self.errors: list[str] = []
 
     # ------------------------------------------------------------------ GUI side
@@ -138,7 +139,8 @@ class Session:
                     self.running = False
                     self._finish()
             now = time.perf_counter()
-            if now - last_scene >= 1 / 30 or not self.running:
+            # Up to 45 Hz: at real time that is every 30 ms sample (a 1/30 s gate would skip half).
+            if now - last_scene >= 1 / 45 or not self.running:
                 self._publish_scene()
                 last_scene = now
             if now - last_plot >= 0.1 or not self.running:
@@ -168,7 +170,7 @@ class Session:
 
     def _apply(self, cmd: str, arg: Any) -> None:
         if cmd == "run":
-            if self.finished or not self.loops:
+            if self.finished or not self.loops or self._previewed:
                 self._reset()
             self.running = True
         elif cmd == "pause":
@@ -176,7 +178,7 @@ class Session:
             self.status = f"paused at t = {self.sim_time:.2f} s"
         elif cmd == "step":
             self.running = False
-            if self.finished or not self.loops:
+            if self.finished or not self.loops or self._previewed:
                 self._reset()
             self._step_all()
             if self.finished:
@@ -224,6 +226,7 @@ class Session:
         self.loops = {}
         self.samples = {}
         self.finished = False
+        self._previewed = False
         self.summary = None
         self.downloads = {}
         if self.loaded is None:
@@ -309,7 +312,8 @@ class Session:
         except Exception as e:
             self.status = f"preview: {e}"
             return
-        self.status = f"plan preview: sample {k}, t = {plan.t[k]:.2f} s (Reset before Run)"
+        self._previewed = True
+        self.status = f"plan preview: sample {k}, t = {plan.t[k]:.2f} s (nominal plan, posed kinematically; Run starts afresh)"
 
     # ------------------------------------------------------------------ plot data
     def plot_arrays(self) -> dict[str, np.ndarray]:
