@@ -15,8 +15,9 @@ from tests.browser import CHROMIUM, CHROMIUM_ARGS
 
 def main(seconds: float = 15.0, pages: int = 3) -> None:
     """Print one JSON line."""
-    import app
     from playwright.sync_api import sync_playwright
+
+    import app
 
     server, session = app.build_twin("127.0.0.1", 0)
     url = f"http://127.0.0.1:{server.get_port()}"
