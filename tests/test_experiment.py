@@ -4,33 +4,21 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests.cli import assert_one_error_line, run_app
 from twin.experiment import CSV_COLUMNS
 
-ROOT = Path(__file__).resolve().parents[1]
 AXES = {"x_mm", "y_mm", "z_mm", "gamma_deg", "beta_deg", "alpha_deg"}
 STATS = {"mae", "rmse", "std", "max_abs", "steady"}
-
-
-def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, str(ROOT / "app.py"), *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=600,
-    )
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    r = _run(
+    r = run_app(
         "--headless", "--preset", "paper-sim", "--duration", "1.5", "--seed", "2", "--out", str(out)
     )
     assert r.returncode == 0, r.stderr
@@ -83,13 +71,11 @@ def test_csv_and_plot_are_written(report: Path) -> None:
 )
 def test_bad_cli_input_exits_2_with_one_line(tmp_path: Path, args: list[str], message: str) -> None:
     """Bad options exit 2 with a single 'error:' line and no traceback."""
-    r = _run("--headless", "--out", str(tmp_path), *args)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
+    r = run_app("--headless", "--out", str(tmp_path), *args)
+    assert_one_error_line(r, message)
 
 
 def test_headless_needs_out() -> None:
     """--headless without --out is a usage error, exit 2."""
-    r = _run("--headless")
+    r = run_app("--headless")
     assert r.returncode == 2 and "--headless needs --out DIR" in r.stderr

@@ -3,28 +3,16 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, str(ROOT / "app.py"), *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
+from tests.cli import assert_one_error_line, run_app
 
 
 def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
     """--plan-only on the semicircle writes theta_d, p_d,p and findings for every sample and exits 0."""
-    r = _run("--headless", "--plan-only", "--trajectory", "semicircle", "--out", str(tmp_path))
+    r = run_app("--headless", "--plan-only", "--trajectory", "semicircle", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     doc = json.loads((tmp_path / "plan.json").read_text())
     n = doc["samples"]
@@ -47,11 +35,8 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
 )
 def test_bad_input_exits_2_with_one_message(tmp_path: Path, args: list[str], message: str) -> None:
     """Bad files and options exit 2 with one 'error:' line on stderr and no traceback."""
-    r = _run("--headless", "--plan-only", "--out", str(tmp_path), *args)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
-    assert "Traceback" not in r.stderr
+    r = run_app("--headless", "--plan-only", "--out", str(tmp_path), *args)
+    assert_one_error_line(r, message)
 
 
 def test_bad_trajectory_file_names_line_and_column(tmp_path: Path) -> None:
@@ -60,5 +45,5 @@ def test_bad_trajectory_file_names_line_and_column(tmp_path: Path) -> None:
     p.write_text(
         "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,1,2,250,0,0,0\n1,2,oops,250,0,0,0\n"
     )
-    r = _run("--headless", "--plan-only", "--out", str(tmp_path), "--trajectory", str(p))
+    r = run_app("--headless", "--plan-only", "--out", str(tmp_path), "--trajectory", str(p))
     assert r.returncode == 2 and f"{p}, line 3, column 3 (y_mm): 'oops' is not a number" in r.stderr

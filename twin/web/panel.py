@@ -44,12 +44,21 @@ LABELS = {
 }
 
 
-def _series(label: str, color: str, points: bool = False) -> uplot.Series:
-    if points:
-        return uplot.Series(
-            label=label, stroke=color, width=0, points={"show": True, "size": 5, "fill": color}
-        )
-    return uplot.Series(label=label, stroke=color, width=1.5)
+def _time_plot(
+    gui: Any, title: str, series: list[tuple[str, str]], aspect: float = 1.6
+) -> viser.GuiUplotHandle:
+    """A uPlot of series (label, colour) against simulated time [s] (not clock time)."""
+    empty = tuple(np.zeros(1) for _ in range(len(series) + 1))
+    return gui.add_uplot(
+        empty,
+        (
+            uplot.Series(label="t [s]"),
+            *(uplot.Series(label=lb, stroke=c, width=1.5) for lb, c in series),
+        ),
+        title=title,
+        scales={"x": uplot.Scale(time=False)},
+        aspect=aspect,
+    )
 
 
 class Panel:
@@ -69,67 +78,41 @@ class Panel:
             self.method = gui.add_dropdown(
                 "Method", [LABELS[m] for m in (*METHODS, "compare")], initial_value=LABELS["pblf"]
             )
+            self.compare_shown = gui.add_dropdown(
+                "Shown in Compare", [LABELS[m] for m in METHODS], initial_value=LABELS["pblf"]
+            )
             self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="real time")
             self.run = gui.add_button("Run", color="green")
             self.pause = gui.add_button("Pause")
             self.step = gui.add_button("Step")
             self.reset = gui.add_button("Reset")
         with gui.add_folder("Plots"):
-            empty = (np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), np.full(1, np.nan))
-            xs = {"x": uplot.Scale(time=False)}  # seconds of simulated time, not clock time
-            self.plot_pos = gui.add_uplot(
-                empty[:4],
-                (
-                    uplot.Series(label="t [s]"),
-                    _series("x [mm]", "#d62728"),
-                    _series("y [mm]", "#2ca02c"),
-                    _series("z [mm]", "#1f77b4"),
-                ),
-                title="relative position error [mm]",
-                scales=xs,
-                aspect=1.6,
+            xyz = ("#d62728", "#2ca02c", "#1f77b4")
+            self.plot_pos = _time_plot(
+                gui,
+                "relative position error [mm]",
+                [(f"{a} [mm]", c) for a, c in zip("xyz", xyz, strict=True)],
             )
-            self.plot_drop = gui.add_uplot(
-                empty[:3],
-                (
-                    uplot.Series(label="t [s]"),
-                    _series("platform lost", "#000000"),
-                    _series("head lost", "#9467bd"),
-                ),
-                title="measurement dropouts [1 = lost]",
-                scales=xs,
+            self.plot_drop = _time_plot(
+                gui,
+                "measurement dropouts [1 = lost]",
+                [("platform lost", "#000000"), ("head lost", "#9467bd")],
                 aspect=4.0,
             )
-            self.plot_ang = gui.add_uplot(
-                empty[:4],
-                (
-                    uplot.Series(label="t [s]"),
-                    _series("gamma [deg]", "#d62728"),
-                    _series("beta [deg]", "#2ca02c"),
-                    _series("alpha [deg]", "#1f77b4"),
-                ),
-                title="relative orientation error [deg]",
-                scales=xs,
-                aspect=1.6,
+            self.plot_ang = _time_plot(
+                gui,
+                "relative orientation error [deg]",
+                [(f"{a} [deg]", c) for a, c in zip(("gamma", "beta", "alpha"), xyz, strict=True)],
             )
-            self.plot_leader = gui.add_uplot(
-                empty[:4],
-                (
-                    uplot.Series(label="t [s]"),
-                    _series("x [mm]", "#d62728"),
-                    _series("y [mm]", "#2ca02c"),
-                    _series("z [mm]", "#1f77b4"),
-                ),
-                title="leader position error [mm]",
-                scales=xs,
-                aspect=1.6,
+            self.plot_leader = _time_plot(
+                gui,
+                "leader position error [mm]",
+                [(f"{a} [mm]", c) for a, c in zip("xyz", xyz, strict=True)],
             )
-            self.plot_cmp = gui.add_uplot(
-                (np.zeros(1),) + tuple(np.zeros(1) for _ in METHODS),
-                (uplot.Series(label="t [s]"), *(_series(LABELS[m], COLORS[m]) for m in METHODS)),
-                title="Compare: |relative position error| [mm]",
-                scales=xs,
-                aspect=1.6,
+            self.plot_cmp = _time_plot(
+                gui,
+                "Compare: |relative position error| [mm]",
+                [(LABELS[m], COLORS[m]) for m in METHODS],
             )
         with gui.add_folder("Results"):
             self.results = gui.add_markdown("Run a course to the end to see the results.")
@@ -193,17 +176,14 @@ class Panel:
             self.apply_gains = gui.add_button("Apply gains (resets the run)")
             self.stability = gui.add_markdown("")
         with gui.add_folder("Plan preview", expand_by_default=False):
-            self.plot_plan = gui.add_uplot(
-                empty[:4],
-                (
-                    uplot.Series(label="t [s]"),
-                    _series("theta_d [deg]", "#9467bd"),
-                    _series("z_p - z_0 [mm]", "#8c564b"),
-                    _series("beta_p [deg x 10]", "#e377c2"),
-                ),
-                title="OTP plan",
-                scales=xs,
-                aspect=1.6,
+            self.plot_plan = _time_plot(
+                gui,
+                "OTP plan",
+                [
+                    ("theta_d [deg]", "#9467bd"),
+                    ("z_p - z_0 [mm]", "#8c564b"),
+                    ("beta_p [deg x 10]", "#e377c2"),
+                ],
             )
             self.scrub = gui.add_slider(
                 "Scrub plan [sample]", min=0, max=1, step=1, initial_value=0
@@ -247,6 +227,13 @@ class Panel:
             with s.lock:
                 s.settings.method = method_key()
             s.post("settings")
+
+        @self.compare_shown.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.compare_shown = next(
+                    k for k, v in LABELS.items() if v == self.compare_shown.value
+                )
 
         @self.speed.on_update
         def _(_: Any) -> None:

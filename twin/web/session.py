@@ -52,6 +52,8 @@ class Settings:
     gains: Gains = field(default_factory=Gains)
     method: str = "pblf"
     """One of METHODS, or 'compare' (all four side by side)."""
+    compare_shown: str = "pblf"
+    """In Compare: the method whose robots and plots the page shows (the others are ghost heads)."""
     speed: str = "real time"
 
 
@@ -104,7 +106,7 @@ class Session:
     def shown(self) -> str:
         """The method whose robots the scene shows."""
         m = self.settings.method
-        return "pblf" if m == "compare" else m
+        return self.settings.compare_shown if m == "compare" else m
 
     @property
     def sim_time(self) -> float:
