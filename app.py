@@ -15,6 +15,7 @@ from twin.errors import TwinError
 
 def build_twin(host: str, port: int) -> tuple[Any, Any]:
     """The viser server, scene, panel and simulation session of the web twin (started)."""
+    # Imported here, not at the top: --help and bad options answer without loading viser.
     import viser
 
     from planner.mandrels import builtin_mandrel

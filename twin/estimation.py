@@ -153,11 +153,6 @@ class PoseFilter:
         """Filtered pose as (4, 4)."""
         return self.chart.from_chart(self._kf.x[_POS])
 
-    def T_ahead(self, dt_ahead: float) -> Vec:
-        """Pose (4, 4) the constant-velocity model predicts dt_ahead [s] from now."""
-        x = self._kf.x
-        return self.chart.from_chart(x[_POS] + dt_ahead * x[_POS + 1])
-
     @property
     def chart_state(self) -> Vec:
         """Filtered chart coordinates (6,) [m, rad] (angles continuous, not wrapped)."""

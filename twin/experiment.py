@@ -30,7 +30,7 @@ from twin.headless import DT, Loaded, Scenario, UsageError, load_scenario
 from twin.injection import CalibrationError, random_arm_error, true_cell
 from twin.loop import ClosedLoop, LoopConfig, Record, RunPlan
 from twin.metrics import AXES, error_stats, phase_masks, pose_errors, reduction_pct
-from twin.sensing import SensingConfig, T_pe_ref
+from twin.sensing import EncoderConfig, SensingConfig, T_pe_ref
 from twin.sensor import SensorConfig
 
 __all__ = ["Prepared", "prepare", "run_method", "summarize", "write_report", "run_experiment"]
@@ -87,14 +87,14 @@ def prepare(sc: Scenario, loaded: Loaded | None = None) -> Prepared:
     return Prepared(sc, cell, true_cell(cell, cal, arm_err), ld, rp, n_course)
 
 
-def _sensing_config(sc: Scenario) -> SensingConfig:
+def sensing_config(sc: Scenario) -> SensingConfig:
+    """The sensing chain a scenario asks for (noise scale, latency, dropouts, seed)."""
     sensor = SensorConfig(
         noise_scale=sc.noise_scale,
         latency_samples=sc.latency,
         dropout_prob=sc.dropout,
         seed=sc.seed,
     )
-    from twin.sensing import EncoderConfig
 
     return SensingConfig(sensor=sensor, encoder=EncoderConfig(seed=sc.seed), dt=DT)
 
@@ -113,7 +113,7 @@ def run_method(prep: Prepared, method: str, progress: bool = False) -> tuple[Rec
         prep.run_plan,
         cfg,
         mandrel_mesh=mesh,
-        sensing=_sensing_config(sc),
+        sensing=sensing_config(sc),
         course_samples=prep.course_samples,
     )
     samples = []

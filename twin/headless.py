@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         if args.plan_only:
             return run_plan_only(sc, out)
-        from twin.experiment import run_experiment
+        from twin.experiment import run_experiment  # experiment imports this module: import late
 
         return run_experiment(sc, out)
     except (TwinError, TrajectoryError) as e:

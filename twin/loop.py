@@ -20,6 +20,7 @@ import trimesh
 from numpy.typing import NDArray
 
 from twin.cell import Cell
+from twin.errors import CellConfigError
 from twin.follower_nonc import NonCFollower, nonc_setpoint, sots_offsets
 from twin.follower_pblf import PBLFFollower, frame_increment, pose_error
 from twin.frames import T_from_pose, pose_from_T, se3_inv
@@ -66,8 +67,6 @@ class LoopConfig:
     """Control interval [s]."""
 
     def __post_init__(self) -> None:
-        from twin.errors import CellConfigError
-
         if self.method not in METHODS:
             raise CellConfigError(
                 f"loop: unknown method {self.method!r}; choose one of {', '.join(METHODS)}"

@@ -39,14 +39,12 @@ class StabilityReport(NamedTuple):
     recursion_stable: bool
     """spectral_radius < 1."""
     lag_per_speed_s: float
-    """Lag per unit of relative speed if F_ref's motion is not fed forward [s]: dt / (k_s1 lambda + k_s2) * ... see below."""
+    """Steady lag of the published law per unit of unfed relative speed [s]: e / v = dt / (k_s1
+    lambda + k_s2) (SPEC 7; 0.41 s for the sim gains, 8.2 mm at 20 mm/s)."""
 
 
 def stability_check(gains: Gains, J_w: Vec, dt: float = 0.03) -> StabilityReport:
-    """Both checks for a gain set at a pose whose task Jacobian is J_w (6, 6).
-
-    lag_per_speed_s: the published law's steady lag e = v dt / (k_s1 lambda + k_s2) divided by v.
-    """
+    """Both checks for a gain set at a pose whose task Jacobian is J_w (6, 6); dt [s]."""
     g = gains
     J = np.asarray(J_w, dtype=float)
     Jinv = np.linalg.pinv(J)

@@ -23,10 +23,10 @@ from planner.trajectory_io import MAX_FILE_BYTES, parse_trajectory
 from twin.cell import Cell
 from twin.errors import TwinError
 from twin.follower_pblf import J_w
-from twin.frames import pose_from_T
+from twin.frames import T_from_pose, pose_from_T
 from twin.gains import GAIN_PRESETS, Gains
 from twin.loop import METHODS
-from twin.metrics import AXES
+from twin.metrics import AXES, pose_errors
 from twin.serial_kinematics import arm_fk
 from twin.stability import stability_check
 from twin.web.scene import CellScene
@@ -436,8 +436,6 @@ class Panel:
             self._laid_n = len(samples)
             course = [x for x in samples if x.phase >= 1]
             if len(course) > 1:
-                from twin.frames import T_from_pose
-
                 pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
                 err = np.linalg.norm(pose_errors_mm(course), axis=1)
                 laid = (pts, err)
@@ -517,8 +515,6 @@ class Panel:
 
 def pose_errors_mm(samples: list[Any]) -> np.ndarray:
     """Position errors [mm] (N, 3) of recorded samples."""
-    from twin.metrics import pose_errors
-
     e = pose_errors(np.array([x.p_rs_d for x in samples]), np.array([x.p_rs_true for x in samples]))
     return e[:, :3]
 

@@ -14,11 +14,13 @@ import io
 import json
 import math
 import queue
+import tempfile
 import threading
 import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,7 +30,7 @@ from planner.mandrels import Mandrel
 from planner.otp import OtpParams, plan_otp
 from planner.trajectory import RelativeTrajectory
 from twin.cell import Cell
-from twin.experiment import Prepared, _sensing_config, _write_csv, prepare, summarize
+from twin.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
 from twin.gains import Gains
 from twin.headless import Loaded, Scenario, load_scenario
 from twin.loop import METHODS, ClosedLoop, LoopConfig, Record, Sample
@@ -254,7 +256,7 @@ class Session:
                 self.prep.run_plan,
                 cfg,
                 mandrel_mesh=mesh,
-                sensing=_sensing_config(sc),
+                sensing=sensing_config(sc),
             )
             self.samples[m] = []
         self.status = f"ready: {self.loaded.trajectory.name} on {self.loaded.mandrel.name if self.loaded.mandrel else 'no mandrel'}"
@@ -280,15 +282,14 @@ class Session:
             d["wall_s"], d["realtime_factor"] = None, None
         self.summary = summary
         buf = io.BytesIO()
-        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-            import tempfile
-            from pathlib import Path
-
-            with tempfile.TemporaryDirectory() as tmp:
-                for m, (rec, _) in results.items():
-                    p = Path(tmp) / f"{m}.csv"
-                    _write_csv(p, rec)
-                    z.write(p, p.name)
+        with (
+            zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z,
+            tempfile.TemporaryDirectory() as tmp,
+        ):
+            for m, (rec, _) in results.items():
+                p = Path(tmp) / f"{m}.csv"
+                _write_csv(p, rec)
+                z.write(p, p.name)
         self.downloads = {
             "summary.json": json.dumps(summary, indent=1).encode(),
             "runs.zip": buf.getvalue(),
