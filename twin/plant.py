@@ -457,16 +457,19 @@ class Plant:
         )
         C = crank_tips(self.cell.leader, self._qc)
         P = transform_points(T, self.cell.leader.platform_points_pe)
+        # Rod frames, all six at once: z along the rod, x = (e_y or e_x) x z, y = z x x.
+        z = P - C
+        z /= np.linalg.norm(z, axis=1, keepdims=True)
+        use_y = np.abs(z[:, 1]) < 0.9
+        x = np.where(
+            use_y[:, None],
+            np.column_stack([z[:, 2], np.zeros(6), -z[:, 0]]),
+            np.column_stack([np.zeros(6), -z[:, 2], z[:, 1]]),
+        )
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        y = np.cross(z, x)
         for i, rod in enumerate(self.rods):
-            z = P[i] - C[i]
-            z /= math.sqrt(float(z @ z))
-            # x = (e_y or e_x) cross z, normalised; y = z cross x.
-            x = np.array([z[2], 0.0, -z[0]]) if abs(z[1]) < 0.9 else np.array([0.0, -z[2], z[1]])
-            x /= math.sqrt(float(x @ x))
-            y = np.array(
-                [z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]]
-            )
-            R = np.column_stack([x, y, z])
+            R = np.column_stack([x[i], y[i], z[i]])
             pybullet.resetBasePositionAndOrientation(
                 rod, C[i].tolist(), quat_xyzw_from_R(R).tolist(), physicsClientId=c
             )

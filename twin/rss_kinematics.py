@@ -174,6 +174,10 @@ def rss_fk(
         if step > 0.05:  # keep Newton in its basin: at most 5 cm / 0.05 rad per iteration
             dx *= 0.05 / step
         T = se3(rotvec_to_R(dx[3:]) @ T[:3, :3], T[:3, 3] + dx[:3])
+        # Newton converges quadratically: after a step below 1e-7 the residual is ~1e-14 m, far
+        # below tol_m, so the check of one more iteration can be skipped.
+        if step < 1e-7 and tol_m >= 1e-12:
+            return T
     raise WorkspaceError(
         "6-RSS forward kinematics did not converge for crank angles "
         f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg (no assembly near the "

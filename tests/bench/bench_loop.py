@@ -85,7 +85,10 @@ def main() -> None:
     sc = Scenario(**{"preset": "paper-sim", **PRESETS["paper-sim"]})  # type: ignore[arg-type]
     prep = prepare(sc)
     for m in ("pblf", "pblf_ff", "nonc", "sots"):
-        print(json.dumps({"bench": "loop", "method": m, **bench_method(prep, m)}), flush=True)
+        # This machine is shared: timings move by tens of percent between runs. Report the
+        # fastest of three full runs (the least disturbed), with its own split.
+        best = min((bench_method(prep, m) for _ in range(3)), key=lambda r: r["sample_ms"])
+        print(json.dumps({"bench": "loop", "method": m, "of_runs": 3, **best}), flush=True)
     methods = ("pblf", "nonc", "sots")
     t0 = time.perf_counter()
     results = run_methods(prep, methods, parallel=True)

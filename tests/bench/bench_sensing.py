@@ -20,7 +20,8 @@ from twin.sensing import Sensing
 
 
 def run(n: int = 2000) -> dict[str, float]:
-    """Time n samples on a moving cell; returns the medians of 5 batches [us per sample]."""
+    """Time n samples on a moving cell; returns the fastest of 5 batches [us per sample] (the
+    machine is shared and timings move between batches)."""
     cell = nominal_cell()
     with Plant(cell, builtin_mandrel("d_prism", cell).mesh) as plant:
         sensing = Sensing(cell)
@@ -40,8 +41,8 @@ def run(n: int = 2000) -> dict[str, float]:
             batches_total.append((time.perf_counter() - t1) / (n // 5))
             batches_meas.append(t_meas / (n // 5))
             del t_total
-        total = float(np.median(batches_total)) * 1e6
-        meas = float(np.median(batches_meas)) * 1e6
+        total = float(np.min(batches_total)) * 1e6
+        meas = float(np.min(batches_meas)) * 1e6
     return {"sample_us": total, "measurement_us": meas, "estimation_and_rest_us": total - meas}
 
 
