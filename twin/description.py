@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from twin.cell import Cell, nominal_cell
+from twin.cell import Cell
 from twin.frames import T_from_pose, se3, zyx_from_rot
 
 __all__ = [
@@ -425,15 +424,3 @@ def mesh_obj_text(mesh: trimesh.Trimesh) -> str:
     lines += [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in np.asarray(mesh.vertices)]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
     return "\n".join(lines) + "\n"
-
-
-def main(argv: list[str]) -> int:
-    """``python -m twin.description DIR``: write the nominal robot descriptions into DIR."""
-    out = Path(argv[0]) if argv else Path("assets")
-    for p in write_assets(nominal_cell(), out / "robots"):
-        print(p)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
