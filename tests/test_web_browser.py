@@ -128,3 +128,16 @@ def test_compare_produces_a_results_table_with_all_four_methods(twin: tuple[str,
     page.get_by_text("Reduction vs Non-C", exact=False).first.wait_for(timeout=10_000)
     page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
     page.close()
+
+
+def test_bad_mandrel_upload_keeps_the_scenario(twin: tuple[str, Any], tmp_path: Path) -> None:
+    """A garbage STL gives a notification naming the file and the mandrel on the chuck stays."""
+    url, browser = twin
+    page = _page(browser, url)
+    bad = tmp_path / "part.stl"
+    bad.write_bytes(b"solid nothing\nendsolid nothing\n")
+    page.locator("input[type=file]").nth(1).set_input_files(str(bad))
+    page.get_by_text("Mandrel refused").wait_for(timeout=30_000)
+    page.get_by_text(re.compile(r"part.stl: no triangles in the file")).wait_for(timeout=10_000)
+    assert page.get_by_text(re.compile(r"course: .* on d_prism")).count() == 1
+    page.close()

@@ -188,6 +188,7 @@ class Panel:
             self.scrub = gui.add_slider(
                 "Scrub plan [sample]", min=0, max=1, step=1, initial_value=0
             )
+            self.play_plan = gui.add_button("Play the plan (kinematic, real time)")
             self.findings = gui.add_markdown("")
         with gui.add_folder("View", expand_by_default=False):
             self.show_frames = gui.add_checkbox(
@@ -370,6 +371,10 @@ class Panel:
         def _(_: Any) -> None:
             s.post("preview", int(self.scrub.value))
 
+        @self.play_plan.on_click
+        def _(_: Any) -> None:
+            s.post("play_plan")
+
         @self.dl_summary.on_click
         def _(event: Any) -> None:
             data = s.downloads.get("summary.json")
@@ -490,16 +495,19 @@ class Panel:
         self.scrub.max = max(1, len(plan.t) - 1)
         self.course_label.content = f"course: {ld.trajectory.name} on {ld.mandrel.name if ld.mandrel else 'no mandrel'} ({ld.trajectory.duration:.1f} s)"
         rep = s.report
-        bad = np.zeros(len(plan.t), bool)
+        kind_at: list[str | None] = [None] * len(plan.t)
         if rep is None or not rep.findings:
             self.findings.content = "Feasibility: **all samples pass** (leader workspace, arm reach and limits, singularity, clearance, reflectors in view)."
         else:
             kinds: dict[str, list[int]] = {}
             for f in rep.findings:
                 kinds.setdefault(f.kind, []).append(f.k)
-                if f.kind != "clearance":
-                    bad[f.k] = True
-            lines = [f"Feasibility: **{'feasible' if rep.feasible else 'NOT feasible'}**"]
+                if kind_at[f.k] is None or f.kind != "clearance":  # an error outranks a warning
+                    kind_at[f.k] = f.kind
+            lines = [
+                f"Feasibility: **{'feasible' if rep.feasible else 'NOT feasible'}** (path colours: unreachable red, "
+                "joint limit orange, near-singular purple, collision black, occluded grey, leader brown, clearance yellow)"
+            ]
             for kind, ks in kinds.items():
                 lines.append(
                     f"- {kind}: {len(ks)} samples, first at {ks[0]} (t = {plan.t[ks[0]]:.2f} s)"
@@ -508,7 +516,7 @@ class Panel:
             if ff is not None:
                 lines.append(f"- first failure: {ff.detail}")
             self.findings.content = "\n".join(lines)
-        self.scene.set_desired_path(ld.trajectory.positions, bad)
+        self.scene.set_desired_path(ld.trajectory.positions, kind_at)
         if ld.mandrel is not None:
             self.scene.set_mandrel(ld.mandrel.mesh)
 

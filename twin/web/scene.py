@@ -19,7 +19,19 @@ from twin.cell import Cell
 from twin.description import all_parts, sensor_bar_mesh
 from twin.frames import quat_wxyz_from_R, se3_inv
 
-__all__ = ["CellScene"]
+__all__ = ["CellScene", "FINDING_COLORS"]
+
+FINDING_COLORS = {
+    "unreachable": (230, 30, 30),
+    "joint_limit": (255, 140, 0),
+    "near_singular": (150, 60, 200),
+    "collision": (10, 10, 10),
+    "occluded": (140, 140, 140),
+    "leader_workspace": (140, 80, 30),
+    "leader_joint_limit": (140, 80, 30),
+    "clearance": (240, 200, 30),
+}
+"""Path colours of the feasibility findings (RGB)."""
 
 Vec = NDArray[np.float64]
 
@@ -131,14 +143,18 @@ class CellScene:
         self._ghosts: dict[str, viser.MeshHandle] = {}
         self._head_mesh = parts["head"].mesh
 
-    def set_desired_path(self, points_ref: Vec, bad: NDArray[np.bool_]) -> None:
-        """The desired course in F_ref (blue; red where the feasibility preview found a problem)."""
+    def set_desired_path(self, points_ref: Vec, kind: list[str | None]) -> None:
+        """The desired course in F_ref: blue, or the colour of the preview's finding at a sample
+        (``FINDING_COLORS``: unreachable red, joint limit orange, near-singular purple, collision
+        black, occluded reflectors grey, leader out of its workspace brown, clearance yellow)."""
         if self._desired is not None:
             self._desired.remove()
         p = np.asarray(points_ref, np.float32)
         seg = np.stack([p[:-1], p[1:]], axis=1)
         col = np.tile(np.array([40, 90, 220], np.uint8), (len(seg), 2, 1))
-        col[np.asarray(bad)[:-1]] = (230, 30, 30)
+        for i, k in enumerate(kind[:-1]):
+            if k is not None:
+                col[i] = FINDING_COLORS.get(k, (230, 30, 30))
         self._desired = self.server.scene.add_line_segments(
             "/cell/ref/desired", seg, col, thickness=0.002
         )

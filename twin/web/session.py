@@ -87,6 +87,7 @@ class Session:
         self.scene_ticks = 0
         self.preview_k = 0
         self._previewed = False  # a plan preview posed the plant: the next run starts afresh
+        self.playing_plan = False  # the plan preview is playing, one sample per 30 ms
         self.errors: list[str] = []
 
     # ------------------------------------------------------------------ GUI side
@@ -125,7 +126,9 @@ class Session:
         last_scene = last_plot = 0.0
         sim_clock = time.perf_counter()
         while not self._stop.is_set():
-            self._handle_commands(block=not self.running)
+            self._handle_commands(block=not (self.running or self.playing_plan))
+            if self.playing_plan:
+                self._play_plan_step()
             if self._stop.is_set():
                 break
             if self.running:
@@ -173,6 +176,8 @@ class Session:
                 return
 
     def _apply(self, cmd: str, arg: Any) -> None:
+        if cmd in ("run", "step", "reset", "pause", "settings", "trajectory", "mandrel", "builtin"):
+            self.playing_plan = False
         if cmd == "run":
             if self.finished or not self.loops or self._previewed:
                 self._reset()
@@ -205,8 +210,13 @@ class Session:
             self.running = False
             self._load(None, None)
         elif cmd == "preview":
+            self.playing_plan = False
             self.preview_k = int(arg)
             self._pose_preview()
+        elif cmd == "play_plan":
+            self.running = False
+            self.playing_plan = True
+            self.preview_k = 0
 
     # ------------------------------------------------------------------ scenario
     def _load(self, traj: RelativeTrajectory | None, mandrel: Mandrel | None) -> None:
@@ -295,6 +305,16 @@ class Session:
             "runs.zip": buf.getvalue(),
         }
         self.status = f"finished: t = {self.sim_time:.2f} s; results below"
+
+    def _play_plan_step(self) -> None:
+        """Advance the plan preview by one sample (paced at real time by a 30 ms sleep)."""
+        n = len(self.loaded.trajectory) if self.loaded is not None else 0
+        if self.preview_k >= n - 1:
+            self.playing_plan = False
+            return
+        self._pose_preview()
+        self.preview_k += 1
+        time.sleep(0.03)
 
     def _pose_preview(self) -> None:
         """Pose the shown plant kinematically at plan sample preview_k (while not running)."""

@@ -1,0 +1,45 @@
+"""twin/web/session.py: the simulation thread follows the commands the panel posts."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from twin.cell import nominal_cell
+from twin.web.session import Session
+
+
+def _wait(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
+    end = time.time() + timeout
+    while time.time() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_run_pause_step_play_and_reset() -> None:
+    """Run advances samples, pause stops them, step adds one, play-plan walks the plan, reset clears."""
+    scenes: list[int] = []
+    s = Session(nominal_cell(), lambda ss: scenes.append(1), lambda ss: None)
+    s.start()
+    try:
+        assert _wait(lambda: s.status.startswith("ready"), 120)
+        s.settings.speed = "as fast as possible"
+        s.post("run")
+        assert _wait(lambda: len(s.samples.get("pblf", [])) > 20)
+        s.post("pause")
+        assert _wait(lambda: s.status.startswith("paused"))
+        n = len(s.samples["pblf"])
+        time.sleep(0.3)
+        assert len(s.samples["pblf"]) == n
+        s.post("step")
+        assert _wait(lambda: len(s.samples["pblf"]) == n + 1)
+        s.post("play_plan")
+        assert _wait(lambda: s.preview_k > 5)
+        assert s.status.startswith("plan preview")
+        s.post("reset")
+        assert _wait(lambda: s.status.startswith("ready") and not s.samples["pblf"])
+        assert scenes and not s.errors
+    finally:
+        s.stop()
