@@ -54,20 +54,35 @@ class Scenario:
     """Everything one run needs, as the options (and presets) say. Units as the field names say."""
 
     preset: str | None = None
+    """Preset it started from (``paper-sim``, ``paper-exp``) or None."""
     trajectory: str = "semicircle"
+    """Built-in course name or a .csv/.json path."""
     mandrel: str = "d_prism"
+    """Built-in mandrel name, a mesh path, or 'none'."""
     mandrel_units: str = "mm"
+    """Length unit of a mandrel file."""
     methods: tuple[str, ...] = METHODS
+    """Methods to run."""
     calib_error_mm_deg: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    """Serial base error dx, dy, dz [mm], rx, ry, rz [deg] (SPEC 3)."""
     arm_error_mm: float = 0.0
+    """Scale of the arm's kinematic error [mm]."""
     noise_scale: float = 1.0
+    """Multiplies the photogrammetry pixel noise [-]."""
     latency: int = 0
+    """Photogrammetry latency [samples]."""
     dropout: float = 0.0
+    """Probability of losing an object's measurement per sample [-]."""
     seed: int = 0
+    """Seed of every random draw."""
     gains: str = "sim"
+    """Gain preset name."""
     duration_s: float | None = None
+    """Cut the course after this many seconds (None: the whole course)."""
     settle_s: float = 3.0
+    """Settle phase [s]."""
     hold_s: float = 3.0
+    """Hold phase [s]; its last second gives the steady error."""
 
 
 PRESETS: dict[str, dict[str, object]] = {
