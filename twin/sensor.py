@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from twin.cell import Cell, Reflector
 from twin.errors import CellConfigError
-from twin.frames import se3, se3_inv, transform_points, wrap_angle
+from twin.frames import se3_inv, transform_points, wrap_angle
 from twin.plant import Plant
 
 __all__ = [
@@ -131,16 +131,30 @@ class Measurement(NamedTuple):
 def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
     """Least-squares rigid transform T_ps_o (4, 4) mapping model points (N, 3) onto measured (N, 3).
 
-    Kabsch/Umeyama without scale: R = V diag(1, 1, det(V U^T)) U^T from the SVD of the
-    cross-covariance, which guarantees a proper rotation even for noisy, nearly planar sets.
+    Kabsch/Umeyama without scale: R = V U^T from the SVD of the cross-covariance, with V's last
+    row flipped when that would be a reflection, so R is a proper rotation even for noisy, nearly
+    planar sets.
     """
-    ca = model_o.mean(axis=0)
-    cb = measured_ps.mean(axis=0)
+    n = len(model_o)
+    ca = model_o.sum(axis=0) / n
+    cb = measured_ps.sum(axis=0) / n
     H = (model_o - ca).T @ (measured_ps - cb)
     U, _, Vt = np.linalg.svd(H)
-    d = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0 else -1.0
-    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
-    return se3(R, cb - R @ ca)
+    R = Vt.T @ U.T
+    # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
+    m = R.tolist()
+    det = (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+    if det < 0.0:
+        Vt[2] *= -1.0
+        R = Vt.T @ U.T
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = cb - R @ ca
+    return T
 
 
 class _Object:
