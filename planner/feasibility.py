@@ -28,14 +28,21 @@ from planner.otp import Plan
 from planner.trajectory import RelativeTrajectory
 from twin.cell import Cell
 from twin.errors import JointLimitError, KinematicsError
-from twin.frames import T_from_pose, T_ra, se3_inv
+from twin.follower_nonc import nonc_setpoint
+from twin.frames import T_ra
 from twin.plant import Plant
 from twin.rss_kinematics import rss_ik
-from twin.sensing import T_pe_ref
 from twin.sensor import PhotogrammetrySensor, SensorConfig
 from twin.serial_kinematics import arm_ik, arm_jacobian, check_joint_limits, manipulability
 
-__all__ = ["FeasibilityConfig", "Finding", "FeasibilityReport", "check_feasibility", "KINDS"]
+__all__ = [
+    "FeasibilityConfig",
+    "Finding",
+    "FeasibilityReport",
+    "check_feasibility",
+    "follower_setpoints",
+    "KINDS",
+]
 
 Vec = NDArray[np.float64]
 KINDS = (
@@ -198,6 +205,17 @@ def arm_course(cell: Cell, T_sb_se: Vec, every: int = 1) -> ArmSweep:
     return best
 
 
+def follower_setpoints(cell: Cell, traj: RelativeTrajectory, plan: Plan) -> Vec:
+    """(N, 4, 4) head tip set-points T_sb_se in the nominal cell: the plan seen from the arm."""
+    T_ref_se = traj.matrices()
+    return np.array(
+        [
+            nonc_setpoint(cell, plan.p_dp[k], float(plan.theta_d[k]), T_ref_se[k])
+            for k in range(len(traj))
+        ]
+    )
+
+
 def check_feasibility(
     cell: Cell,
     traj: RelativeTrajectory,
@@ -212,16 +230,9 @@ def check_feasibility(
     q_arm = np.full((n, 6), np.nan)
     q_cr = np.full((n, 6), np.nan)
     visible = np.full((n, 2), -1, dtype=int)
-    T_sb_pb = se3_inv(cell.T_pb_sb)
-    T_ref_se = traj.matrices()
     sensor = PhotogrammetrySensor(cell, SensorConfig(pixel_noise_px=0.0))
     every = max(1, cfg.every)
-    T_sb_se = np.array(
-        [
-            T_sb_pb @ T_from_pose(plan.p_dp[k]) @ T_pe_ref(plan.theta_d[k]) @ T_ref_se[k]
-            for k in range(n)
-        ]
-    )
+    T_sb_se = follower_setpoints(cell, traj, plan)
     arm = arm_course(cell, T_sb_se, every)
     with Plant(cell, mandrel_mesh) as plant:
         for k in range(0, n, every):

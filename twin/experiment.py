@@ -22,15 +22,14 @@ from typing import NamedTuple
 import numpy as np
 import trimesh
 
-from planner.feasibility import arm_course
+from planner.feasibility import arm_course, follower_setpoints
 from twin.cell import Cell
-from twin.frames import T_from_pose, se3_inv
 from twin.gains import gains_preset
 from twin.headless import DT, Loaded, Scenario, UsageError, load_scenario
 from twin.injection import CalibrationError, random_arm_error, true_cell
 from twin.loop import ClosedLoop, LoopConfig, Record, RunPlan
 from twin.metrics import AXES, error_stats, phase_masks, pose_errors, reduction_pct
-from twin.sensing import EncoderConfig, SensingConfig, T_pe_ref
+from twin.sensing import EncoderConfig, SensingConfig
 from twin.sensor import SensorConfig
 
 __all__ = ["Prepared", "prepare", "run_method", "summarize", "write_report", "run_experiment"]
@@ -47,24 +46,35 @@ class Prepared(NamedTuple):
     course_samples: int
 
 
-def prepare(sc: Scenario, loaded: Loaded | None = None) -> Prepared:
+def prepare(
+    sc: Scenario, loaded: Loaded | None = None, q_arm0: np.ndarray | None = None
+) -> Prepared:
     """Trajectory, mandrel, OTP plan, the arm's start, and the true cell of a scenario.
 
     loaded: an already loaded trajectory/mandrel/plan (the web twin's uploads); else from sc.
+    q_arm0: the arm's start if a feasibility preview already chose it; else chosen here.
     """
     ld = loaded or load_scenario(sc)
     cell = ld.cell
     tr, plan = ld.trajectory, ld.plan
-    T_ref_se = tr.matrices()
-    T_sb_pb = se3_inv(cell.T_pb_sb)
-    T_sb_se = np.array(
-        [
-            T_sb_pb @ T_from_pose(plan.p_dp[k]) @ T_pe_ref(plan.theta_d[k]) @ T_ref_se[k]
-            for k in range(len(tr))
-        ]
+    q_start = q_arm0 if q_arm0 is not None and np.all(np.isfinite(q_arm0)) else _arm_start(cell, ld)
+    rp = RunPlan(
+        tr.poses.copy(), plan.theta_d.copy(), plan.p_dp.copy(), np.array(q_start, dtype=float)
     )
-    # The start configuration whose IK family survives the whole course (J4's range, SPEC 1).
-    sweep = arm_course(cell, T_sb_se, every=5)
+    cal = CalibrationError.from_mm_deg(*sc.calib_error_mm_deg)
+    arm_err = random_arm_error(sc.arm_error_mm / 1e3, sc.seed) if sc.arm_error_mm > 0 else None
+    n_course = (
+        len(tr)
+        if sc.duration_s is None
+        else max(2, min(len(tr), int(round(sc.duration_s / DT)) + 1))
+    )
+    return Prepared(sc, cell, true_cell(cell, cal, arm_err), ld, rp, n_course)
+
+
+def _arm_start(cell: Cell, ld: Loaded) -> np.ndarray:
+    """The start configuration whose IK family survives the whole course (J4's range, SPEC 1)."""
+    tr = ld.trajectory
+    sweep = arm_course(cell, follower_setpoints(cell, tr, ld.plan), every=5)
     if not np.all(np.isfinite(sweep.q[0])):
         raise UsageError(
             f"trajectory {tr.name}: the arm cannot reach its first set-point ({sweep.failure[2] if sweep.failure else ''}); "
@@ -76,15 +86,7 @@ def prepare(sc: Scenario, loaded: Loaded | None = None) -> Prepared:
             "the run goes ahead, see --plan-only",
             file=sys.stderr,
         )
-    rp = RunPlan(tr.poses.copy(), plan.theta_d.copy(), plan.p_dp.copy(), sweep.q[0].copy())
-    cal = CalibrationError.from_mm_deg(*sc.calib_error_mm_deg)
-    arm_err = random_arm_error(sc.arm_error_mm / 1e3, sc.seed) if sc.arm_error_mm > 0 else None
-    n_course = (
-        len(tr)
-        if sc.duration_s is None
-        else max(2, min(len(tr), int(round(sc.duration_s / DT)) + 1))
-    )
-    return Prepared(sc, cell, true_cell(cell, cal, arm_err), ld, rp, n_course)
+    return sweep.q[0]
 
 
 def sensing_config(sc: Scenario) -> SensingConfig:

@@ -7,6 +7,7 @@ simulation thread ever sees it, and the running scenario stays as it was.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -207,21 +208,16 @@ class Panel:
         def method_key() -> str:
             return next(k for k, v in LABELS.items() if v == self.method.value)
 
-        @self.run.on_click
-        def _(_: Any) -> None:
-            s.post("run")
+        def poster(cmd: str) -> Callable[[Any], None]:
+            return lambda _: s.post(cmd)
 
-        @self.pause.on_click
-        def _(_: Any) -> None:
-            s.post("pause")
-
-        @self.step.on_click
-        def _(_: Any) -> None:
-            s.post("step")
-
-        @self.reset.on_click
-        def _(_: Any) -> None:
-            s.post("reset")
+        for button, cmd in (
+            (self.run, "run"),
+            (self.pause, "pause"),
+            (self.step, "step"),
+            (self.reset, "reset"),
+        ):
+            button.on_click(poster(cmd))
 
         @self.method.on_update
         def _(_: Any) -> None:

@@ -252,7 +252,9 @@ class Session:
             )
             gains = st.gains
         try:
-            self.prep = prepare(sc, self.loaded)
+            # The feasibility preview already chose the arm's start: do not sweep the course again.
+            q0 = self.report.q_arm[0] if self.report is not None else None
+            self.prep = prepare(sc, self.loaded, q0)
         except Exception as e:
             self.status = f"cannot run this course: {e}"
             self.prep = None
