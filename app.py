@@ -10,7 +10,7 @@ import threading
 import time
 from typing import Any
 
-from twin.errors import TwinError
+from twin.model.errors import TwinError
 
 
 def build_twin(host: str, port: int) -> tuple[Any, Any]:
@@ -19,7 +19,7 @@ def build_twin(host: str, port: int) -> tuple[Any, Any]:
     import viser
 
     from planner.mandrels import builtin_mandrel
-    from twin.cell import nominal_cell
+    from twin.model.cell import nominal_cell
     from twin.web.panel import Panel
     from twin.web.scene import CellScene
     from twin.web.session import Session
@@ -56,8 +56,8 @@ def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
-    from twin.headless import build_parser
-    from twin.headless import main as headless_main
+    from twin.run.cli import build_parser
+    from twin.run.cli import main as headless_main
 
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)

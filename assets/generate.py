@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 
 from planner.mandrels import BUILTIN_MANDRELS, builtin_mandrel
-from twin.cell import nominal_cell
-from twin.description import write_assets
+from twin.model.cell import nominal_cell
+from twin.plant.description import write_assets
 
 HERE = Path(__file__).resolve().parent
 

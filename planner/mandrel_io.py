@@ -20,8 +20,8 @@ import numpy as np
 import trimesh
 
 from planner.mandrels import Mandrel
-from twin.cell import Cell
-from twin.errors import MeshError
+from twin.model.cell import Cell
+from twin.model.errors import MeshError
 
 __all__ = [
     "MandrelPlacement",

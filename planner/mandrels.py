@@ -25,8 +25,8 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from twin.cell import Cell
-from twin.errors import MeshError
+from twin.model.cell import Cell
+from twin.model.errors import MeshError
 
 __all__ = [
     "Mandrel",

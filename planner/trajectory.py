@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from twin.errors import TwinError
+from twin.model.errors import TwinError
 
 __all__ = ["TrajectoryError", "TrajectoryLimits", "RelativeTrajectory", "unwrap_euler"]
 

@@ -7,8 +7,8 @@ from collections.abc import Iterator
 import pytest
 
 from planner.mandrels import builtin_mandrel
-from twin.cell import Cell, nominal_cell
-from twin.plant import Plant
+from twin.model.cell import Cell, nominal_cell
+from twin.plant.plant import Plant
 
 
 @pytest.fixture(scope="session")

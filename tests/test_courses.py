@@ -8,7 +8,7 @@ import pytest
 from planner.courses import builtin_trajectory, semicircle, y_shape
 from planner.mandrels import builtin_mandrel
 from tests.geometry import distance_to_mesh
-from twin.cell import Cell
+from twin.model.cell import Cell
 
 
 @pytest.mark.parametrize(("name", "mandrel"), [("semicircle", "d_prism"), ("y_shape", "y_shape")])

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from twin.cell import nominal_cell
-from twin.description import mesh_files, urdfs
+from twin.model.cell import nominal_cell
+from twin.plant.description import mesh_files, urdfs
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "robots"
 FIX = "regenerate them with `make assets` and commit"

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from tests.cli import assert_one_error_line, run_app
-from twin.experiment import CSV_COLUMNS
+from twin.run.experiment import CSV_COLUMNS
 
 AXES = {"x_mm", "y_mm", "z_mm", "gamma_deg", "beta_deg", "alpha_deg"}
 STATS = {"mae", "rmse", "std", "max_abs", "steady"}

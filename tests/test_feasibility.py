@@ -10,7 +10,7 @@ from planner.feasibility import check_feasibility
 from planner.mandrels import builtin_mandrel
 from planner.otp import plan_otp
 from planner.trajectory import RelativeTrajectory
-from twin.cell import Cell
+from twin.model.cell import Cell
 
 
 @pytest.mark.parametrize(("name", "mandrel"), [("semicircle", "d_prism"), ("y_shape", "y_shape")])

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from twin import frames as fr
+from twin.model import frames as fr
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.experiment import prepare, run_method
-from twin.gains import GAIN_PRESETS
-from twin.headless import Scenario
-from twin.loop import ClosedLoop, LoopConfig, RunPlan
-from twin.metrics import pose_errors
+from twin.run.experiment import prepare, run_method
+from twin.control.gains import GAIN_PRESETS
+from twin.run.cli import Scenario
+from twin.run.loop import ClosedLoop, LoopConfig, RunPlan
+from twin.run.metrics import pose_errors
 
 SIM = GAIN_PRESETS["sim"]
 

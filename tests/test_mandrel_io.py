@@ -9,8 +9,8 @@ import pytest
 import trimesh
 
 from planner.mandrel_io import MAX_FACES, MandrelPlacement, load_mandrel
-from twin.cell import Cell
-from twin.errors import MeshError
+from twin.model.cell import Cell
+from twin.model.errors import MeshError
 
 
 def _box_mm() -> trimesh.Trimesh:
@@ -111,7 +111,7 @@ def test_bad_units_are_refused() -> None:
 
 def test_loaded_part_mounts_in_the_plant(cell: Cell) -> None:
     """A loaded mandrel goes on the plant's chuck and blocks a ray through it."""
-    from twin.plant import Plant
+    from twin.plant.plant import Plant
 
     lm = load_mandrel(_export(_box_mm(), "stl"), "box.stl", cell)
     with Plant(cell, lm.mandrel.mesh) as plant:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from planner.mandrels import BUILTIN_MANDRELS, builtin_mandrel
-from twin.cell import Cell
-from twin.errors import MeshError
+from twin.model.cell import Cell
+from twin.model.errors import MeshError
 
 
 @pytest.mark.parametrize("name", BUILTIN_MANDRELS)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.metrics import error_stats, phase_masks, pose_errors, reduction_pct
+from twin.run.metrics import error_stats, phase_masks, pose_errors, reduction_pct
 
 
 def test_stats_by_hand() -> None:

@@ -10,7 +10,7 @@ import pytest
 from planner.courses import semicircle, y_shape
 from planner.otp import OtpParams, plan_otp
 from planner.trajectory import RelativeTrajectory
-from twin.frames import rot_z
+from twin.model.frames import rot_z
 
 
 def _spiral(turns: float = 3.0) -> RelativeTrajectory:

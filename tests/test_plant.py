@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from planner.mandrels import builtin_mandrel
-from twin.cell import Cell
-from twin.errors import CellConfigError, PlantError, WorkspaceError
-from twin.frames import rot_z
-from twin.plant import Plant, PlantConfig
-from twin.rss_kinematics import rss_fk, rss_ik
+from twin.model.cell import Cell
+from twin.model.errors import CellConfigError, PlantError, WorkspaceError
+from twin.model.frames import rot_z
+from twin.plant.plant import Plant, PlantConfig
+from twin.kinematics.rss import rss_fk, rss_ik
 
 
 def test_arm_joints_move_at_the_commanded_speed(plant: Plant) -> None:
@@ -76,7 +76,7 @@ def test_reset_places_the_leader_by_ik(plant: Plant, cell: Cell) -> None:
     p = np.array([0.01, 0.0, cell.leader.home_height_m + 0.02, 0.0, 0.2, 0.0])
     plant.reset(cell.arm.home_q, p, 1.0)
     np.testing.assert_allclose(plant.crank_q(), rss_ik(cell.leader, p), atol=1e-12)
-    from twin.frames import pose_from_T
+    from twin.model.frames import pose_from_T
 
     np.testing.assert_allclose(pose_from_T(plant.T_pb_pe()), p, atol=1e-10)
     with pytest.raises(WorkspaceError):

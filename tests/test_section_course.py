@@ -11,7 +11,7 @@ from planner.mandrels import builtin_mandrel
 from planner.section_course import course_from_section, section_curves
 from planner.trajectory import TrajectoryError
 from tests.geometry import distance_to_mesh
-from twin.cell import Cell
+from twin.model.cell import Cell
 
 
 def test_horizontal_cut_of_the_d_prism_matches_the_semicircle(cell: Cell) -> None:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from planner.mandrels import builtin_mandrel
-from twin.cell import Cell
-from twin.frames import pose_from_T, se3_inv
-from twin.injection import CalibrationError, true_cell
-from twin.plant import Plant
-from twin.sensing import Observation, Sensing
+from twin.model.cell import Cell
+from twin.model.frames import pose_from_T, se3_inv
+from twin.model.injection import CalibrationError, true_cell
+from twin.plant.plant import Plant
+from twin.sensing.observer import Observation, Sensing
 
 
 def _run(plant: Plant, sensing: Sensing, n: int) -> np.ndarray:
@@ -93,7 +93,7 @@ def test_stage_encoder_quantises_and_adds_noise(cell: Cell) -> None:
 
 def test_dropouts_leave_the_observation_finite(plant: Plant, cell: Cell) -> None:
     """A blocked sensor for 0.5 s gives dropout flags and finite, predicted estimates."""
-    from twin.frames import se3
+    from twin.model.frames import se3
 
     sensing = Sensing(cell)
     for _ in range(30):

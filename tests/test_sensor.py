@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from twin.cell import Cell, Reflector, SensorBar
-from twin.errors import CellConfigError
-from twin.frames import se3, se3_inv, transform_points
-from twin.plant import Plant
-from twin.sensor import PhotogrammetrySensor, SensorConfig
+from twin.model.cell import Cell, Reflector, SensorBar
+from twin.model.errors import CellConfigError
+from twin.model.frames import se3, se3_inv, transform_points
+from twin.plant.plant import Plant
+from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
 
 
 def _pose_error(T_true: np.ndarray, T_meas: np.ndarray) -> np.ndarray:

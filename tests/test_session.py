@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from twin.cell import nominal_cell
+from twin.model.cell import nominal_cell
 from twin.web.session import Session
 
 

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from twin.cell import Cell
-from twin.follower_pblf import J_w
-from twin.frames import pose_from_T
-from twin.gains import GAIN_PRESETS, Gains
-from twin.serial_kinematics import arm_fk
-from twin.stability import stability_check
+from twin.model.cell import Cell
+from twin.control.pblf import J_w
+from twin.model.frames import pose_from_T
+from twin.control.gains import GAIN_PRESETS, Gains
+from twin.kinematics.serial import arm_fk
+from twin.control.stability import stability_check
 
 
 def _jw(cell: Cell) -> np.ndarray:

@@ -17,11 +17,11 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
-from twin.bullet import pybullet
-from twin.experiment import prepare, run_methods
-from twin.gains import gains_preset
-from twin.headless import PRESETS, Scenario
-from twin.loop import ClosedLoop, LoopConfig
+from twin.plant.bullet import pybullet
+from twin.run.experiment import prepare, run_methods
+from twin.control.gains import gains_preset
+from twin.run.cli import PRESETS, Scenario
+from twin.run.loop import ClosedLoop, LoopConfig
 
 
 def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -14,9 +14,9 @@ import time
 import numpy as np
 
 from planner.mandrels import builtin_mandrel
-from twin.cell import nominal_cell
-from twin.plant import Plant
-from twin.sensing import Sensing
+from twin.model.cell import nominal_cell
+from twin.plant.plant import Plant
+from twin.sensing.observer import Sensing
 
 
 def run(n: int = 2000) -> dict[str, float]:

@@ -15,9 +15,9 @@ import trimesh
 import viser
 from numpy.typing import NDArray
 
-from twin.cell import Cell
-from twin.description import all_parts, sensor_bar_mesh
-from twin.frames import quat_wxyz_from_R, se3_inv
+from twin.model.cell import Cell
+from twin.plant.description import all_parts, sensor_bar_mesh
+from twin.model.frames import quat_wxyz_from_R, se3_inv
 
 __all__ = ["CellScene", "FINDING_COLORS"]
 

@@ -29,12 +29,12 @@ from planner.feasibility import FeasibilityReport, check_feasibility
 from planner.mandrels import Mandrel
 from planner.otp import OtpParams, plan_otp
 from planner.trajectory import RelativeTrajectory
-from twin.cell import Cell
-from twin.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
-from twin.gains import Gains
-from twin.headless import Loaded, Scenario, load_scenario
-from twin.loop import METHODS, ClosedLoop, LoopConfig, Record, Sample
-from twin.metrics import pose_errors
+from twin.model.cell import Cell
+from twin.run.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
+from twin.control.gains import Gains
+from twin.run.cli import Loaded, Scenario, load_scenario
+from twin.run.loop import METHODS, ClosedLoop, LoopConfig, Record, Sample
+from twin.run.metrics import pose_errors
 
 __all__ = ["Settings", "Session", "SPEEDS"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from twin.errors import CellConfigError
+from twin.model.errors import CellConfigError
 
 __all__ = ["Gains", "GAIN_PRESETS", "gains_preset"]
 

@@ -29,10 +29,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.cell import Cell, Reflector
-from twin.errors import CellConfigError
-from twin.frames import se3_inv, transform_points, wrap_angle
-from twin.plant import Plant
+from twin.model.cell import Cell, Reflector
+from twin.model.errors import CellConfigError
+from twin.model.frames import se3_inv, transform_points, wrap_angle
+from twin.plant.plant import Plant
 
 __all__ = [
     "SensorConfig",

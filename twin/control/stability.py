@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.gains import Gains
+from twin.control.gains import Gains
 
 __all__ = ["StabilityReport", "stability_check"]
 

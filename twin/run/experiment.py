@@ -23,14 +23,14 @@ import numpy as np
 import trimesh
 
 from planner.feasibility import arm_course, follower_setpoints
-from twin.cell import Cell
-from twin.gains import gains_preset
-from twin.headless import DT, Loaded, Scenario, UsageError, load_scenario
-from twin.injection import CalibrationError, random_arm_error, true_cell
-from twin.loop import ClosedLoop, LoopConfig, Record, RunPlan
-from twin.metrics import AXES, error_stats, phase_masks, pose_errors, reduction_pct
-from twin.sensing import EncoderConfig, SensingConfig
-from twin.sensor import SensorConfig
+from twin.model.cell import Cell
+from twin.control.gains import gains_preset
+from twin.run.cli import DT, Loaded, Scenario, UsageError, load_scenario
+from twin.model.injection import CalibrationError, random_arm_error, true_cell
+from twin.run.loop import ClosedLoop, LoopConfig, Record, RunPlan
+from twin.run.metrics import AXES, error_stats, phase_masks, pose_errors, reduction_pct
+from twin.sensing.observer import EncoderConfig, SensingConfig
+from twin.sensing.sensor import SensorConfig
 
 __all__ = ["Prepared", "prepare", "run_method", "summarize", "write_report", "run_experiment"]
 

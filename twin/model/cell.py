@@ -3,7 +3,7 @@
 World frame = F_pb (parallel robot base: origin at the centre of the crank pivot circle, z up).
 All lengths [m], angles [rad] unless a field name says otherwise (``*_deg``). The nominal cell is
 ``nominal_cell()``; the true cell that pybullet simulates is derived from it by
-``twin.injection.true_cell`` (SPEC 3).
+``twin.model.injection.true_cell`` (SPEC 3).
 
 Layout (SPEC 1): the serial base 1.25 m along +x, turned to face the parallel robot; F_ref at the
 platform centre 0.30 m above the pivots; the sensor bar 2.6 m to the -y side and 1.5 m up, looking
@@ -19,9 +19,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.errors import CellConfigError
-from twin.frames import T_from_pose, rot_y, rot_zyx, se3, se3_inv
-from twin.frames import zyx_from_rot as _zyx
+from twin.model.errors import CellConfigError
+from twin.model.frames import T_from_pose, rot_y, rot_zyx, se3, se3_inv
+from twin.model.frames import zyx_from_rot as _zyx
 
 __all__ = [
     "ArmJoint",

@@ -13,10 +13,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.cell import ParallelRobot
-from twin.errors import KinematicsError
-from twin.gains import Gains
-from twin.rss_kinematics import rss_ik
+from twin.model.cell import ParallelRobot
+from twin.model.errors import KinematicsError
+from twin.control.gains import Gains
+from twin.kinematics.rss import rss_ik
 
 __all__ = ["LeaderCommand", "LeaderPD"]
 

@@ -19,15 +19,15 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from twin.cell import Cell
-from twin.errors import CellConfigError
-from twin.follower_nonc import NonCFollower, nonc_setpoint, sots_offsets
-from twin.follower_pblf import PBLFFollower, frame_increment, pose_error
-from twin.frames import T_from_pose, pose_from_T, se3_inv
-from twin.gains import Gains
-from twin.leader_control import LeaderPD
-from twin.plant import Plant, PlantConfig
-from twin.sensing import Sensing, SensingConfig
+from twin.model.cell import Cell
+from twin.model.errors import CellConfigError
+from twin.control.nonc import NonCFollower, nonc_setpoint, sots_offsets
+from twin.control.pblf import PBLFFollower, frame_increment, pose_error
+from twin.model.frames import T_from_pose, pose_from_T, se3_inv
+from twin.control.gains import Gains
+from twin.control.leader import LeaderPD
+from twin.plant.plant import Plant, PlantConfig
+from twin.sensing.observer import Sensing, SensingConfig
 
 __all__ = ["METHODS", "RunPlan", "LoopConfig", "Sample", "Record", "ClosedLoop"]
 

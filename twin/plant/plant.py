@@ -35,19 +35,19 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
-from twin.bullet import pybullet
-from twin.cell import Cell, nominal_cell
-from twin.description import mesh_files, mesh_obj_text, urdfs
-from twin.errors import CellConfigError, KinematicsError, PlantError
-from twin.frames import (
+from twin.plant.bullet import pybullet
+from twin.model.cell import Cell, nominal_cell
+from twin.plant.description import mesh_files, mesh_obj_text, urdfs
+from twin.model.errors import CellConfigError, KinematicsError, PlantError
+from twin.model.frames import (
     R_from_quat_xyzw,
     quat_xyzw_from_R,
     rot_z,
     se3,
     transform_points,
 )
-from twin.rss_kinematics import crank_tips, rss_fk, rss_ik
-from twin.serial_kinematics import arm_fk
+from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
+from twin.kinematics.serial import arm_fk
 
 __all__ = ["PlantConfig", "TruthFrames", "RayHits", "Contact", "LimitFlags", "Plant"]
 

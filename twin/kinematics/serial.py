@@ -12,9 +12,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.cell import Head, SerialArm
-from twin.errors import JointLimitError, SingularityError, WorkspaceError
-from twin.frames import R_to_rotvec, rot_x, rot_y, rot_z, rotvec_to_R
+from twin.model.cell import Head, SerialArm
+from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
+from twin.model.frames import R_to_rotvec, rot_x, rot_y, rot_z, rotvec_to_R
 
 __all__ = [
     "link_frames",

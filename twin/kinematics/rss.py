@@ -28,9 +28,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.cell import ParallelRobot
-from twin.errors import JointLimitError, SingularityError, WorkspaceError
-from twin.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
+from twin.model.cell import ParallelRobot
+from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
+from twin.model.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
 
 __all__ = [
     "LegPoints",

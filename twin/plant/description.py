@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from twin.cell import Cell
-from twin.frames import T_from_pose, se3, zyx_from_rot
+from twin.model.cell import Cell
+from twin.model.frames import T_from_pose, se3, zyx_from_rot
 
 __all__ = [
     "Part",

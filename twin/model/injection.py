@@ -10,9 +10,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twin.cell import ArmJoint, Cell, SerialArm
-from twin.errors import CellConfigError
-from twin.frames import pose_from_T, rot_zyx, rotvec_to_R, se3, zyx_from_rot
+from twin.model.cell import ArmJoint, Cell, SerialArm
+from twin.model.errors import CellConfigError
+from twin.model.frames import pose_from_T, rot_zyx, rotvec_to_R, se3, zyx_from_rot
 
 __all__ = ["CalibrationError", "ArmKinematicError", "random_arm_error", "true_cell"]
 

@@ -27,8 +27,8 @@ from planner.mandrels import BUILTIN_MANDRELS, Mandrel, builtin_mandrel
 from planner.otp import OtpParams, Plan, plan_otp
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
 from planner.trajectory_io import load_trajectory
-from twin.cell import Cell, nominal_cell
-from twin.errors import TwinError
+from twin.model.cell import Cell, nominal_cell
+from twin.model.errors import TwinError
 
 __all__ = [
     "UsageError",
@@ -334,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         if args.plan_only:
             return run_plan_only(sc, out)
-        from twin.experiment import run_experiment  # experiment imports this module: import late
+        from twin.run.experiment import run_experiment  # experiment imports this module: import late
 
         return run_experiment(sc, out)
     except (TwinError, TrajectoryError) as e:

@@ -40,8 +40,8 @@ from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 from scipy.linalg import block_diag
 
-from twin.errors import CellConfigError
-from twin.frames import T_from_pose, pose_from_T, wrap_angle
+from twin.model.errors import CellConfigError
+from twin.model.frames import T_from_pose, pose_from_T, wrap_angle
 
 __all__ = ["EstimatorConfig", "OrientationChart", "PoseFilter", "StageFilter"]
 
