@@ -26,14 +26,14 @@ from numpy.typing import NDArray
 
 from planner.otp import Plan
 from planner.trajectory import RelativeTrajectory
+from twin.control.nonc import nonc_setpoint
+from twin.kinematics.rss import rss_ik
+from twin.kinematics.serial import arm_ik, arm_jacobian, check_joint_limits, manipulability
 from twin.model.cell import Cell
 from twin.model.errors import JointLimitError, KinematicsError
-from twin.control.nonc import nonc_setpoint
 from twin.model.frames import T_ra
 from twin.plant.plant import Plant
-from twin.kinematics.rss import rss_ik
 from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
-from twin.kinematics.serial import arm_ik, arm_jacobian, check_joint_limits, manipulability
 
 __all__ = [
     "FeasibilityConfig",

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from twin.model.cell import Cell
-from twin.control.nonc import NonCFollower, nonc_setpoint, sots_offsets
-from twin.control.pblf import J_w, PBLFFollower, frame_increment, pose_error
-from twin.model.frames import T_from_pose, pose_from_T, rot_z, se3
 from twin.control.gains import GAIN_PRESETS, Gains
 from twin.control.leader import LeaderPD
+from twin.control.nonc import NonCFollower, nonc_setpoint, sots_offsets
+from twin.control.pblf import J_w, PBLFFollower, frame_increment, pose_error
 from twin.kinematics.rss import rss_ik
-from twin.sensing.observer import T_pe_ref
 from twin.kinematics.serial import arm_fk
+from twin.model.cell import Cell
+from twin.model.frames import T_from_pose, pose_from_T, rot_z, se3
+from twin.sensing.observer import T_pe_ref
 
 G = GAIN_PRESETS["sim"]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from twin.model.errors import CellConfigError
-from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
 from twin.model.frames import T_from_pose, pose_from_T, rot_x, wrap_angle
+from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
 
 DT = 0.03
 SIGMA = np.array([1e-4, 1e-4, 2e-4, 5e-4, 5e-4, 5e-4])  # [m, m, m, rad, rad, rad]

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
 from twin.model.errors import CellConfigError
 from twin.model.frames import rot_zyx
 from twin.model.injection import ArmKinematicError, CalibrationError, random_arm_error, true_cell
 from twin.plant.plant import Plant
-from twin.kinematics.serial import arm_fk
 
 
 def test_calibration_error_moves_then_turns_the_serial_base(cell: Cell) -> None:

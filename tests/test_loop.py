@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.run.experiment import prepare, run_method
 from twin.control.gains import GAIN_PRESETS
 from twin.run.cli import Scenario
+from twin.run.experiment import prepare, run_method
 from twin.run.loop import ClosedLoop, LoopConfig, RunPlan
 from twin.run.metrics import pose_errors
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from planner.mandrels import builtin_mandrel
+from twin.kinematics.rss import rss_fk, rss_ik
 from twin.model.cell import Cell
 from twin.model.errors import CellConfigError, PlantError, WorkspaceError
 from twin.model.frames import rot_z
 from twin.plant.plant import Plant, PlantConfig
-from twin.kinematics.rss import rss_fk, rss_ik
 
 
 def test_arm_joints_move_at_the_commanded_speed(plant: Plant) -> None:

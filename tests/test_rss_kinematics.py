@@ -7,10 +7,10 @@ import itertools
 import numpy as np
 import pytest
 
+from twin.kinematics.rss import leg_points, rss_fk, rss_ik
 from twin.model.cell import Cell, ParallelRobot
 from twin.model.errors import JointLimitError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T
-from twin.kinematics.rss import leg_points, rss_fk, rss_ik
 
 
 def test_ik_then_fk_round_trip_over_the_workspace_box(cell: Cell) -> None:

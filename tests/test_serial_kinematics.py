@@ -6,11 +6,11 @@ import numpy as np
 import pybullet
 import pytest
 
+from twin.kinematics.serial import arm_fk, arm_ik, arm_jacobian, check_joint_limits, manipulability
 from twin.model.cell import Cell
 from twin.model.errors import JointLimitError, WorkspaceError
 from twin.model.frames import R_to_rotvec, se3
 from twin.plant.plant import Plant
-from twin.kinematics.serial import arm_fk, arm_ik, arm_jacobian, check_joint_limits, manipulability
 
 
 def _random_q(cell: Cell, rng: np.random.Generator) -> np.ndarray:

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from twin.model.cell import Cell
-from twin.control.pblf import J_w
-from twin.model.frames import pose_from_T
 from twin.control.gains import GAIN_PRESETS, Gains
-from twin.kinematics.serial import arm_fk
+from twin.control.pblf import J_w
 from twin.control.stability import stability_check
+from twin.kinematics.serial import arm_fk
+from twin.model.cell import Cell
+from twin.model.frames import pose_from_T
 
 
 def _jw(cell: Cell) -> np.ndarray:

@@ -17,10 +17,10 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
-from twin.plant.bullet import pybullet
-from twin.run.experiment import prepare, run_methods
 from twin.control.gains import gains_preset
+from twin.plant.bullet import pybullet
 from twin.run.cli import PRESETS, Scenario
+from twin.run.experiment import prepare, run_methods
 from twin.run.loop import ClosedLoop, LoopConfig
 
 

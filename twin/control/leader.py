@@ -13,10 +13,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.model.cell import ParallelRobot
-from twin.model.errors import KinematicsError
 from twin.control.gains import Gains
 from twin.kinematics.rss import rss_ik
+from twin.model.cell import ParallelRobot
+from twin.model.errors import KinematicsError
 
 __all__ = ["LeaderCommand", "LeaderPD"]
 

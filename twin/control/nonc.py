@@ -21,12 +21,20 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.model.cell import Cell
-from twin.control.pblf import FollowerCommand, pose_error
-from twin.model.frames import T_from_pose, T_ra, damped_inverse, pose_from_T, rotvec_to_R, se3, se3_inv
 from twin.control.gains import Gains
-from twin.sensing.observer import T_pe_ref
+from twin.control.pblf import FollowerCommand, pose_error
 from twin.kinematics.serial import arm_fk_and_jacobian
+from twin.model.cell import Cell
+from twin.model.frames import (
+    T_from_pose,
+    T_ra,
+    damped_inverse,
+    pose_from_T,
+    rotvec_to_R,
+    se3,
+    se3_inv,
+)
+from twin.sensing.observer import T_pe_ref
 
 __all__ = ["NonCFollower", "nonc_setpoint", "SotsOffsets", "sots_offsets", "J_rob"]
 

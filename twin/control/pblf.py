@@ -33,13 +33,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.control.gains import Gains
+from twin.kinematics.rss import rss_fk
+from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.errors import KinematicsError
 from twin.model.frames import T_from_pose, T_ra, damped_inverse, pose_from_T, se3_inv, wrap_angle
-from twin.control.gains import Gains
-from twin.kinematics.rss import rss_fk
 from twin.sensing.observer import T_pe_ref
-from twin.kinematics.serial import arm_fk_and_jacobian
 
 __all__ = ["FollowerCommand", "PBLFFollower", "frame_increment", "pose_error", "J_w"]
 

@@ -35,9 +35,9 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
-from twin.plant.bullet import pybullet
+from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
+from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell, nominal_cell
-from twin.plant.description import mesh_files, mesh_obj_text, urdfs
 from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
@@ -46,8 +46,8 @@ from twin.model.frames import (
     se3,
     transform_points,
 )
-from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
-from twin.kinematics.serial import arm_fk
+from twin.plant.bullet import pybullet
+from twin.plant.description import mesh_files, mesh_obj_text, urdfs
 
 __all__ = ["PlantConfig", "TruthFrames", "RayHits", "Contact", "LimitFlags", "Plant"]
 

@@ -334,7 +334,9 @@ def main(argv: list[str] | None = None) -> int:
         out = Path(args.out)
         if args.plan_only:
             return run_plan_only(sc, out)
-        from twin.run.experiment import run_experiment  # experiment imports this module: import late
+        from twin.run.experiment import (
+            run_experiment,  # experiment imports this module: import late
+        )
 
         return run_experiment(sc, out)
     except (TwinError, TrajectoryError) as e:

@@ -23,10 +23,10 @@ import numpy as np
 import trimesh
 
 from planner.feasibility import arm_course, follower_setpoints
-from twin.model.cell import Cell
 from twin.control.gains import gains_preset
-from twin.run.cli import DT, Loaded, Scenario, UsageError, load_scenario
+from twin.model.cell import Cell
 from twin.model.injection import CalibrationError, random_arm_error, true_cell
+from twin.run.cli import DT, Loaded, Scenario, UsageError, load_scenario
 from twin.run.loop import ClosedLoop, LoopConfig, Record, RunPlan
 from twin.run.metrics import AXES, error_stats, phase_masks, pose_errors, reduction_pct
 from twin.sensing.observer import EncoderConfig, SensingConfig

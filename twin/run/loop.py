@@ -19,13 +19,13 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
-from twin.model.cell import Cell
-from twin.model.errors import CellConfigError
-from twin.control.nonc import NonCFollower, nonc_setpoint, sots_offsets
-from twin.control.pblf import PBLFFollower, frame_increment, pose_error
-from twin.model.frames import T_from_pose, pose_from_T, se3_inv
 from twin.control.gains import Gains
 from twin.control.leader import LeaderPD
+from twin.control.nonc import NonCFollower, nonc_setpoint, sots_offsets
+from twin.control.pblf import PBLFFollower, frame_increment, pose_error
+from twin.model.cell import Cell
+from twin.model.errors import CellConfigError
+from twin.model.frames import T_from_pose, pose_from_T, se3_inv
 from twin.plant.plant import Plant, PlantConfig
 from twin.sensing.observer import Sensing, SensingConfig
 

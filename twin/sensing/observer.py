@@ -20,13 +20,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
 from twin.model.errors import CellConfigError
-from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
 from twin.model.frames import T_from_pose, pose_from_T, rot_x, rot_z, se3, se3_inv
 from twin.plant.plant import Plant
+from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
 from twin.sensing.sensor import Measurement, PhotogrammetrySensor, SensorConfig
-from twin.kinematics.serial import arm_fk
 
 __all__ = ["EncoderConfig", "SensingConfig", "Observation", "Sensing", "T_pe_ref"]
 

@@ -21,15 +21,15 @@ from planner.mandrels import BUILTIN_MANDRELS
 from planner.section_course import course_from_section
 from planner.trajectory import TrajectoryLimits
 from planner.trajectory_io import MAX_FILE_BYTES, parse_trajectory
+from twin.control.gains import GAIN_PRESETS, Gains
+from twin.control.pblf import J_w
+from twin.control.stability import stability_check
+from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
 from twin.model.errors import TwinError
-from twin.control.pblf import J_w
 from twin.model.frames import T_from_pose, pose_from_T
-from twin.control.gains import GAIN_PRESETS, Gains
 from twin.run.loop import METHODS
 from twin.run.metrics import AXES, pose_errors
-from twin.kinematics.serial import arm_fk
-from twin.control.stability import stability_check
 from twin.web.scene import CellScene
 from twin.web.session import SPEEDS, Session
 

@@ -16,8 +16,8 @@ import viser
 from numpy.typing import NDArray
 
 from twin.model.cell import Cell
-from twin.plant.description import all_parts, sensor_bar_mesh
 from twin.model.frames import quat_wxyz_from_R, se3_inv
+from twin.plant.description import all_parts, sensor_bar_mesh
 
 __all__ = ["CellScene", "FINDING_COLORS"]
 

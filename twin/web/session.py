@@ -29,10 +29,10 @@ from planner.feasibility import FeasibilityReport, check_feasibility
 from planner.mandrels import Mandrel
 from planner.otp import OtpParams, plan_otp
 from planner.trajectory import RelativeTrajectory
-from twin.model.cell import Cell
-from twin.run.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
 from twin.control.gains import Gains
+from twin.model.cell import Cell
 from twin.run.cli import Loaded, Scenario, load_scenario
+from twin.run.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
 from twin.run.loop import METHODS, ClosedLoop, LoopConfig, Record, Sample
 from twin.run.metrics import pose_errors
 
