@@ -22,7 +22,7 @@ def build_twin(host: str, port: int) -> tuple[Any, Any]:
     from twin.model.cell import nominal_cell
     from twin.web.panel import Panel
     from twin.web.scene import CellScene
-    from twin.web.session import Session
+    from twin.web.session import Session, Settings
 
     cell = nominal_cell()
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
@@ -31,9 +31,10 @@ def build_twin(host: str, port: int) -> tuple[Any, Any]:
     server.initial_camera.position = (1.05, -1.95, 1.15)
     server.initial_camera.look_at = (0.35, 0.0, 0.45)
     server.initial_camera.up = (0.0, 0.0, 1.0)
-    scene = CellScene(server, cell, builtin_mandrel("d_prism", cell).mesh)
-    panel = Panel(server, cell, scene)
-    session = Session(cell, panel.on_scene, panel.on_plots)
+    settings = Settings()
+    scene = CellScene(server, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)
+    panel = Panel(server, cell, scene, settings.scenario)
+    session = Session(cell, panel.on_scene, panel.on_panel, settings)
     panel.bind(session)
     session.start()
     return server, session

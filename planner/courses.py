@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from planner.mandrels import DPrism, YShape
 from planner.trajectory import RelativeTrajectory, TrajectoryError
+from twin.model.control_interval import CONTROL_DT
 
 __all__ = [
     "SurfaceCurve",
@@ -63,7 +64,7 @@ def time_course(
     name: str,
     speed: float = PAPER_SPEED,
     ramp_s: float = 1.0,
-    dt: float = 0.03,
+    dt: float = CONTROL_DT,
 ) -> RelativeTrajectory:
     """Sample a surface curve in time: cosine speed ramps of ramp_s [s], cruise at speed [m/s]."""
     if not (speed > 0 and ramp_s >= 0 and dt > 0):
@@ -115,7 +116,10 @@ def time_course(
 
 
 def semicircle(
-    height: float = 0.255, d: DPrism | None = None, speed: float = PAPER_SPEED, dt: float = 0.03
+    height: float = 0.255,
+    d: DPrism | None = None,
+    speed: float = PAPER_SPEED,
+    dt: float = CONTROL_DT,
 ) -> RelativeTrajectory:
     """SPEC 10's semicircle: once round the D-prism at ``height`` [m] in F_ref, head normal to the wall."""
     d = d or DPrism()
@@ -136,7 +140,7 @@ def y_shape(
     branch_psi_deg: float = 75.0,
     branch_run: float = 0.08,
     speed: float = PAPER_SPEED,
-    dt: float = 0.03,
+    dt: float = CONTROL_DT,
 ) -> RelativeTrajectory:
     """SPEC 10's Y-shape course on the Y tube.
 
@@ -185,7 +189,7 @@ BUILTIN_TRAJECTORIES = {"semicircle": ("d_prism", semicircle), "y_shape": ("y_sh
 """Built-in course name -> (its mandrel, its builder)."""
 
 
-def builtin_trajectory(name: str, dt: float = 0.03) -> RelativeTrajectory:
+def builtin_trajectory(name: str, dt: float = CONTROL_DT) -> RelativeTrajectory:
     """A built-in course by name (``semicircle`` or ``y_shape``) sampled at dt [s]."""
     if name not in BUILTIN_TRAJECTORIES:
         raise TrajectoryError(

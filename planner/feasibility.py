@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -26,10 +27,10 @@ from numpy.typing import NDArray
 
 from planner.otp import Plan
 from planner.trajectory import RelativeTrajectory
-from twin.control.nonc import nonc_setpoint
 from twin.kinematics.rss import rss_ik
 from twin.kinematics.serial import arm_ik, arm_jacobian, check_joint_limits, manipulability
 from twin.model.cell import Cell
+from twin.model.cell_frames import follower_setpoint
 from twin.model.errors import JointLimitError, KinematicsError
 from twin.model.frames import T_ra
 from twin.plant.plant import Plant
@@ -37,25 +38,43 @@ from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
 
 __all__ = [
     "FeasibilityConfig",
+    "FindingKind",
     "Finding",
     "FeasibilityReport",
+    "ArmSweep",
+    "arm_course",
     "check_feasibility",
     "follower_setpoints",
-    "KINDS",
 ]
 
 Vec = NDArray[np.float64]
-KINDS = (
-    "leader_workspace",
-    "leader_joint_limit",
-    "unreachable",
-    "joint_limit",
-    "near_singular",
-    "collision",
-    "clearance",
-    "occluded",
-)
-"""Kinds of finding, each an error except ``clearance`` (a warning)."""
+
+
+class FindingKind(StrEnum):
+    """Kinds of finding, each an error except ``CLEARANCE`` (a warning). Values are the names
+    written in plan.json."""
+
+    LEADER_WORKSPACE = "leader_workspace"
+    """The 6-RSS has no assembly for the planned platform pose."""
+    LEADER_JOINT_LIMIT = "leader_joint_limit"
+    """A crank would leave its range."""
+    UNREACHABLE = "unreachable"
+    """The arm's IK finds no solution for the head's set-point."""
+    JOINT_LIMIT = "joint_limit"
+    """An arm joint would leave its range."""
+    NEAR_SINGULAR = "near_singular"
+    """Low arm manipulability, or T_ra (Eq. 33) near its lock."""
+    COLLISION = "collision"
+    """The head digs into the mandrel, or another arm link hits a body."""
+    CLEARANCE = "clearance"
+    """An arm link comes closer to a body than the margin (a warning)."""
+    OCCLUDED = "occluded"
+    """Too few reflectors of the platform or the head in view."""
+
+    @property
+    def is_error(self) -> bool:
+        """Whether a finding of this kind makes the plan infeasible."""
+        return self is not FindingKind.CLEARANCE
 
 
 @dataclass(frozen=True)
@@ -83,8 +102,8 @@ class Finding(NamedTuple):
     """Sample index."""
     t: float
     """Time [s]."""
-    kind: str
-    """One of ``KINDS``."""
+    kind: FindingKind
+    """What kind of problem."""
     detail: str
     """What exactly, with numbers and units."""
 
@@ -104,12 +123,12 @@ class FeasibilityReport(NamedTuple):
     @property
     def feasible(self) -> bool:
         """No error-kind finding (warnings allowed)."""
-        return not any(f.kind != "clearance" for f in self.findings)
+        return not any(f.kind.is_error for f in self.findings)
 
     @property
     def first_failure(self) -> Finding | None:
         """The first error-kind finding, or None."""
-        return next((f for f in self.findings if f.kind != "clearance"), None)
+        return next((f for f in self.findings if f.kind.is_error), None)
 
 
 class ArmSweep(NamedTuple):
@@ -117,7 +136,7 @@ class ArmSweep(NamedTuple):
 
     q: Vec
     """(N, 6) joint angles [rad], NaN from the first failure on."""
-    failure: tuple[int, str, str] | None
+    failure: tuple[int, FindingKind, str] | None
     """(sample, kind, message) of the first failure, or None."""
 
 
@@ -129,13 +148,13 @@ def _sweep(cell: Cell, T_sb_se: Vec, q0: Vec, every: int) -> ArmSweep:
         try:
             sol = arm_ik(cell.arm, cell.head, T_sb_se[k], prev, min_manipulability=0.0).q
         except JointLimitError as e:
-            return ArmSweep(q, (k, "joint_limit", str(e)))
+            return ArmSweep(q, (k, FindingKind.JOINT_LIMIT, str(e)))
         except KinematicsError as e:
-            return ArmSweep(q, (k, "unreachable", str(e)))
+            return ArmSweep(q, (k, FindingKind.UNREACHABLE, str(e)))
         try:
             check_joint_limits(cell.arm, sol)
         except JointLimitError as e:
-            return ArmSweep(q, (k, "joint_limit", str(e)))
+            return ArmSweep(q, (k, FindingKind.JOINT_LIMIT, str(e)))
         q[k] = prev = sol
     return ArmSweep(q, None)
 
@@ -200,7 +219,11 @@ def arm_course(cell: Cell, T_sb_se: Vec, every: int = 1) -> ArmSweep:
     if best is None:
         return ArmSweep(
             np.full((len(T_sb_se), 6), np.nan),
-            (0, "unreachable", f"no start configuration of the arm reaches it ({last_error})"),
+            (
+                0,
+                FindingKind.UNREACHABLE,
+                f"no start configuration of the arm reaches it ({last_error})",
+            ),
         )
     return best
 
@@ -210,7 +233,7 @@ def follower_setpoints(cell: Cell, traj: RelativeTrajectory, plan: Plan) -> Vec:
     T_ref_se = traj.matrices()
     return np.array(
         [
-            nonc_setpoint(cell, plan.p_dp[k], float(plan.theta_d[k]), T_ref_se[k])
+            follower_setpoint(cell, plan.p_dp[k], float(plan.theta_d[k]), T_ref_se[k])
             for k in range(len(traj))
         ]
     )
@@ -222,8 +245,14 @@ def check_feasibility(
     plan: Plan,
     mandrel_mesh: trimesh.Trimesh | None,
     config: FeasibilityConfig | None = None,
+    *,
+    arm: ArmSweep | None = None,
 ) -> FeasibilityReport:
-    """Check every (every-th) sample of a plan against the nominal cell; see the module docstring."""
+    """Check every (every-th) sample of a plan against the nominal cell; see the module docstring.
+
+    arm: the arm's path along this course if already computed (``arm_course`` with the same
+    ``every``); computed here otherwise.
+    """
     cfg = config or FeasibilityConfig()
     n = len(traj)
     findings: list[Finding] = []
@@ -233,22 +262,23 @@ def check_feasibility(
     sensor = PhotogrammetrySensor(cell, SensorConfig(pixel_noise_px=0.0))
     every = max(1, cfg.every)
     T_sb_se = follower_setpoints(cell, traj, plan)
-    arm = arm_course(cell, T_sb_se, every)
+    if arm is None:
+        arm = arm_course(cell, T_sb_se, every)
     with Plant(cell, mandrel_mesh) as plant:
         for k in range(0, n, every):
             t = float(traj.t[k])
 
-            def add(kind: str, detail: str, k: int = k, t: float = t) -> None:
+            def add(kind: FindingKind, detail: str, k: int = k, t: float = t) -> None:
                 findings.append(Finding(k, t, kind, detail))
 
             p_p = plan.p_dp[k]
             try:
                 q_cr[k] = rss_ik(cell.leader, p_p)
             except JointLimitError as e:
-                add("leader_joint_limit", str(e))
+                add(FindingKind.LEADER_JOINT_LIMIT, str(e))
                 continue
             except KinematicsError as e:
-                add("leader_workspace", str(e))
+                add(FindingKind.LEADER_WORKSPACE, str(e))
                 continue
             sol = arm.q[k]
             if arm.failure is not None and k >= arm.failure[0]:
@@ -263,20 +293,20 @@ def check_feasibility(
             w = manipulability(arm_jacobian(cell.arm, cell.head, sol))
             if w < cfg.min_manipulability:
                 add(
-                    "near_singular",
+                    FindingKind.NEAR_SINGULAR,
                     f"arm manipulability {w:.4f} m^3 < {cfg.min_manipulability} (wrist or elbow alignment)",
                 )
             g, b = traj.poses[k, 3], traj.poses[k, 4]
             c = np.linalg.cond(T_ra(g, b))
             if not c < cfg.max_tra_cond:
                 add(
-                    "near_singular",
+                    FindingKind.NEAR_SINGULAR,
                     f"T_ra (Eq. 33) condition number {c:.0f} > {cfg.max_tra_cond:.0f}: beta_r = {math.degrees(b):.1f} deg is near +-90 deg",
                 )
             try:
                 plant.reset(sol, p_p, float(plan.theta_d[k]))
             except KinematicsError as e:  # pragma: no cover - IK above already passed
-                add("leader_workspace", str(e))
+                add(FindingKind.LEADER_WORKSPACE, str(e))
                 continue
             closest: dict[tuple[str, str], float] = {}
             for ct in plant.contacts(cfg.link_clearance_m):
@@ -285,14 +315,14 @@ def check_feasibility(
             for (a, b), d in sorted(closest.items()):
                 if a == "follower/head" and b == "mandrel":
                     if d < -cfg.head_penetration_m:
-                        add("collision", f"head digs {-d * 1e3:.1f} mm into the mandrel")
+                        add(FindingKind.COLLISION, f"head digs {-d * 1e3:.1f} mm into the mandrel")
                 elif d < 0:
-                    add("collision", f"{a} hits {b} ({-d * 1e3:.1f} mm deep)")
+                    add(FindingKind.COLLISION, f"{a} hits {b} ({-d * 1e3:.1f} mm deep)")
                 else:
-                    add("clearance", f"{a} only {d * 1e3:.1f} mm from {b}")
+                    add(FindingKind.CLEARANCE, f"{a} only {d * 1e3:.1f} mm from {b}")
             m = sensor.measure(plant)
             visible[k] = (int(m.platform.visible.sum()), int(m.head.visible.sum()))
             for obj, om in (("platform", m.platform), ("head", m.head)):
                 if om.T_ps_obj is None:
-                    add("occluded", f"{obj}: {om.reason}")
+                    add(FindingKind.OCCLUDED, f"{obj}: {om.reason}")
     return FeasibilityReport(findings, q_arm, q_cr, visible)

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from planner.courses import PAPER_SPEED, SurfaceCurve, time_course
 from planner.trajectory import RelativeTrajectory, TrajectoryError
+from twin.model.control_interval import CONTROL_DT
 
 __all__ = ["section_curves", "course_from_section"]
 
@@ -87,7 +88,7 @@ def course_from_section(
     normal: ArrayLike,
     *,
     speed: float = PAPER_SPEED,
-    dt: float = 0.03,
+    dt: float = CONTROL_DT,
     smooth_m: float = 0.004,
     reverse: bool = False,
     name: str = "section",

@@ -19,9 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
+from twin.model.control_interval import CONTROL_DT
 
 __all__ = [
     "MAX_FILE_BYTES",
+    "accept_trajectory",
     "load_trajectory",
     "parse_trajectory",
     "parse_csv",
@@ -243,10 +245,20 @@ def parse_trajectory(data: bytes, name: str) -> RelativeTrajectory:
     raise TrajectoryError(f"{name}: unknown trajectory format '{suffix}'; use a .csv or .json file")
 
 
-def load_trajectory(
-    path: str | Path, limits: TrajectoryLimits | None = None, dt: float = 0.03
+def accept_trajectory(
+    data: bytes, name: str, limits: TrajectoryLimits | None = None, dt: float = CONTROL_DT
 ) -> RelativeTrajectory:
-    """Load a trajectory file and check it against the limits (resampling at dt [s] for that)."""
+    """The one routine every trajectory file and upload goes through: parse the bytes (format by
+    the name's extension), check them against the limits and resample them to dt [s]."""
+    traj = parse_trajectory(data, name)
+    traj.check_limits(limits or TrajectoryLimits(), dt)
+    return traj.resample(dt)
+
+
+def load_trajectory(
+    path: str | Path, limits: TrajectoryLimits | None = None, dt: float = CONTROL_DT
+) -> RelativeTrajectory:
+    """``accept_trajectory`` on a file path (its size checked before it is read)."""
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -257,9 +269,7 @@ def load_trajectory(
         data = p.read_bytes()
     except OSError as e:
         raise TrajectoryError(f"{p}: cannot read the file ({e.strerror})") from None
-    traj = parse_trajectory(data, str(p))
-    traj.check_limits(limits or TrajectoryLimits(), dt)
-    return traj
+    return accept_trajectory(data, str(p), limits, dt)
 
 
 def _to_units(traj: RelativeTrajectory, length: str, angle: str) -> np.ndarray:

@@ -17,11 +17,12 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
-from twin.control.gains import gains_preset
+from twin.control.registry import METHOD_KEYS
+from twin.model.control_interval import CONTROL_DT
 from twin.plant.bullet import pybullet
-from twin.run.cli import PRESETS, Scenario
-from twin.run.experiment import prepare, run_methods
-from twin.run.loop import ClosedLoop, LoopConfig
+from twin.run.build import build_loop, prepare_scenario
+from twin.run.experiment import run_methods
+from twin.run.scenario import Scenario
 
 
 def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -37,21 +38,12 @@ def _timed(acc: dict[str, float], key: str, fn: Callable[..., Any]) -> Callable[
 
 def bench_method(prep: Any, method: str) -> dict[str, float]:
     """Per-sample split [ms] and real-time factor of one method's full run."""
-    sc = prep.scenario
-    cfg = LoopConfig(
-        method=method, gains=gains_preset(sc.gains), settle_s=sc.settle_s, hold_s=sc.hold_s
-    )
-    loop = ClosedLoop(
-        prep.true, prep.nominal, prep.run_plan, cfg, mandrel_mesh=prep.loaded.mandrel.mesh
-    )
+    loop = build_loop(prep, method)
     acc: dict[str, float] = defaultdict(float)
     loop.plant.step = _timed(acc, "physics", loop.plant.step)  # type: ignore[method-assign]
-    loop.sensing.sensor.measure = _timed(acc, "sensing", loop.sensing.sensor.measure)  # type: ignore[method-assign]
-    loop.sensing.sample = _timed(acc, "sensing+estimation", loop.sensing.sample)  # type: ignore[method-assign]
-    loop.leader.step = _timed(acc, "control", loop.leader.step)  # type: ignore[method-assign]
-    for f in (loop.pblf, loop.nonc):
-        if f is not None:
-            f.step = _timed(acc, "control", f.step)  # type: ignore[method-assign]
+    loop.observer.sensor.measure = _timed(acc, "sensing", loop.observer.sensor.measure)  # type: ignore[method-assign]
+    loop.observer.sample = _timed(acc, "sensing+estimation", loop.observer.sample)  # type: ignore[method-assign]
+    loop.method.step = _timed(acc, "control", loop.method.step)  # type: ignore[method-assign]
     t0 = time.perf_counter()
     n = 0
     while not loop.done:
@@ -75,16 +67,15 @@ def bench_method(prep: Any, method: str) -> dict[str, float]:
         "estimation_ms": round(est * ms, 3),
         "control_ms": round(acc["control"] * ms, 3),
         "rest_ms": round(rest * ms, 3),
-        "realtime_factor": round(n * 0.03 / wall, 1),
+        "realtime_factor": round(n * CONTROL_DT / wall, 1),
         "loop_over_bare_pybullet": round(wall / bare, 1),
     }
 
 
 def main() -> None:
     """Print one JSON line per method, and one for the parallel run."""
-    sc = Scenario(**{"preset": "paper-sim", **PRESETS["paper-sim"]})  # type: ignore[arg-type]
-    prep = prepare(sc)
-    for m in ("pblf", "pblf_ff", "nonc", "sots"):
+    prep = prepare_scenario(Scenario.from_preset("paper-sim"))
+    for m in METHOD_KEYS:
         # This machine is shared: timings move by tens of percent between runs. Report the
         # fastest of three full runs (the least disturbed), with its own split.
         best = min((bench_method(prep, m) for _ in range(3)), key=lambda r: r["sample_ms"])
@@ -93,8 +84,8 @@ def main() -> None:
     t0 = time.perf_counter()
     results = run_methods(prep, methods, parallel=True)
     par = time.perf_counter() - t0
-    serial = sum(w for _, w in results.values())
-    sim = len(next(iter(results.values()))[0].t) * 0.03
+    serial = sum(r.wall_s or 0.0 for r in results.values())
+    sim = len(next(iter(results.values())).record) * CONTROL_DT
     print(json.dumps({"bench": "loop_parallel", "methods": list(methods), "cpus": os.cpu_count(), "wall_s": round(par, 2),
                       "sum_of_method_walls_s": round(serial, 2), "simulated_s_each": round(sim, 2)}))  # fmt: skip
 

@@ -16,7 +16,7 @@ import numpy as np
 from planner.mandrels import builtin_mandrel
 from twin.model.cell import nominal_cell
 from twin.plant.plant import Plant
-from twin.sensing.observer import Sensing
+from twin.sensing.observer import Observer
 
 
 def run(n: int = 2000) -> dict[str, float]:
@@ -24,7 +24,7 @@ def run(n: int = 2000) -> dict[str, float]:
     machine is shared and timings move between batches)."""
     cell = nominal_cell()
     with Plant(cell, builtin_mandrel("d_prism", cell).mesh) as plant:
-        sensing = Sensing(cell)
+        sensing = Observer(cell)
         plant.command(np.full(6, 0.01), np.full(6, 0.005), 0.2)
         batches_total, batches_meas = [], []
         for _ in range(5):

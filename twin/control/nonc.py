@@ -1,49 +1,30 @@
-"""The Non-Coordination follower (Eq. 52) and the SOTS set-point synchronisation (reconstruction).
+"""Non-Coordination, Non-C (Eq. 52): the follower tracks an offline plan with its own encoders.
 
-**Non-C**: no link between the robots. The follower's set-point in F_sb is planned offline from the
-relative trajectory, the leader's *desired* trajectory and the *nominal* calibration:
-T_sb_se,d = inv(T_pb_sb,nominal) T_pb_pe(p_d,p) T_pe_ref(theta_d) T_ref_se(p^d_r,s); feedback from
-the arm's own encoders (FK): e_s = p_d,s - p_s,
-u_s2 = inv(J_rob) (k_s3 e_s(k) + k_s4 (e_s(k) - e_s(k-1)))  (Eq. 52),
+No link between the robots. The follower's set-point in F_sb is planned offline from the relative
+trajectory, the leader's *desired* trajectory and the *nominal* calibration
+(``twin.model.cell_frames.follower_setpoint``); feedback from the arm's encoders (FK):
+e_s = p_d,s - p_s, u_s2 = inv(J_rob) (k_s3 e_s(k) + k_s4 (e_s(k) - e_s(k-1)))  (Eq. 52),
 with J_rob the Euler-rate Jacobian of the head tip in F_sb. As printed, Eq. 52 has no feedforward.
-
-**SOTS** (Zhang, Xie & Hoa 2018) is not available to us; this is our documented reconstruction of
-what the CEP paper says of it: the offline plans of both robots as in Non-C, plus an online
-synchronisation that measures the relative error with the sensor and splits a proportional
-correction (no integral action) between the two set-points: the follower's moves by w_f e_rel, the
-leader's by -w_l e_rel (position), so the residual settles near e_cal / (1 + w_f + w_l).
 """
 
 from __future__ import annotations
-
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from twin.control.gains import Gains
-from twin.control.pblf import FollowerCommand, pose_error
+from twin.control.leader import LeaderPD
+from twin.control.method import Command, FollowerCommand, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
-from twin.model.frames import (
-    T_from_pose,
-    T_ra,
-    damped_inverse,
-    pose_from_T,
-    rotvec_to_R,
-    se3,
-    se3_inv,
-)
-from twin.sensing.observer import T_pe_ref
+from twin.model.cell_frames import follower_setpoint
+from twin.model.frames import T_ra, damped_inverse, pose_from_T
+from twin.model.pose_error import pose_error
+from twin.sensing.observer import Observation
 
-__all__ = ["NonCFollower", "nonc_setpoint", "SotsOffsets", "sots_offsets", "J_rob"]
+__all__ = ["J_rob", "NonCFollower", "NonC"]
 
 Vec = NDArray[np.float64]
-
-
-def nonc_setpoint(cell: Cell, p_dp: Vec, theta_d: float, T_ref_se_d: Vec) -> Vec:
-    """T_sb_se,d (4, 4) through the nominal calibration (Eq. 52's offline follower plan)."""
-    return se3_inv(cell.T_pb_sb) @ T_from_pose(p_dp) @ T_pe_ref(theta_d) @ T_ref_se_d
 
 
 def J_rob(Jg: Vec, p_s: Vec) -> Vec:
@@ -75,33 +56,17 @@ class NonCFollower:
         return FollowerCommand(u, e, damped)
 
 
-class SotsOffsets(NamedTuple):
-    """SOTS's set-point corrections for one sample."""
+class NonC:
+    """Non-C: leader PD towards its plan, follower towards its offline plan; no sensor link."""
 
-    T_sb_se_d: Vec
-    """(4, 4) the follower's corrected set-point in F_sb."""
-    p_dp: Vec
-    """(6,) the leader's corrected set-point in F_pb [m, rad]."""
+    def __init__(self, cell: Cell, gains: Gains) -> None:
+        self.cell = cell
+        self.leader = LeaderPD(cell.leader, gains)
+        self.follower = NonCFollower(cell, gains)
 
-
-def sots_offsets(
-    cell: Cell, gains: Gains, T_sb_se_d: Vec, p_dp: Vec, theta_d: float, e_rel: Vec | None
-) -> SotsOffsets:
-    """Split the measured relative error e_rel (6,) in F_ref between follower and leader set-points.
-
-    Follower: its set-point moves by w_f e (position, and the small rotation of the angle error),
-    mapped into F_sb through the nominal plan. Leader: its position set-point moves by -w_l e,
-    mapped into F_pb through its plan (moving the mandrel towards the head).
-    """
-    if e_rel is None:
-        return SotsOffsets(T_sb_se_d, np.asarray(p_dp, float))
-    T_pb_ref = T_from_pose(p_dp) @ T_pe_ref(theta_d)
-    R_sb_ref = se3_inv(cell.T_pb_sb)[:3, :3] @ T_pb_ref[:3, :3]
-    dp_sb = gains.sots_w_f * (R_sb_ref @ e_rel[:3])
-    # Angle error -> small rotation vector in F_ref (Eq. 33 at the set-point's angles), into F_sb.
-    p_ref = pose_from_T(se3_inv(T_pb_ref) @ cell.T_pb_sb @ T_sb_se_d)
-    w_sb = gains.sots_w_f * (R_sb_ref @ (T_ra(p_ref[3], p_ref[4]) @ e_rel[3:]))
-    T = se3(rotvec_to_R(w_sb) @ T_sb_se_d[:3, :3], T_sb_se_d[:3, 3] + dp_sb)
-    p_l = np.asarray(p_dp, float).copy()
-    p_l[:3] -= gains.sots_w_l * (T_pb_ref[:3, :3] @ e_rel[:3])
-    return SotsOffsets(T, p_l)
+    def step(self, obs: Observation, sp: SetPoint) -> Command:
+        """Both robots' commands for one sample."""
+        T_sb_se_d = follower_setpoint(self.cell, sp.p_dp, sp.theta_d, sp.T_ref_se_d)
+        lead = self.leader.step(sp.p_dp, sp.theta_d, obs.p_p, obs.q_cranks, obs.theta)
+        fol = self.follower.step(obs.q_arm, T_sb_se_d)
+        return Command(fol.u, lead.u_cranks, lead.u_stage, sp.p_dp, fol.damped)

@@ -19,8 +19,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.control.gains import Gains
+from twin.control.pblf import J_w
+from twin.kinematics.serial import arm_fk
+from twin.model.cell import Cell
+from twin.model.control_interval import CONTROL_DT
+from twin.model.frames import pose_from_T
 
-__all__ = ["StabilityReport", "stability_check"]
+__all__ = ["StabilityReport", "stability_check", "stability_at_home"]
 
 Vec = NDArray[np.float64]
 
@@ -43,7 +48,7 @@ class StabilityReport(NamedTuple):
     lambda + k_s2) (SPEC 7; 0.41 s for the sim gains, 8.2 mm at 20 mm/s)."""
 
 
-def stability_check(gains: Gains, J_w: Vec, dt: float = 0.03) -> StabilityReport:
+def stability_check(gains: Gains, J_w: Vec, dt: float = CONTROL_DT) -> StabilityReport:
     """Both checks for a gain set at a pose whose task Jacobian is J_w (6, 6); dt [s]."""
     g = gains
     J = np.asarray(J_w, dtype=float)
@@ -59,3 +64,10 @@ def stability_check(gains: Gains, J_w: Vec, dt: float = 0.03) -> StabilityReport
     denom = g.k_s1 * g.lam + g.k_s2
     lag = dt / denom if denom > 0 else float("inf")
     return StabilityReport(m2 < 0 and m4 < 0, -m2, -m4, rho, rho < 1.0, lag)
+
+
+def stability_at_home(cell: Cell, gains: Gains) -> StabilityReport:
+    """``stability_check`` with the task Jacobian of the arm at its home configuration."""
+    q = np.array(cell.arm.home_q)
+    T = arm_fk(cell.arm, cell.head, q)
+    return stability_check(gains, J_w(cell, q, T[:3, :3], pose_from_T(T)))

@@ -1,7 +1,9 @@
-"""Domain exceptions: one base class, one subclass per kind of problem.
+"""Domain exceptions: one base class, one subclass per kind of problem; and ``shown``.
 
-Every message says what is wrong, where (leg, joint, file, line, field) and how to fix it. The
-faces (CLI, web twin) catch ``TwinError`` and show its message; anything else is a bug.
+Every message says what is wrong, where (leg, joint, file, line, field, option) and how to fix it.
+The faces (command line, web twin) catch ``TwinError`` and show its message; anything else is a
+bug. Values quoted in messages go through ``shown``, which cuts them to a few dozen characters,
+so a file cell of a million digits cannot become a million-character message.
 """
 
 from __future__ import annotations
@@ -15,7 +17,23 @@ __all__ = [
     "JointLimitError",
     "PlantError",
     "MeshError",
+    "RangeError",
+    "ScenarioError",
+    "CourseError",
+    "shown",
 ]
+
+
+def shown(value: object, max_len: int = 40) -> str:
+    """A value for a message: numbers as Python writes them, text in quotes with its line breaks
+    escaped; at most max_len characters in all (cut with '...')."""
+    if isinstance(value, str):
+        body = value.replace("\\", "\\\\").replace("\n", "\\n").replace("\r", "\\r")
+        if len(body) > max_len - 2:
+            body = body[: max_len - 5] + "..."
+        return f"'{body}'"
+    text = repr(value).replace("\n", "\\n")
+    return text if len(text) <= max_len else text[: max_len - 3] + "..."
 
 
 class TwinError(Exception):
@@ -48,3 +66,31 @@ class PlantError(TwinError):
 
 class MeshError(TwinError, ValueError):
     """A mesh is empty, degenerate, non-finite, absurdly sized or too large."""
+
+
+class ScenarioError(TwinError, ValueError):
+    """A scenario setting is wrong. ``field`` names it, so a face can say which option or control."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+        """The scenario field (or gain) at fault, e.g. ``arm_error_mm`` or ``k_s1``."""
+
+
+class RangeError(ScenarioError):
+    """A number lies outside its documented range (``twin.model.ranges.NumberRange``).
+
+    The parts are kept apart so that a face can name the setting its own way (an option, a
+    field of the page): ``f"{option} must be {e.range_text}, got {e.value_text}"``.
+    """
+
+    def __init__(self, field: str, range_text: str, value_text: str) -> None:
+        super().__init__(field, f"{field} must be {range_text}, got {value_text}")
+        self.range_text = range_text
+        """The accepted range as users read it ('in [0, 5] mm')."""
+        self.value_text = value_text
+        """The value given, cut to a few dozen characters."""
+
+
+class CourseError(TwinError):
+    """A course cannot be run in this cell (for example the arm cannot reach its start)."""

@@ -13,8 +13,24 @@ import numpy as np
 from twin.model.cell import ArmJoint, Cell, SerialArm
 from twin.model.errors import CellConfigError
 from twin.model.frames import pose_from_T, rot_zyx, rotvec_to_R, se3, zyx_from_rot
+from twin.model.ranges import NumberRange
 
-__all__ = ["CalibrationError", "ArmKinematicError", "random_arm_error", "true_cell"]
+__all__ = [
+    "CALIB_SHIFT_MM",
+    "CALIB_TURN_DEG",
+    "ARM_ERROR_MM",
+    "CalibrationError",
+    "ArmKinematicError",
+    "random_arm_error",
+    "true_cell",
+]
+
+CALIB_SHIFT_MM = NumberRange(-500.0, 500.0, "mm")
+"""Accepted serial-base translation error per axis: beyond half a metre it is not a calibration."""
+CALIB_TURN_DEG = NumberRange(-30.0, 30.0, "deg")
+"""Accepted serial-base rotation error per axis."""
+ARM_ERROR_MM = NumberRange(0.0, 5.0, "mm")
+"""Accepted scale of the arm's kinematic error: real arms are accurate to tenths of a mm."""
 
 
 @dataclass(frozen=True)
@@ -40,17 +56,12 @@ class CalibrationError:
     """Rotation error about F_pb z [rad]."""
 
     def __post_init__(self) -> None:
-        for name in ("dx", "dy", "dz", "rx", "ry", "rz"):
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise CellConfigError(f"calibration error: {name} must be finite, got {v}")
-        if max(abs(self.dx), abs(self.dy), abs(self.dz)) > 0.5:
-            raise CellConfigError(
-                "calibration error: translations above 500 mm are not a calibration error"
-            )
-        if max(abs(self.rx), abs(self.ry), abs(self.rz)) > math.radians(30):
-            raise CellConfigError(
-                "calibration error: rotations above 30 deg are not a calibration error"
+        # Checked in the units of the ranges, rounded so that mm/deg -> SI -> mm/deg stays inside.
+        for name in ("dx", "dy", "dz"):
+            CALIB_SHIFT_MM.check(f"calibration error {name}", round(getattr(self, name) * 1e3, 9))
+        for name in ("rx", "ry", "rz"):
+            CALIB_TURN_DEG.check(
+                f"calibration error {name}", round(math.degrees(getattr(self, name)), 9)
             )
 
     @classmethod
@@ -107,8 +118,7 @@ def random_arm_error(scale_m: float, seed: int) -> ArmKinematicError:
     order at the tip); zero offsets are scaled so that each moves the tip by about scale_m
     (divided by a 1 m lever).
     """
-    if scale_m < 0 or not math.isfinite(scale_m):
-        raise CellConfigError(f"arm error scale must be >= 0 and finite, got {scale_m} m")
+    ARM_ERROR_MM.check("arm error scale", round(scale_m * 1e3, 9))
     rng = np.random.default_rng(seed)
     off = rng.normal(0.0, scale_m / math.sqrt(3.0), size=(6, 3))
     zero = rng.normal(0.0, scale_m / 1.0, size=6)

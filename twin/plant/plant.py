@@ -38,18 +38,27 @@ from numpy.typing import ArrayLike, NDArray
 from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell, nominal_cell
+from twin.model.cell_frames import T_pe_ref
+from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
     quat_xyzw_from_R,
-    rot_z,
     se3,
     transform_points,
 )
 from twin.plant.bullet import pybullet
 from twin.plant.description import mesh_files, mesh_obj_text, urdfs
 
-__all__ = ["PlantConfig", "TruthFrames", "RayHits", "Contact", "LimitFlags", "Plant"]
+__all__ = [
+    "PlantConfig",
+    "TruthFrames",
+    "RayHits",
+    "Contact",
+    "LimitFlags",
+    "PartPoses",
+    "Plant",
+]
 
 Vec = NDArray[np.float64]
 
@@ -58,7 +67,7 @@ Vec = NDArray[np.float64]
 class PlantConfig:
     """How the plant steps."""
 
-    control_dt: float = 0.03
+    control_dt: float = CONTROL_DT
     """Control interval [s] (the C-Track's fastest sample)."""
     substeps: int = 3
     """Physics steps per control interval (3 -> 10 ms steps); dt_phys = control_dt / substeps.
@@ -138,13 +147,27 @@ class LimitFlags(NamedTuple):
     """The cranks asked for a pose with no assembly; they were held."""
 
 
-@functools.lru_cache(maxsize=4)
-def _mesh_dir(parts_cell: Cell) -> Path:
-    """Per-process folder with the OBJ meshes of a cell's parts (written once)."""
-    root = Path(tempfile.mkdtemp(prefix="afp_twin_meshes_"))
-    for name, mesh in mesh_files(parts_cell).items():
-        (root / f"{name}.obj").write_text(mesh_obj_text(mesh))
-    return root
+class PartPoses(NamedTuple):
+    """World poses (4, 4) in F_pb of every visible part, for a viewer (the web twin's scene)."""
+
+    arm_base: Vec
+    """(4, 4) the arm's base (true)."""
+    arm_links: Vec
+    """(7, 4, 4) arm links 1 to 6, then the head (link frames, as in the URDF)."""
+    cranks: Vec
+    """(6, 4, 4) the leader's cranks."""
+    rods: Vec
+    """(6, 4, 4) the leader's rods (z along the rod, from crank tip to platform joint)."""
+    platform: Vec
+    """(4, 4) the platform, F_pe."""
+    stage: Vec
+    """(4, 4) the stage, F_ref."""
+
+
+@functools.lru_cache(maxsize=2)
+def _mesh_texts(parts_cell: Cell) -> dict[str, str]:
+    """OBJ texts of a cell's part meshes, made once per process and kept in memory."""
+    return {name: mesh_obj_text(mesh) for name, mesh in mesh_files(parts_cell).items()}
 
 
 class Plant:
@@ -191,13 +214,22 @@ class Plant:
             solverResidualThreshold=1e-12,
             physicsClientId=c,
         )
-        mesh_dir = _mesh_dir(nominal_cell())
-        self._tmp = tempfile.TemporaryDirectory(prefix="afp_twin_urdf_")
+        # pybullet reads the URDFs and their meshes while loading them, never later: they live in
+        # a temporary folder that is gone when loading ends (also on an error or Ctrl-C).
+        with tempfile.TemporaryDirectory(prefix="afp_twin_urdf_") as tmp:
+            self._load_bodies(Path(tmp))
+        self._finish_build(mandrel_mesh)
+
+    def _load_bodies(self, folder: Path) -> None:
+        """Write the cell's descriptions into folder and load them into this client."""
+        c = self._cid
+        parts = nominal_cell()  # part shapes are nominal; the true cell moves the joints
+        for name, text in _mesh_texts(parts).items():
+            (folder / f"{name}.obj").write_text(text)
         paths = {}
-        for name, text in urdfs(self.cell, str(mesh_dir), parts_cell=nominal_cell()).items():
-            p = Path(self._tmp.name) / f"{name}.urdf"
-            p.write_text(text)
-            paths[name] = str(p)
+        for name, text in urdfs(self.cell, str(folder), parts_cell=parts).items():
+            paths[name] = str(folder / f"{name}.urdf")
+            (folder / f"{name}.urdf").write_text(text)
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
         T_sb = self.cell.T_pb_sb
         self.arm = pybullet.loadURDF(
@@ -218,6 +250,9 @@ class Plant:
             pybullet.loadURDF(paths["rss_rod"], useFixedBase=True, flags=flags, physicsClientId=c)
             for _ in range(6)
         ]
+
+    def _finish_build(self, mandrel_mesh: trimesh.Trimesh | None) -> None:
+        c = self._cid
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
                 # pybullet's default 0.04 link damping would act as drag on the servos; a zero
@@ -525,9 +560,7 @@ class Plant:
         Composed here in double precision; pybullet's own stage link pose (``stage_link_T``) agrees
         to ~1e-7, the precision of its link states, see tests/test_plant.py.
         """
-        T_pe_ref = np.eye(4)
-        T_pe_ref[:3, :3] = rot_z(-self.stage_theta())
-        return self._T_pb_pe @ T_pe_ref
+        return self._T_pb_pe @ T_pe_ref(self.stage_theta())
 
     def stage_link_T(self) -> Vec:
         """pybullet's own pose (4, 4) of the stage link (a cross-check of ``T_pb_ref``)."""
@@ -562,29 +595,31 @@ class Plant:
             self.T_pb_se(),
         )
 
-    def link_poses(self) -> dict[str, Vec]:
-        """World poses (4, 4) of every visible part, keyed by the scene names used by the web twin."""
-        out: dict[str, Vec] = {"follower/base": self.cell.T_pb_sb.copy()}
-        states = pybullet.getLinkStates(
-            self.arm, list(range(7)), computeForwardKinematics=True, physicsClientId=self._cid
+    def part_poses(self) -> PartPoses:
+        """World poses of every visible part (true), for a viewer."""
+        c = self._cid
+
+        def stack(states: list[tuple[object, ...]]) -> Vec:
+            return np.array([se3(R_from_quat_xyzw(st[5]), st[4]) for st in states])  # type: ignore[arg-type]
+
+        links = pybullet.getLinkStates(
+            self.arm, list(range(7)), computeForwardKinematics=True, physicsClientId=c
         )
-        for i, s in enumerate(states):
-            name = f"link{i + 1}" if i < 6 else "head"
-            out[f"follower/{name}"] = se3(R_from_quat_xyzw(s[5]), s[4])
-        states = pybullet.getLinkStates(
-            self.rss_base,
-            self._crank_joints,
-            computeForwardKinematics=True,
-            physicsClientId=self._cid,
+        cranks = pybullet.getLinkStates(
+            self.rss_base, self._crank_joints, computeForwardKinematics=True, physicsClientId=c
         )
-        for i, s in enumerate(states):
-            out[f"leader/crank{i + 1}"] = se3(R_from_quat_xyzw(s[5]), s[4])
-        for i, rod in enumerate(self.rods):
-            p, q = pybullet.getBasePositionAndOrientation(rod, physicsClientId=self._cid)
-            out[f"leader/rod{i + 1}"] = se3(R_from_quat_xyzw(q), p)
-        out["leader/platform"] = self.T_pb_pe()
-        out["leader/stage"] = self.T_pb_ref()
-        return out
+        rods = []
+        for rod in self.rods:
+            p, q = pybullet.getBasePositionAndOrientation(rod, physicsClientId=c)
+            rods.append(se3(R_from_quat_xyzw(q), p))
+        return PartPoses(
+            self.cell.T_pb_sb.copy(),
+            stack(links),
+            stack(cranks),
+            np.array(rods),
+            self.T_pb_pe(),
+            self.T_pb_ref(),
+        )
 
     # ------------------------------------------------------------------ queries
     def ray_test(self, from_pb: ArrayLike, to_pb: ArrayLike) -> RayHits:
@@ -642,9 +677,6 @@ class Plant:
             self._closed = True
             with contextlib.suppress(pybullet.error):
                 pybullet.disconnect(physicsClientId=self._cid)
-            tmp = getattr(self, "_tmp", None)
-            if tmp is not None:
-                tmp.cleanup()
 
     def __enter__(self) -> Plant:
         return self

@@ -15,20 +15,18 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from twin.model.pose_error import AXES
+from twin.run.phases import COURSE, HOLD
+
 __all__ = [
-    "AXES",
     "AxisStats",
     "PhaseMasks",
     "phase_masks",
     "error_stats",
-    "pose_errors",
     "reduction_pct",
 ]
 
 Vec = NDArray[np.float64]
-AXES = ("x_mm", "y_mm", "z_mm", "gamma_deg", "beta_deg", "alpha_deg")
-"""Per-axis keys of every metric (units in the names)."""
-_SCALE = np.array([1e3, 1e3, 1e3, 180.0 / np.pi, 180.0 / np.pi, 180.0 / np.pi])
 
 
 class PhaseMasks(NamedTuple):
@@ -41,18 +39,11 @@ class PhaseMasks(NamedTuple):
 
 
 def phase_masks(t: Vec, phase: NDArray[np.int_], steady_s: float = 1.0) -> PhaseMasks:
-    """Course = phase 1; steady = phase 2 within steady_s [s] of the last sample."""
-    course = phase == 1
-    hold = phase == 2
+    """Course = the COURSE phase; steady = the HOLD phase within steady_s [s] of the last sample."""
+    course = phase == COURSE
+    hold = phase == HOLD
     steady = hold & (t > t[-1] - steady_s + 1e-9)
     return PhaseMasks(course, steady)
-
-
-def pose_errors(desired: Vec, actual: Vec) -> Vec:
-    """Per-axis errors desired - actual (N, 6) in [mm, mm, mm, deg, deg, deg], angles wrapped."""
-    e = np.asarray(desired, dtype=float) - np.asarray(actual, dtype=float)
-    e[:, 3:] = (e[:, 3:] + np.pi) % (2 * np.pi) - np.pi
-    return e * _SCALE
 
 
 class AxisStats(NamedTuple):

@@ -1,4 +1,4 @@
-"""Everything the controllers may know at sample k, in one call: ``Sensing.sample(plant)``.
+"""Everything the controllers may know at sample k, in one call: ``Observer.sample(plant)``.
 
 Sense (photogrammetry + stage encoder + joint encoders) -> estimate (Kalman filters) -> derive:
 
@@ -22,13 +22,15 @@ from numpy.typing import NDArray
 
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
+from twin.model.cell_frames import relative_pose
+from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import CellConfigError
-from twin.model.frames import T_from_pose, pose_from_T, rot_x, rot_z, se3, se3_inv
-from twin.plant.plant import Plant
+from twin.model.frames import T_from_pose, pose_from_T, rot_x
 from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
+from twin.sensing.plant_view import PlantView
 from twin.sensing.sensor import Measurement, PhotogrammetrySensor, SensorConfig
 
-__all__ = ["EncoderConfig", "SensingConfig", "Observation", "Sensing", "T_pe_ref"]
+__all__ = ["EncoderConfig", "SensingConfig", "Observation", "Observer"]
 
 Vec = NDArray[np.float64]
 
@@ -66,13 +68,8 @@ class SensingConfig:
     """Kalman process-noise model."""
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     """Stage encoder."""
-    dt: float = 0.03
+    dt: float = CONTROL_DT
     """Sample interval [s]."""
-
-
-def T_pe_ref(theta: float) -> Vec:
-    """Eq. 17: pose (4, 4) of F_ref in F_pe for stage angle theta [rad]: [[Rz(theta)^T, 0], [0, 1]]."""
-    return se3(rot_z(theta).T, (0.0, 0.0, 0.0))
 
 
 class Observation(NamedTuple):
@@ -122,12 +119,7 @@ class Observation(NamedTuple):
         }
 
 
-def _relative(T_ps_pe: Vec, T_ps_se: Vec, theta: float) -> Vec:
-    """Eq. 16-18: T_ref_se = inv(T_pe_ref(theta)) inv(T_ps_pe) T_ps_se."""
-    return se3_inv(T_pe_ref(theta)) @ se3_inv(T_ps_pe) @ T_ps_se
-
-
-class Sensing:
+class Observer:
     """Sensor, encoders and filters of one cell; ``sample(plant)`` once per control interval.
 
     Built from the *nominal* cell (camera calibration, T_ps_pb, reflector model, nominal home
@@ -169,7 +161,7 @@ class Sensing:
             reading += float(self._rng.normal(0.0, enc.stage_noise_rad))
         return reading
 
-    def sample(self, plant: Plant) -> Observation:
+    def sample(self, plant: PlantView) -> Observation:
         """Sense, estimate and derive at the plant's current state (one control sample)."""
         meas = self.sensor.measure(plant)
         self.last_measurement = meas
@@ -185,10 +177,14 @@ class Sensing:
         T_se = fh.T if fh.initialized else None
         # Eq. 15: T_pb_pe = inv(T_ps_pb) T_ps_pe.
         p_p = pose_from_T(self._T_pb_ps @ T_pe) if T_pe is not None else None
-        T_rel = _relative(T_pe, T_se, theta) if (T_pe is not None and T_se is not None) else None
+        T_rel = (
+            relative_pose(T_pe, T_se, theta) if (T_pe is not None and T_se is not None) else None
+        )
         p_meas = None
         if meas.platform.T_ps_obj is not None and meas.head.T_ps_obj is not None:
-            p_meas = pose_from_T(_relative(meas.platform.T_ps_obj, meas.head.T_ps_obj, theta_meas))
+            p_meas = pose_from_T(
+                relative_pose(meas.platform.T_ps_obj, meas.head.T_ps_obj, theta_meas)
+            )
         obs = Observation(
             k=self.k,
             T_ps_pe=T_pe,

@@ -32,9 +32,13 @@ from numpy.typing import NDArray
 from twin.model.cell import Cell, Reflector
 from twin.model.errors import CellConfigError
 from twin.model.frames import se3_inv, transform_points, wrap_angle
-from twin.plant.plant import Plant
+from twin.model.ranges import NumberRange
+from twin.sensing.plant_view import PlantView
 
 __all__ = [
+    "NOISE_SCALE_RANGE",
+    "LATENCY_SAMPLES_RANGE",
+    "DROPOUT_RANGE",
     "SensorConfig",
     "ObjectMeasurement",
     "Measurement",
@@ -46,6 +50,12 @@ __all__ = [
 Vec = NDArray[np.float64]
 OBJECTS = ("platform", "head")
 """Measured objects: the leader's platform (F_pe) and the fiber head (F_se)."""
+NOISE_SCALE_RANGE = NumberRange(0.0, 100.0)
+"""Accepted noise scale [-]: 100 is 2 px of noise, a badly focused camera; beyond, no fit holds."""
+LATENCY_SAMPLES_RANGE = NumberRange(0, 20, "samples", integer=True)
+"""Accepted measurement latency [samples] (20 samples = 600 ms)."""
+DROPOUT_RANGE = NumberRange(0.0, 0.95)
+"""Accepted probability of losing an object's measurement per sample [-]."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +87,10 @@ class SensorConfig:
     """Seed of the noise, dropout and model-error draws."""
 
     def __post_init__(self) -> None:
-        for name in ("pixel_noise_px", "noise_scale", "reflector_error_m", "los_margin_m"):
+        NOISE_SCALE_RANGE.check("noise_scale", self.noise_scale)
+        LATENCY_SAMPLES_RANGE.check("latency_samples", self.latency_samples)
+        DROPOUT_RANGE.check("dropout_prob", self.dropout_prob)
+        for name in ("pixel_noise_px", "reflector_error_m", "los_margin_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise CellConfigError(f"sensor: {name} must be finite and >= 0, got {v}")
@@ -88,14 +101,6 @@ class SensorConfig:
         if self.min_reflectors < 4:
             raise CellConfigError(
                 f"sensor: min_reflectors must be >= 4 for a unique pose, got {self.min_reflectors}"
-            )
-        if not (isinstance(self.latency_samples, int) and self.latency_samples >= 0):
-            raise CellConfigError(
-                f"sensor: latency_samples must be an integer >= 0, got {self.latency_samples}"
-            )
-        if not 0.0 <= self.dropout_prob <= 1.0:
-            raise CellConfigError(
-                f"sensor: dropout_prob must be in [0, 1], got {self.dropout_prob}"
             )
         if not all(math.isfinite(v) for v in self.tool_offset_error_m):
             raise CellConfigError("sensor: tool_offset_error_m must be finite")
@@ -221,28 +226,42 @@ class PhotogrammetrySensor:
         self._size = np.array([[c[0].width, c[0].height] for c in self._cams], dtype=float)
         self._check_geometry()
 
+    def _project(self, pts_ps: Vec) -> tuple[Vec, Vec, NDArray[np.bool_]]:
+        """Eq. 3 for both cameras: pixels u, v (2, n) of points (n, 3) in F_ps, and whether each
+        lies in front of the camera and inside its image (2, n)."""
+        pc = np.einsum("cij,nj->cni", self._R_cam_ps, pts_ps) + self._t_cam_ps[:, None, :]
+        z = pc[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self._f[:, 0:1] * pc[:, :, 0] / z + self._f[:, 2:3]
+            v = self._f[:, 1:2] * pc[:, :, 1] / z + self._f[:, 3:4]
+        inside = (z > 0) & (u >= 0) & (u < self._size[:, 0:1]) & (v >= 0) & (v < self._size[:, 1:2])
+        return u, v, inside
+
+    def _facing(self, pts_ps: Vec, normals_ps: Vec) -> NDArray[np.bool_]:
+        """(2, n): each reflector faces each camera within the visibility cone."""
+        to_cam = self._c_ps[:, None, :] - pts_ps[None]
+        return np.einsum("nj,cnj->cn", normals_ps, to_cam) > self._cos_cone * np.linalg.norm(
+            to_cam, axis=2
+        )
+
     def _check_geometry(self) -> None:
         """Both cameras must see the platform and the head region at home: else the bar is misplaced."""
-        T_ps_pb = self.T_ps_pb
         lr = self.cell.leader
         targets = {
             "platform centre": np.array([0.0, 0.0, lr.home_height_m]),
             "course region": np.array([0.0, 0.0, lr.home_height_m + 0.25]),
         }
         for what, p_pb in targets.items():
-            p_ps = transform_points(T_ps_pb, p_pb)
-            for cam, T_cam_ps, _, _, _ in self._cams:
-                pc = transform_points(T_cam_ps, p_ps)[0]
-                u = cam.fx * pc[0] / pc[2] + cam.cx if pc[2] > 0 else -1.0
-                v = cam.fy * pc[1] / pc[2] + cam.cy if pc[2] > 0 else -1.0
-                if not (pc[2] > 0 and 0 <= u < cam.width and 0 <= v < cam.height):
+            _, _, inside = self._project(transform_points(self.T_ps_pb, p_pb))
+            for (cam, *_), ok in zip(self._cams, inside[:, 0], strict=True):
+                if not ok:
                     raise CellConfigError(
                         f"sensor: the {cam.name} camera cannot see the {what} ({p_pb.tolist()} m in F_pb); "
                         "move the sensor bar (eye_pb, target_pb) so it looks at the cell"
                     )
 
     # ------------------------------------------------------------------ measuring
-    def measure(self, plant: Plant) -> Measurement:
+    def measure(self, plant: PlantView) -> Measurement:
         """Measure both objects at the plant's current state; returns the (possibly delayed) result."""
         T_ps_pb = self.T_ps_pb
         T_pe = T_ps_pb @ plant.T_pb_pe()
@@ -254,18 +273,8 @@ class PhotogrammetrySensor:
         )
         nrm = np.vstack([op.normals @ T_pe[:3, :3].T, oh.normals @ T_se[:3, :3].T])
         n_all = len(pts)
-        # Both cameras at once: (2, n, 3) in the camera frames (Eq. 3 before the intrinsics).
-        pc = np.einsum("cij,nj->cni", self._R_cam_ps, pts) + self._t_cam_ps[:, None, :]
-        z = pc[:, :, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = self._f[:, 0:1] * pc[:, :, 0] / z + self._f[:, 2:3]
-            v = self._f[:, 1:2] * pc[:, :, 1] / z + self._f[:, 3:4]
-        inside = (z > 0) & (u >= 0) & (u < self._size[:, 0:1]) & (v >= 0) & (v < self._size[:, 1:2])
-        to_cam = self._c_ps[:, None, :] - pts[None]
-        facing = np.einsum("nj,cnj->cn", nrm, to_cam) > self._cos_cone * np.linalg.norm(
-            to_cam, axis=2
-        )
-        ok = np.all(inside & facing, axis=0)
+        u, v, inside = self._project(pts)  # both cameras at once
+        ok = np.all(inside & self._facing(pts, nrm), axis=0)
         # Lines of sight, only for the candidates, both cameras in one batch (in F_pb).
         idx = np.flatnonzero(ok)
         if len(idx):
@@ -358,20 +367,9 @@ class PhotogrammetrySensor:
         """
         o = self._objects[obj]
         pts = transform_points(T_ps_obj, o.model)
-        nrm = o.normals @ T_ps_obj[:3, :3].T
-        ok = np.ones(len(pts), bool)
-        pix = []
-        for cam, T_cam_ps, T_ps_cam, _, _ in self._cams:
-            pc = transform_points(T_cam_ps, pts)
-            z = pc[:, 2]
-            u = cam.fx * pc[:, 0] / z + cam.cx
-            v = cam.fy * pc[:, 1] / z + cam.cy
-            ok &= (z > 0) & (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
-            to_cam = T_ps_cam[:3, 3] - pts
-            ok &= np.einsum("ij,ij->i", nrm, to_cam) > self._cos_cone * np.linalg.norm(
-                to_cam, axis=1
-            )
-            pix.append(np.column_stack([u, v]))
+        u, v, inside = self._project(pts)
+        ok = np.all(inside & self._facing(pts, o.normals @ T_ps_obj[:3, :3].T), axis=0)
+        pix = [np.column_stack([u[j], v[j]]) for j in range(2)]
         if ok.sum() < self.config.min_reflectors:
             raise CellConfigError(
                 f"sensor: only {int(ok.sum())} of the {obj}'s reflectors face both cameras at its home "

@@ -1,8 +1,11 @@
-"""The web twin's control panel and the per-tick scene and plot updates.
+"""The web twin's control panel, and the copy of the session's snapshots into the page.
 
 Callbacks only validate input and post commands to the ``Session``; parsing an upload happens in
 the callback (pure Python, no physics) so a bad file is refused with a notification before the
-simulation thread ever sees it, and the running scenario stays as it was.
+simulation thread ever sees it, and the running scenario stays as it was. What the panel shows
+comes from ``PanelSnapshot`` and ``SceneSnapshot`` values the session publishes (design.md §14);
+the methods, their labels and colours from the registry; the widgets' limits from the ranges of
+the settings they set.
 """
 
 from __future__ import annotations
@@ -19,30 +22,33 @@ from planner.courses import BUILTIN_TRAJECTORIES
 from planner.mandrel_io import MAX_MESH_BYTES, MandrelPlacement, load_mandrel
 from planner.mandrels import BUILTIN_MANDRELS
 from planner.section_course import course_from_section
-from planner.trajectory import TrajectoryLimits
-from planner.trajectory_io import MAX_FILE_BYTES, parse_trajectory
-from twin.control.gains import GAIN_PRESETS, Gains
-from twin.control.pblf import J_w
-from twin.control.stability import stability_check
-from twin.kinematics.serial import arm_fk
+from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
+from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names, preset_name
+from twin.control.registry import METHODS
+from twin.control.stability import stability_at_home
 from twin.model.cell import Cell
-from twin.model.errors import TwinError
-from twin.model.frames import T_from_pose, pose_from_T
-from twin.run.loop import METHODS
-from twin.run.metrics import AXES, pose_errors
-from twin.web.scene import CellScene
-from twin.web.session import SPEEDS, Session
+from twin.model.errors import ScenarioError, TwinError
+from twin.model.pose_error import AXES
+from twin.run.course import PlannedCourse
+from twin.run.scenario import MANDREL_UNITS, Scenario, field_range
+from twin.web.scene import FINDING_COLORS, CellScene
+from twin.web.session import COMPARE, SPEEDS, Session
+from twin.web.snapshot import PanelSnapshot, SceneSnapshot
 
-__all__ = ["Panel"]
+__all__ = ["Panel", "results_markdown"]
 
-COLORS = {"pblf": "#1f77b4", "pblf_ff": "#ff7f0e", "nonc": "#2ca02c", "sots": "#d62728"}
-LABELS = {
-    "pblf": "PBLF",
-    "pblf_ff": "PBLF-FF",
-    "nonc": "Non-C",
-    "sots": "SOTS (reconstruction)",
-    "compare": "Compare all four",
-}
+LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
+"""Dropdown label of every method setting."""
+
+
+def _key(label: str) -> str:
+    """The method setting of a dropdown label."""
+    return next(k for k, v in LABELS.items() if v == label)
+
+
+def _number(gui: Any, label: str, value: float, rng: Any, step: float) -> viser.GuiNumberHandle:
+    """A number field whose limits are the setting's documented range."""
+    return gui.add_number(label, value, min=rng.lo, max=rng.hi, step=step)
 
 
 def _time_plot(
@@ -65,7 +71,10 @@ def _time_plot(
 class Panel:
     """All GUI elements of the twin, and the two publish hooks the session calls."""
 
-    def __init__(self, server: viser.ViserServer, cell: Cell, scene: CellScene) -> None:
+    def __init__(
+        self, server: viser.ViserServer, cell: Cell, scene: CellScene, defaults: Scenario
+    ) -> None:
+        """defaults: the scenario the session starts with (the widgets show its values)."""
         self.server = server
         self.cell = cell
         self.scene = scene
@@ -77,7 +86,7 @@ class Panel:
         self.status = gui.add_markdown("status: loading")
         with gui.add_folder("Run"):
             self.method = gui.add_dropdown(
-                "Method", [LABELS[m] for m in (*METHODS, "compare")], initial_value=LABELS["pblf"]
+                "Method", list(LABELS.values()), initial_value=LABELS["pblf"]
             )
             self.compare_shown = gui.add_dropdown(
                 "Shown in Compare", [LABELS[m] for m in METHODS], initial_value=LABELS["pblf"]
@@ -113,7 +122,7 @@ class Panel:
             self.plot_cmp = _time_plot(
                 gui,
                 "Compare: |relative position error| [mm]",
-                [(LABELS[m], COLORS[m]) for m in METHODS],
+                [(m.label, m.color) for m in METHODS.values()],
             )
         with gui.add_folder("Results"):
             self.results = gui.add_markdown("Run a course to the end to see the results.")
@@ -121,16 +130,16 @@ class Panel:
             self.dl_csv = gui.add_button("Download CSVs (zip)", disabled=True)
         with gui.add_folder("Course and mandrel", expand_by_default=False):
             self.traj = gui.add_dropdown(
-                "Trajectory", list(BUILTIN_TRAJECTORIES), initial_value="semicircle"
+                "Trajectory", list(BUILTIN_TRAJECTORIES), initial_value=defaults.trajectory
             )
             self.traj_upload = gui.add_upload_button(
                 "Upload trajectory (CSV/JSON)", mime_type="*/*"
             )
             self.mandrel = gui.add_dropdown(
-                "Mandrel", list(BUILTIN_MANDRELS), initial_value="d_prism"
+                "Mandrel", list(BUILTIN_MANDRELS), initial_value=defaults.mandrel
             )
             self.mandrel_units = gui.add_dropdown(
-                "Mandrel file units", ["mm", "m"], initial_value="mm"
+                "Mandrel file units", MANDREL_UNITS, initial_value=defaults.mandrel_units
             )
             self.mandrel_upload = gui.add_upload_button(
                 "Upload mandrel (STL/OBJ/PLY/GLB)", mime_type="*/*"
@@ -140,39 +149,40 @@ class Panel:
             )
             self.cut_normal = gui.add_vector3("Section plane normal", (0.0, 0.0, 1.0), step=0.1)
             self.cut = gui.add_button("Cut a course from the mandrel")
-            self.course_label = gui.add_markdown("course: semicircle on d_prism")
+            self.course_label = gui.add_markdown("course: loading")
         with gui.add_folder("Injected errors", expand_by_default=False):
-            self.calib_t = gui.add_vector3(
-                "Base error dx, dy, dz [mm]", (20.0, 20.0, 0.0), step=0.5
+            c = np.asarray(defaults.calib_error_mm_deg, dtype=float)
+            self.calib_t = gui.add_vector3("Base error dx, dy, dz [mm]", c[:3], step=0.5)
+            self.calib_r = gui.add_vector3("Base error rx, ry, rz [deg]", c[3:], step=0.05)
+            self.arm_err = _number(
+                gui,
+                "Arm kinematic error [mm]",
+                defaults.arm_error_mm,
+                field_range("arm_error_mm"),
+                0.05,
             )
-            self.calib_r = gui.add_vector3(
-                "Base error rx, ry, rz [deg]", (0.0, 0.0, 0.0), step=0.05
+            self.noise = _number(
+                gui, "Sensor noise scale [-]", defaults.noise_scale, field_range("noise_scale"), 0.1
             )
-            self.arm_err = gui.add_number(
-                "Arm kinematic error [mm]", 0.0, min=0.0, max=5.0, step=0.05
+            self.latency = _number(
+                gui,
+                "Sensor latency [samples]",
+                defaults.latency_samples,
+                field_range("latency_samples"),
+                1,
             )
-            self.noise = gui.add_number("Sensor noise scale [-]", 1.0, min=0.0, max=20.0, step=0.1)
-            self.latency = gui.add_number("Sensor latency [samples]", 0, min=0, max=20, step=1)
-            self.dropout = gui.add_number(
-                "Dropout probability [-]", 0.0, min=0.0, max=0.95, step=0.05
+            self.dropout = _number(
+                gui, "Dropout probability [-]", defaults.dropout, field_range("dropout"), 0.05
             )
             self.apply = gui.add_button("Apply errors (resets the run)")
         with gui.add_folder("Gains", expand_by_default=False):
-            self.gain_preset = gui.add_dropdown("Preset", list(GAIN_PRESETS), initial_value="sim")
-            g = GAIN_PRESETS["sim"]
+            g = defaults.gains
+            self.gain_preset = gui.add_dropdown(
+                "Preset", list(GAIN_PRESETS), initial_value=preset_name(g) or "sim"
+            )
             self.gain_fields = {
-                name: gui.add_number(f"{name} [-]", getattr(g, name), min=0.0, max=2.0, step=0.01)
-                for name in (
-                    "k_p1",
-                    "k_p2",
-                    "k_s1",
-                    "k_s2",
-                    "lam",
-                    "k_s3",
-                    "k_s4",
-                    "sots_w_f",
-                    "sots_w_l",
-                )
+                name: _number(gui, f"{name} [-]", getattr(g, name), GAIN_RANGE, 0.01)
+                for name in gain_names()
             }
             self.apply_gains = gui.add_button("Apply gains (resets the run)")
             self.stability = gui.add_markdown("")
@@ -205,9 +215,6 @@ class Panel:
         self.session = session
         s = session
 
-        def method_key() -> str:
-            return next(k for k, v in LABELS.items() if v == self.method.value)
-
         def poster(cmd: str) -> Callable[[Any], None]:
             return lambda _: s.post(cmd)
 
@@ -222,15 +229,13 @@ class Panel:
         @self.method.on_update
         def _(_: Any) -> None:
             with s.lock:
-                s.settings.method = method_key()
+                s.settings.method = _key(self.method.value)
             s.post("settings")
 
         @self.compare_shown.on_update
         def _(_: Any) -> None:
             with s.lock:
-                s.settings.compare_shown = next(
-                    k for k, v in LABELS.items() if v == self.compare_shown.value
-                )
+                s.settings.compare_shown = _key(self.compare_shown.value)
 
         @self.speed.on_update
         def _(_: Any) -> None:
@@ -269,9 +274,7 @@ class Panel:
                 )
                 return
             try:
-                traj = parse_trajectory(f.content, f.name)
-                traj.check_limits(TrajectoryLimits(), 0.03)
-                traj = traj.resample(0.03)
+                traj = accept_trajectory(f.content, f.name)
             except TwinError as e:
                 self._notify(client, "Trajectory refused", str(e), error=True)
                 return
@@ -310,7 +313,7 @@ class Panel:
 
         @self.cut.on_click
         def _(event: Any) -> None:
-            ld = s.loaded
+            ld = s.latest.planned
             if ld is None or ld.mandrel is None:
                 self._notify(event.client, "No mandrel", "load a mandrel first", error=True)
                 return
@@ -327,17 +330,21 @@ class Panel:
             s.post("trajectory", traj)
 
         @self.apply.on_click
-        def _(_: Any) -> None:
+        def _(event: Any) -> None:
             cal = (*self.calib_t.value, *self.calib_r.value)
-            with s.lock:
-                s.settings.scenario = replace(
-                    s.settings.scenario,
-                    calib_error_mm_deg=tuple(float(v) for v in cal),  # type: ignore[arg-type]
-                    arm_error_mm=float(self.arm_err.value),
-                    noise_scale=float(self.noise.value),
-                    latency=int(self.latency.value),
-                    dropout=float(self.dropout.value),
-                )
+            try:
+                with s.lock:
+                    s.settings.scenario = replace(
+                        s.settings.scenario,
+                        calib_error_mm_deg=tuple(float(v) for v in cal),
+                        arm_error_mm=float(self.arm_err.value),
+                        noise_scale=float(self.noise.value),
+                        latency_samples=self.latency.value,
+                        dropout=float(self.dropout.value),
+                    )
+            except ScenarioError as e:
+                self._notify(event.client, "Errors refused", str(e), error=True)
+                return
             s.post("settings")
 
         @self.gain_preset.on_update
@@ -355,8 +362,7 @@ class Panel:
                 self._notify(event.client, "Gains refused", str(e), error=True)
                 return
             with s.lock:
-                s.settings.gains = g
-                s.settings.scenario = replace(s.settings.scenario, gains=self.gain_preset.value)
+                s.settings.scenario = replace(s.settings.scenario, gains=g)
             self._update_stability()
             s.post("settings")
 
@@ -373,13 +379,13 @@ class Panel:
 
         @self.dl_summary.on_click
         def _(event: Any) -> None:
-            data = s.downloads.get("summary.json")
+            data = s.latest.downloads.get("summary.json")
             if data:
                 event.client.send_file_download("summary.json", data)
 
         @self.dl_csv.on_click
         def _(event: Any) -> None:
-            data = s.downloads.get("runs.zip")
+            data = s.latest.downloads.get("runs.zip")
             if data:
                 event.client.send_file_download("runs.zip", data)
 
@@ -408,9 +414,7 @@ class Panel:
         except TwinError as e:
             self.stability.content = f"invalid gains: {e}"
             return
-        q = np.array(self.cell.arm.home_q)
-        T = arm_fk(self.cell.arm, self.cell.head, q)
-        r = stability_check(g, J_w(self.cell, q, T[:3, :3], pose_from_T(T)))
+        r = stability_at_home(self.cell, g)
         verdict = "stable" if r.recursion_stable else "**UNSTABLE**"
         paper = "hold" if r.paper_conditions_hold else "do not hold"
         self.stability.content = (
@@ -420,67 +424,42 @@ class Panel:
         )
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
-    def on_scene(self, s: Session) -> None:
-        """Copy the shown plant's state into the scene (called by the simulation thread)."""
-        loop = s.loops.get(s.shown)
-        if loop is None:
-            return
-        plant = loop.plant
-        poses = plant.link_poses()
-        truth = plant.truth()
-        sensor = loop.sensing.sensor
-        meas = loop.sensing.last_measurement
-        ghosts = {m: lp.plant.T_pb_se() for m, lp in s.loops.items() if m != s.shown}
-        laid = None
-        samples = s.samples.get(s.shown, [])
-        if len(samples) != self._laid_n and (len(samples) % 10 == 0 or not s.running):
-            self._laid_n = len(samples)
-            course = [x for x in samples if x.phase >= 1]
-            if len(course) > 1:
-                pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
-                err = np.linalg.norm(pose_errors_mm(course), axis=1)
-                laid = (pts, err)
-        self.scene.update(poses, truth.T_pb_se)
-        with self.server.atomic():
-            self.scene.update_reflectors(truth, sensor, meas)
-            self.scene.update_ghosts(ghosts)
-            if laid is not None:
-                self.scene.set_laid_path(*laid)
+    def on_scene(self, snap: SceneSnapshot) -> None:
+        """Copy a scene snapshot into the 3D scene (called by the simulation thread)."""
+        self.scene.update(snap)
 
-    def on_plots(self, s: Session) -> None:
-        """Plots, status, plan and results (10 Hz, simulation thread)."""
-        a = s.plot_arrays()
-        n_plotted = len(a["t"]) if "t" in a else 0
-        self.status.content = f"status: {s.status} | plotted samples: {n_plotted}"
-        if "t" in a:
-            t, e, el = a["t"], a["e"], a["leader"]
+    def on_panel(self, snap: PanelSnapshot) -> None:
+        """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""
+        a = snap.plots
+        n_plotted = 0 if a is None else len(a.t)
+        self.status.content = f"status: {snap.status} | plotted samples: {n_plotted}"
+        if a is not None:
+            t, e, el = a.t, a.relative_mm_deg, a.leader_mm_deg
             self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
-            d = a["dropout"].astype(float)
+            d = a.dropout.astype(float)
             self.plot_drop.data = (t, d[:, 0], d[:, 1])
             self.plot_ang.data = (t, e[:, 3], e[:, 4], e[:, 5])
             self.plot_leader.data = (t, el[:, 0], el[:, 1], el[:, 2])
             cols = []
             for m in METHODS:
-                v = a.get(f"norm_{m}")
+                v = a.norm_mm.get(m)
                 cols.append(v if v is not None and len(v) == len(t) else np.full(len(t), np.nan))
             self.plot_cmp.data = (t, *cols)
-        if s.loaded is not None and self._shown_plan is not s.loaded:
-            self._shown_plan = s.loaded
-            self._show_plan(s)
-        if s.summary is not None and self._shown_results is not s.summary:
-            self._shown_results = s.summary
-            self.results.content = results_markdown(s.summary)
+        if snap.planned is not None and self._shown_plan is not snap.planned:
+            self._shown_plan = snap.planned
+            self._show_plan(snap.planned)
+        if snap.summary is not None and self._shown_results is not snap.summary:
+            self._shown_results = snap.summary
+            self.results.content = results_markdown(snap.summary)
             self.dl_summary.disabled = False
             self.dl_csv.disabled = False
-        elif s.summary is None and self._shown_results is not None:
+        elif snap.summary is None and self._shown_results is not None:
             self._shown_results = None
             self.results.content = "Run a course to the end to see the results."
             self.dl_summary.disabled = True
             self.dl_csv.disabled = True
 
-    def _show_plan(self, s: Session) -> None:
-        ld = s.loaded
-        assert ld is not None
+    def _show_plan(self, ld: PlannedCourse) -> None:
         plan = ld.plan
         self.plot_plan.data = (
             plan.t,
@@ -490,19 +469,21 @@ class Panel:
         )
         self.scrub.max = max(1, len(plan.t) - 1)
         self.course_label.content = f"course: {ld.trajectory.name} on {ld.mandrel.name if ld.mandrel else 'no mandrel'} ({ld.trajectory.duration:.1f} s)"
-        rep = s.report
-        kind_at: list[str | None] = [None] * len(plan.t)
+        rep = ld.report
+        kind_at: list[Any] = [None] * len(plan.t)
         if rep is None or not rep.findings:
             self.findings.content = "Feasibility: **all samples pass** (leader workspace, arm reach and limits, singularity, clearance, reflectors in view)."
         else:
-            kinds: dict[str, list[int]] = {}
+            kinds: dict[Any, list[int]] = {}
             for f in rep.findings:
                 kinds.setdefault(f.kind, []).append(f.k)
-                if kind_at[f.k] is None or f.kind != "clearance":  # an error outranks a warning
+                if kind_at[f.k] is None or f.kind.is_error:  # an error outranks a warning
                     kind_at[f.k] = f.kind
+            legend = ", ".join(
+                f"{k.value.replace('_', ' ')} {c[0]}" for k, c in FINDING_COLORS.items()
+            )
             lines = [
-                f"Feasibility: **{'feasible' if rep.feasible else 'NOT feasible'}** (path colours: unreachable red, "
-                "joint limit orange, near-singular purple, collision black, occluded grey, leader brown, clearance yellow)"
+                f"Feasibility: **{'feasible' if rep.feasible else 'NOT feasible'}** (path colours: {legend})"
             ]
             for kind, ks in kinds.items():
                 lines.append(
@@ -517,12 +498,6 @@ class Panel:
             self.scene.set_mandrel(ld.mandrel.mesh)
 
 
-def pose_errors_mm(samples: list[Any]) -> np.ndarray:
-    """Position errors [mm] (N, 3) of recorded samples."""
-    e = pose_errors(np.array([x.p_rs_d for x in samples]), np.array([x.p_rs_true for x in samples]))
-    return e[:, :3]
-
-
 def results_markdown(summary: dict[str, Any]) -> str:
     """Tables like the paper's 2-4: per method, MAE / RMSE / steady per axis; reductions vs Non-C."""
     lines = [
@@ -534,7 +509,11 @@ def results_markdown(summary: dict[str, Any]) -> str:
     for m, d in summary["methods"].items():
         rel = d["relative"]
         for st in ("mae", "rmse", "steady"):
-            lines.append(f"| {m} {st} | " + " | ".join(f"{rel[st][a]:.3f}" for a in AXES) + " |")
+            lines.append(
+                f"| {METHODS[m].label} {st} | "
+                + " | ".join(f"{rel[st][a]:.3f}" for a in AXES)
+                + " |"
+            )
     red = summary.get("reduction_vs_nonc_pct") or {}
     if red:
         lines += [
@@ -546,7 +525,7 @@ def results_markdown(summary: dict[str, Any]) -> str:
         ]
         for m, r in red.items():
             lines.append(
-                f"| {m} | {r['mae_position']:.1f} % | {r['mae_orientation']:.1f} % | {r['rmse_position']:.1f} % | {r['rmse_orientation']:.1f} % |"
+                f"| {METHODS[m].label} | {r['mae_position']:.1f} % | {r['mae_orientation']:.1f} % | {r['rmse_position']:.1f} % | {r['rmse_orientation']:.1f} % |"
             )
     lines.append("")
     lines.append("SOTS is our reconstruction of the method (its paper is not available to us).")

@@ -1,39 +1,55 @@
-"""The 3D scene of the web twin: meshes sent once, poses updated per tick.
+"""The 3D scene of the web twin: meshes sent once, poses updated per snapshot.
 
 viser conventions (written once): scene paths under ``/cell``; +Z up; world = F_pb; poses are
-``wxyz`` + position. The scene never reads pybullet: it is handed snapshots (dicts of world poses)
-by the simulation thread and only copies them into handles, inside ``server.atomic()``.
+``wxyz`` + position. The scene never reads pybullet: the simulation thread hands it
+``SceneSnapshot`` values and it only copies them into handles, inside ``server.atomic()``. The
+scene's names for the parts live here, and only here.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import trimesh
 import viser
 from numpy.typing import NDArray
 
+from planner.feasibility import FindingKind
 from twin.model.cell import Cell
 from twin.model.frames import quat_wxyz_from_R, se3_inv
 from twin.plant.description import all_parts, sensor_bar_mesh
+from twin.plant.plant import PartPoses
+from twin.web.snapshot import LaidPath, SceneSnapshot
 
-__all__ = ["CellScene", "FINDING_COLORS"]
-
-FINDING_COLORS = {
-    "unreachable": (230, 30, 30),
-    "joint_limit": (255, 140, 0),
-    "near_singular": (150, 60, 200),
-    "collision": (10, 10, 10),
-    "occluded": (140, 140, 140),
-    "leader_workspace": (140, 80, 30),
-    "leader_joint_limit": (140, 80, 30),
-    "clearance": (240, 200, 30),
-}
-"""Path colours of the feasibility findings (RGB)."""
+__all__ = ["CellScene", "FINDING_COLORS", "part_paths"]
 
 Vec = NDArray[np.float64]
+
+FINDING_COLORS: dict[FindingKind, tuple[str, tuple[int, int, int]]] = {
+    FindingKind.UNREACHABLE: ("red", (230, 30, 30)),
+    FindingKind.JOINT_LIMIT: ("orange", (255, 140, 0)),
+    FindingKind.NEAR_SINGULAR: ("purple", (150, 60, 200)),
+    FindingKind.COLLISION: ("black", (10, 10, 10)),
+    FindingKind.OCCLUDED: ("grey", (140, 140, 140)),
+    FindingKind.LEADER_WORKSPACE: ("brown", (140, 80, 30)),
+    FindingKind.LEADER_JOINT_LIMIT: ("brown", (140, 80, 30)),
+    FindingKind.CLEARANCE: ("yellow", (240, 200, 30)),
+}
+"""Path colour (name, RGB) of each kind of feasibility finding."""
+
+
+def part_paths(parts: PartPoses) -> dict[str, Vec]:
+    """The scene path (under /cell) of every part, with its pose: the scene's names for them."""
+    out = {"follower/base": parts.arm_base}
+    for i, T in enumerate(parts.arm_links):
+        out[f"follower/link{i + 1}" if i < 6 else "follower/head"] = T
+    for i in range(6):
+        out[f"leader/crank{i + 1}"] = parts.cranks[i]
+        out[f"leader/rod{i + 1}"] = parts.rods[i]
+    out["leader/platform"] = parts.platform
+    out["leader/stage"] = parts.stage
+    return out
 
 
 def _rgb(rgba: tuple[float, float, float, float]) -> tuple[int, int, int]:
@@ -142,11 +158,11 @@ class CellScene:
         )
         self._ghosts: dict[str, viser.MeshHandle] = {}
         self._head_mesh = parts["head"].mesh
+        self._laid_version = -1
 
-    def set_desired_path(self, points_ref: Vec, kind: list[str | None]) -> None:
+    def set_desired_path(self, points_ref: Vec, kind: list[FindingKind | None]) -> None:
         """The desired course in F_ref: blue, or the colour of the preview's finding at a sample
-        (``FINDING_COLORS``: unreachable red, joint limit orange, near-singular purple, collision
-        black, occluded reflectors grey, leader out of its workspace brown, clearance yellow)."""
+        (``FINDING_COLORS``)."""
         if self._desired is not None:
             self._desired.remove()
         p = np.asarray(points_ref, np.float32)
@@ -154,18 +170,22 @@ class CellScene:
         col = np.tile(np.array([40, 90, 220], np.uint8), (len(seg), 2, 1))
         for i, k in enumerate(kind[:-1]):
             if k is not None:
-                col[i] = FINDING_COLORS.get(k, (230, 30, 30))
+                col[i] = FINDING_COLORS[k][1]
         self._desired = self.server.scene.add_line_segments(
             "/cell/ref/desired", seg, col, thickness=0.002
         )
 
-    def set_laid_path(self, points_ref: Vec, err_mm: Vec) -> None:
-        """The laid course (true tip in F_ref), green below 0.2 mm, yellow below 1 mm, red above."""
+    def set_laid_path(self, laid: LaidPath | None) -> None:
+        """The laid course (true tip in F_ref), green below 0.2 mm, yellow below 1 mm, red above;
+        None removes it."""
         if self._laid is not None:
             self._laid.remove()
-        p = np.asarray(points_ref, np.float32)
+            self._laid = None
+        if laid is None:
+            return
+        p = np.asarray(laid.points_ref, np.float32)
         seg = np.stack([p[:-1], p[1:]], axis=1)
-        e = np.asarray(err_mm)[1:]
+        e = np.asarray(laid.error_mm)[1:]
         col = np.where(
             (e < 0.2)[:, None],
             [40, 180, 60],
@@ -175,24 +195,22 @@ class CellScene:
             "/cell/ref/laid", seg, np.repeat(col[:, None, :], 2, axis=1), thickness=0.003
         )
 
-    def update_reflectors(self, truth: Any, sensor: Any, meas: Any) -> None:
-        """Reflectors where they truly are; green when seen by both cameras, red when hidden."""
-        pts = [
-            sensor.model_points("platform") @ truth.T_pb_pe[:3, :3].T + truth.T_pb_pe[:3, 3],
-            sensor.model_points("head") @ truth.T_pb_se[:3, :3].T + truth.T_pb_se[:3, 3],
-        ]
-        P = np.vstack(pts).astype(np.float32)
-        if meas is None:
-            vis = np.zeros(len(P), bool)
+    def _update_reflectors(self, snap: SceneSnapshot) -> None:
+        """Reflectors where they truly are: green where both cameras saw them in the last
+        measurement, red where they did not, grey before anything was measured."""
+        P = np.asarray(snap.reflectors_pb, np.float32)
+        if snap.reflectors_seen is None:
+            C = np.tile(np.array([150, 150, 150], np.uint8), (len(P), 1))
         else:
-            vis = np.concatenate([meas.platform.visible, meas.head.visible])
-        C = np.where(
-            vis[:, None], np.array([30, 220, 60], np.uint8), np.array([220, 40, 40], np.uint8)
-        ).astype(np.uint8)
+            C = np.where(
+                snap.reflectors_seen[:, None],
+                np.array([30, 220, 60], np.uint8),
+                np.array([220, 40, 40], np.uint8),
+            ).astype(np.uint8)
         self._refl.points = P
         self._refl.colors = C
-        self.frames["F_sb_true"].wxyz = quat_wxyz_from_R(truth.T_pb_sb[:3, :3])
-        self.frames["F_sb_true"].position = truth.T_pb_sb[:3, 3]
+        self.frames["F_sb_true"].wxyz = quat_wxyz_from_R(snap.T_pb_sb_true[:3, :3])
+        self.frames["F_sb_true"].position = snap.T_pb_sb_true[:3, 3]
 
     def update_ghosts(self, heads: dict[str, Vec]) -> None:
         """Translucent heads of the methods not shown (Compare)."""
@@ -230,26 +248,27 @@ class CellScene:
             flat_shading=False,
         )
 
-    def update(self, poses: dict[str, Vec], T_pb_se: Vec | None = None) -> None:
-        """Copy a snapshot of world poses (4, 4) into the handles, atomically."""
+    def update(self, snap: SceneSnapshot) -> None:
+        """Copy one snapshot into the handles, atomically."""
+        poses = part_paths(snap.parts)
         with self.server.atomic():
             for path, T in poses.items():
                 h = self._handles.get(path)
                 if h is not None:
                     h.wxyz = quat_wxyz_from_R(T[:3, :3])
                     h.position = T[:3, 3]
-            stage = poses.get("leader/stage")
-            if stage is not None:
-                q = quat_wxyz_from_R(stage[:3, :3])
-                targets: list[viser.MeshHandle | viser.FrameHandle] = [
-                    self.frames["F_ref"],
-                    self.ref,
-                ]
-                if self._mandrel is not None:
-                    targets.append(self._mandrel)
-                for target in targets:
-                    target.wxyz = q
-                    target.position = stage[:3, 3]
-            if T_pb_se is not None:
-                self.frames["F_se"].wxyz = quat_wxyz_from_R(T_pb_se[:3, :3])
-                self.frames["F_se"].position = T_pb_se[:3, 3]
+            stage = snap.parts.stage
+            q = quat_wxyz_from_R(stage[:3, :3])
+            targets: list[viser.MeshHandle | viser.FrameHandle] = [self.frames["F_ref"], self.ref]
+            if self._mandrel is not None:
+                targets.append(self._mandrel)
+            for target in targets:
+                target.wxyz = q
+                target.position = stage[:3, 3]
+            self.frames["F_se"].wxyz = quat_wxyz_from_R(snap.T_pb_se[:3, :3])
+            self.frames["F_se"].position = snap.T_pb_se[:3, 3]
+            self._update_reflectors(snap)
+            self.update_ghosts(snap.ghosts)
+            if snap.laid_version != self._laid_version:
+                self._laid_version = snap.laid_version
+                self.set_laid_path(snap.laid)

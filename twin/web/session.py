@@ -1,82 +1,99 @@
 """The web twin's simulation thread: the only code that touches pybullet while the page is up.
 
-GUI callbacks never call the plant, the filters or the controllers. They put commands on a
-lock-guarded queue (``Session.post``); the thread takes them between samples, steps the closed
-loop(s), and publishes what the page shows: scene poses (through ``CellScene.update``, inside
-``server.atomic()``), rolling plot buffers, a status line and, when a run ends, the results.
+GUI callbacks never call the plant, the filters or the controllers. They put commands on a queue
+(``Session.post``) and change ``Settings`` under the lock; the thread takes the commands between
+samples, steps the closed loop(s) and publishes immutable snapshots (``twin.web.snapshot``): the
+scene at up to 45 Hz, the panel (status, plots, plan, results) at 10 Hz. Runs are built exactly as
+the headless mode builds them (``twin.run.build``), so a page and a command line running the same
+scenario get the same numbers (design.md §14).
 
 One session serves every connected page: they all see the same simulation.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import queue
-import tempfile
 import threading
 import time
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from planner.feasibility import FeasibilityReport, check_feasibility
 from planner.mandrels import Mandrel
-from planner.otp import OtpParams, plan_otp
 from planner.trajectory import RelativeTrajectory
-from twin.control.gains import Gains
+from twin.control.registry import METHOD_KEYS
 from twin.model.cell import Cell
-from twin.run.cli import Loaded, Scenario, load_scenario
-from twin.run.experiment import Prepared, _write_csv, prepare, sensing_config, summarize
-from twin.run.loop import METHODS, ClosedLoop, LoopConfig, Record, Sample
-from twin.run.metrics import pose_errors
+from twin.model.control_interval import CONTROL_DT
+from twin.model.errors import TwinError
+from twin.model.frames import T_from_pose
+from twin.model.pose_error import pose_error_mm_deg
+from twin.run.build import Prepared, build_loop, prepare
+from twin.run.course import (
+    Course,
+    PlannedCourse,
+    plan_course,
+    scenario_mandrel,
+    scenario_trajectory,
+)
+from twin.run.experiment import MethodRun
+from twin.run.loop import ClosedLoop, Record, Sample
+from twin.run.phases import COURSE
+from twin.run.report import runs_zip, summarize
+from twin.run.scenario import Scenario
+from twin.sensing.sensor import OBJECTS
+from twin.web.snapshot import LaidPath, PanelSnapshot, PlotData, SceneSnapshot
 
-__all__ = ["Settings", "Session", "SPEEDS"]
+__all__ = ["COMPARE", "Settings", "Session", "SPEEDS"]
 
 SPEEDS = {"real time": 1.0, "x5": 5.0, "as fast as possible": math.inf}
 """Simulation speed choices: simulated seconds per wall second."""
 BUFFER = 2000
 """Samples kept in the rolling plot buffers (60 s)."""
+LAID_EVERY = 10
+"""The laid course is re-made every this many samples while running."""
+COMPARE = "compare"
+"""The method setting that runs every method side by side."""
 
 
 @dataclass
 class Settings:
     """What the panel sets (written under the session's lock, read by the thread)."""
 
-    scenario: Scenario = field(
-        default_factory=lambda: Scenario(calib_error_mm_deg=(20.0, 20.0, 0.0, 0.0, 0.0, 0.0))
-    )
-    gains: Gains = field(default_factory=Gains)
+    scenario: Scenario = field(default_factory=lambda: Scenario.from_preset("paper-sim"))
+    """The scenario of the next run (its gains included)."""
     method: str = "pblf"
-    """One of METHODS, or 'compare' (all four side by side)."""
+    """A method key, or COMPARE (every method side by side)."""
     compare_shown: str = "pblf"
     """In Compare: the method whose robots and plots the page shows (the others are ghost heads)."""
     speed: str = "real time"
+    """A key of SPEEDS."""
 
 
 class Session:
     """One simulation for all pages. ``start()`` launches the thread; ``post(cmd, arg)`` commands it."""
 
     def __init__(
-        self, cell: Cell, on_scene: Callable[[Session], None], on_plots: Callable[[Session], None]
+        self,
+        cell: Cell,
+        on_scene: Callable[[SceneSnapshot], None],
+        on_panel: Callable[[PanelSnapshot], None],
+        settings: Settings | None = None,
     ) -> None:
         self.cell = cell
-        self.settings = Settings()
+        self.settings = settings or Settings()
         self.lock = threading.Lock()
         self._cmds: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._on_scene = on_scene
-        self._on_plots = on_plots
+        self._on_panel = on_panel
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name="simulation", daemon=True)
-        # Published state (read by the GUI side; replaced, never mutated in place).
+        # State of the simulation thread (only it writes these).
         self.status = "loading"
-        self.loaded: Loaded | None = None
-        self.report: FeasibilityReport | None = None
+        self.planned: PlannedCourse | None = None
         self.prep: Prepared | None = None
         self.loops: dict[str, ClosedLoop] = {}
         self.samples: dict[str, list[Sample]] = {}
@@ -87,8 +104,13 @@ class Session:
         self.scene_ticks = 0
         self.preview_k = 0
         self._previewed = False  # a plan preview posed the plant: the next run starts afresh
-        self.playing_plan = False  # the plan preview is playing, one sample per 30 ms
+        self.playing_plan = False  # the plan preview is playing, one sample per control interval
+        self._laid: LaidPath | None = None
+        self._laid_n = -1
+        self._laid_version = 0
         self.errors: list[str] = []
+        self.latest = PanelSnapshot(self.status, None, None, None, {})
+        """The last panel snapshot (replaced, never changed: safe to read from any thread)."""
 
     # ------------------------------------------------------------------ GUI side
     def post(self, cmd: str, arg: Any = None) -> None:
@@ -100,7 +122,7 @@ class Session:
         self.thread.start()
 
     def stop(self) -> None:
-        """Stop the thread (joins it)."""
+        """Stop the thread (joins it) and release the plants."""
         self._stop.set()
         self.post("noop")
         self.thread.join(timeout=10)
@@ -109,7 +131,7 @@ class Session:
     def shown(self) -> str:
         """The method whose robots the scene shows."""
         m = self.settings.method
-        return self.settings.compare_shown if m == "compare" else m
+        return self.settings.compare_shown if m == COMPARE else m
 
     @property
     def sim_time(self) -> float:
@@ -123,45 +145,60 @@ class Session:
             self._load(None, None)
         except Exception as e:  # pragma: no cover - the built-ins always load
             self.status = f"error: {e}"
-        last_scene = last_plot = 0.0
+        last_scene = last_panel = 0.0
         sim_clock = time.perf_counter()
-        while not self._stop.is_set():
-            self._handle_commands(block=not (self.running or self.playing_plan))
-            if self.playing_plan:
-                self._play_plan_step()
-            if self._stop.is_set():
-                break
-            if self.running:
-                speed = SPEEDS.get(self.settings.speed, 1.0)
-                self._step_all()
+        try:
+            while not self._stop.is_set():
+                self._handle_commands(block=not (self.running or self.playing_plan))
+                if self.playing_plan:
+                    self._play_plan_step()
+                if self._stop.is_set():
+                    break
+                if self.running:
+                    speed = SPEEDS.get(self.settings.speed, 1.0)
+                    self._step_all()
+                    now = time.perf_counter()
+                    if math.isfinite(speed):
+                        sim_clock += CONTROL_DT / speed
+                        wait = sim_clock - now
+                        if wait > 0:
+                            time.sleep(wait)
+                        elif wait < -0.5:
+                            sim_clock = now  # fell behind: do not try to catch up in a burst
+                    if self.finished:
+                        self.running = False
+                        self._finish()
                 now = time.perf_counter()
-                if math.isfinite(speed):
-                    sim_clock += 0.03 / speed
-                    wait = sim_clock - now
-                    if wait > 0:
-                        time.sleep(wait)
-                    elif wait < -0.5:
-                        sim_clock = now  # fell behind: do not try to catch up in a burst
-                if self.finished:
-                    self.running = False
-                    self._finish()
-            now = time.perf_counter()
-            # Up to 45 Hz: at real time that is every 30 ms sample (a 1/30 s gate would skip half).
-            if now - last_scene >= 1 / 45 or not self.running:
-                self._publish_scene()
-                last_scene = now
-            if now - last_plot >= 0.1 or not self.running:
-                self._on_plots(self)
-                last_plot = now
-            if not self.running:
-                sim_clock = time.perf_counter()
+                # Up to 45 Hz: at real time that is every 30 ms sample (a 1/30 s gate would skip half).
+                if now - last_scene >= 1 / 45 or not self.running:
+                    self._publish_scene()
+                    last_scene = now
+                if now - last_panel >= 0.1 or not self.running:
+                    self._publish_panel()
+                    last_panel = now
+                if not self.running:
+                    sim_clock = time.perf_counter()
+        finally:
+            self._close_loops()
 
     def _publish_scene(self) -> None:
+        snap = self.scene_snapshot()
+        if snap is None:
+            return
         try:
-            self._on_scene(self)
+            self._on_scene(snap)
             self.scene_ticks += 1
         except Exception as e:  # a scene glitch must not stop the simulation
             self.errors.append(f"scene: {e}")
+
+    def _publish_panel(self) -> None:
+        self.latest = snap = PanelSnapshot(
+            self.status, self.plot_data(), self.planned, self.summary, self.downloads
+        )
+        try:
+            self._on_panel(snap)
+        except Exception as e:  # a panel glitch must not stop the simulation
+            self.errors.append(f"panel: {e}")
 
     def _handle_commands(self, block: bool) -> None:
         try:
@@ -181,7 +218,7 @@ class Session:
         if cmd == "run":
             if self.finished or not self.loops or self._previewed:
                 self._reset()
-            self.running = True
+            self.running = bool(self.loops)
         elif cmd == "pause":
             self.running = False
             self.status = f"paused at t = {self.sim_time:.2f} s"
@@ -189,23 +226,21 @@ class Session:
             self.running = False
             if self.finished or not self.loops or self._previewed:
                 self._reset()
-            self._step_all()
-            if self.finished:
-                self._finish()
-            self.status = f"stepped to t = {self.sim_time:.2f} s"
-        elif cmd == "reset":
-            self.running = False
-            self._reset()
-        elif cmd == "settings":
-            # A new scenario/method/gains: stop, rebuild the loops (the loaded course stays).
+            if self.loops:
+                self._step_all()
+                if self.finished:
+                    self._finish()
+                self.status = f"stepped to t = {self.sim_time:.2f} s"
+        elif cmd in ("reset", "settings"):
+            # A new scenario, method or gains: stop, rebuild the loops (the course stays).
             self.running = False
             self._reset()
         elif cmd == "trajectory":
             self.running = False
-            self._load(arg, self.loaded.mandrel if self.loaded else None)
+            self._load(arg, self.planned.mandrel if self.planned else None)
         elif cmd == "mandrel":
             self.running = False
-            self._load(self.loaded.trajectory if self.loaded else None, arg)
+            self._load(self.planned.trajectory if self.planned else None, arg)
         elif cmd == "builtin":
             self.running = False
             self._load(None, None)
@@ -220,65 +255,53 @@ class Session:
 
     # ------------------------------------------------------------------ scenario
     def _load(self, traj: RelativeTrajectory | None, mandrel: Mandrel | None) -> None:
-        """(Re)load trajectory and mandrel: built-ins from the settings where None; then plan, preview, reset."""
+        """(Re)load the course: the scenario's built-ins where None; plan it once, then reset."""
         with self.lock:
             sc = self.settings.scenario
         self.status = "planning (OTP and feasibility)"
-        base = load_scenario(sc, self.cell)
-        t = traj if traj is not None else base.trajectory
-        m = base.mandrel if mandrel is None else mandrel
-        ld = Loaded(self.cell, t, m or None, plan_otp(t, OtpParams()), base.warnings)
-        self.loaded = ld
-        self.report = check_feasibility(
-            self.cell, t, ld.plan, ld.mandrel.mesh if ld.mandrel else None
-        )
+        self._publish_panel()
+        warnings: tuple[str, ...] = ()
+        if mandrel is None:
+            mandrel, warnings = scenario_mandrel(sc, self.cell)
+        course = Course(traj if traj is not None else scenario_trajectory(sc), mandrel, warnings)
+        self.planned = plan_course(self.cell, course, preview=True)
         self._reset()
 
-    def _reset(self) -> None:
+    def _close_loops(self) -> None:
         for loop in self.loops.values():
             loop.close()
         self.loops = {}
+
+    def _reset(self) -> None:
+        self._close_loops()
         self.samples = {}
         self.finished = False
         self._previewed = False
         self.summary = None
         self.downloads = {}
-        if self.loaded is None:
+        self._set_laid(None)
+        if self.planned is None:
             return
         with self.lock:
             st = self.settings
-            sc = replace(
-                st.scenario, methods=tuple(METHODS) if st.method == "compare" else (st.method,)
-            )
-            gains = st.gains
+            methods = METHOD_KEYS if st.method == COMPARE else (st.method,)
+            sc = replace(st.scenario, methods=methods)
         try:
-            # The feasibility preview already chose the arm's start: do not sweep the course again.
-            q0 = self.report.q_arm[0] if self.report is not None else None
-            self.prep = prepare(sc, self.loaded, q0)
-        except Exception as e:
-            self.status = f"cannot run this course: {e}"
+            self.prep = prepare(sc, self.planned, self.cell)
+            for m in sc.methods:
+                self.loops[m] = build_loop(self.prep, m)
+                self.samples[m] = []
+        except TwinError as e:
+            self._close_loops()
             self.prep = None
+            self.status = f"cannot run this course: {e}"
             return
-        for m in sc.methods:
-            cfg = LoopConfig(method=m, gains=gains, settle_s=sc.settle_s, hold_s=sc.hold_s)
-            mesh = self.loaded.mandrel.mesh if self.loaded.mandrel else None
-            self.loops[m] = ClosedLoop(
-                self.prep.true,
-                self.prep.nominal,
-                self.prep.run_plan,
-                cfg,
-                mandrel_mesh=mesh,
-                sensing=sensing_config(sc),
-            )
-            self.samples[m] = []
-        self.status = f"ready: {self.loaded.trajectory.name} on {self.loaded.mandrel.name if self.loaded.mandrel else 'no mandrel'}"
+        self.status = f"ready: {self.planned.description}"
 
     def _step_all(self) -> None:
         for m, loop in self.loops.items():
             if not loop.done:
-                s = loop.step()
-                buf = self.samples[m]
-                buf.append(s)
+                self.samples[m].append(loop.step())
         self.finished = bool(self.loops) and all(loop.done for loop in self.loops.values())
         n = len(self.samples.get(self.shown, []))
         total = self.loops[self.shown].n_total if self.shown in self.loops else 0
@@ -286,76 +309,117 @@ class Session:
 
     def _finish(self) -> None:
         assert self.prep is not None
-        results = {m: (Record.from_samples(s), 0.0) for m, s in self.samples.items()}
-        summary = summarize(self.prep, results)
-        methods = summary["methods"]
-        assert isinstance(methods, dict)
-        for d in methods.values():  # wall time means nothing when the page paces the run
-            d["wall_s"], d["realtime_factor"] = None, None
-        self.summary = summary
-        buf = io.BytesIO()
-        with (
-            zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z,
-            tempfile.TemporaryDirectory() as tmp,
-        ):
-            for m, (rec, _) in results.items():
-                p = Path(tmp) / f"{m}.csv"
-                _write_csv(p, rec)
-                z.write(p, p.name)
+        # Wall time means nothing when the page paces the run: None.
+        results = {m: MethodRun(Record.from_samples(s), None) for m, s in self.samples.items()}
+        self.summary = summarize(self.prep, results)
         self.downloads = {
-            "summary.json": json.dumps(summary, indent=1).encode(),
-            "runs.zip": buf.getvalue(),
+            "summary.json": json.dumps(self.summary, indent=1).encode(),
+            "runs.zip": runs_zip(results),
         }
         self.status = f"finished: t = {self.sim_time:.2f} s; results below"
 
     def _play_plan_step(self) -> None:
-        """Advance the plan preview by one sample (paced at real time by a 30 ms sleep)."""
-        n = len(self.loaded.trajectory) if self.loaded is not None else 0
+        """Advance the plan preview by one sample (paced at real time)."""
+        n = len(self.planned.trajectory) if self.planned is not None else 0
         if self.preview_k >= n - 1:
             self.playing_plan = False
             return
         self._pose_preview()
         self.preview_k += 1
-        time.sleep(0.03)
+        time.sleep(CONTROL_DT)
 
     def _pose_preview(self) -> None:
         """Pose the shown plant kinematically at plan sample preview_k (while not running)."""
-        if (
-            self.running
-            or self.report is None
-            or self.shown not in self.loops
-            or self.loaded is None
-        ):
+        planned = self.planned
+        if self.running or planned is None or planned.report is None:
             return
-        k = min(max(self.preview_k, 0), len(self.loaded.trajectory) - 1)
-        q = self.report.q_arm[k]
+        loop = self.loops.get(self.shown)
+        if loop is None:
+            return
+        k = min(max(self.preview_k, 0), len(planned.trajectory) - 1)
+        q = planned.report.q_arm[k]
         if not np.all(np.isfinite(q)):
             return
-        plan = self.loaded.plan
+        plan = planned.plan
         try:
-            self.loops[self.shown].plant.reset(q, plan.p_dp[k], float(plan.theta_d[k]))
-        except Exception as e:
+            loop.plant.reset(q, plan.p_dp[k], float(plan.theta_d[k]))
+        except TwinError as e:
             self.status = f"preview: {e}"
             return
         self._previewed = True
-        self.status = f"plan preview: sample {k}, t = {plan.t[k]:.2f} s (nominal plan, posed kinematically; Run starts afresh)"
+        self.status = (
+            f"plan preview: sample {k}, t = {plan.t[k]:.2f} s "
+            "(nominal plan, posed kinematically; Run starts afresh)"
+        )
 
-    # ------------------------------------------------------------------ plot data
-    def plot_arrays(self) -> dict[str, np.ndarray]:
+    # ------------------------------------------------------------------ snapshots
+    def _set_laid(self, laid: LaidPath | None) -> None:
+        self._laid = laid
+        self._laid_version += 1
+        self._laid_n = -1 if laid is None else self._laid_n
+
+    def _update_laid(self) -> None:
+        samples = self.samples.get(self.shown, [])
+        n = len(samples)
+        if n == self._laid_n or (self.running and n % LAID_EVERY):
+            return
+        self._laid_n = n
+        course = [x for x in samples if x.phase >= COURSE]
+        if len(course) < 2:
+            if self._laid is not None:
+                self._set_laid(None)
+            return
+        pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
+        e = pose_error_mm_deg(
+            np.array([x.p_rs_d for x in course]), np.array([x.p_rs_true for x in course])
+        )
+        self._set_laid(LaidPath(pts, np.linalg.norm(e[:, :3], axis=1)))
+        self._laid_n = n
+
+    def scene_snapshot(self) -> SceneSnapshot | None:
+        """The shown cell as it is now (None before a run is built)."""
+        loop = self.loops.get(self.shown)
+        if loop is None:
+            return None
+        self._update_laid()
+        plant, sensor = loop.plant, loop.observer.sensor
+        truth = plant.truth()
+        T_obj = {"platform": truth.T_pb_pe, "head": truth.T_pb_se}
+        reflectors = np.vstack(
+            [sensor.model_points(o) @ T_obj[o][:3, :3].T + T_obj[o][:3, 3] for o in OBJECTS]
+        )
+        meas = loop.observer.last_measurement
+        seen = None
+        if meas is not None:
+            seen = np.concatenate([getattr(meas, o).visible for o in OBJECTS])
+        ghosts = {m: lp.plant.T_pb_se() for m, lp in self.loops.items() if m != self.shown}
+        return SceneSnapshot(
+            plant.part_poses(),
+            truth.T_pb_se,
+            truth.T_pb_sb,
+            reflectors,
+            seen,
+            ghosts,
+            self._laid,
+            self._laid_version,
+        )
+
+    def plot_data(self) -> PlotData | None:
         """Rolling buffers of the shown method (and every method's error norm in Compare)."""
-        out: dict[str, np.ndarray] = {}
         s = self.samples.get(self.shown, [])[-BUFFER:]
-        if s:
-            t = np.array([x.t for x in s])
-            e = pose_errors(np.array([x.p_rs_d for x in s]), np.array([x.p_rs_true for x in s]))
-            el = pose_errors(np.array([x.p_dp_plan for x in s]), np.array([x.p_p_true for x in s]))
-            drop = np.array([x.dropout for x in s])  # (N, 2): platform, head
-            out = {"t": t, "e": e, "leader": el, "dropout": drop}
+        if not s:
+            return None
+        t = np.array([x.t for x in s])
+        e = pose_error_mm_deg(np.array([x.p_rs_d for x in s]), np.array([x.p_rs_true for x in s]))
+        el = pose_error_mm_deg(
+            np.array([x.p_dp_plan for x in s]), np.array([x.p_p_true for x in s])
+        )
+        norms = {}
         for m, ss in self.samples.items():
             ss = ss[-BUFFER:]
             if ss:
-                e = pose_errors(
+                em = pose_error_mm_deg(
                     np.array([x.p_rs_d for x in ss]), np.array([x.p_rs_true for x in ss])
                 )
-                out[f"norm_{m}"] = np.linalg.norm(e[:, :3], axis=1)
-        return out
+                norms[m] = np.linalg.norm(em[:, :3], axis=1)
+        return PlotData(t, e, el, np.array([x.dropout for x in s], dtype=bool), norms)

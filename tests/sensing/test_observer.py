@@ -1,4 +1,4 @@
-"""twin/sensing.py: the observation the controllers get is right, and free of the calibration."""
+"""twin/sensing/observer.py: the observation the controllers get is right, and free of the calibration."""
 
 from __future__ import annotations
 
@@ -9,15 +9,15 @@ from twin.model.cell import Cell
 from twin.model.frames import pose_from_T, se3_inv
 from twin.model.injection import CalibrationError, true_cell
 from twin.plant.plant import Plant
-from twin.sensing.observer import Observation, Sensing
+from twin.sensing.observer import Observation, Observer
 
 
-def _run(plant: Plant, sensing: Sensing, n: int) -> np.ndarray:
+def _run(plant: Plant, observer: Observer, n: int) -> np.ndarray:
     """Relative pose error (filtered minus true, in F_ref) [m, rad] over n samples, after 1 s."""
     errs = []
     plant.command(np.array([0.0, 0.01, -0.01, 0.0, 0.0, 0.0]), np.full(6, 0.01), 0.25)
     for k in range(n):
-        obs = sensing.sample(plant)
+        obs = observer.sample(plant)
         tr = plant.truth()
         if k >= 33:
             assert obs.p_rs is not None
@@ -32,7 +32,7 @@ def test_relative_pose_is_right_on_a_moving_cell_with_the_stage_turning(cell: Ce
     """With the arm, the cranks and the stage moving, p_rs matches the true relative pose within noise."""
     mesh = builtin_mandrel("d_prism", cell).mesh
     with Plant(cell, mesh) as plant:
-        errs = _run(plant, Sensing(cell), 200)
+        errs = _run(plant, Observer(cell), 200)
         assert plant.stage_theta() > 1.0
     assert np.all(np.abs(errs.mean(axis=0))[:3] < 1e-4)  # < 0.1 mm mean
     assert np.all(errs.std(axis=0)[:3] < 3e-4)  # < 0.3 mm scatter
@@ -44,16 +44,16 @@ def test_relative_pose_ignores_a_wrong_serial_base_calibration(cell: Cell) -> No
     true = true_cell(cell, CalibrationError.from_mm_deg(20, 20, 5, 0.5, 0.0, 1.0))
     mesh = builtin_mandrel("d_prism", cell).mesh
     with Plant(true, mesh) as plant:
-        errs = _run(plant, Sensing(cell), 150)
+        errs = _run(plant, Observer(cell), 150)
     assert np.all(np.abs(errs.mean(axis=0))[:3] < 1e-4)
     assert np.all(errs.std(axis=0)[:3] < 3e-4)
 
 
 def test_leader_pose_is_eq_15(plant: Plant, cell: Cell) -> None:
     """p_p = pose of inv(T_ps_pb) T_ps_pe, and equals the true platform pose within noise."""
-    sensing = Sensing(cell)
+    observer = Observer(cell)
     for _ in range(40):
-        obs = sensing.sample(plant)
+        obs = observer.sample(plant)
     assert obs.p_p is not None and obs.T_ps_pe is not None
     np.testing.assert_allclose(obs.p_p, pose_from_T(cell.sensor.T_pb_ps @ obs.T_ps_pe), atol=1e-12)
     err = obs.p_p - pose_from_T(plant.truth().T_pb_pe)
@@ -81,7 +81,7 @@ def test_observation_carries_no_truth() -> None:
 
 def test_stage_encoder_quantises_and_adds_noise(cell: Cell) -> None:
     """Encoder readings sit within noise of the quantised angle."""
-    s = Sensing(cell)
+    s = Observer(cell)
     q = s.config.encoder.stage_resolution_rad
     r = np.array([s.read_stage_encoder(1.2345) for _ in range(500)])
     assert (
@@ -95,16 +95,16 @@ def test_dropouts_leave_the_observation_finite(plant: Plant, cell: Cell) -> None
     """A blocked sensor for 0.5 s gives dropout flags and finite, predicted estimates."""
     from twin.model.frames import se3
 
-    sensing = Sensing(cell)
+    observer = Observer(cell)
     for _ in range(30):
-        sensing.sample(plant)
+        observer.sample(plant)
     wall = plant.add_obstacle_box(
         [1.0, 1.0, 0.01], cell.sensor.T_pb_ps @ se3(np.eye(3), [0, 0, 0.5])
     )
     for _ in range(17):
-        obs = sensing.sample(plant)
+        obs = observer.sample(plant)
         assert obs.dropout == {"platform": True, "head": True}
         assert obs.p_rs is not None and np.all(np.isfinite(obs.p_rs))
         assert obs.p_rs_measured is None
     plant.remove_body(wall)
-    assert sensing.sample(plant).dropout == {"platform": False, "head": False}
+    assert observer.sample(plant).dropout == {"platform": False, "head": False}

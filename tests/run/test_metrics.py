@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from twin.run.metrics import error_stats, phase_masks, pose_errors, reduction_pct
+from twin.run.metrics import error_stats, phase_masks, reduction_pct
 
 
 def test_stats_by_hand() -> None:
@@ -26,15 +26,6 @@ def test_stats_by_hand() -> None:
     assert s.steady["y_mm"] == pytest.approx(5.0)
     assert s.steady["gamma_deg"] == pytest.approx(0.5)
     assert all(s.rmse[k] >= s.mae[k] for k in s.mae)
-
-
-def test_pose_errors_units_and_wrap() -> None:
-    """Metres become mm, radians deg, and an angle error across pi is the short way round."""
-    d = np.array([[0.001, 0, 0, math.pi - 0.01, 0, 0]])
-    a = np.array([[0.0, 0, 0, -math.pi + 0.01, 0, 0]])
-    e = pose_errors(d, a)
-    assert e[0, 0] == pytest.approx(1.0)
-    assert e[0, 3] == pytest.approx(-math.degrees(0.02))
 
 
 def test_reduction_the_papers_way() -> None:

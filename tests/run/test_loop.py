@@ -1,4 +1,4 @@
-"""twin/loop.py: the closed loop's behaviour, as SPEC 7 and 8 predict it."""
+"""twin/run/loop.py: the closed loop's behaviour, as design.md §9 and §10 predict it."""
 
 from __future__ import annotations
 
@@ -6,53 +6,58 @@ import numpy as np
 import pytest
 
 from twin.control.gains import GAIN_PRESETS
-from twin.run.cli import Scenario
-from twin.run.experiment import prepare, run_method
+from twin.control.registry import build_method
+from twin.model.control_interval import CONTROL_DT
+from twin.model.pose_error import pose_error_mm_deg
+from twin.run.build import prepare_scenario
+from twin.run.experiment import run_method
 from twin.run.loop import ClosedLoop, LoopConfig, RunPlan
-from twin.run.metrics import pose_errors
+from twin.run.scenario import Scenario
 
 SIM = GAIN_PRESETS["sim"]
 
 
 def _norm_mm(rec, mask=None):  # type: ignore[no-untyped-def]
-    e = pose_errors(rec.p_rs_d, rec.p_rs_true)
+    e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
     n = np.linalg.norm(e[:, :3], axis=1)
     return n if mask is None else n[mask]
 
 
 def test_pblf_converges_from_an_initial_offset_on_a_static_leader() -> None:
     """From ~20 mm off, PBLF closes the gap on a still leader; its mean error then stays under 0.2 mm."""
-    prep = prepare(Scenario(trajectory="semicircle", duration_s=0.06))
+    prep = prepare_scenario(Scenario(trajectory="semicircle", duration_s=0.06))
     rp = prep.run_plan
     static = RunPlan(
         rp.p_rs_d[:2].copy(), rp.theta_d[:2].copy(), rp.p_dp[:2].copy(), rp.q_arm0 + 0.015
     )
+    assert prep.planned.mandrel is not None
     loop = ClosedLoop(
         prep.nominal,
-        prep.nominal,
         static,
-        LoopConfig("pblf", SIM, settle_s=4.0, hold_s=1.0),
-        mandrel_mesh=prep.loaded.mandrel.mesh,
+        build_method("pblf", prep.nominal, SIM),
+        LoopConfig(settle_s=4.0, hold_s=1.0),
+        observer_cell=prep.nominal,
+        mandrel_mesh=prep.planned.mandrel.mesh,
     )
     rec = loop.run()
     loop.close()
     n = _norm_mm(rec)
     assert n[0] > 10.0
-    assert n[round(2.0 / 0.03)] < 0.05 * n[0]
-    e_last = pose_errors(rec.p_rs_d, rec.p_rs_true)[-33:, :3]
+    assert n[round(2.0 / CONTROL_DT)] < 0.05 * n[0]
+    e_last = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3]
     assert np.linalg.norm(e_last.mean(axis=0)) < 0.2  # steady error [mm]
     assert np.max(n[-33:]) < 1.0  # measurement noise passes through, bounded
 
 
 @pytest.fixture(scope="module")
 def semicircle_runs():  # type: ignore[no-untyped-def]
-    prep = prepare(Scenario(trajectory="semicircle"))
+    prep = prepare_scenario(Scenario(trajectory="semicircle"))
     return {m: run_method(prep, m)[0] for m in ("pblf", "pblf_ff")}
 
 
 def test_pblf_lags_on_a_turning_stage_as_predicted_and_pblf_ff_does_not(semicircle_runs) -> None:  # type: ignore[no-untyped-def]
     """On the round side (head still in the world, stage turning) PBLF lags by v dt / (k_s1 lambda + k_s2)."""
-    predicted = 0.02 * 0.03 / (SIM.k_s1 * SIM.lam + SIM.k_s2) * 1e3  # [mm]: 8.2 mm
+    predicted = 0.02 * CONTROL_DT / (SIM.k_s1 * SIM.lam + SIM.k_s2) * 1e3  # [mm]: 8.2 mm
     for m, rec in semicircle_runs.items():
         window = (rec.t > 3.0 + 4.0) & (rec.t < 3.0 + 14.0)  # the big arc, at cruise speed
         med = float(np.median(_norm_mm(rec, window)))
@@ -62,12 +67,15 @@ def test_pblf_lags_on_a_turning_stage_as_predicted_and_pblf_ff_does_not(semicirc
             assert med < 0.3
     # Both settle to the same small steady error once the course stops.
     for rec in semicircle_runs.values():
-        assert np.max(np.abs(pose_errors(rec.p_rs_d, rec.p_rs_true)[-33:, :3]).mean(axis=0)) < 0.2
+        assert (
+            np.max(np.abs(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3]).mean(axis=0))
+            < 0.2
+        )
 
 
 def _steady_mm(calib_mm: float, method: str) -> float:
-    # A short course (still in its speed ramp) and a long hold: the steady error of SPEC 8.
-    prep = prepare(
+    # A short course (still in its speed ramp) and a long hold: the steady error of design.md §10.
+    prep = prepare_scenario(
         Scenario(
             trajectory="semicircle",
             duration_s=0.6,
@@ -76,7 +84,9 @@ def _steady_mm(calib_mm: float, method: str) -> float:
         )
     )
     rec, _ = run_method(prep, method)
-    return float(np.linalg.norm(pose_errors(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0)))
+    return float(
+        np.linalg.norm(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0))
+    )
 
 
 def test_pblf_ignores_the_calibration_error_while_nonc_follows_it() -> None:
@@ -88,16 +98,16 @@ def test_pblf_ignores_the_calibration_error_while_nonc_follows_it() -> None:
 
 def test_a_run_with_dropouts_completes_without_nan() -> None:
     """With 30 % of measurements lost, the run completes, records no NaN truth and still converges."""
-    prep = prepare(Scenario(trajectory="semicircle", duration_s=1.5, dropout=0.3, seed=3))
+    prep = prepare_scenario(Scenario(trajectory="semicircle", duration_s=1.5, dropout=0.3, seed=3))
     rec, _ = run_method(prep, "pblf_ff")
     assert rec.dropout.any()
     assert np.all(np.isfinite(rec.p_rs_true)) and np.all(np.isfinite(rec.p_p_true))
-    assert np.linalg.norm(pose_errors(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0)) < 0.3
+    assert np.linalg.norm(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0)) < 0.3
 
 
 def test_runs_are_deterministic_for_a_seed() -> None:
     """Two runs of the same scenario and seed record identical trajectories."""
-    prep = prepare(
+    prep = prepare_scenario(
         Scenario(trajectory="semicircle", duration_s=0.6, seed=7, hold_s=1.0, settle_s=0.5)
     )
     a, _ = run_method(prep, "sots")

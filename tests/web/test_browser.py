@@ -12,6 +12,7 @@ import pytest
 from planner.courses import semicircle
 from planner.trajectory_io import save_csv
 from tests.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, app_server, require_chromium
+from twin.control.registry import METHODS
 
 pytestmark = pytest.mark.browser
 
@@ -113,18 +114,18 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
     page.close()
 
 
-def test_compare_produces_a_results_table_with_all_four_methods(twin: tuple[str, Any]) -> None:
-    """Compare at full speed runs the four methods side by side and ends with their results table."""
+def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any]) -> None:
+    """Compare at full speed runs every method side by side and ends with their results table."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
-    _choose(page, "PBLF", "Compare all four")
+    _choose(page, "PBLF", "Compare all methods")
     _choose(page, "real time", "as fast as possible")
     page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=60_000)
     page.get_by_role("button", name="Run", exact=True).click()
     page.get_by_text(re.compile(r"status: finished")).wait_for(timeout=240_000)
-    for m in ("pblf mae", "pblf_ff mae", "nonc mae", "sots mae"):
-        page.get_by_text(m, exact=True).first.wait_for(timeout=10_000)
+    for m in METHODS.values():
+        page.get_by_text(f"{m.label} mae", exact=True).first.wait_for(timeout=10_000)
     page.get_by_text("Reduction vs Non-C", exact=False).first.wait_for(timeout=10_000)
     page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
     page.close()

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from twin.model.cell import Cell, Reflector, SensorBar
-from twin.model.errors import CellConfigError
+from twin.model.errors import CellConfigError, TwinError
 from twin.model.frames import se3, se3_inv, transform_points
 from twin.plant.plant import Plant
 from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
@@ -196,13 +196,14 @@ def test_cameras_that_cannot_see_the_cell_are_a_config_error(cell: Cell) -> None
     ("kwargs", "match"),
     [
         ({"pixel_noise_px": -0.1}, "pixel_noise_px must be finite and >= 0"),
-        ({"noise_scale": float("nan")}, "noise_scale"),
+        ({"noise_scale": float("nan")}, r"noise_scale must be in \[0, 100\], got nan"),
         ({"min_reflectors": 3}, "min_reflectors must be >= 4"),
-        ({"dropout_prob": 1.5}, "dropout_prob"),
-        ({"latency_samples": -1}, "latency_samples"),
+        ({"dropout_prob": 1.5}, r"dropout_prob must be in \[0, 0.95\], got 1.5"),
+        ({"latency_samples": -1}, r"latency_samples must be an integer in \[0, 20\] samples"),
+        ({"latency_samples": 2.5}, "latency_samples must be an integer"),
     ],
 )
 def test_bad_sensor_config_is_refused(kwargs: dict[str, float], match: str) -> None:
-    """Negative noise and other impossible settings raise CellConfigError naming the field."""
-    with pytest.raises(CellConfigError, match=match):
+    """Negative noise and other impossible settings raise a TwinError naming the field."""
+    with pytest.raises(TwinError, match=match):
         SensorConfig(**kwargs)  # type: ignore[arg-type]

@@ -1,4 +1,4 @@
-"""twin/headless.py --plan-only: plan.json per SPEC 11, exit 2 with one message on bad input."""
+"""twin/run/cli.py: --plan-only writes plan.json; every bad option or file exits 2 with one line."""
 
 from __future__ import annotations
 
@@ -29,8 +29,23 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--trajectory", "spiral"], "neither a built-in"),
         (["--mandrel", "part.step"], "unknown mesh format '.step'"),
         (["--calib-error", "1,x,3"], "--calib-error: value 2 ('x') is not a number"),
-        (["--methods", "pblf,magic"], "--methods: unknown method(s) magic"),
-        (["--dropout", "2"], "--dropout must be a probability"),
+        (["--calib-error", "1,2"], "--calib-error takes 3 to 6 comma-separated numbers, got 2"),
+        (["--calib-error", "600,0,0"], "--calib-error dx must be in [-500, 500] mm, got 600.0"),
+        (["--calib-error", "0,0,0,0,0,45"], "--calib-error rz must be in [-30, 30] deg, got 45.0"),
+        (["--methods", "pblf,magic"], "--methods: unknown method 'magic'; choose from pblf"),
+        (["--methods", "pblf,pblf"], "--methods: pblf, pblf repeats a method"),
+        (["--dropout", "2"], "--dropout must be in [0, 0.95], got 2.0"),
+        (["--seed", "-5"], "--seed must be an integer in [0, 4294967295], got -5"),
+        (["--seed", "1.5"], "argument --seed: invalid int value: '1.5'"),
+        (["--arm-error", "10000"], "--arm-error must be in [0, 5] mm, got 10000.0"),
+        (["--arm-error", "1e9"], "--arm-error must be in [0, 5] mm, got 1000000000.0"),
+        (["--noise-scale", "1e6"], "--noise-scale must be in [0, 100], got 1000000.0"),
+        (["--noise-scale", "nan"], "--noise-scale must be in [0, 100], got nan"),
+        (["--latency", "-2"], "--latency must be an integer in [0, 20] samples, got -2"),
+        (["--duration", "-1"], "--duration must be in (0, 3600] s, got -1.0"),
+        (["--duration", "1e308"], "--duration must be in (0, 3600] s, got 1e+308"),
+        (["--gains", "fast"], "argument --gains: invalid choice"),
+        (["--preset", "paper-xyz"], "argument --preset: invalid choice"),
     ],
 )
 def test_bad_input_exits_2_with_one_message(tmp_path: Path, args: list[str], message: str) -> None:
@@ -47,3 +62,9 @@ def test_bad_trajectory_file_names_line_and_column(tmp_path: Path) -> None:
     )
     r = run_app("--headless", "--plan-only", "--out", str(tmp_path), "--trajectory", str(p))
     assert r.returncode == 2 and f"{p}, line 3, column 3 (y_mm): 'oops' is not a number" in r.stderr
+
+
+def test_headless_needs_out() -> None:
+    """--headless without --out is a usage error, exit 2."""
+    r = run_app("--headless")
+    assert_one_error_line(r, "--headless needs --out DIR")

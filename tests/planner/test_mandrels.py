@@ -43,7 +43,7 @@ def test_committed_mandrel_meshes_are_not_stale(name: str, cell: Cell) -> None:
     """assets/mandrels/<name>.stl holds the mesh the code builds now (regenerate: make assets)."""
     import trimesh
 
-    path = Path(__file__).resolve().parents[1] / "assets" / "mandrels" / f"{name}.stl"
+    path = Path(__file__).resolve().parents[2] / "assets" / "mandrels" / f"{name}.stl"
     assert path.exists(), f"{path} is missing; run `make assets` and commit"
     loaded = trimesh.load_mesh(path)
     built = builtin_mandrel(name, cell).mesh

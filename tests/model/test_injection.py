@@ -9,7 +9,7 @@ import pytest
 
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
-from twin.model.errors import CellConfigError
+from twin.model.errors import RangeError
 from twin.model.frames import rot_zyx
 from twin.model.injection import ArmKinematicError, CalibrationError, random_arm_error, true_cell
 from twin.plant.plant import Plant
@@ -72,18 +72,25 @@ def test_random_arm_error_is_seeded_and_scaled() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"dx": float("nan")}, "dx must be finite"),
-        ({"dy": 0.9}, "above 500 mm"),
-        ({"rz": 1.0}, "above 30 deg"),
+        ({"dx": float("nan")}, r"calibration error dx must be in \[-500, 500\] mm, got nan"),
+        ({"dy": 0.6}, r"calibration error dy must be in \[-500, 500\] mm, got 600.0"),
+        ({"rz": 1.0}, r"calibration error rz must be in \[-30, 30\] deg, got 57.29"),
     ],
 )
 def test_bad_calibration_error_is_refused(kwargs: dict[str, float], match: str) -> None:
-    """Non-finite or absurd calibration errors raise CellConfigError with the field named."""
-    with pytest.raises(CellConfigError, match=match):
+    """Non-finite or absurd calibration errors raise RangeError naming the field and its range."""
+    with pytest.raises(RangeError, match=match):
         CalibrationError(**kwargs)
 
 
-def test_negative_arm_error_scale_is_refused() -> None:
-    """A negative arm error scale raises CellConfigError."""
-    with pytest.raises(CellConfigError, match=">= 0"):
-        random_arm_error(-1.0, 0)
+def test_calibration_error_at_its_bounds_is_accepted() -> None:
+    """500 mm and 30 deg, given in mm and deg, survive the conversion to SI and back."""
+    e = CalibrationError.from_mm_deg(500.0, -500.0, 0.0, 30.0, -30.0, 30.0)
+    assert e.dx == 0.5 and e.rz == pytest.approx(math.radians(30.0))
+
+
+def test_arm_error_scale_outside_its_range_is_refused() -> None:
+    """A negative or a 10 mm arm error scale raises RangeError."""
+    for scale_m in (-1.0, 0.010):
+        with pytest.raises(RangeError, match=r"arm error scale must be in \[0, 5\] mm"):
+            random_arm_error(scale_m, 0)

@@ -10,7 +10,7 @@ import trimesh
 from twin.model.cell import nominal_cell
 from twin.plant.description import mesh_files, urdfs
 
-ASSETS = Path(__file__).resolve().parents[1] / "assets" / "robots"
+ASSETS = Path(__file__).resolve().parents[2] / "assets" / "robots"
 FIX = "regenerate them with `make assets` and commit"
 
 

@@ -1,0 +1,90 @@
+"""What a coordination method is to the loop: the ``Method`` protocol and its small types.
+
+Every sample the loop hands a method the ``Observation`` (measurements, estimates and encoders:
+nothing of the true cell) and the plan's ``SetPoint``; the method answers one ``Command`` for both
+robots. A method is built from the *nominal* cell and a gain set, and keeps whatever state its
+laws need between samples (previous errors). The loop never asks which method it runs
+(design.md §9, §13; adding one is a module and a registry entry).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.control.gains import Gains
+from twin.model.cell import Cell
+from twin.sensing.observer import Observation
+
+__all__ = ["SetPoint", "Command", "FollowerCommand", "Method", "MethodInfo"]
+
+Vec = NDArray[np.float64]
+
+
+class SetPoint(NamedTuple):
+    """What the offline plan asks at one sample."""
+
+    p_rs_d: Vec
+    """(6,) desired relative pose p^d_r,s(k) of the head tip in F_ref [m, rad]."""
+    p_rs_d_next: Vec
+    """(6,) the same at the next sample, k + 1 (the feedforward of Eq. 37)."""
+    T_ref_se_d: Vec
+    """(4, 4) p_rs_d as a transform."""
+    p_dp: Vec
+    """(6,) leader pose plan p_d,p(k) in F_pb [m, rad]."""
+    theta_d: float
+    """Stage angle plan theta_d(k) [rad]."""
+
+
+class FollowerCommand(NamedTuple):
+    """One sample's command of a follower law."""
+
+    u: Vec
+    """(6,) joint displacement wanted over the next sample [rad]."""
+    error: Vec
+    """(6,) the error the law acted on [m, rad] (zeros before the first measurement)."""
+    damped: bool
+    """Whether the Jacobian inverse had to be damped (near a singularity)."""
+
+
+class Command(NamedTuple):
+    """One sample's commands for the whole cell, as displacements over the next sample."""
+
+    u_arm: Vec
+    """(6,) arm joints [rad]."""
+    u_cranks: Vec
+    """(6,) 6-RSS cranks [rad]."""
+    u_stage: float
+    """Rotary stage [rad]."""
+    p_dp: Vec
+    """(6,) the leader set-point the method actually used [m, rad] (SOTS moves it)."""
+    damped: bool
+    """The follower's Jacobian inverse was damped this sample."""
+
+
+class Method(Protocol):
+    """A coordination method: both robots' commands from what can be known at one sample."""
+
+    def step(self, obs: Observation, sp: SetPoint) -> Command:
+        """The commands for sample k, from its observation and its set-point."""
+        ...
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """A method as the faces show it, and how to build it (one registry entry)."""
+
+    key: str
+    """Identifier in options, files and columns (``pblf``)."""
+    label: str
+    """Name on screens and in legends (``PBLF``)."""
+    color: str
+    """Colour of its curves and ghost head (``#1f77b4``)."""
+    description: str
+    """One line on what it does."""
+    build: Callable[[Cell, Gains], Method]
+    """Constructor from the nominal cell and a gain set."""

@@ -1,0 +1,80 @@
+"""SOTS, semi-offline trajectory synchronisation: **our reconstruction** (design.md §9, §11).
+
+The method's own paper (Zhang, Xie & Hoa 2018) is not available to us; this builds what the PBLF
+paper says of it: the offline plans of both robots as in Non-C, plus an online synchronisation
+that measures the relative error with the sensor and splits a proportional correction (no
+integral action) between the two set-points: the follower's moves by w_f e_rel, the leader's by
+-w_l e_rel (position), so the residual settles near e_cal / (1 + w_f + w_l).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.control.gains import Gains
+from twin.control.leader import LeaderPD
+from twin.control.method import Command, SetPoint
+from twin.control.nonc import NonCFollower
+from twin.model.cell import Cell
+from twin.model.cell_frames import T_pe_ref, follower_setpoint
+from twin.model.frames import T_from_pose, T_ra, pose_from_T, rotvec_to_R, se3, se3_inv
+from twin.model.pose_error import pose_error
+from twin.sensing.observer import Observation
+
+__all__ = ["SotsOffsets", "sots_offsets", "Sots"]
+
+Vec = NDArray[np.float64]
+
+
+class SotsOffsets(NamedTuple):
+    """SOTS's set-point corrections for one sample."""
+
+    T_sb_se_d: Vec
+    """(4, 4) the follower's corrected set-point in F_sb."""
+    p_dp: Vec
+    """(6,) the leader's corrected set-point in F_pb [m, rad]."""
+
+
+def sots_offsets(
+    cell: Cell, gains: Gains, T_sb_se_d: Vec, p_dp: Vec, theta_d: float, e_rel: Vec | None
+) -> SotsOffsets:
+    """Split the measured relative error e_rel (6,) in F_ref between follower and leader set-points.
+
+    Follower: its set-point moves by w_f e (position, and the small rotation of the angle error),
+    mapped into F_sb through the nominal plan. Leader: its position set-point moves by -w_l e,
+    mapped into F_pb through its plan (moving the mandrel towards the head).
+    """
+    if e_rel is None:
+        return SotsOffsets(T_sb_se_d, np.asarray(p_dp, float))
+    T_pb_ref = T_from_pose(p_dp) @ T_pe_ref(theta_d)
+    R_sb_ref = se3_inv(cell.T_pb_sb)[:3, :3] @ T_pb_ref[:3, :3]
+    dp_sb = gains.sots_w_f * (R_sb_ref @ e_rel[:3])
+    # Angle error -> small rotation vector in F_ref (Eq. 33 at the set-point's angles), into F_sb.
+    p_ref = pose_from_T(se3_inv(T_pb_ref) @ cell.T_pb_sb @ T_sb_se_d)
+    w_sb = gains.sots_w_f * (R_sb_ref @ (T_ra(p_ref[3], p_ref[4]) @ e_rel[3:]))
+    T = se3(rotvec_to_R(w_sb) @ T_sb_se_d[:3, :3], T_sb_se_d[:3, 3] + dp_sb)
+    p_l = np.asarray(p_dp, float).copy()
+    p_l[:3] -= gains.sots_w_l * (T_pb_ref[:3, :3] @ e_rel[:3])
+    return SotsOffsets(T, p_l)
+
+
+class Sots:
+    """SOTS (reconstruction): Non-C's plans, both set-points shifted by the measured error."""
+
+    def __init__(self, cell: Cell, gains: Gains) -> None:
+        self.cell = cell
+        self.gains = gains
+        self.leader = LeaderPD(cell.leader, gains)
+        self.follower = NonCFollower(cell, gains)
+
+    def step(self, obs: Observation, sp: SetPoint) -> Command:
+        """Both robots' commands for one sample."""
+        T_sb_se_d = follower_setpoint(self.cell, sp.p_dp, sp.theta_d, sp.T_ref_se_d)
+        e_rel = pose_error(sp.p_rs_d, obs.p_rs) if obs.p_rs is not None else None
+        off = sots_offsets(self.cell, self.gains, T_sb_se_d, sp.p_dp, sp.theta_d, e_rel)
+        lead = self.leader.step(off.p_dp, sp.theta_d, obs.p_p, obs.q_cranks, obs.theta)
+        fol = self.follower.step(obs.q_arm, off.T_sb_se_d)
+        return Command(fol.u, lead.u_cranks, lead.u_stage, off.p_dp, fol.damped)

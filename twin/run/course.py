@@ -1,0 +1,151 @@
+"""A scenario's course: the trajectory and mandrel it names, and their plan, made once per load.
+
+``load_course`` reads the built-ins or the files; ``plan_course`` runs OTP (Eq. 19-31), follows
+the arm along the whole course from the start configurations the feasibility preview knows (so
+the start chosen survives the course, design.md §8) and, when asked, runs the full preview. A
+course is planned once and then shared by every method, every scenario setting that does not
+change it (errors, gains, seeds), the headless report and the web page.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.courses import BUILTIN_TRAJECTORIES, builtin_trajectory
+from planner.feasibility import (
+    ArmSweep,
+    FeasibilityReport,
+    arm_course,
+    check_feasibility,
+    follower_setpoints,
+)
+from planner.mandrel_io import MandrelPlacement, load_mandrel_file
+from planner.mandrels import BUILTIN_MANDRELS, Mandrel, builtin_mandrel
+from planner.otp import OtpParams, Plan, plan_otp
+from planner.trajectory import RelativeTrajectory
+from planner.trajectory_io import load_trajectory
+from twin.model.cell import Cell
+from twin.model.errors import CourseError, ScenarioError, shown
+from twin.run.scenario import Scenario
+
+__all__ = [
+    "Course",
+    "PlannedCourse",
+    "scenario_trajectory",
+    "scenario_mandrel",
+    "load_course",
+    "plan_course",
+    "NO_MANDREL",
+]
+
+Vec = NDArray[np.float64]
+NO_MANDREL = ("", "none")
+"""Mandrel names that mean: no part on the chuck."""
+
+
+class Course(NamedTuple):
+    """What a plan is made from."""
+
+    trajectory: RelativeTrajectory
+    """Head tip in F_ref, at the control interval."""
+    mandrel: Mandrel | None
+    """The part on the chuck (None: none)."""
+    warnings: tuple[str, ...] = ()
+    """What the loaders noticed but accepted (a mesh that is not watertight)."""
+
+
+class PlannedCourse(NamedTuple):
+    """A course with its OTP plan and the arm's path along it (nominal cell)."""
+
+    course: Course
+    """The course itself."""
+    plan: Plan
+    """Stage and leader plan (OTP)."""
+    arm: ArmSweep
+    """The arm's joint path from the start chosen (NaN after a failure)."""
+    report: FeasibilityReport | None
+    """The full feasibility preview, if it was asked for."""
+
+    @property
+    def trajectory(self) -> RelativeTrajectory:
+        """The course's trajectory."""
+        return self.course.trajectory
+
+    @property
+    def mandrel(self) -> Mandrel | None:
+        """The course's mandrel."""
+        return self.course.mandrel
+
+    @property
+    def description(self) -> str:
+        """'semicircle on d_prism'."""
+        m = self.mandrel.name if self.mandrel else "no mandrel"
+        return f"{self.trajectory.name} on {m}"
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The loaders' warnings, and where the nominal arm fails on the course (if it does)."""
+        out = list(self.course.warnings)
+        f = self.arm.failure
+        if f is not None and np.all(np.isfinite(self.arm.q[0])):
+            out.append(
+                f"trajectory {self.trajectory.name}: the nominal arm fails at sample {f[0]} ({f[1]}); "
+                "the run goes ahead (the feasibility preview shows where and why)"
+            )
+        return tuple(out)
+
+    def q_arm0(self) -> Vec:
+        """(6,) the arm's start [rad]; ``CourseError`` if it cannot reach the first set-point."""
+        q0 = self.arm.q[0]
+        if not np.all(np.isfinite(q0)):
+            why = self.arm.failure[2] if self.arm.failure else "no IK solution"
+            raise CourseError(
+                f"trajectory {self.trajectory.name}: the arm cannot reach its first set-point ({why}); "
+                "the feasibility preview lists the findings"
+            )
+        return np.array(q0, dtype=float)
+
+
+def scenario_trajectory(sc: Scenario) -> RelativeTrajectory:
+    """The trajectory a scenario names: a built-in course, or a .csv/.json file."""
+    name = sc.trajectory
+    if name in BUILTIN_TRAJECTORIES:
+        return builtin_trajectory(name)
+    if Path(name).suffix.lower() not in (".csv", ".json"):
+        raise ScenarioError(
+            "trajectory",
+            f"trajectory {shown(name)} is neither a built-in ({', '.join(BUILTIN_TRAJECTORIES)}) "
+            "nor a .csv/.json file",
+        )
+    return load_trajectory(name)
+
+
+def scenario_mandrel(sc: Scenario, cell: Cell) -> tuple[Mandrel | None, tuple[str, ...]]:
+    """The mandrel a scenario names (built-in, mesh file or none) and the loader's warnings."""
+    if sc.mandrel in BUILTIN_MANDRELS:
+        return builtin_mandrel(sc.mandrel, cell), ()
+    if sc.mandrel in NO_MANDREL:
+        return None, ()
+    loaded = load_mandrel_file(sc.mandrel, cell, MandrelPlacement(units=sc.mandrel_units))
+    return loaded.mandrel, tuple(loaded.warnings)
+
+
+def load_course(sc: Scenario, cell: Cell) -> Course:
+    """The trajectory (built-in or file) and mandrel (built-in, file or none) a scenario names."""
+    return Course(scenario_trajectory(sc), *scenario_mandrel(sc, cell))
+
+
+def plan_course(cell: Cell, course: Course, *, preview: bool = False) -> PlannedCourse:
+    """OTP, the arm's path along the course and (with preview) the whole feasibility preview."""
+    traj = course.trajectory
+    plan = plan_otp(traj, OtpParams())
+    arm = arm_course(cell, follower_setpoints(cell, traj, plan))
+    report = None
+    if preview:
+        mesh = course.mandrel.mesh if course.mandrel else None
+        report = check_feasibility(cell, traj, plan, mesh, arm=arm)
+    return PlannedCourse(course, plan, arm, report)

@@ -1,0 +1,255 @@
+"""The report of a run, one writer for every face: summary.json, per-method CSVs, errors.png.
+
+The headless mode writes these files into its output folder; the web page offers the same
+documents as downloads (``summary`` and ``runs_zip``). The schema is in design.md §12. Errors are
+desired minus true (Eq. 35's sign), judged against the plant's truth; the measured versions are
+what a real cell would see.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.control.gains import preset_name
+from twin.control.registry import METHODS
+from twin.model.control_interval import CONTROL_DT
+from twin.model.pose_error import AXES, MM_DEG, pose_error_mm_deg
+from twin.run.build import Prepared
+from twin.run.course import PlannedCourse
+from twin.run.experiment import MethodRun
+from twin.run.loop import Record
+from twin.run.metrics import error_stats, phase_masks, reduction_pct
+from twin.run.phases import COURSE, PHASES
+
+__all__ = [
+    "SCHEMA",
+    "CSV_COLUMNS",
+    "method_metrics",
+    "summarize",
+    "csv_text",
+    "runs_zip",
+    "plot_errors",
+    "write_report",
+    "plan_document",
+    "results_table",
+]
+
+CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
+"""Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
+SCHEMA = 2
+"""Version of summary.json (2: the gains are recorded by value, with the preset they match)."""
+
+CSV_COLUMNS = (
+    ["t_s", "phase"]
+    + [f"desired_{a}" for a in AXES]
+    + [f"true_{a}" for a in AXES]
+    + [f"error_{a}" for a in AXES]
+    + [f"measured_error_{a}" for a in AXES]
+    + [f"leader_error_{a}" for a in AXES]
+    + ["stage_deg", "stage_desired_deg", "dropout_platform", "dropout_head"]
+)
+"""Columns of <method>.csv (one row per control sample; poses in F_ref, mm and deg)."""
+
+
+def method_metrics(rec: Record) -> dict[str, Any]:
+    """Relative (true and measured) and leader metrics of one record."""
+    masks = phase_masks(rec.t, rec.phase)
+    rel = error_stats(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true), masks)
+    rel_m = error_stats(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_meas), masks)
+    lead = error_stats(pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true), masks)
+    return {
+        "relative": rel.as_dict(),
+        "relative_measured": rel_m.as_dict(),
+        "leader": lead.as_dict(),
+        "dropouts": int(np.sum(rec.dropout.any(axis=1))),
+    }
+
+
+def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
+    """The summary.json document (design.md §12)."""
+    sc = prep.scenario
+    rec0 = next(iter(results.values())).record
+    duration = float(len(rec0) * CONTROL_DT)
+    methods: dict[str, dict[str, Any]] = {}
+    for m, run in results.items():
+        d = {"label": METHODS[m].label, **method_metrics(run.record)}
+        wall = run.wall_s
+        d["wall_s"] = None if wall is None else round(wall, 3)
+        d["realtime_factor"] = None if not wall else round(duration / wall, 2)
+        methods[m] = d
+    reductions: dict[str, dict[str, float]] = {}
+    if "nonc" in methods:
+        nonc = methods["nonc"]["relative"]
+        for m in methods:
+            if m == "nonc":
+                continue
+            rel = methods[m]["relative"]
+            mp_, mo = reduction_pct(rel["mae"], nonc["mae"])
+            rp_, ro = reduction_pct(rel["rmse"], nonc["rmse"])
+            reductions[m] = {
+                "mae_position": mp_,
+                "mae_orientation": mo,
+                "rmse_position": rp_,
+                "rmse_orientation": ro,
+            }
+    planned = prep.planned
+    return {
+        "schema": SCHEMA,
+        "scenario": {
+            "preset": sc.preset,
+            "trajectory": planned.trajectory.name,
+            "mandrel": planned.mandrel.name if planned.mandrel else None,
+            "methods": list(results),
+            "calib_error": dict(zip(CALIB_KEYS, map(float, sc.calib_error_mm_deg), strict=True)),
+            "arm_error_mm": sc.arm_error_mm,
+            "noise_scale": sc.noise_scale,
+            "latency_samples": sc.latency_samples,
+            "dropout": sc.dropout,
+            "seed": sc.seed,
+            "gains": {"preset": preset_name(sc.gains), "values": sc.gains.as_dict()},
+            "dt_s": CONTROL_DT,
+            "settle_s": sc.settle_s,
+            "hold_s": sc.hold_s,
+            "course_samples": prep.course_samples,
+            "duration_s": duration,
+            "steps": len(rec0),
+        },
+        "methods": methods,
+        "reduction_vs_nonc_pct": reductions,
+    }
+
+
+def csv_text(rec: Record) -> str:
+    """One run as CSV text: ``CSV_COLUMNS``, one row per control sample."""
+    e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
+    em = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_meas)
+    el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for i in range(len(rec)):
+        w.writerow(
+            [f"{rec.t[i]:.3f}", PHASES[rec.phase[i]]]
+            + [f"{v:.6g}" for v in rec.p_rs_d[i] * MM_DEG]
+            + [f"{v:.6g}" for v in rec.p_rs_true[i] * MM_DEG]
+            + [f"{v:.6g}" for v in e[i]]
+            + [f"{v:.6g}" for v in em[i]]
+            + [f"{v:.6g}" for v in el[i]]
+            + [
+                f"{math.degrees(rec.theta_true[i]):.6g}",
+                f"{math.degrees(rec.theta_d[i]):.6g}",
+                int(rec.dropout[i, 0]),
+                int(rec.dropout[i, 1]),
+            ]
+        )
+    return out.getvalue()
+
+
+def runs_zip(results: dict[str, MethodRun]) -> bytes:
+    """Every method's CSV in one zip archive (the web page's download)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for m, run in results.items():
+            z.writestr(f"{m}.csv", csv_text(run.record))
+    return buf.getvalue()
+
+
+def plot_errors(path: Path, results: dict[str, MethodRun]) -> None:
+    """errors.png: relative position and orientation error norms, and the leader's, over time."""
+    import matplotlib  # here, not at the top: matplotlib costs half a second to import
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for m, run in results.items():
+        rec = run.record
+        info = METHODS[m]
+        e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
+        el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
+        style = {"label": info.label, "color": info.color, "lw": 1}
+        axes[0].semilogy(rec.t, np.maximum(np.linalg.norm(e[:, :3], axis=1), 1e-4), **style)
+        axes[1].semilogy(rec.t, np.maximum(np.linalg.norm(e[:, 3:], axis=1), 1e-4), **style)
+        axes[2].plot(rec.t, np.linalg.norm(el[:, :3], axis=1), **style)
+    rec0 = next(iter(results.values())).record
+    for ax in axes:
+        c = rec0.t[rec0.phase == COURSE]
+        if len(c):
+            ax.axvspan(c[0], c[-1], color="0.93", zorder=0)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("relative position error |e| [mm]")
+    axes[1].set_ylabel("relative orientation error |e| [deg]")
+    axes[2].set_ylabel("leader position error |e| [mm]")
+    axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
+    axes[0].legend(loc="upper right", ncol=4)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_report(out: Path, prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
+    """summary.json, <method>.csv and errors.png in out; returns the summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(prep, results)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=True))
+    for m, run in results.items():
+        (out / f"{m}.csv").write_text(csv_text(run.record))
+    plot_errors(out / "errors.png", results)
+    return summary
+
+
+def plan_document(planned: PlannedCourse) -> dict[str, Any]:
+    """The plan.json document of a previewed course (units in the keys; design.md §12)."""
+    report = planned.report
+    if report is None:
+        raise ValueError("plan_document needs a course planned with preview=True")
+    plan = planned.plan
+    ff = report.first_failure
+    q0 = report.q_arm[0]
+    return {
+        "schema": 1,
+        "trajectory": planned.trajectory.name,
+        "mandrel": planned.mandrel.name if planned.mandrel else None,
+        "dt_s": CONTROL_DT,
+        "samples": len(planned.trajectory),
+        "t_s": [round(float(t), 6) for t in plan.t],
+        "theta_d_rad": [round(float(v), 9) for v in plan.theta_d],
+        "p_dp": {
+            "columns": ["x_m", "y_m", "z_m", "gamma_rad", "beta_rad", "alpha_rad"],
+            "rows": [[round(float(v), 9) for v in row] for row in plan.p_dp],
+        },
+        "feasible": report.feasible,
+        "first_failure": None
+        if ff is None
+        else {"k": ff.k, "t_s": round(ff.t, 6), "kind": str(ff.kind), "detail": ff.detail},
+        "findings": [
+            {"k": f.k, "t_s": round(f.t, 6), "kind": str(f.kind), "detail": f.detail}
+            for f in report.findings
+        ],
+        "visible_reflectors": {
+            "platform": report.visible[:, 0].tolist(),
+            "head": report.visible[:, 1].tolist(),
+        },
+        "q_arm_start_rad": [round(float(v), 9) for v in q0] if np.all(np.isfinite(q0)) else None,
+        "warnings": list(planned.warnings),
+    }
+
+
+def results_table(summary: dict[str, Any]) -> str:
+    """A plain-text table of steady, course MAE and course RMSE in x, y, z [mm] per method."""
+    lines = [
+        "method    steady x/y/z [mm]            course MAE x/y/z [mm]         course RMSE x/y/z [mm]"
+    ]
+    for m, d in summary["methods"].items():
+        rel = d["relative"]
+        cols = [" ".join(f"{rel[k][a]:8.3f}" for a in AXES[:3]) for k in ("steady", "mae", "rmse")]
+        lines.append(f"{m:8s} {cols[0]}   {cols[1]}   {cols[2]}")
+    return "\n".join(lines)
