@@ -1,4 +1,4 @@
-"""Built-in relative trajectories (SPEC 10) and the timing shared by every generated course.
+"""Built-in relative trajectories (design.md §8) and the timing shared by every generated course.
 
 A course is a curve on the mandrel's surface with its outward normal. The head frame F_se sits on
 it with z_se = -normal (compaction into the surface), x_se = the travel direction (fiber) and
@@ -121,7 +121,7 @@ def semicircle(
     speed: float = PAPER_SPEED,
     dt: float = CONTROL_DT,
 ) -> RelativeTrajectory:
-    """SPEC 10's semicircle: once round the D-prism at ``height`` [m] in F_ref, head normal to the wall."""
+    """The paper's semicircle (design.md §8): once round the D-prism at ``height`` [m] in F_ref, head normal to the wall."""
     d = d or DPrism()
     if not 0.0 < height < d.top_z:
         raise TrajectoryError(
@@ -142,7 +142,7 @@ def y_shape(
     speed: float = PAPER_SPEED,
     dt: float = CONTROL_DT,
 ) -> RelativeTrajectory:
-    """SPEC 10's Y-shape course on the Y tube.
+    """The paper's Y-shape course on the Y tube (design.md §8).
 
     psi is the angle round the tube from its top towards the right side (normal = cos psi z +
     sin psi right). A-B: psi grows linearly from helix_psi_deg[0] to [1] while the spine advances

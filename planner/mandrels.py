@@ -1,4 +1,4 @@
-"""Built-in mandrels: the two paper parts (SPEC 10) as meshes in F_ref, seated on the chuck.
+"""Built-in mandrels: the two paper parts (design.md §8) as meshes in F_ref, seated on the chuck.
 
 A mandrel mesh is given in F_ref [m] (z along the stage axis, z = 0 at the platform centre); its
 lowest point sits on the chuck's top face at ``Cell.mandrel_seat_z_m``. The geometry is held as
@@ -101,7 +101,7 @@ def _join(pieces: list[tuple[Vec, Vec, Vec]]) -> OutlineSample:
 
 @dataclass(frozen=True)
 class DPrism:
-    """The semicircle scenario's D-shaped prism (SPEC 10)."""
+    """The semicircle scenario's D-shaped prism (design.md §8)."""
 
     radius: float = 0.09
     """Radius of the round side [m]."""
@@ -146,7 +146,7 @@ class DPrism:
 
 @dataclass(frozen=True)
 class YShape:
-    """The experiment's Y-shaped tube (SPEC 10, Fig. 9).
+    """The experiment's Y-shaped tube (design.md §8, Fig. 9).
 
     The trunk lies along F_ref's -y, from just behind the stem (which the chuck holds at the
     stage axis) out to the fork, so the courses on it stay clear of the stage axis, where Eq. 19's

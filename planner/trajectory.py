@@ -1,4 +1,4 @@
-"""Relative manufacturing trajectories: the head tip's pose in F_ref over time (SPEC 6).
+"""Relative manufacturing trajectories: the head tip's pose in F_ref over time (design.md §8).
 
 ``RelativeTrajectory`` holds times t [s] (N,) and poses (N, 6) [x, y, z, gamma, beta, alpha] in
 [m, rad], angles unwrapped (continuous). ``resample(dt)`` puts it on the control grid: positions

@@ -1,4 +1,4 @@
-"""Trajectory files (SPEC 11): CSV and JSON, loaded with one clear message per problem.
+"""Trajectory files (design.md §12): CSV and JSON, loaded with one clear message per problem.
 
 CSV: ``#`` lines are comments; one header row; columns ``t_s``, then ``x_mm,y_mm,z_mm`` (or
 ``x_m,y_m,z_m``) and ``gamma_deg,beta_deg,alpha_deg`` (or ``..._rad``), in any order.
@@ -284,7 +284,7 @@ def _to_units(traj: RelativeTrajectory, length: str, angle: str) -> np.ndarray:
 def save_csv(
     traj: RelativeTrajectory, path: str | Path, length: str = "mm", angle: str = "deg"
 ) -> None:
-    """Write a trajectory as CSV (SPEC 11) in the given units."""
+    """Write a trajectory as CSV (design.md §12) in the given units."""
     vals = _to_units(traj, length, angle)
     head = ["t_s"] + [f"{a}_{length}" for a in _AXES_L] + [f"{a}_{angle}" for a in _AXES_A]
     lines = [f"# {traj.name}: head tip pose in F_ref", ",".join(head)]
@@ -295,7 +295,7 @@ def save_csv(
 def save_json(
     traj: RelativeTrajectory, path: str | Path, length: str = "mm", angle: str = "deg"
 ) -> None:
-    """Write a trajectory as JSON (SPEC 11) in the given units."""
+    """Write a trajectory as JSON (design.md §12) in the given units."""
     vals = _to_units(traj, length, angle)
     doc = {
         "units": {"length": length, "angle": angle},

@@ -1,4 +1,4 @@
-"""planner/trajectory_io.py: the SPEC 11 file formats, and one clear error for every bad input."""
+"""planner/trajectory_io.py: the file formats of design.md §8, and one clear error for every bad input."""
 
 from __future__ import annotations
 

@@ -6,7 +6,8 @@ import time
 from collections.abc import Callable
 
 from twin.model.cell import nominal_cell
-from twin.web.session import Session
+from twin.run import Scenario, prepare_scenario, run_methods, summarize
+from twin.web.session import Session, Settings
 
 
 def _wait(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
@@ -21,7 +22,7 @@ def _wait(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
 def test_run_pause_step_play_and_reset() -> None:
     """Run advances samples, pause stops them, step adds one, play-plan walks the plan, reset clears."""
     scenes: list[int] = []
-    s = Session(nominal_cell(), lambda ss: scenes.append(1), lambda ss: None)
+    s = Session(nominal_cell(), lambda snap: scenes.append(1), lambda snap: None)
     s.start()
     try:
         assert _wait(lambda: s.status.startswith("ready"), 120)
@@ -43,3 +44,26 @@ def test_run_pause_step_play_and_reset() -> None:
         assert scenes and not s.errors
     finally:
         s.stop()
+
+
+def test_the_page_and_the_command_line_give_the_same_numbers() -> None:
+    """A run through the web session and the same scenario headless report identical metrics."""
+    sc = Scenario.from_preset("paper-sim", duration_s=1.5, settle_s=0.5, hold_s=1.0, seed=4)
+    settings = Settings(scenario=sc, method="pblf_ff", speed="as fast as possible")
+    s = Session(nominal_cell(), lambda snap: None, lambda snap: None, settings)
+    s.start()
+    try:
+        assert _wait(lambda: s.status.startswith("ready"), 120)
+        s.post("run")
+        assert _wait(lambda: s.summary is not None, 120)
+        web = s.summary
+    finally:
+        s.stop()
+    assert web is not None
+    prep = prepare_scenario(sc)
+    cli = summarize(prep, run_methods(prep, ("pblf_ff",), parallel=False))
+    for d in (web, cli):
+        for m in d["methods"].values():
+            m.pop("wall_s"), m.pop("realtime_factor")
+    assert web == cli
+    assert web["scenario"]["gains"]["values"] == sc.gains.as_dict()

@@ -1,4 +1,4 @@
-"""The stability check of SPEC 7: the paper's conditions (Eq. 39-51) and the real recursion.
+"""The stability check of design.md §9: the paper's conditions (Eq. 39-51) and the real recursion.
 
 The paper writes the closed loop as e_r(k+1) = mu_1 + mu_2 e_r(k) with (gains as scalars times I)
     mu_2 = -J_w (k_s1 (inv(J_w) lambda + 2 inv(J_w)) + k_s2)          (Eq. 41)
@@ -45,7 +45,7 @@ class StabilityReport(NamedTuple):
     """spectral_radius < 1."""
     lag_per_speed_s: float
     """Steady lag of the published law per unit of unfed relative speed [s]: e / v = dt / (k_s1
-    lambda + k_s2) (SPEC 7; 0.41 s for the sim gains, 8.2 mm at 20 mm/s)."""
+    lambda + k_s2) (design.md §9; 0.41 s for the sim gains, 8.2 mm at 20 mm/s)."""
 
 
 def stability_check(gains: Gains, J_w: Vec, dt: float = CONTROL_DT) -> StabilityReport:

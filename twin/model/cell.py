@@ -3,9 +3,9 @@
 World frame = F_pb (parallel robot base: origin at the centre of the crank pivot circle, z up).
 All lengths [m], angles [rad] unless a field name says otherwise (``*_deg``). The nominal cell is
 ``nominal_cell()``; the true cell that pybullet simulates is derived from it by
-``twin.model.injection.true_cell`` (SPEC 3).
+``twin.model.injection.true_cell`` (design.md §4).
 
-Layout (SPEC 1): the serial base 1.25 m along +x, turned to face the parallel robot; F_ref at the
+Layout (design.md §3): the serial base 1.25 m along +x, turned to face the parallel robot; F_ref at the
 platform centre 0.30 m above the pivots; the sensor bar 2.6 m to the -y side and 1.5 m up, looking
 at the middle of the cell. The floor is ``floor_z_m`` below F_pb (both robots stand on pedestals).
 """
@@ -81,7 +81,7 @@ class ArmJoint:
 
 @dataclass(frozen=True)
 class SerialArm:
-    """The follower: a Fanuc M-20iA (6 revolute joints, SPEC 1)."""
+    """The follower: a Fanuc M-20iA (6 revolute joints, design.md §3)."""
 
     joints: tuple[ArmJoint, ...]
     """J1 .. J6 from base to flange."""
@@ -148,9 +148,9 @@ class Head:
 
 @dataclass(frozen=True)
 class ParallelRobot:
-    """The leader: a 6-RSS parallel robot (dimensions ours, SPEC 1; see rss_kinematics).
+    """The leader: a 6-RSS parallel robot (dimensions ours, design.md §3; see rss_kinematics).
 
-    SPEC 1's starting set (pivots at 120k +- 15 deg, platform joints at 120k +- 45 deg, rod 0.35 m)
+    A first guess (pivots at 120k +- 15 deg, platform joints at 120k +- 45 deg, rod 0.35 m)
     reaches the required box but is almost singular in yaw: d q / d gamma is about 4 deg/rad and
     the scaled IK Jacobian has condition number ~100, so a 2 deg crank error turns the platform
     by 20 deg. A search over the layout gave this set (pairs swapped to the classic hexapod
@@ -293,7 +293,7 @@ class Camera:
 
 @dataclass(frozen=True)
 class SensorBar:
-    """The C-Track-like bar: two cameras on a baseline, F_ps between them (SPEC 1, 2)."""
+    """The C-Track-like bar: two cameras on a baseline, F_ps between them (design.md §2, §3)."""
 
     eye_pb: Triple = (0.625, -2.6, 1.5)
     """Origin of F_ps in F_pb [m]."""
@@ -329,7 +329,7 @@ class SensorBar:
 
     @cached_property
     def T_ps_pb(self) -> Vec:
-        """(4, 4) pose of F_pb in F_ps: fixed and known (SPEC 2)."""
+        """(4, 4) pose of F_pb in F_ps: fixed and known (design.md §2)."""
         return se3_inv(self.T_pb_ps)
 
     @cached_property
@@ -402,7 +402,7 @@ class Cell:
 
 
 def m20ia_arm() -> SerialArm:
-    """Fanuc M-20iA kinematics from the public ROS-Industrial description (SPEC 1)."""
+    """Fanuc M-20iA kinematics from the public ROS-Industrial description (design.md §3)."""
     d = math.radians
     spec = [
         ("J1", (0.0, 0.0, 0.525), (0.0, 0.0, 1.0), -170, 170, 195),
@@ -515,7 +515,7 @@ def _platform_reflectors(plate_radius: float) -> tuple[Reflector, ...]:
 
 
 def nominal_cell() -> Cell:
-    """The nominal cell: what controllers and planners believe (SPEC 1, 3)."""
+    """The nominal cell: what controllers and planners believe (design.md §3, §4)."""
     leader = ParallelRobot()
     leader = ParallelRobot(reflectors=_platform_reflectors(leader.platform_plate_radius))
     return Cell(arm=m20ia_arm(), head=_head(), leader=leader)

@@ -1,6 +1,6 @@
 """SE(3) helpers: composition, inverse, ZYX Euler angles, pose vectors, quaternion order.
 
-Conventions (SPEC 2), stated once for the whole project:
+Conventions (design.md §2), stated once for the whole project:
 
 * ``T_a_b`` is the pose of frame b expressed in frame a, a (4, 4) homogeneous matrix that maps
   points from b into a, so ``T_a_c = T_a_b @ T_b_c``.

@@ -1,4 +1,4 @@
-"""Error injection: the true cell = the nominal cell + the errors of SPEC 3.
+"""Error injection: the true cell = the nominal cell + the errors of design.md §4.
 
 Only the plant and the metrics may see the true cell; controllers and planners get the nominal one.
 """
@@ -35,7 +35,7 @@ ARM_ERROR_MM = NumberRange(0.0, 5.0, "mm")
 
 @dataclass(frozen=True)
 class CalibrationError:
-    """Serial base calibration error (SPEC 3.1): true base = nominal moved, then turned.
+    """Serial base calibration error (design.md §4): true base = nominal moved, then turned.
 
     The true origin is the nominal one moved by (dx, dy, dz) along F_pb's axes; the true
     orientation is the nominal one turned by Rz(rz) Ry(ry) Rx(rx) about its own origin, with the
@@ -82,7 +82,7 @@ class CalibrationError:
 
 @dataclass(frozen=True)
 class ArmKinematicError:
-    """Serial arm kinematic error (SPEC 3.2): joint origin offsets and joint zero offsets."""
+    """Serial arm kinematic error (design.md §4): joint origin offsets and joint zero offsets."""
 
     origin_offsets_m: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),) * 6
     """Offset of each joint origin in its parent link [m], (6 x 3): link length errors."""

@@ -1,4 +1,4 @@
-"""The plant: the true cell simulated in its own pybullet DIRECT client (SPEC 4).
+"""The plant: the true cell simulated in its own pybullet DIRECT client (design.md §5).
 
 The plant is the only code that holds the true cell. It takes joint velocity commands for the six
 arm joints, the six cranks and the stage, holds them over one control interval, clamps them to the
@@ -9,11 +9,10 @@ servos; the platform (with the stage joint and chuck) is a separate fixed-base b
 at the end of every control interval (the only instants at which anything observes the cell), at
 the 6-RSS forward kinematics of the crank angles (Newton from the last solution, residual below
 1e-11 m), and the six rods are placed between crank tips and platform joints. So the platform pose
-equals FK(cranks) to rounding, far inside the 0.01 mm that SPEC 4 asks; point-to-point
-constraints would hold it only as well as the solver converges (0.015 mm at 1 kHz in a 4-bar,
-ECOSYSTEM.md) and cost more steps. The price: no leg
-forces are simulated, which the kinematic controllers of the paper do not need (speeds about
-0.02 m/s, SPEC 1). The mandrel is a static concave mesh placed at F_ref the same way.
+equals FK(cranks) to rounding, far inside the 0.01 mm we hold it to (design.md §5); point-to-point
+constraints would hold it only as well as the solver converges (0.015 mm at 1 kHz in a 4-bar, as
+measured with pybullet 3.2.7) and cost more steps. The price: no leg forces are simulated, which the kinematic controllers of the paper do not need (speeds about
+0.02 m/s, design.md §3). The mandrel is a static concave mesh placed at F_ref the same way.
 
 Gravity is off: the arm's and cranks' servos are stiff velocity loops (industrial drives hold
 their joints), so joint motion is what the commands and limits say. Bodies never push each other:
@@ -92,7 +91,7 @@ class PlantConfig:
 
 
 class TruthFrames(NamedTuple):
-    """Ground-truth poses of every frame of SPEC 2, in F_pb (4, 4) each."""
+    """Ground-truth poses of every frame of design.md §2, in F_pb (4, 4) each."""
 
     T_pb_ps: Vec
     """Photogrammetry sensor."""
@@ -327,7 +326,7 @@ class Plant:
     def _no_contact_response(self, body: int) -> None:
         """Take a new body out of the dynamics' contact pairs with every body already there.
 
-        The twin is kinematic (SPEC 4: velocity servos at 0.02 m/s): a head driven into the
+        The twin is kinematic (design.md §5: velocity servos at 0.02 m/s): a head driven into the
         mandrel must be *reported* by ``contacts()``, not pushed back by contact forces fighting
         the servos. Ray tests and closest-point queries ignore these pair filters.
         """
@@ -586,7 +585,7 @@ class Plant:
         return self._link_T(self.arm, self._arm_tip_link)
 
     def truth(self) -> TruthFrames:
-        """Ground-truth poses of every SPEC 2 frame."""
+        """Ground-truth poses of every design.md §2 frame."""
         return TruthFrames(
             self.cell.sensor.T_pb_ps.copy(),
             self.cell.T_pb_sb.copy(),

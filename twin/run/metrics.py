@@ -1,4 +1,4 @@
-"""Error metrics of a run (SPEC 8), judged against the truth, per axis, in the paper's units.
+"""Error metrics of a run (design.md §10), judged against the truth, per axis, in the paper's units.
 
 Axes: x, y, z in mm and gamma, beta, alpha in deg. Over the **course**: MAE, RMSE (the true root
 mean square, never below MAE), standard deviation and max |e|. Over the final second of the

@@ -12,7 +12,7 @@ Per sample and object (the platform F_pe, the head F_se):
    the triangulated points, from at least ``min_reflectors`` of them; fewer gives a dropout for that
    object this sample, never a made-up pose.
 
-The reflector model error of SPEC 3 is here: the true reflectors are the model ones displaced by a
+The reflector model error of design.md §4 is here: the true reflectors are the model ones displaced by a
 common tool offset (head only) and a per-reflector scatter, both seeded, so a perfect measurement
 of the true reflectors still yields a pose off by the model error. Latency delays the whole
 measurement by N samples; random dropouts remove an object's measurement with a probability.
