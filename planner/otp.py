@@ -8,11 +8,12 @@ and the leader pose p_d,p(k) = [x_p, y_p, z_p, gamma_p, beta_p, alpha_p] in F_pb
   Where x_r = y_r = 0 the previous value is held. Continuous over any number of turns.
 * Eq. 29: x_p = y_p = gamma_p = alpha_p = 0.  Eq. 31: z_p(0) = z_0, beta_p(0) = 0.
 * Eq. 30: phi(k) = angle between the head's z axis and F_ref's z axis.
-* Eq. 22-25: phi_m = phi - pi/2; beta_delta(k) = sgn(phi_m(k)) (phi(k) - phi(k-1));
-  dz(k) = z_r(k) - z_r(k-1);
-  beta_p(k) = beta_p(k-1) + k_t1 beta_delta(k)   if |beta_p(k-1)| < beta_max and phi_min < |phi_m(k)|
-  z_p(k)    = z_p(k-1) - k_t2 dz(k) + k_t3 beta_delta(k)   if z_min < |z_r(k)| < z_max
-  and otherwise the previous value is held.
+* Eq. 23: phi_m = phi - pi/2.  Eq. 22: beta_delta(k) = sgn(phi_m(k)) (phi(k) - phi(k-1)).
+  Eq. 24: dz(k) = z_r(k) - z_r(k-1).
+  Eq. 20: beta_p(k) = beta_p(k-1) + k_t1 beta_delta(k) under Eq. 25's condition
+  |beta_p(k-1)| < beta_max and phi_min < |phi_m(k)|;
+  Eq. 21: z_p(k) = z_p(k-1) - k_t2 dz(k) + k_t3 beta_delta(k) when z_min < |z_r(k)| < z_max;
+  otherwise the previous value is held.
 
 One choice of ours: the beta condition is tested on beta_p(k-1), so as printed one step could carry
 beta_p past beta_max; we clip it to [-beta_max, beta_max] so the limit always holds.
@@ -116,7 +117,7 @@ def plan_otp(traj: RelativeTrajectory, params: OtpParams | None = None) -> Plan:
     # Eq. 30: phi = angle between the head z axis (third column of R_r) and F_ref's z.
     R = traj.rotations().as_matrix()
     phi = np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0))
-    phi_m = phi - math.pi / 2  # Eq. 22
+    phi_m = phi - math.pi / 2  # Eq. 23
     beta = np.zeros(n)
     zp = np.full(n, prm.z_0)
     b_on = np.zeros(n, bool)
@@ -124,15 +125,15 @@ def plan_otp(traj: RelativeTrajectory, params: OtpParams | None = None) -> Plan:
     for k in range(1, n):
         beta_delta = (
             math.copysign(1.0, phi_m[k]) * (phi[k] - phi[k - 1]) if phi_m[k] != 0 else 0.0
-        )  # Eq. 23
+        )  # Eq. 22
         dz = z[k] - z[k - 1]  # Eq. 24
-        b_on[k] = abs(beta[k - 1]) < prm.beta_max and prm.phi_min < abs(phi_m[k])
-        beta[k] = beta[k - 1] + prm.k_t1 * beta_delta if b_on[k] else beta[k - 1]  # Eq. 25
+        b_on[k] = abs(beta[k - 1]) < prm.beta_max and prm.phi_min < abs(phi_m[k])  # Eq. 25
+        beta[k] = beta[k - 1] + prm.k_t1 * beta_delta if b_on[k] else beta[k - 1]  # Eq. 20
         beta[k] = min(max(beta[k], -prm.beta_max), prm.beta_max)
         z_on[k] = prm.z_min < abs(z[k]) < prm.z_max
         zp[k] = (
             zp[k - 1] - prm.k_t2 * dz + prm.k_t3 * beta_delta if z_on[k] else zp[k - 1]
-        )  # Eq. 25
+        )  # Eq. 21
     p_dp = np.zeros((n, 6))
     p_dp[:, 2] = zp  # Eq. 29: x_p = y_p = gamma_p = alpha_p = 0
     p_dp[:, 4] = beta

@@ -79,7 +79,7 @@ def test_beta_update_follows_eq_25_by_hand() -> None:
     plan = plan_otp(RelativeTrajectory(t, poses), prm)
     phi = plan.phi
     np.testing.assert_allclose(phi, [math.pi / 2 - 0.3, math.pi / 2 - 0.35], atol=1e-9)
-    beta_delta = -1.0 * (phi[1] - phi[0])  # Eq. 23 with sgn(phi_m) = -1: +0.05
+    beta_delta = -1.0 * (phi[1] - phi[0])  # Eq. 22 with sgn(phi_m) = -1: +0.05
     assert plan.p_dp[1, 4] == pytest.approx(prm.k_t1 * beta_delta)
     assert plan.p_dp[1, 2] == pytest.approx(prm.z_0 - prm.k_t2 * 0.001 + prm.k_t3 * beta_delta)
 

@@ -305,8 +305,6 @@ class SensorBar:
     """Focal length of both cameras [px]."""
     width: int = 2048
     """Image width and height [px]."""
-    sample_s: float = 0.03
-    """Fastest sampling interval [s]."""
 
     def __post_init__(self) -> None:
         if not self.baseline_m > 0:
