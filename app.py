@@ -5,27 +5,35 @@ One simulation thread owns pybullet; the viser page only shows snapshots of it.
 
 from __future__ import annotations
 
+import logging
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from twin.model.errors import TwinError
 
 
-def build_twin(host: str, port: int) -> tuple[Any, Any]:
-    """The viser server, scene, panel and simulation session of the web twin (started)."""
+def build_twin(host: str, port: int, allow_origin: Sequence[str] = ()) -> tuple[Any, Any]:
+    """The viser server, scene, panel and simulation session of the web twin (started).
+
+    allow_origin: host names or origins accepted besides the bound address (design.md §14).
+    """
     # Imported here, not at the top: --help and bad options answer without loading viser.
     import viser
 
     from planner.mandrels import builtin_mandrel
     from twin.model.cell import nominal_cell
+    from twin.web.origin_guard import install_origin_guard
     from twin.web.panel import Panel
     from twin.web.scene import CellScene
     from twin.web.session import Session, Settings
 
     cell = nominal_cell()
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
+    # Before anything is announced: refuse foreign origins and rebound host names.
+    install_origin_guard(server, allowed=allow_origin)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
     server.initial_camera.position = (1.05, -1.95, 1.15)
@@ -40,9 +48,17 @@ def build_twin(host: str, port: int) -> tuple[Any, Any]:
     return server, session
 
 
-def serve(host: str, port: int, stop: threading.Event | None = None) -> None:
+def serve(
+    host: str, port: int, allow_origin: Sequence[str] = (), stop: threading.Event | None = None
+) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set)."""
-    server, session = build_twin(host, port)
+    log = logging.getLogger("twin")
+    if not log.handlers:  # one line per event on stderr, e.g. a refused foreign origin
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+    server, session = build_twin(host, port, allow_origin)
     print(f"AFP twin serving at http://{host}:{server.get_port()}", flush=True)
     stop = stop or threading.Event()
     try:
@@ -64,8 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.headless:
         return headless_main(argv)
+    from twin.web.origin_guard import parse_allowed
+
     try:
-        serve(args.host, args.port)
+        parse_allowed(args.allow_origin)
+    except ValueError as e:
+        print(f"error: --allow-origin: {e}", file=sys.stderr)
+        return 2
+    try:
+        serve(args.host, args.port, args.allow_origin)
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -77,6 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--port", type=int, default=8080, help="port of the web twin (default 8080; 0 = any free)"
     )
     p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="HOST[:PORT]",
+        help="also accept web requests for this host name or origin (a reverse proxy, a LAN name); "
+        "by default only the bound address is served (repeatable)",
+    )
+    p.add_argument(
         "--headless", action="store_true", help="run without the UI, write a report to --out, exit"
     )
     p.add_argument("--out", help="output folder of a headless run")

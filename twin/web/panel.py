@@ -31,6 +31,7 @@ from twin.model.errors import ScenarioError, TwinError
 from twin.model.pose_error import AXES
 from twin.run.course import PlannedCourse
 from twin.run.scenario import MANDREL_UNITS, Scenario, field_range
+from twin.web.plain_text import one_line, plain
 from twin.web.scene import FINDING_COLORS, CellScene
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
@@ -39,6 +40,8 @@ __all__ = ["Panel", "results_markdown"]
 
 LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
 """Dropdown label of every method setting."""
+MAX_SHOWN = 300
+"""Most characters of user-supplied text (names, messages quoting files) shown in the page."""
 
 
 def _key(label: str) -> str:
@@ -402,8 +405,8 @@ class Panel:
         targets = [client] if client is not None else list(self.server.get_clients().values())
         for c in targets:
             c.add_notification(
-                title,
-                body,
+                one_line(title, MAX_SHOWN),
+                one_line(body, MAX_SHOWN),
                 color="red" if error else "green",
                 auto_close_seconds=None if error else 6.0,
             )
@@ -412,7 +415,7 @@ class Panel:
         try:
             g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
         except TwinError as e:
-            self.stability.content = f"invalid gains: {e}"
+            self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return
         r = stability_at_home(self.cell, g)
         verdict = "stable" if r.recursion_stable else "**UNSTABLE**"
@@ -432,7 +435,9 @@ class Panel:
         """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""
         a = snap.plots
         n_plotted = 0 if a is None else len(a.t)
-        self.status.content = f"status: {snap.status} | plotted samples: {n_plotted}"
+        self.status.content = (
+            f"status: {plain(snap.status, MAX_SHOWN)} | plotted samples: {n_plotted}"
+        )
         if a is not None:
             t, e, el = a.t, a.relative_mm_deg, a.leader_mm_deg
             self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
@@ -468,7 +473,9 @@ class Panel:
             np.degrees(plan.p_dp[:, 4]) * 10,
         )
         self.scrub.max = max(1, len(plan.t) - 1)
-        self.course_label.content = f"course: {ld.trajectory.name} on {ld.mandrel.name if ld.mandrel else 'no mandrel'} ({ld.trajectory.duration:.1f} s)"
+        self.course_label.content = (
+            f"course: {plain(ld.description, MAX_SHOWN)} ({ld.trajectory.duration:.1f} s)"
+        )
         rep = ld.report
         kind_at: list[Any] = [None] * len(plan.t)
         if rep is None or not rep.findings:
@@ -487,11 +494,12 @@ class Panel:
             ]
             for kind, ks in kinds.items():
                 lines.append(
-                    f"- {kind}: {len(ks)} samples, first at {ks[0]} (t = {plan.t[ks[0]]:.2f} s)"
+                    f"- {plain(kind.value)}: {len(ks)} samples, first at {ks[0]} "
+                    f"(t = {plan.t[ks[0]]:.2f} s)"
                 )
             ff = rep.first_failure
             if ff is not None:
-                lines.append(f"- first failure: {ff.detail}")
+                lines.append(f"- first failure: {plain(ff.detail, MAX_SHOWN)}")
             self.findings.content = "\n".join(lines)
         self.scene.set_desired_path(ld.trajectory.positions, kind_at)
         if ld.mandrel is not None:

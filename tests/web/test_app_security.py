@@ -1,0 +1,117 @@
+"""The running twin under attack from a browser: HTML in a file name stays text on every page,
+and a foreign origin or a rebound host name cannot reach the twin while its own page still can."""
+
+from __future__ import annotations
+
+import http.client
+import re
+import socket
+from collections.abc import Iterator
+from typing import Any
+from urllib.parse import urlparse
+
+import pytest
+import websockets.exceptions
+import websockets.sync.client
+import websockets.typing
+
+from planner.courses import semicircle
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+from tests.web.test_origin_guard import SUBPROTOCOL
+
+pytestmark = pytest.mark.browser
+
+HOSTILE = '<iframe srcdoc="&lt;script&gt;parent.__x=1&lt;&#47;script&gt;">.csv'
+"""A legal file name that is a script as markup."""
+
+
+@pytest.fixture(scope="module")
+def twin() -> Iterator[tuple[str, Any]]:
+    """A running app.py and a Chromium."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with app_server() as (url, _proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            yield url, browser
+        finally:
+            browser.close()
+
+
+def _csv_bytes() -> bytes:
+    tr = semicircle(height=0.25)
+    rows = ["t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg"]
+    for t, p in zip(tr.t, tr.poses, strict=True):
+        rows.append(",".join(f"{v:.9g}" for v in (t, *(p[:3] * 1e3), *(p[3:] * 57.29577951308232))))
+    return ("\n".join(rows) + "\n").encode()
+
+
+def _no_injection(page: Any) -> None:
+    assert page.evaluate("() => window.__x === undefined")
+    assert page.locator("iframe").count() == 0
+
+
+def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(twin: tuple[str, Any]) -> None:
+    """A trajectory uploaded under a script-bearing name loads, and every page shows the name."""
+    url, browser = twin
+    page = browser.new_page(viewport={"width": 1100, "height": 760})
+    page.goto(url)
+    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+    page.locator("input[type=file]").first.set_input_files(
+        {"name": HOSTILE, "mimeType": "text/csv", "buffer": _csv_bytes()}
+    )
+    page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
+    page.get_by_text(f"course: {HOSTILE} on d_prism", exact=False).wait_for(
+        state="attached", timeout=120_000
+    )
+    _no_injection(page)
+    later = browser.new_page(viewport={"width": 900, "height": 600})
+    later.goto(url)
+    later.get_by_text(f"course: {HOSTILE} on d_prism", exact=False).wait_for(
+        state="attached", timeout=60_000
+    )
+    later.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=60_000)
+    _no_injection(later)
+    _no_injection(page)
+    later.close()
+    page.close()
+
+
+def _ws_first_message(port: int, origin: str | None, host: str = "127.0.0.1") -> bytes | str:
+    sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+    with websockets.sync.client.connect(
+        f"ws://{host}:{port}/",
+        sock=sock,
+        origin=None if origin is None else websockets.typing.Origin(origin),
+        subprotocols=[websockets.typing.Subprotocol(SUBPROTOCOL)],
+        open_timeout=10,
+        close_timeout=2,
+    ) as ws:
+        return ws.recv(timeout=10)
+
+
+def test_a_foreign_origin_is_refused_and_the_pages_own_connects(twin: tuple[str, Any]) -> None:
+    """The twin's websocket refuses Origin evil.example (403) and streams to its own origin."""
+    url, _ = twin
+    port = urlparse(url).port
+    assert port is not None
+    with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
+        _ws_first_message(port, "http://evil.example")
+    assert refused.value.response.status_code == 403
+    assert _ws_first_message(port, f"http://127.0.0.1:{port}")
+
+
+def test_a_rebound_host_name_gets_403(twin: tuple[str, Any]) -> None:
+    """GET / with Host evil.example (DNS rebinding) is refused; with the bound address it is served."""
+    port = urlparse(twin[0]).port
+    assert port is not None
+    for host, status in ((f"evil.example:{port}", 403), (f"127.0.0.1:{port}", 200)):
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        try:
+            conn.putrequest("GET", "/", skip_host=True)
+            conn.putheader("Host", host)
+            conn.endheaders()
+            assert conn.getresponse().status == status
+        finally:
+            conn.close()
