@@ -21,7 +21,7 @@ import trimesh
 
 from planner.mandrels import Mandrel
 from twin.model.cell import Cell
-from twin.model.errors import MeshError
+from twin.model.errors import MeshError, shown
 
 __all__ = [
     "MandrelPlacement",
@@ -41,6 +41,8 @@ FORMATS = ("stl", "obj", "ply", "glb")
 """Accepted file types (by extension)."""
 SIZE_RANGE_M = (0.01, 1.5)
 """Accepted largest extent of a mandrel [m]: smaller or larger is almost surely a units mistake."""
+MIN_THICKNESS_M = 0.001
+"""Smallest accepted extent of a mandrel in any direction [m]: thinner is a sheet, not a part."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,7 @@ def load_mandrel(
     kind = Path(name).suffix.lower().lstrip(".")
     if kind not in FORMATS:
         raise MeshError(
-            f"{name}: unknown mesh format '.{kind}'; use one of {', '.join('.' + f for f in FORMATS)}"
+            f"{name}: unknown mesh format {shown('.' + kind)}; use one of {', '.join('.' + f for f in FORMATS)}"
         )
     if len(data) == 0:
         raise MeshError(f"{name}: the file is empty")
@@ -133,9 +135,10 @@ def load_mandrel(
             f"{name}: the part is {ext.max() * 1e3:.1f} mm across in {pl.units} units; mandrels must be "
             f"{SIZE_RANGE_M[0] * 1e3:.0f}-{SIZE_RANGE_M[1] * 1e3:.0f} mm: check the units (mm or m)"
         )
-    if float(np.sort(ext)[1]) < 1e-4:
+    if float(ext.min()) < MIN_THICKNESS_M:
         raise MeshError(
-            f"{name}: the mesh is flat (extents {np.round(ext * 1e3, 2).tolist()} mm); a mandrel needs a volume"
+            f"{name}: the mesh is flat (extents {np.round(ext * 1e3, 2).tolist()} mm, thinner than "
+            f"{MIN_THICKNESS_M * 1e3:.0f} mm in one direction); a mandrel needs a volume"
         )
     warnings = []
     if not mesh.is_watertight:
@@ -160,7 +163,7 @@ def load_mandrel_file(
     kind = p.suffix.lower().lstrip(".")
     if kind not in FORMATS:
         raise MeshError(
-            f"{p}: unknown mesh format '.{kind}'; use one of {', '.join('.' + f for f in FORMATS)}"
+            f"{p}: unknown mesh format {shown('.' + kind)}; use one of {', '.join('.' + f for f in FORMATS)}"
         )
     try:
         if p.stat().st_size > MAX_MESH_BYTES:

@@ -20,6 +20,7 @@ import numpy as np
 
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
 from twin.model.control_interval import CONTROL_DT
+from twin.model.errors import shown
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -65,7 +66,7 @@ def _split_unit(col: str, name: str, line: int, column: int) -> tuple[str, str]:
     base, sep, unit = col.strip().rpartition("_")
     if not sep:
         raise TrajectoryError(
-            f"{name}, line {line}, column {column}: header '{col}' has no unit; write it as e.g. x_mm, "
+            f"{name}, line {line}, column {column}: header {shown(col)} has no unit; write it as e.g. x_mm, "
             "gamma_deg or t_s"
         )
     return base, unit
@@ -98,23 +99,23 @@ def parse_csv(text: str, name: str = "trajectory.csv") -> RelativeTrajectory:
         elif base in _AXES_L:
             if unit not in _LENGTH:
                 raise TrajectoryError(
-                    f"{name}, line {header_line}, column {j}: unknown length unit '{unit}' in '{col}'; use mm or m"
+                    f"{name}, line {header_line}, column {j}: unknown length unit {shown(unit)} in {shown(col)}; use mm or m"
                 )
             factor = _LENGTH[unit]
         elif base in _AXES_A:
             if unit not in _ANGLE:
                 raise TrajectoryError(
-                    f"{name}, line {header_line}, column {j}: unknown angle unit '{unit}' in '{col}'; use deg or rad"
+                    f"{name}, line {header_line}, column {j}: unknown angle unit {shown(unit)} in {shown(col)}; use deg or rad"
                 )
             factor = _ANGLE[unit]
         else:
             raise TrajectoryError(
-                f"{name}, line {header_line}, column {j}: unknown column '{col}'; the columns are t_s, x, y, z "
+                f"{name}, line {header_line}, column {j}: unknown column {shown(col)}; the columns are t_s, x, y, z "
                 "(_mm or _m) and gamma, beta, alpha (_deg or _rad)"
             )
         if base in index:
             raise TrajectoryError(
-                f"{name}, line {header_line}, column {j}: column '{base}' appears twice"
+                f"{name}, line {header_line}, column {j}: column {shown(base)} appears twice"
             )
         index[base] = j - 1
         scale[base] = factor
@@ -143,11 +144,11 @@ def parse_csv(text: str, name: str = "trajectory.csv") -> RelativeTrajectory:
                 v = float(cells[j])
             except ValueError:
                 raise TrajectoryError(
-                    f"{name}, line {i + 1}, column {j + 1} ({cols[j]}): '{cells[j][:40]}' is not a number"
+                    f"{name}, line {i + 1}, column {j + 1} ({cols[j]}): {shown(cells[j])} is not a number"
                 ) from None
             if not math.isfinite(v):
                 raise TrajectoryError(
-                    f"{name}, line {i + 1}, column {j + 1} ({cols[j]}): '{cells[j]}' is not a finite number"
+                    f"{name}, line {i + 1}, column {j + 1} ({cols[j]}): {shown(cells[j])} is not a finite number"
                 )
             row.append(v * scale[key])
         rows.append(row)
@@ -172,7 +173,7 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
     unknown = sorted(set(doc) - {"units", "t_s", "pose", "comment", "name"})
     if unknown:
         raise TrajectoryError(
-            f"{name}: unknown field(s) {', '.join(map(str, unknown))}; expected units, t_s, pose"
+            f"{name}: unknown field(s) {', '.join(shown(str(u), 30)[1:-1] for u in unknown[:5])}; expected units, t_s, pose"
         )
     units = doc.get("units")
     if not isinstance(units, dict) or "length" not in units or "angle" not in units:
@@ -180,10 +181,10 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
             f'{name}: field "units" is missing or incomplete; write "units": {{"length": "mm", "angle": "deg"}}'
         )
     lu, au = units["length"], units["angle"]
-    if lu not in _LENGTH:
-        raise TrajectoryError(f'{name}: field "units.length" is {lu!r}; use "mm" or "m"')
-    if au not in _ANGLE:
-        raise TrajectoryError(f'{name}: field "units.angle" is {au!r}; use "deg" or "rad"')
+    if not isinstance(lu, str) or lu not in _LENGTH:
+        raise TrajectoryError(f'{name}: field "units.length" is {shown(lu)}; use "mm" or "m"')
+    if not isinstance(au, str) or au not in _ANGLE:
+        raise TrajectoryError(f'{name}: field "units.angle" is {shown(au)}; use "deg" or "rad"')
     t, pose = doc.get("t_s"), doc.get("pose")
     if not isinstance(t, list):
         raise TrajectoryError(f'{name}: field "t_s" must be a list of times in seconds')
@@ -205,7 +206,7 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
         for j, v in enumerate(vals):
             field = f"t_s[{i}]" if j == 0 else f"pose[{i}][{j - 1}]"
             if isinstance(v, bool) or not isinstance(v, int | float):
-                raise TrajectoryError(f'{name}: field "{field}" is {str(v)[:40]!r}, not a number')
+                raise TrajectoryError(f'{name}: field "{field}" is {shown(v)}, not a number')
             try:
                 finite = math.isfinite(float(v))
             except OverflowError:  # an integer too large for a float
@@ -242,7 +243,9 @@ def parse_trajectory(data: bytes, name: str) -> RelativeTrajectory:
         return parse_csv(text, name)
     if suffix == ".json":
         return parse_json(text, name)
-    raise TrajectoryError(f"{name}: unknown trajectory format '{suffix}'; use a .csv or .json file")
+    raise TrajectoryError(
+        f"{name}: unknown trajectory format {shown(suffix)}; use a .csv or .json file"
+    )
 
 
 def accept_trajectory(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,14 +10,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_app(*args: str) -> subprocess.CompletedProcess[str]:
-    """``python app.py ARGS`` from the repository root, output captured."""
+def run_app(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``python app.py ARGS`` from the repository root, output captured (env: extra variables)."""
     return subprocess.run(
         [sys.executable, str(ROOT / "app.py"), *args],
         capture_output=True,
         text=True,
         cwd=ROOT,
         timeout=600,
+        env=None if env is None else {**os.environ, **env},
     )
 
 

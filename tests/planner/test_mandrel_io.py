@@ -118,3 +118,12 @@ def test_loaded_part_mounts_in_the_plant(cell: Cell) -> None:
         c = plant.T_pb_ref()[:3, 3] + [0, 0, 0.2]
         assert plant.ray_test([c + [0, -0.5, 0]], [c]).body == ["mandrel"]
     _ = io
+
+
+def test_a_flat_square_is_not_a_mandrel(cell: Cell) -> None:
+    """Two triangles making a 100 x 100 mm square are refused as flat (no volume)."""
+    square = trimesh.Trimesh(
+        [[0, 0, 0], [100, 0, 0], [100, 100, 0], [0, 100, 0]], [[0, 1, 2], [0, 2, 3]], process=False
+    )
+    with pytest.raises(MeshError, match=r"sq.stl: the mesh is flat .* thinner than 1 mm"):
+        load_mandrel(_export(square, "stl"), "sq.stl", cell, MandrelPlacement(units="mm"))

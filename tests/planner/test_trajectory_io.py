@@ -247,8 +247,8 @@ _json_value = st.recursive(
                 _json_value,
                 st.fixed_dictionaries(
                     {
-                        "length": st.sampled_from(["mm", "m", "x"]),
-                        "angle": st.sampled_from(["deg", "rad", 1]),
+                        "length": st.one_of(st.sampled_from(["mm", "m", "x"]), _json_value),
+                        "angle": st.one_of(st.sampled_from(["deg", "rad", 1]), _json_value),
                     }
                 ),
             ),
@@ -274,3 +274,20 @@ def test_random_json_loads_or_raises_the_domain_error(doc: dict[str, object]) ->
         return
     with contextlib.suppress(TrajectoryError):
         parse_trajectory(text.encode(), "x.json")
+
+
+@pytest.mark.parametrize("units", [{"length": [], "angle": "deg"}, {"length": "mm", "angle": {}}])
+def test_units_of_the_wrong_type_are_a_trajectory_error(units: dict[str, object]) -> None:
+    """Non-string units (a list, an object) are refused with the field named, not a TypeError."""
+    doc = json.dumps({"units": units, "t_s": [0, 1], "pose": [[0] * 6, [1] * 6]})
+    with pytest.raises(TrajectoryError, match=r'field "units\.(length|angle)" is'):
+        parse_trajectory(doc.encode(), "u.json")
+
+
+def test_a_huge_cell_gives_a_short_message() -> None:
+    """A CSV cell of 5,000,000 digits is quoted cut short: the message stays under 200 characters."""
+    cell = "9" * 5_000_000 + "x"
+    data = f"t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,{cell},0,0,0,0,0\n".encode()
+    with pytest.raises(TrajectoryError, match="line 2, column 2") as e:
+        parse_trajectory(data, "big.csv")
+    assert len(str(e.value)) < 200

@@ -68,3 +68,20 @@ def test_headless_needs_out() -> None:
     """--headless without --out is a usage error, exit 2."""
     r = run_app("--headless")
     assert_one_error_line(r, "--headless needs --out DIR")
+
+
+def test_runs_leave_nothing_in_the_temp_folder(tmp_path: Path) -> None:
+    """A headless run of two methods in parallel, a plan-only run and a refused run leave TMPDIR empty."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {"TMPDIR": str(tmp)}
+    out = tmp_path / "out"
+    r = run_app(
+        "--headless", "--out", str(out), "--methods", "pblf,nonc", "--duration", "0.3", env=env
+    )
+    assert r.returncode == 0, r.stderr
+    r = run_app("--headless", "--plan-only", "--out", str(out), env=env)
+    assert r.returncode == 0, r.stderr
+    r = run_app("--headless", "--out", str(out), "--trajectory", "nope.csv", env=env)
+    assert r.returncode == 2
+    assert sorted(p.name for p in tmp.iterdir()) == []

@@ -115,3 +115,26 @@ def test_a_rebound_host_name_gets_403(twin: tuple[str, Any]) -> None:
             assert conn.getresponse().status == status
         finally:
             conn.close()
+
+
+def test_fifteen_bad_uploads_in_a_row_each_show_their_message(twin: tuple[str, Any]) -> None:
+    """Each of 15 bad CSVs shows its own refusal, and only the latest one stays on the page."""
+    url, browser = twin
+    page = browser.new_page(viewport={"width": 1100, "height": 760})
+    page.goto(url)
+    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+    header = "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,60,0,255,0,0,0\n"
+    for i in range(15):
+        page.locator("input[type=file]").first.set_input_files(
+            {
+                "name": f"bad_{i}.csv",
+                "mimeType": "text/csv",
+                "buffer": (header + f"1,61,oops{i},255,0,0,0\n").encode(),
+            }
+        )
+        page.get_by_text(
+            f"bad_{i}.csv, line 3, column 3 (y_mm): 'oops{i}' is not a number"
+        ).wait_for(timeout=30_000)
+    page.wait_for_timeout(500)
+    assert page.get_by_text("Trajectory refused", exact=True).count() == 1
+    page.close()

@@ -10,6 +10,8 @@ the settings they set.
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -35,6 +37,7 @@ from twin.web.plain_text import one_line, plain
 from twin.web.scene import FINDING_COLORS, CellScene
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
+from twin.web.upload_guard import Refusal, UploadGuard
 
 __all__ = ["Panel", "results_markdown"]
 
@@ -208,6 +211,9 @@ class Panel:
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True
             )
+        self.uploads = UploadGuard(server)
+        self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
+        self._notes_lock = threading.Lock()
         self._shown_results: object = None
         self._shown_plan: object = None
         self._laid_n = -1
@@ -264,61 +270,63 @@ class Panel:
                 s.settings.scenario = replace(s.settings.scenario, mandrel=self.mandrel.value)
             s.post("builtin")
 
-        @self.traj_upload.on_upload
-        def _(event: Any) -> None:
-            f = self.traj_upload.value
-            client = event.client
-            if len(f.content) > MAX_FILE_BYTES:
+        def too_big(what: str) -> Callable[[Refusal], None]:
+            def refuse(r: Refusal) -> None:
                 self._notify(
-                    client,
-                    "Trajectory refused",
-                    f"{f.name}: {len(f.content) / 2**20:.1f} MiB is over the {MAX_FILE_BYTES // 2**20} MiB limit",
+                    r.client,
+                    f"{what} refused",
+                    f"{r.name}: {r.size_bytes / 2**20:.1f} MiB is over the "
+                    f"{r.max_bytes // 2**20} MiB limit; nothing of it was kept",
                     error=True,
                 )
-                return
+
+            return refuse
+
+        self.uploads.cap(self.traj_upload, MAX_FILE_BYTES, too_big("Trajectory"))
+        self.uploads.cap(self.mandrel_upload, MAX_MESH_BYTES, too_big("Mandrel"))
+
+        @self.traj_upload.on_upload
+        def _(event: Any) -> None:
+            f = UploadGuard.take(self.traj_upload)
             try:
                 traj = accept_trajectory(f.content, f.name)
             except TwinError as e:
-                self._notify(client, "Trajectory refused", str(e), error=True)
+                self._notify(event.client, "Trajectory refused", str(e), error=True)
                 return
+            finally:
+                del f  # the upload's bytes go now, whatever happens
             s.post("trajectory", traj)
             self._notify(
-                client,
+                event.client,
                 "Trajectory loaded",
-                f"{f.name}: {len(traj)} samples, {traj.duration:.1f} s; planning...",
+                f"{traj.name}: {len(traj)} samples, {traj.duration:.1f} s; planning...",
             )
 
         @self.mandrel_upload.on_upload
         def _(event: Any) -> None:
-            f = self.mandrel_upload.value
-            client = event.client
-            if len(f.content) > MAX_MESH_BYTES:
-                self._notify(
-                    client,
-                    "Mandrel refused",
-                    f"{f.name}: over the {MAX_MESH_BYTES // 2**20} MiB limit",
-                    error=True,
-                )
-                return
+            f = UploadGuard.take(self.mandrel_upload)
             try:
                 lm = load_mandrel(
                     f.content, f.name, self.cell, MandrelPlacement(units=self.mandrel_units.value)
                 )
             except TwinError as e:
-                self._notify(client, "Mandrel refused", str(e), error=True)
+                self._notify(event.client, "Mandrel refused", str(e), error=True)
                 return
+            finally:
+                del f
             s.post("mandrel", lm.mandrel)
             self._notify(
-                client,
+                event.client,
                 "Mandrel loaded",
-                f"{f.name}: {len(lm.mandrel.mesh.faces)} triangles. " + " ".join(lm.warnings),
+                f"{lm.mandrel.name}: {len(lm.mandrel.mesh.faces)} triangles. "
+                + " ".join(lm.warnings),
             )
 
         @self.cut.on_click
         def _(event: Any) -> None:
             ld = s.latest.planned
             if ld is None or ld.mandrel is None:
-                self._notify(event.client, "No mandrel", "load a mandrel first", error=True)
+                self._notify(event.client, "Course not cut", "load a mandrel first", error=True)
                 return
             try:
                 traj = course_from_section(
@@ -328,7 +336,7 @@ class Panel:
                     name=f"section of {ld.mandrel.name}",
                 )
             except TwinError as e:
-                self._notify(event.client, "Cannot cut a course", str(e), error=True)
+                self._notify(event.client, "Course not cut", str(e), error=True)
                 return
             s.post("trajectory", traj)
 
@@ -402,14 +410,24 @@ class Panel:
     def _notify(
         self, client: viser.ClientHandle | None, title: str, body: str, error: bool = False
     ) -> None:
+        """Show a notification on one page (all pages if None). It replaces the page's previous
+        notification on the same subject (the title's first word: Trajectory, Mandrel, Course,
+        Errors, Gains), so the latest result is always the one in view."""
         targets = [client] if client is not None else list(self.server.get_clients().values())
+        topic = title.split(" ", 1)[0]
         for c in targets:
-            c.add_notification(
+            handle = c.add_notification(
                 one_line(title, MAX_SHOWN),
                 one_line(body, MAX_SHOWN),
                 color="red" if error else "green",
                 auto_close_seconds=None if error else 6.0,
             )
+            with self._notes_lock:
+                old = self._notes.pop((c.client_id, topic), None)
+                self._notes[(c.client_id, topic)] = handle
+            if old is not None:
+                with contextlib.suppress(Exception):  # the page may have closed it already
+                    old.remove()
 
     def _update_stability(self) -> None:
         try:
