@@ -17,6 +17,7 @@ can know before a run):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import NamedTuple
@@ -42,6 +43,7 @@ __all__ = [
     "Finding",
     "FeasibilityReport",
     "ArmSweep",
+    "Progress",
     "arm_course",
     "check_feasibility",
     "follower_setpoints",
@@ -140,11 +142,22 @@ class ArmSweep(NamedTuple):
     """(sample, kind, message) of the first failure, or None."""
 
 
-def _sweep(cell: Cell, T_sb_se: Vec, q0: Vec, every: int) -> ArmSweep:
+Progress = Callable[[float], None]
+"""progress(fraction done in [0, 1]), called now and then by the long loops; it may raise to stop
+them (the web page cancels a planning this way)."""
+PROGRESS_EVERY = 200
+"""Samples between two progress calls."""
+
+
+def _sweep(
+    cell: Cell, T_sb_se: Vec, q0: Vec, every: int, progress: Progress | None = None
+) -> ArmSweep:
     n = len(T_sb_se)
     q = np.full((n, 6), np.nan)
     prev = q0
     for k in range(0, n, every):
+        if progress is not None and k % PROGRESS_EVERY == 0:
+            progress(k / n)
         try:
             sol = arm_ik(cell.arm, cell.head, T_sb_se[k], prev, min_manipulability=0.0).q
         except JointLimitError as e:
@@ -191,7 +204,9 @@ def _equivalents(cell: Cell, q: Vec) -> list[Vec]:
     return out
 
 
-def arm_course(cell: Cell, T_sb_se: Vec, every: int = 1) -> ArmSweep:
+def arm_course(
+    cell: Cell, T_sb_se: Vec, every: int = 1, progress: Progress | None = None
+) -> ArmSweep:
     """The arm's joint path along a course: from each start solution found from ``START_SEEDS``,
     follow the course by IK from sample to sample; keep the first that never fails (else the one
     that fails latest). So a wrist family that runs into J4's range mid-course is avoided."""
@@ -211,7 +226,7 @@ def arm_course(cell: Cell, T_sb_se: Vec, every: int = 1) -> ArmSweep:
             if any(np.allclose(q0, s, atol=1e-3) for s in starts):
                 continue
             starts.append(q0)
-            sweep = _sweep(cell, T_sb_se, q0, every)
+            sweep = _sweep(cell, T_sb_se, q0, every, progress)
             if sweep.failure is None:
                 return sweep
             if best is None or (best.failure is not None and sweep.failure[0] > best.failure[0]):
@@ -247,11 +262,12 @@ def check_feasibility(
     config: FeasibilityConfig | None = None,
     *,
     arm: ArmSweep | None = None,
+    progress: Progress | None = None,
 ) -> FeasibilityReport:
     """Check every (every-th) sample of a plan against the nominal cell; see the module docstring.
 
     arm: the arm's path along this course if already computed (``arm_course`` with the same
-    ``every``); computed here otherwise.
+    ``every``); computed here otherwise. progress: told the fraction of samples checked.
     """
     cfg = config or FeasibilityConfig()
     n = len(traj)
@@ -266,6 +282,8 @@ def check_feasibility(
         arm = arm_course(cell, T_sb_se, every)
     with Plant(cell, mandrel_mesh) as plant:
         for k in range(0, n, every):
+            if progress is not None and k % PROGRESS_EVERY == 0:
+                progress(k / n)
             t = float(traj.t[k])
 
             def add(kind: FindingKind, detail: str, k: int = k, t: float = t) -> None:

@@ -37,8 +37,10 @@ class TrajectoryLimits:
     max_angle_step_deg: float = 10.0
     """Largest orientation change between two consecutive given samples [deg]: beyond it the
     interpolation between them is ambiguous (a flipped frame, a missing sample)."""
-    max_samples: int = 200_000
-    """Largest number of samples (about 100 minutes at 30 ms)."""
+    max_samples: int = 40_000
+    """Largest number of samples, as given and at the control interval (20 minutes at 30 ms: a
+    course of 24 m at 20 mm/s). Planning one takes about a minute (1.3 ms per sample measured
+    for the feasibility preview), so the web page stays responsive and a study stays bounded."""
 
 
 def unwrap_euler(poses: Vec) -> Vec:
@@ -145,9 +147,12 @@ class RelativeTrajectory:
 
     def check_limits(self, limits: TrajectoryLimits, dt: float) -> None:
         """Raise ``TrajectoryError`` naming the first sample over a limit (speed, accel, angle step)."""
-        if len(self) > limits.max_samples:
+        n_grid = int(math.floor(self.duration / dt + 1e-9)) + 1
+        if max(len(self), n_grid) > limits.max_samples:
             raise TrajectoryError(
-                f"{self.name}: {len(self)} samples exceed the limit of {limits.max_samples}"
+                f"{self.name}: {max(len(self), n_grid)} samples (at {dt * 1e3:.0f} ms for "
+                f"{self.duration:.0f} s) exceed the limit of {limits.max_samples} "
+                f"({limits.max_samples * dt / 60:.0f} min of course); split the course"
             )
         steps = self.angle_steps_deg()
         bad = np.flatnonzero(steps > limits.max_angle_step_deg)

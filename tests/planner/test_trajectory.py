@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from planner.trajectory import RelativeTrajectory, TrajectoryError
+from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
 
 
 def test_resample_interpolates_positions_and_slerps_orientation() -> None:
@@ -57,3 +57,12 @@ def test_bad_trajectories_raise(t: list[float], match: str) -> None:
     """Too few samples, non-increasing or non-finite times raise TrajectoryError."""
     with pytest.raises(TrajectoryError, match=match):
         RelativeTrajectory(np.array(t), np.zeros((len(t), 6)))
+
+
+def test_a_course_longer_than_the_limit_is_refused_at_the_control_interval() -> None:
+    """Two samples an hour apart are 120,001 samples at 30 ms: refused with the limit and the fix."""
+    tr = RelativeTrajectory(np.array([0.0, 3600.0]), np.zeros((2, 6)) + [0, 0, 0.25, 0, 0, 0])
+    with pytest.raises(
+        TrajectoryError, match=r"120001 samples .* exceed the limit of 40000 \(20 min"
+    ):
+        tr.check_limits(TrajectoryLimits(), 0.03)

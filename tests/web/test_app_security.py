@@ -138,3 +138,40 @@ def test_fifteen_bad_uploads_in_a_row_each_show_their_message(twin: tuple[str, A
     page.wait_for_timeout(500)
     assert page.get_by_text("Trajectory refused", exact=True).count() == 1
     page.close()
+
+
+def _long_csv(repeats: int) -> bytes:
+    """The semicircle driven round `repeats` times (about 23 s a lap), as CSV bytes."""
+    tr = semicircle(height=0.25)
+    period = tr.t[-1] + 0.03
+    rows = ["t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg"]
+    for r in range(repeats):
+        for t, p in zip(tr.t, tr.poses, strict=True):
+            vals = (t + r * period, *(p[:3] * 1e3), *(p[3:] * 57.29577951308232))
+            rows.append(",".join(f"{v:.9g}" for v in vals))
+    return ("\n".join(rows) + "\n").encode()
+
+
+def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[str, Any]) -> None:
+    """A 15-lap course shows 'planning' with progress within a second; Reset keeps the old course."""
+    url, browser = twin
+    page = browser.new_page(viewport={"width": 1100, "height": 760})
+    page.goto(url)
+    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+    page.locator("input[type=file]").first.set_input_files(
+        {"name": "long.csv", "mimeType": "text/csv", "buffer": _long_csv(15)}
+    )
+    page.get_by_text("Trajectory loaded").wait_for(timeout=60_000)
+    page.get_by_text(re.compile(r"^status: planning: (arm path|feasibility) \d+ %")).wait_for(
+        timeout=1_000
+    )
+    page.wait_for_function(
+        "() => /planning: (arm path [1-9]|feasibility)/.test(document.body.innerText)",
+        timeout=60_000,
+    )
+    page.get_by_role("button", name="Reset", exact=True).click()
+    page.get_by_text(re.compile(r"^status: ready: semicircle on d_prism")).wait_for(timeout=10_000)
+    page.wait_for_timeout(1500)
+    assert "course: long.csv" not in page.inner_text("body")
+    assert page.get_by_text(re.compile(r"course: semicircle on d_prism")).count() == 1
+    page.close()

@@ -9,6 +9,7 @@ change it (errors, gains, seeds), the headless report and the web page.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -39,6 +40,7 @@ __all__ = [
     "scenario_mandrel",
     "load_course",
     "plan_course",
+    "PlanProgress",
     "NO_MANDREL",
 ]
 
@@ -139,13 +141,24 @@ def load_course(sc: Scenario, cell: Cell) -> Course:
     return Course(scenario_trajectory(sc), *scenario_mandrel(sc, cell))
 
 
-def plan_course(cell: Cell, course: Course, *, preview: bool = False) -> PlannedCourse:
+PlanProgress = Callable[[str, float], None]
+"""progress(stage, fraction of the stage done): stages 'arm path' and 'feasibility'. It may raise
+to stop the planning (the web page cancels a superseded load this way)."""
+
+
+def plan_course(
+    cell: Cell, course: Course, *, preview: bool = False, progress: PlanProgress | None = None
+) -> PlannedCourse:
     """OTP, the arm's path along the course and (with preview) the whole feasibility preview."""
     traj = course.trajectory
+
+    def stage(name: str) -> Callable[[float], None] | None:
+        return None if progress is None else (lambda f: progress(name, f))
+
     plan = plan_otp(traj, OtpParams())
-    arm = arm_course(cell, follower_setpoints(cell, traj, plan))
+    arm = arm_course(cell, follower_setpoints(cell, traj, plan), progress=stage("arm path"))
     report = None
     if preview:
         mesh = course.mandrel.mesh if course.mandrel else None
-        report = check_feasibility(cell, traj, plan, mesh, arm=arm)
+        report = check_feasibility(cell, traj, plan, mesh, arm=arm, progress=stage("feasibility"))
     return PlannedCourse(course, plan, arm, report)

@@ -47,7 +47,7 @@ from twin.run.scenario import Scenario
 from twin.sensing.sensor import OBJECTS
 from twin.web.snapshot import LaidPath, PanelSnapshot, PlotData, SceneSnapshot
 
-__all__ = ["COMPARE", "Settings", "Session", "SPEEDS"]
+__all__ = ["COMPARE", "Settings", "Session", "SPEEDS", "PlanJob"]
 
 SPEEDS = {"real time": 1.0, "x5": 5.0, "as fast as possible": math.inf}
 """Simulation speed choices: simulated seconds per wall second."""
@@ -57,6 +57,79 @@ LAID_EVERY = 10
 """The laid course is re-made every this many samples while running."""
 COMPARE = "compare"
 """The method setting that runs every method side by side."""
+
+
+class _SupersededError(Exception):
+    """Raised inside a planning job's progress callback when the job was cancelled."""
+
+
+class PlanJob:
+    """Loading and planning one course in a thread of its own, so the simulation never waits.
+
+    The job owns the pybullet client of its feasibility preview; the simulation thread keeps
+    its own plants. ``cancel()`` stops it at its next progress call (every 200 samples).
+    """
+
+    def __init__(
+        self,
+        cell: Cell,
+        scenario: Scenario,
+        traj: RelativeTrajectory | None,
+        mandrel: Mandrel | None,
+    ) -> None:
+        self._cell = cell
+        self._sc = scenario
+        self._traj = traj
+        self._mandrel = mandrel
+        self._cancel = threading.Event()
+        self.stage = "loading the course"
+        """What the job is doing now."""
+        self.fraction = 0.0
+        """How far into that stage [0, 1]."""
+        self.result: PlannedCourse | None = None
+        """The planned course, once done."""
+        self.error: str | None = None
+        """Why it failed (a domain error's message), once done."""
+        self.done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="planning", daemon=True)
+        self._thread.start()
+
+    def cancel(self) -> None:
+        """Stop at the next progress call; the result is dropped."""
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        """cancel() was called."""
+        return self._cancel.is_set()
+
+    def join(self, timeout: float | None = None) -> None:
+        """Wait for the thread to end."""
+        self._thread.join(timeout)
+
+    def _progress(self, stage: str, fraction: float) -> None:
+        if self._cancel.is_set():
+            raise _SupersededError
+        self.stage, self.fraction = stage, fraction
+
+    def _run(self) -> None:
+        try:
+            mandrel = self._mandrel
+            warnings: tuple[str, ...] = ()
+            if mandrel is None:
+                mandrel, warnings = scenario_mandrel(self._sc, self._cell)
+            traj = self._traj if self._traj is not None else scenario_trajectory(self._sc)
+            course = Course(traj, mandrel, warnings)
+            self._progress("arm path", 0.0)
+            self.result = plan_course(self._cell, course, preview=True, progress=self._progress)
+        except _SupersededError:
+            pass
+        except TwinError as e:
+            self.error = str(e)
+        except Exception as e:  # a bug: say so on the page rather than leave it planning
+            self.error = f"internal error while planning ({type(e).__name__}: {e})"
+        finally:
+            self.done.set()
 
 
 @dataclass
@@ -94,6 +167,8 @@ class Session:
         # State of the simulation thread (only it writes these).
         self.status = "loading"
         self.planned: PlannedCourse | None = None
+        self.planning: PlanJob | None = None
+        """The course being loaded and planned (None: none)."""
         self.prep: Prepared | None = None
         self.loops: dict[str, ClosedLoop] = {}
         self.samples: dict[str, list[Sample]] = {}
@@ -141,15 +216,13 @@ class Session:
 
     # ------------------------------------------------------------------ thread
     def _run(self) -> None:
-        try:
-            self._load(None, None)
-        except Exception as e:  # pragma: no cover - the built-ins always load
-            self.status = f"error: {e}"
+        self._load(None, None)
         last_scene = last_panel = 0.0
         sim_clock = time.perf_counter()
         try:
             while not self._stop.is_set():
                 self._handle_commands(block=not (self.running or self.playing_plan))
+                self._poll_planning()
                 if self.playing_plan:
                     self._play_plan_step()
                 if self._stop.is_set():
@@ -179,6 +252,9 @@ class Session:
                 if not self.running:
                     sim_clock = time.perf_counter()
         finally:
+            if self.planning is not None:
+                self.planning.cancel()
+                self.planning.join(10)
             self._close_loops()
 
     def _publish_scene(self) -> None:
@@ -215,6 +291,10 @@ class Session:
     def _apply(self, cmd: str, arg: Any) -> None:
         if cmd in ("run", "step", "reset", "pause", "settings", "trajectory", "mandrel", "builtin"):
             self.playing_plan = False
+        if self.planning is not None and cmd in ("run", "step", "preview", "play_plan"):
+            # The page shows the course being planned: running the old one would mislead.
+            self.status = self._planning_status() + " (Run waits for the new course: try again)"
+            return
         if cmd == "run":
             if self.finished or not self.loops or self._previewed:
                 self._reset()
@@ -233,8 +313,12 @@ class Session:
                 self.status = f"stepped to t = {self.sim_time:.2f} s"
         elif cmd in ("reset", "settings"):
             # A new scenario, method or gains: stop, rebuild the loops (the course stays).
+            # Reset also cancels a course being planned: the loaded course stays.
             self.running = False
-            self._reset()
+            if cmd == "reset":
+                self._cancel_planning()
+            if self.planning is None:
+                self._reset()
         elif cmd == "trajectory":
             self.running = False
             self._load(arg, self.planned.mandrel if self.planned else None)
@@ -255,17 +339,44 @@ class Session:
 
     # ------------------------------------------------------------------ scenario
     def _load(self, traj: RelativeTrajectory | None, mandrel: Mandrel | None) -> None:
-        """(Re)load the course: the scenario's built-ins where None; plan it once, then reset."""
+        """(Re)load the course in a planning job (the scenario's built-ins where None); a newer
+        load supersedes a running one. The loaded course stays until the new one is planned."""
         with self.lock:
             sc = self.settings.scenario
-        self.status = "planning (OTP and feasibility)"
+        self._cancel_planning()
+        self.running = False
+        self.planning = PlanJob(self.cell, sc, traj, mandrel)
+        self.status = self._planning_status()
         self._publish_panel()
-        warnings: tuple[str, ...] = ()
-        if mandrel is None:
-            mandrel, warnings = scenario_mandrel(sc, self.cell)
-        course = Course(traj if traj is not None else scenario_trajectory(sc), mandrel, warnings)
-        self.planned = plan_course(self.cell, course, preview=True)
-        self._reset()
+
+    def _cancel_planning(self) -> None:
+        if self.planning is not None:
+            self.planning.cancel()
+            self.planning = None
+            if self.planned is not None:
+                self.status = f"ready: {self.planned.description} (the new course was not loaded)"
+
+    def _planning_status(self) -> str:
+        job = self.planning
+        if job is None:
+            return self.status
+        return f"planning: {job.stage} {100 * job.fraction:.0f} %"
+
+    def _poll_planning(self) -> None:
+        """Adopt a finished planning job's course, or report why it failed."""
+        job = self.planning
+        if job is None:
+            return
+        if not job.done.is_set():
+            self.status = self._planning_status()
+            return
+        self.planning = None
+        if job.result is not None:
+            self.planned = job.result
+            self._reset()
+        else:
+            keep = f"; still loaded: {self.planned.description}" if self.planned else ""
+            self.status = f"cannot plan this course: {job.error}{keep}"
 
     def _close_loops(self) -> None:
         for loop in self.loops.values():
