@@ -26,6 +26,7 @@ import contextlib
 import functools
 import math
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -169,6 +170,29 @@ def _mesh_texts(parts_cell: Cell) -> dict[str, str]:
     return {name: mesh_obj_text(mesh) for name, mesh in mesh_files(parts_cell).items()}
 
 
+_MESH_LISTS: dict[int, tuple[weakref.ref[trimesh.Trimesh], list[list[float]], list[int]]] = {}
+
+
+def _mesh_lists(mesh: trimesh.Trimesh, name: str) -> tuple[list[list[float]], list[int]]:
+    """The mesh's vertices and indices as the Python lists pybullet takes, made once per mesh.
+
+    pybullet 3.2.7's createCollisionShape keeps a reference to every number of the lists it is
+    given (measured: 3 MB per plant for the Y tube's 14,420 triangles, for ever). Handing it the
+    same lists for the same mesh bounds that to one copy per mesh instead of one per plant.
+    """
+    entry = _MESH_LISTS.get(id(mesh))
+    if entry is not None and entry[0]() is mesh:
+        return entry[1], entry[2]
+    v = np.asarray(mesh.vertices, dtype=float)
+    f = np.asarray(mesh.faces, dtype=np.int32)
+    if len(v) == 0 or len(f) == 0 or not np.all(np.isfinite(v)):
+        raise PlantError(f"mandrel {name!r}: empty or non-finite mesh cannot be mounted")
+    key = id(mesh)
+    lists = (v.tolist(), f.ravel().tolist())
+    _MESH_LISTS[key] = (weakref.ref(mesh, lambda _: _MESH_LISTS.pop(key, None)), *lists)
+    return lists
+
+
 class Plant:
     """One simulated true cell in its own pybullet client.
 
@@ -211,6 +235,9 @@ class Plant:
         pybullet.setPhysicsEngineParameter(
             numSolverIterations=self.config.solver_iterations,
             solverResidualThreshold=1e-12,
+            # File caching keys pybullet's mesh cache by path: the descriptions live in a new
+            # temporary folder per plant, so caching would only grow it (measured +0.4 MB a plant).
+            enableFileCaching=0,
             physicsClientId=c,
         )
         # pybullet reads the URDFs and their meshes while loading them, never later: they live in
@@ -304,14 +331,11 @@ class Plant:
             del self._names[self.mandrel]
             self._bodies.remove(self.mandrel)
             self.mandrel = None
-        v = np.asarray(mesh.vertices, dtype=float)
-        f = np.asarray(mesh.faces, dtype=np.int32)
-        if len(v) == 0 or len(f) == 0 or not np.all(np.isfinite(v)):
-            raise PlantError(f"mandrel {name!r}: empty or non-finite mesh cannot be mounted")
+        vertices, indices = _mesh_lists(mesh, name)
         shape = pybullet.createCollisionShape(
             pybullet.GEOM_MESH,
-            vertices=v.tolist(),
-            indices=f.ravel().tolist(),
+            vertices=vertices,
+            indices=indices,
             flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH,
             physicsClientId=c,
         )
