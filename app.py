@@ -36,8 +36,10 @@ def build_twin(host: str, port: int, allow_origin: Sequence[str] = ()) -> tuple[
     install_origin_guard(server, allowed=allow_origin)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
-    server.initial_camera.position = (1.05, -1.95, 1.15)
-    server.initial_camera.look_at = (0.35, 0.0, 0.45)
+    # From the sensor bar's side, high enough to see over it: mandrel, head, both robots and the
+    # bar in view, left of the panel.
+    server.initial_camera.position = (-0.3, -4.0, 2.1)
+    server.initial_camera.look_at = (1.2, -0.85, 0.5)
     server.initial_camera.up = (0.0, 0.0, 1.0)
     settings = Settings()
     scene = CellScene(server, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)

@@ -126,7 +126,10 @@ def course_from_section(
     norm = np.linalg.norm(nq, axis=1)
     if np.any(norm < 1e-9):
         raise TrajectoryError(
-            f"{name}: the surface normal is undefined along the section (a knife edge?)"
+            f"{name}: the surface normal is undefined along the section: faces closer than "
+            f"{smooth_m * 1e3:.0f} mm face opposite ways there (a knife edge, or a plane that "
+            "slices a thin wall); a course runs round the part, so cut across its axis (for the "
+            "built-in parts, normal 0, 0, 1)"
         )
     nq /= norm[:, None]
     return time_course(SurfaceCurve(p, nq), name, speed=speed, dt=dt)

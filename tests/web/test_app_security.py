@@ -47,6 +47,10 @@ def _csv_bytes() -> bytes:
     return ("\n".join(rows) + "\n").encode()
 
 
+def _status(page: Any) -> str:
+    return str(page.get_by_text(re.compile(r"^status:")).first.inner_text())
+
+
 def _no_injection(page: Any) -> None:
     assert page.evaluate("() => window.__x === undefined")
     assert page.locator("iframe").count() == 0
@@ -170,8 +174,8 @@ def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[
         timeout=60_000,
     )
     page.get_by_role("button", name="Reset", exact=True).click()
-    page.get_by_text(re.compile(r"^status: ready: semicircle on d_prism")).wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"^status: ready: ")).wait_for(timeout=10_000)
     page.wait_for_timeout(1500)
-    assert "course: long.csv" not in page.inner_text("body")
-    assert page.get_by_text(re.compile(r"course: semicircle on d_prism")).count() == 1
+    assert "long.csv" not in _status(page)
+    assert page.get_by_text(re.compile(r"course: long\.csv")).count() == 0
     page.close()

@@ -125,8 +125,8 @@ def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any
     page.get_by_role("button", name="Run", exact=True).click()
     page.get_by_text(re.compile(r"status: finished")).wait_for(timeout=240_000)
     for m in METHODS.values():
-        page.get_by_text(f"{m.label} mae", exact=True).first.wait_for(timeout=10_000)
-    page.get_by_text("Reduction vs Non-C", exact=False).first.wait_for(timeout=10_000)
+        page.get_by_text(f"{m.label} MAE", exact=True).first.wait_for(timeout=10_000)
+    page.get_by_text("Reduction against Non-C", exact=False).first.wait_for(timeout=10_000)
     page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
     page.close()
 

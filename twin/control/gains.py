@@ -19,36 +19,39 @@ GAIN_RANGE = NumberRange(0.0, 2.0)
 """Accepted range of every gain [-]: beyond 2 per sample every law here is far past unstable."""
 
 
-def _gain(default: float) -> Any:
-    return field(default=default, metadata={"range": GAIN_RANGE})
+def _gain(default: float, help: str) -> Any:
+    return field(default=default, metadata={"range": GAIN_RANGE, "help": help})
 
 
 @dataclass(frozen=True)
 class Gains:
-    """All gains of the four methods [-] (per sample)."""
+    """All gains of the four methods [-] (per sample); each field's help says what it does."""
 
-    k_p1: float = _gain(0.35)
-    """Leader PD proportional gain (Eq. 28)."""
-    k_p2: float = _gain(0.07)
-    """Leader PD derivative gain (Eq. 28)."""
-    k_s1: float = _gain(0.23)
-    """Follower PBPT gain on the sliding variable s (Eq. 37)."""
-    k_s2: float = _gain(0.05)
-    """Follower PBPT proportional gain (Eq. 37)."""
-    lam: float = _gain(0.10)
-    """lambda of the sliding variable s = J^-1 (lambda e + e - e_prev) (Eq. 36)."""
-    k_s3: float = _gain(0.30)
-    """Non-C follower proportional gain (Eq. 52)."""
-    k_s4: float = _gain(0.05)
-    """Non-C follower derivative gain (Eq. 52)."""
-    sots_w_f: float = _gain(0.8)
-    """SOTS reconstruction: share of the measured relative error moved into the follower's set-point."""
-    sots_w_l: float = _gain(0.3)
-    """SOTS reconstruction: share moved (opposite way) into the leader's set-point."""
+    k_p1: float = _gain(0.35, "Leader PD proportional gain (Eq. 28).")
+    k_p2: float = _gain(0.07, "Leader PD derivative gain (Eq. 28).")
+    k_s1: float = _gain(0.23, "Follower PBPT gain on the sliding variable s (Eq. 37).")
+    k_s2: float = _gain(0.05, "Follower PBPT proportional gain (Eq. 37).")
+    lam: float = _gain(
+        0.10, "lambda of the sliding variable s = J^-1 (lambda e + e - e_prev) (Eq. 36)."
+    )
+    k_s3: float = _gain(0.30, "Non-C follower proportional gain (Eq. 52).")
+    k_s4: float = _gain(0.05, "Non-C follower derivative gain (Eq. 52).")
+    sots_w_f: float = _gain(
+        0.8,
+        "SOTS reconstruction: share of the measured relative error moved into the follower's set-point.",
+    )
+    sots_w_l: float = _gain(
+        0.3, "SOTS reconstruction: share moved (opposite way) into the leader's set-point."
+    )
 
     def __post_init__(self) -> None:
         for f in fields(self):
             f.metadata["range"].check(f.name, getattr(self, f.name))
+
+    @staticmethod
+    def help(name: str) -> str:
+        """What a gain does, with its equation (for help texts and tooltips)."""
+        return str(next(f.metadata["help"] for f in fields(Gains) if f.name == name))
 
     def as_dict(self) -> dict[str, float]:
         """Every gain by name."""

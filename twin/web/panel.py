@@ -4,14 +4,16 @@ Callbacks only validate input and post commands to the ``Session``; parsing an u
 the callback (pure Python, no physics) so a bad file is refused with a notification before the
 simulation thread ever sees it, and the running scenario stays as it was. What the panel shows
 comes from ``PanelSnapshot`` and ``SceneSnapshot`` values the session publishes (design.md §14);
-the methods, their labels and colours from the registry; the widgets' limits from the ranges of
-the settings they set.
+the methods, their labels and colours from the registry; the number fields' ranges from the
+settings they set. A value outside its range is refused on Apply with a notification, and the
+fields go back to the values in use: the page never shows a setting that is not the one running.
 """
 
 from __future__ import annotations
 
 import contextlib
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -27,24 +29,47 @@ from planner.section_course import course_from_section
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names, preset_name
 from twin.control.registry import METHODS
-from twin.control.stability import stability_at_home
+from twin.control.stability import StabilityReport, stability_at_home
 from twin.model.cell import Cell
-from twin.model.errors import ScenarioError, TwinError
-from twin.model.pose_error import AXES
+from twin.model.errors import RangeError, ScenarioError, TwinError
+from twin.model.ranges import NumberRange
 from twin.run.course import PlannedCourse
-from twin.run.scenario import MANDREL_UNITS, Scenario, field_range
+from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, Scenario, field_range
 from twin.web.plain_text import one_line, plain
+from twin.web.results_view import results_markdown
 from twin.web.scene import FINDING_COLORS, CellScene
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
 from twin.web.upload_guard import Refusal, UploadGuard
 
-__all__ = ["Panel", "results_markdown"]
+__all__ = ["Panel", "results_markdown", "LABELS"]
 
 LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
 """Dropdown label of every method setting."""
 MAX_SHOWN = 300
 """Most characters of user-supplied text (names, messages quoting files) shown in the page."""
+STATUS_CHARS = 110
+"""The status line is cut to this many characters, so it stays one line at the panel's width."""
+EDITED = "edited"
+"""Gain preset dropdown entry for gains that match no preset."""
+CONFIRM_S = 15.0
+"""A second click on Run within this time runs a plan or gains that the first click warned of."""
+ERROR_FIELDS = {
+    "arm_error_mm": "Arm kinematic error",
+    "noise_scale": "Sensor noise scale",
+    "latency_samples": "Sensor latency",
+    "dropout": "Dropout probability",
+    **{a: f"Base error {a}" for a in CALIB_AXES},
+}
+"""Scenario field -> the label of its field on the page (for messages)."""
+LEGEND = (
+    "**Scene.** Reflectors: green = seen by both cameras in the last measurement, red = hidden, "
+    "grey = not measured yet. Course (moves with the stage): blue = desired, or the colour of a "
+    "feasibility finding (Plan preview); laid = green under 0.2 mm of error, yellow under 1 mm, "
+    "red above. Frames: F_pb (world), F_ps (sensor), F_ref (stage), F_se (head tip), the arm's "
+    "base as calibrated (thin) and as it truly is (red origin). In Compare, the methods not shown "
+    "are translucent heads in their plot colours."
+)
 
 
 def _key(label: str) -> str:
@@ -52,25 +77,80 @@ def _key(label: str) -> str:
     return next(k for k, v in LABELS.items() if v == label)
 
 
-def _number(gui: Any, label: str, value: float, rng: Any, step: float) -> viser.GuiNumberHandle:
-    """A number field whose limits are the setting's documented range."""
-    return gui.add_number(label, value, min=rng.lo, max=rng.hi, step=step)
+def _range_label(rng: NumberRange) -> str:
+    lo, hi = rng.text().split("[", 1)[-1].split("]")[0].split(", ")
+    return f"{lo}-{hi}"
+
+
+def _number(gui: Any, label: str, value: float, rng: NumberRange, step: float) -> Any:
+    """A number field showing its documented range; no client-side clamping (refused on Apply),
+    and enough decimals that a typed decimal point is never dropped."""
+    # A float initial value: viser casts what the page sends to the initial value's type, and
+    # an int would silently turn 2.5 into 2.
+    h = gui.add_number(f"{label}, {_range_label(rng)}", float(value), step=step, hint=rng.text())
+    h.precision = 6
+    return h
+
+
+def _set(handle: Any, value: Any) -> None:
+    """Assign a widget's value (viser's setter is typed read-only for some handles)."""
+    handle.value = value
 
 
 def _time_plot(
-    gui: Any, title: str, series: list[tuple[str, str]], aspect: float = 1.6
+    gui: Any,
+    title: str,
+    series: list[tuple[str, str]],
+    aspect: float = 1.6,
+    y_range: tuple[float, float] | None = None,
+    cursor: bool = False,
 ) -> viser.GuiUplotHandle:
-    """A uPlot of series (label, colour) against simulated time [s] (not clock time)."""
-    empty = tuple(np.zeros(1) for _ in range(len(series) + 1))
+    """A uPlot of series (label, colour) against simulated time [s] (not clock time); with
+    cursor, one more series that marks a single sample with a dot."""
+    n = len(series) + (1 if cursor else 0)
+    empty = tuple(np.zeros(1) for _ in range(n + 1))
+    extra = (
+        (uplot.Series(label="sample", stroke="#000000", width=0, points={"show": True, "size": 9}),)
+        if cursor
+        else ()
+    )
+    scales: dict[str, uplot.Scale] = {"x": uplot.Scale(time=False)}
+    if y_range is not None:
+        scales["y"] = uplot.Scale(auto=False, range=y_range)
     return gui.add_uplot(
         empty,
         (
             uplot.Series(label="t [s]"),
             *(uplot.Series(label=lb, stroke=c, width=1.5) for lb, c in series),
+            *extra,
         ),
         title=title,
-        scales={"x": uplot.Scale(time=False)},
+        scales=scales,
         aspect=aspect,
+        padding=(18, 14, 6, 6),
+    )
+
+
+def stability_words(r: StabilityReport) -> str:
+    """The stability check in words a newcomer can read (PBLF's follower law at the arm's home)."""
+    if r.recursion_stable:
+        verdict = (
+            f"**stable**: its error recursion's spectral radius is {r.spectral_radius:.3f} < 1"
+        )
+    else:
+        verdict = (
+            f"**UNSTABLE**: its error recursion's spectral radius is {r.spectral_radius:.3f} >= 1, "
+            "the error grows"
+        )
+    paper = (
+        "The paper's sufficient conditions (Eq. 45-51) hold too."
+        if r.paper_conditions_hold
+        else "The paper's sufficient conditions (Eq. 45-51) are not met here: they are stricter "
+        f"than needed (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}), so this is no fault."
+    )
+    return (
+        f"PBLF's follower law with these gains is {verdict}. {paper} Without PBLF-FF's "
+        f"feedforward the head lags {r.lag_per_speed_s * 20:.1f} mm behind at 20 mm/s."
     )
 
 
@@ -85,23 +165,29 @@ class Panel:
         self.cell = cell
         self.scene = scene
         self.session: Session | None = None
+        self._syncing = False  # True while the panel itself sets widget values
         gui = server.gui
         gui.add_markdown(
-            "**AFP cell digital twin** (PBLF, Zhang et al. 2023). Sim runs server-side; all pages share it."
+            "**AFP cell digital twin**: PBLF coordination (Zhang et al. 2023) in a simulated "
+            "two-robot cell. The simulation runs on the server; every page shows the same one."
         )
-        self.status = gui.add_markdown("status: loading")
         with gui.add_folder("Run"):
             self.method = gui.add_dropdown(
                 "Method", list(LABELS.values()), initial_value=LABELS["pblf"]
             )
             self.compare_shown = gui.add_dropdown(
-                "Shown in Compare", [LABELS[m] for m in METHODS], initial_value=LABELS["pblf"]
+                "Shown in Compare",
+                [LABELS[m] for m in METHODS],
+                initial_value=LABELS["pblf"],
+                visible=False,
             )
             self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="real time")
             self.run = gui.add_button("Run", color="green")
             self.pause = gui.add_button("Pause")
             self.step = gui.add_button("Step")
             self.reset = gui.add_button("Reset")
+            self.status = gui.add_markdown("status: loading")
+            self.scenario_line = gui.add_markdown("")
         with gui.add_folder("Plots"):
             xyz = ("#d62728", "#2ca02c", "#1f77b4")
             self.plot_pos = _time_plot(
@@ -111,9 +197,10 @@ class Panel:
             )
             self.plot_drop = _time_plot(
                 gui,
-                "measurement dropouts [1 = lost]",
-                [("platform lost", "#000000"), ("head lost", "#9467bd")],
+                "measurement lost [1 = lost, 0 = measured]",
+                [("platform", "#000000"), ("head", "#9467bd")],
                 aspect=4.0,
+                y_range=(-0.05, 1.05),
             )
             self.plot_ang = _time_plot(
                 gui,
@@ -130,6 +217,7 @@ class Panel:
                 "Compare: |relative position error| [mm]",
                 [(m.label, m.color) for m in METHODS.values()],
             )
+            self.plot_cmp.visible = False
         with gui.add_folder("Results"):
             self.results = gui.add_markdown("Run a course to the end to see the results.")
             self.dl_summary = gui.add_button("Download summary.json", disabled=True)
@@ -151,15 +239,19 @@ class Panel:
                 "Upload mandrel (STL/OBJ/PLY/GLB)", mime_type="*/*"
             )
             self.cut_origin = gui.add_vector3(
-                "Section plane point [m]", (0.0, 0.0, 0.255), step=0.005
+                "Section plane point [mm]", (0.0, 0.0, 255.0), step=1.0
             )
-            self.cut_normal = gui.add_vector3("Section plane normal", (0.0, 0.0, 1.0), step=0.1)
+            self.cut_normal = gui.add_vector3("Section plane normal [-]", (0.0, 0.0, 1.0), step=0.1)
             self.cut = gui.add_button("Cut a course from the mandrel")
             self.course_label = gui.add_markdown("course: loading")
         with gui.add_folder("Injected errors", expand_by_default=False):
             c = np.asarray(defaults.calib_error_mm_deg, dtype=float)
-            self.calib_t = gui.add_vector3("Base error dx, dy, dz [mm]", c[:3], step=0.5)
-            self.calib_r = gui.add_vector3("Base error rx, ry, rz [deg]", c[3:], step=0.05)
+            self.calib_t = gui.add_vector3(
+                "Base error dx, dy, dz [mm], each -500-500", c[:3], step=0.5
+            )
+            self.calib_r = gui.add_vector3(
+                "Base error rx, ry, rz [deg], each -30-30", c[3:], step=0.05
+            )
             self.arm_err = _number(
                 gui,
                 "Arm kinematic error [mm]",
@@ -172,7 +264,7 @@ class Panel:
             )
             self.latency = _number(
                 gui,
-                "Sensor latency [samples]",
+                "Sensor latency [samples of 30 ms]",
                 defaults.latency_samples,
                 field_range("latency_samples"),
                 1,
@@ -184,39 +276,51 @@ class Panel:
         with gui.add_folder("Gains", expand_by_default=False):
             g = defaults.gains
             self.gain_preset = gui.add_dropdown(
-                "Preset", list(GAIN_PRESETS), initial_value=preset_name(g) or "sim"
+                "Preset", [*GAIN_PRESETS, EDITED], initial_value=preset_name(g) or EDITED
             )
-            self.gain_fields = {
-                name: _number(gui, f"{name} [-]", getattr(g, name), GAIN_RANGE, 0.01)
-                for name in gain_names()
-            }
+            self.gain_fields: dict[str, Any] = {}
+            for name in gain_names():
+                h = gui.add_number(
+                    f"{name} [-], {_range_label(GAIN_RANGE)}",
+                    getattr(g, name),
+                    step=0.01,
+                    hint=f"{Gains.help(name)} Per sample, {GAIN_RANGE.text()}.",
+                )
+                h.precision = 6
+                self.gain_fields[name] = h
             self.apply_gains = gui.add_button("Apply gains (resets the run)")
             self.stability = gui.add_markdown("")
         with gui.add_folder("Plan preview", expand_by_default=False):
-            self.plot_plan = _time_plot(
-                gui,
-                "OTP plan",
-                [
-                    ("theta_d [deg]", "#9467bd"),
-                    ("z_p - z_0 [mm]", "#8c564b"),
-                    ("beta_p [deg x 10]", "#e377c2"),
-                ],
+            self.plot_theta = _time_plot(
+                gui, "stage plan theta_d [deg]", [("theta_d [deg]", "#9467bd")], 2.4, cursor=True
+            )
+            self.plot_zp = _time_plot(
+                gui, "leader plan z_p - z_p(0) [mm]", [("z_p [mm]", "#8c564b")], 2.4, cursor=True
+            )
+            self.plot_beta = _time_plot(
+                gui, "leader plan beta_p [deg]", [("beta_p [deg]", "#e377c2")], 2.4, cursor=True
             )
             self.scrub = gui.add_slider(
-                "Scrub plan [sample]", min=0, max=1, step=1, initial_value=0
+                "Plan sample (poses the cell)", min=0, max=1, step=1, initial_value=0
             )
-            self.play_plan = gui.add_button("Play the plan (kinematic, real time)")
+            self.play_plan = gui.add_button("Play the plan from this sample (real time)")
+            self.stop_plan = gui.add_button("Stop playing")
             self.findings = gui.add_markdown("")
         with gui.add_folder("View", expand_by_default=False):
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True
             )
+            gui.add_markdown(LEGEND)
         self.uploads = UploadGuard(server)
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
         self._notes_lock = threading.Lock()
+        self._armed_until = 0.0
         self._shown_results: object = None
         self._shown_plan: object = None
-        self._laid_n = -1
+        self._shown_settings: object = None
+        self._had_plots = False
+        self._plan_y: tuple[np.ndarray, ...] = ()
+        self._cursor_k = -1
 
     # ------------------------------------------------------------------ wiring
     def bind(self, session: Session) -> None:
@@ -227,19 +331,35 @@ class Panel:
         def poster(cmd: str) -> Callable[[Any], None]:
             return lambda _: s.post(cmd)
 
-        for button, cmd in (
-            (self.run, "run"),
-            (self.pause, "pause"),
-            (self.step, "step"),
-            (self.reset, "reset"),
-        ):
+        for button, cmd in ((self.pause, "pause"), (self.step, "step"), (self.reset, "reset")):
             button.on_click(poster(cmd))
+
+        @self.run.on_click
+        def _(event: Any) -> None:
+            warning = self._run_warning(s)
+            now = time.monotonic()
+            if warning and now > self._armed_until:
+                self._armed_until = now + CONFIRM_S
+                self._notify(
+                    event.client,
+                    "Run warning",
+                    f"{warning} Click Run again within {CONFIRM_S:.0f} s to run anyway.",
+                    error=True,
+                )
+                return
+            self._armed_until = 0.0
+            s.post("run")
 
         @self.method.on_update
         def _(_: Any) -> None:
+            if self._syncing:
+                return
+            key = _key(self.method.value)
             with s.lock:
-                s.settings.method = _key(self.method.value)
-            s.post("settings")
+                s.settings.method = key
+            self.compare_shown.visible = key == COMPARE
+            self.plot_cmp.visible = key == COMPARE
+            s.post("settings", f"method changed to {LABELS[key]}")
 
         @self.compare_shown.on_update
         def _(_: Any) -> None:
@@ -252,23 +372,37 @@ class Panel:
                 s.settings.speed = self.speed.value
 
         @self.traj.on_update
-        def _(_: Any) -> None:
+        def _(event: Any) -> None:
+            if self._syncing or self.traj.value not in BUILTIN_TRAJECTORIES:
+                return
+            mandrel = BUILTIN_TRAJECTORIES[self.traj.value][0]
             with s.lock:
                 s.settings.scenario = replace(
-                    s.settings.scenario,
-                    trajectory=self.traj.value,
-                    mandrel=BUILTIN_TRAJECTORIES[self.traj.value][0],
+                    s.settings.scenario, trajectory=self.traj.value, mandrel=mandrel
                 )
-            self.mandrel.value = BUILTIN_TRAJECTORIES[self.traj.value][0]  # type: ignore[misc]  # viser's setter is untyped
             s.post("builtin")
+            self._notify(
+                event.client,
+                "Course chosen",
+                f"{self.traj.value} on its mandrel {mandrel}: planning...",
+            )
 
         @self.mandrel.on_update
-        def _(_: Any) -> None:
+        def _(event: Any) -> None:
+            if self._syncing or self.mandrel.value not in BUILTIN_MANDRELS:
+                return
             with s.lock:
                 if s.settings.scenario.mandrel == self.mandrel.value:
                     return
                 s.settings.scenario = replace(s.settings.scenario, mandrel=self.mandrel.value)
+                traj = s.settings.scenario.trajectory
             s.post("builtin")
+            self._notify(
+                event.client,
+                "Course chosen",
+                f"mandrel {self.mandrel.value} with the built-in course {traj} (an uploaded or "
+                "cut course belongs to its own part and is not carried over): planning...",
+            )
 
         def too_big(what: str) -> Callable[[Refusal], None]:
             def refuse(r: Refusal) -> None:
@@ -299,7 +433,8 @@ class Panel:
             self._notify(
                 event.client,
                 "Trajectory loaded",
-                f"{traj.name}: {len(traj)} samples, {traj.duration:.1f} s; planning...",
+                f"{traj.name}: {len(traj)} samples, {traj.duration:.1f} s, on the mandrel now "
+                "loaded; planning...",
             )
 
         @self.mandrel_upload.on_upload
@@ -315,11 +450,13 @@ class Panel:
             finally:
                 del f
             s.post("mandrel", lm.mandrel)
+            ld = s.latest.planned
+            kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
             self._notify(
                 event.client,
                 "Mandrel loaded",
-                f"{lm.mandrel.name}: {len(lm.mandrel.mesh.faces)} triangles. "
-                + " ".join(lm.warnings),
+                f"{lm.mandrel.name}: {len(lm.mandrel.mesh.faces)} triangles; {kept} (cut a new "
+                "course from it with the section plane). " + " ".join(lm.warnings),
             )
 
         @self.cut.on_click
@@ -331,7 +468,7 @@ class Panel:
             try:
                 traj = course_from_section(
                     ld.mandrel.mesh,
-                    self.cut_origin.value,
+                    np.asarray(self.cut_origin.value, dtype=float) / 1e3,
                     self.cut_normal.value,
                     name=f"section of {ld.mandrel.name}",
                 )
@@ -339,30 +476,48 @@ class Panel:
                 self._notify(event.client, "Course not cut", str(e), error=True)
                 return
             s.post("trajectory", traj)
+            self._notify(
+                event.client, "Course cut", f"{traj.name}: {traj.duration:.1f} s; planning..."
+            )
 
         @self.apply.on_click
         def _(event: Any) -> None:
             cal = (*self.calib_t.value, *self.calib_r.value)
+            lat = float(self.latency.value)
             try:
                 with s.lock:
-                    s.settings.scenario = replace(
+                    s.settings.scenario = sc = replace(
                         s.settings.scenario,
                         calib_error_mm_deg=tuple(float(v) for v in cal),
                         arm_error_mm=float(self.arm_err.value),
                         noise_scale=float(self.noise.value),
-                        latency_samples=self.latency.value,
+                        latency_samples=int(lat) if lat.is_integer() else lat,  # type: ignore[arg-type]  # refused by the range check
                         dropout=float(self.dropout.value),
                     )
             except ScenarioError as e:
-                self._notify(event.client, "Errors refused", str(e), error=True)
+                self._show_settings(s.settings.scenario)
+                self._notify(
+                    event.client,
+                    "Errors refused",
+                    f"{self._field_message(e)}; nothing was applied and the fields show the "
+                    "values in use again",
+                    error=True,
+                )
                 return
-            s.post("settings")
+            s.post("settings", "errors applied")
+            self._notify(event.client, "Errors applied", self._errors_text(sc))
 
         @self.gain_preset.on_update
         def _(_: Any) -> None:
+            if self._syncing or self.gain_preset.value not in GAIN_PRESETS:
+                return
             g = GAIN_PRESETS[self.gain_preset.value]
-            for name, h in self.gain_fields.items():
-                h.value = getattr(g, name)  # type: ignore[misc]  # viser's setter is untyped
+            self._syncing = True
+            try:
+                for name, h in self.gain_fields.items():
+                    h.value = getattr(g, name)
+            finally:
+                self._syncing = False
             self._update_stability()
 
         @self.apply_gains.on_click
@@ -370,35 +525,67 @@ class Panel:
             try:
                 g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
             except TwinError as e:
-                self._notify(event.client, "Gains refused", str(e), error=True)
+                self._show_settings(s.settings.scenario)
+                self._notify(
+                    event.client,
+                    "Gains refused",
+                    f"{e}; nothing was applied and the fields show the gains in use again",
+                    error=True,
+                )
                 return
             with s.lock:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
             self._update_stability()
-            s.post("settings")
+            s.post("settings", "gains applied")
+            self._notify(
+                event.client,
+                "Gains applied",
+                f"{preset_name(g) or 'edited'}: "
+                + ", ".join(f"{k} {v:g}" for k, v in g.as_dict().items()),
+            )
+
+        def gains_edited(_: Any) -> None:
+            if self._syncing:
+                return
+            self._update_stability()
+            try:
+                g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
+                name = preset_name(g) or EDITED
+            except TwinError:
+                name = EDITED
+            self._syncing = True
+            try:
+                _set(self.gain_preset, name)
+            finally:
+                self._syncing = False
 
         for h in self.gain_fields.values():
-            h.on_update(lambda _: self._update_stability())
+            h.on_update(gains_edited)
 
         @self.scrub.on_update
         def _(_: Any) -> None:
-            s.post("preview", int(self.scrub.value))
+            if not self._syncing:
+                s.post("preview", int(self.scrub.value))
 
         @self.play_plan.on_click
         def _(_: Any) -> None:
-            s.post("play_plan")
+            s.post("play_plan", int(self.scrub.value))
+
+        @self.stop_plan.on_click
+        def _(_: Any) -> None:
+            s.post("stop_plan")
 
         @self.dl_summary.on_click
         def _(event: Any) -> None:
             data = s.latest.downloads.get("summary.json")
             if data:
-                event.client.send_file_download("summary.json", data)
+                event.client.send_file_download("summary.json", data, save_immediately=True)
 
         @self.dl_csv.on_click
         def _(event: Any) -> None:
             data = s.latest.downloads.get("runs.zip")
             if data:
-                event.client.send_file_download("runs.zip", data)
+                event.client.send_file_download("runs.zip", data, save_immediately=True)
 
         @self.show_frames.on_update
         def _(_: Any) -> None:
@@ -407,12 +594,72 @@ class Panel:
 
         self._update_stability()
 
+    # ------------------------------------------------------------------ helpers
+    def _run_warning(self, s: Session) -> str:
+        """Why a Run should be confirmed ('' if it need not): a plan that is not feasible, or
+        gains with which PBLF's loop is unstable."""
+        out = []
+        ld = s.latest.planned
+        rep = ld.report if ld is not None else None
+        if rep is not None and not rep.feasible and rep.first_failure is not None:
+            ff = rep.first_failure
+            out.append(
+                f"The plan is NOT feasible (first at sample {ff.k}, t = {ff.t:.2f} s, "
+                f"{ff.kind.value}: {ff.detail})."
+            )
+        with s.lock:
+            method, gains = s.settings.method, s.settings.scenario.gains
+        if method in ("pblf", "pblf_ff", COMPARE):
+            r = stability_at_home(self.cell, gains)
+            if not r.recursion_stable:
+                out.append(
+                    f"With these gains PBLF's loop is UNSTABLE (spectral radius "
+                    f"{r.spectral_radius:.2f} >= 1): its error will grow."
+                )
+        return " ".join(out)
+
+    @staticmethod
+    def _field_message(e: ScenarioError) -> str:
+        """A scenario error in the page's words (the field's label for the setting's name)."""
+        label = ERROR_FIELDS.get(e.field)
+        if isinstance(e, RangeError) and label is not None:
+            return f"{label} must be {e.range_text}, got {e.value_text}"
+        return str(e)
+
+    @staticmethod
+    def _errors_text(sc: Scenario) -> str:
+        c = sc.calib_error_mm_deg
+        return (
+            f"base error ({c[0]:g}, {c[1]:g}, {c[2]:g}) mm, ({c[3]:g}, {c[4]:g}, {c[5]:g}) deg; "
+            f"arm error {sc.arm_error_mm:g} mm; noise x{sc.noise_scale:g}; latency "
+            f"{sc.latency_samples} samples; dropout {sc.dropout:g}"
+        )
+
+    def _show_settings(self, sc: Scenario) -> None:
+        """Put the scenario's values back into the error and gain fields."""
+        self._syncing = True
+        try:
+            c = np.asarray(sc.calib_error_mm_deg, dtype=float)
+            _set(self.calib_t, (float(c[0]), float(c[1]), float(c[2])))
+            _set(self.calib_r, (float(c[3]), float(c[4]), float(c[5])))
+            self.arm_err.value = sc.arm_error_mm
+            self.noise.value = sc.noise_scale
+            self.latency.value = sc.latency_samples
+            self.dropout.value = sc.dropout
+            for name, h in self.gain_fields.items():
+                h.value = getattr(sc.gains, name)
+            _set(self.gain_preset, preset_name(sc.gains) or EDITED)
+        finally:
+            self._syncing = False
+        self._update_stability()
+
     def _notify(
         self, client: viser.ClientHandle | None, title: str, body: str, error: bool = False
     ) -> None:
         """Show a notification on one page (all pages if None). It replaces the page's previous
         notification on the same subject (the title's first word: Trajectory, Mandrel, Course,
-        Errors, Gains), so the latest result is always the one in view."""
+        Errors, Gains, Run), so the latest result is always the one in view; green ones close
+        after 6 s, red ones after 30 s or when replaced."""
         targets = [client] if client is not None else list(self.server.get_clients().values())
         topic = title.split(" ", 1)[0]
         for c in targets:
@@ -420,7 +667,7 @@ class Panel:
                 one_line(title, MAX_SHOWN),
                 one_line(body, MAX_SHOWN),
                 color="red" if error else "green",
-                auto_close_seconds=None if error else 6.0,
+                auto_close_seconds=30.0 if error else 6.0,
             )
             with self._notes_lock:
                 old = self._notes.pop((c.client_id, topic), None)
@@ -435,14 +682,7 @@ class Panel:
         except TwinError as e:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return
-        r = stability_at_home(self.cell, g)
-        verdict = "stable" if r.recursion_stable else "**UNSTABLE**"
-        paper = "hold" if r.paper_conditions_hold else "do not hold"
-        self.stability.content = (
-            f"Real error recursion: spectral radius **{r.spectral_radius:.3f}** ({verdict}). "
-            f"Paper's conditions (Eq. 45-51) {paper} (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}). "
-            f"Unfed frame motion lags {r.lag_per_speed_s * 20:.1f} mm at 20 mm/s."
-        )
+        self.stability.content = stability_words(stability_at_home(self.cell, g))
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
     def on_scene(self, snap: SceneSnapshot) -> None:
@@ -454,9 +694,10 @@ class Panel:
         a = snap.plots
         n_plotted = 0 if a is None else len(a.t)
         self.status.content = (
-            f"status: {plain(snap.status, MAX_SHOWN)} | plotted samples: {n_plotted}"
+            f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
         if a is not None:
+            self._had_plots = True
             t, e, el = a.t, a.relative_mm_deg, a.leader_mm_deg
             self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
             d = a.dropout.astype(float)
@@ -468,9 +709,19 @@ class Panel:
                 v = a.norm_mm.get(m)
                 cols.append(v if v is not None and len(v) == len(t) else np.full(len(t), np.nan))
             self.plot_cmp.data = (t, *cols)
+        elif self._had_plots:  # a reset, a new course or new settings: no stale curves
+            self._had_plots = False
+            for plot in (self.plot_pos, self.plot_drop, self.plot_ang, self.plot_leader):
+                plot.data = tuple(np.zeros(0) for _ in plot.data)
+            self.plot_cmp.data = tuple(np.zeros(0) for _ in self.plot_cmp.data)
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
+        if snap.planned is not None:
+            self._show_cursor(snap)
+        if (snap.scenario, snap.method, snap.planned) != self._shown_settings:
+            self._shown_settings = (snap.scenario, snap.method, snap.planned)
+            self.scenario_line.content = self._scenario_markdown(snap)
         if snap.summary is not None and self._shown_results is not snap.summary:
             self._shown_results = snap.summary
             self.results.content = results_markdown(snap.summary)
@@ -482,15 +733,73 @@ class Panel:
             self.dl_summary.disabled = True
             self.dl_csv.disabled = True
 
+    @staticmethod
+    def _scenario_markdown(snap: PanelSnapshot) -> str:
+        sc = snap.scenario
+        c = sc.calib_error_mm_deg
+        if any(c):
+            err = (
+                f"serial base off by ({c[0]:g}, {c[1]:g}, {c[2]:g}) mm and "
+                f"({c[3]:g}, {c[4]:g}, {c[5]:g}) deg"
+            )
+        else:
+            err = "no base calibration error"
+        extra = []
+        if sc.arm_error_mm:
+            extra.append(f"arm error {sc.arm_error_mm:g} mm")
+        if sc.latency_samples:
+            extra.append(f"latency {sc.latency_samples} samples")
+        if sc.dropout:
+            extra.append(f"dropout {sc.dropout:g}")
+        if sc.noise_scale != 1.0:
+            extra.append(f"noise x{sc.noise_scale:g}")
+        gains = preset_name(sc.gains) or "edited"
+        course = plain(snap.planned.description, 80) if snap.planned else "loading"
+        preset = f"{sc.preset}: " if sc.preset else ""
+        return (
+            f"Scenario: {preset}{err}{'; ' + ', '.join(extra) if extra else ''}; gains {gains}; "
+            f"{LABELS[snap.method]}; course {course} (Injected errors, Gains and Course and "
+            "mandrel change it)."
+        )
+
+    def _show_cursor(self, snap: PanelSnapshot) -> None:
+        ld = snap.planned
+        assert ld is not None
+        n = len(ld.plan.t)
+        k = min(max(snap.preview_k, 0), n - 1)
+        if self._cursor_k == k:
+            return
+        self._cursor_k = k
+        for plot, y in zip(
+            (self.plot_theta, self.plot_zp, self.plot_beta), self._plan_y, strict=True
+        ):
+            mark = np.full(n, np.nan)
+            mark[k] = y[k]
+            plot.data = (ld.plan.t, y, mark)
+        if snap.playing_plan and int(self.scrub.value) != k:  # the slider follows the player
+            self._syncing = True
+            try:
+                _set(self.scrub, k)
+            finally:
+                self._syncing = False
+
     def _show_plan(self, ld: PlannedCourse) -> None:
         plan = ld.plan
-        self.plot_plan.data = (
-            plan.t,
+        self._plan_y = (
             np.degrees(plan.theta_d),
             (plan.p_dp[:, 2] - plan.p_dp[0, 2]) * 1e3,
-            np.degrees(plan.p_dp[:, 4]) * 10,
+            np.degrees(plan.p_dp[:, 4]),
         )
-        self.scrub.max = max(1, len(plan.t) - 1)
+        self._cursor_k = -1
+        self._syncing = True
+        try:
+            n = len(plan.t)
+            if int(self.scrub.value) > n - 1:
+                _set(self.scrub, 0)
+            self.scrub.max = max(1, n - 1)
+            self._sync_course_dropdowns(ld)
+        finally:
+            self._syncing = False
         self.course_label.content = (
             f"course: {plain(ld.description, MAX_SHOWN)} ({ld.trajectory.duration:.1f} s)"
         )
@@ -523,36 +832,12 @@ class Panel:
         if ld.mandrel is not None:
             self.scene.set_mandrel(ld.mandrel.mesh)
 
-
-def results_markdown(summary: dict[str, Any]) -> str:
-    """Tables like the paper's 2-4: per method, MAE / RMSE / steady per axis; reductions vs Non-C."""
-    lines = [
-        "**Relative error (true)**, course MAE / RMSE and steady (last second of the hold):",
-        "",
-    ]
-    lines.append("| method | " + " | ".join(AXES) + " |")
-    lines.append("|---|" + "---|" * len(AXES))
-    for m, d in summary["methods"].items():
-        rel = d["relative"]
-        for st in ("mae", "rmse", "steady"):
-            lines.append(
-                f"| {METHODS[m].label} {st} | "
-                + " | ".join(f"{rel[st][a]:.3f}" for a in AXES)
-                + " |"
-            )
-    red = summary.get("reduction_vs_nonc_pct") or {}
-    if red:
-        lines += [
-            "",
-            "**Reduction vs Non-C** (mean of per-axis 1 - m/m_NonC):",
-            "",
-            "| method | MAE pos | MAE ori | RMSE pos | RMSE ori |",
-            "|---|---|---|---|---|",
-        ]
-        for m, r in red.items():
-            lines.append(
-                f"| {METHODS[m].label} | {r['mae_position']:.1f} % | {r['mae_orientation']:.1f} % | {r['rmse_position']:.1f} % | {r['rmse_orientation']:.1f} % |"
-            )
-    lines.append("")
-    lines.append("SOTS is our reconstruction of the method (its paper is not available to us).")
-    return "\n".join(lines)
+    def _sync_course_dropdowns(self, ld: PlannedCourse) -> None:
+        """Make the Trajectory and Mandrel dropdowns name what is loaded (uploads and cuts too)."""
+        for dropdown, builtins, name in (
+            (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name),
+            (self.mandrel, list(BUILTIN_MANDRELS), ld.mandrel.name if ld.mandrel else "none"),
+        ):
+            shown = name if name in builtins else f"loaded: {one_line(name, 60)}"
+            dropdown.options = builtins if name in builtins else [*builtins, shown]
+            _set(dropdown, shown)

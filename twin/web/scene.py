@@ -16,6 +16,7 @@ import viser
 from numpy.typing import NDArray
 
 from planner.feasibility import FindingKind
+from twin.control.registry import METHODS
 from twin.model.cell import Cell
 from twin.model.frames import quat_wxyz_from_R, se3_inv
 from twin.plant.description import all_parts, sensor_bar_mesh
@@ -115,7 +116,7 @@ class CellScene:
                 f"/cell/sensor/{cam.name}",
                 fov=fov,
                 aspect=cam.width / cam.height,
-                scale=0.3,
+                scale=0.15,
                 thickness=0.004,
                 color=(220, 60, 60),
                 wxyz=tuple(quat_wxyz_from_R(T[:3, :3])),
@@ -213,19 +214,24 @@ class CellScene:
         self.frames["F_sb_true"].position = snap.T_pb_sb_true[:3, 3]
 
     def update_ghosts(self, heads: dict[str, Vec]) -> None:
-        """Translucent heads of the methods not shown (Compare)."""
+        """Translucent heads of the methods not shown (Compare), in their plot colours, labelled."""
         for m in list(self._ghosts):
             if m not in heads:
                 self._ghosts.pop(m).remove()
         for m, T_pb_se in heads.items():
             h = self._ghosts.get(m)
             if h is None:
+                info = METHODS[m]
+                c = info.color.lstrip("#")
                 h = self.server.scene.add_mesh_simple(
                     f"/cell/ghost/{m}",
                     np.asarray(self._head_mesh.vertices, np.float32),
                     np.asarray(self._head_mesh.faces, np.uint32),
-                    color=(150, 150, 150),
-                    opacity=0.35,
+                    color=(int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)),
+                    opacity=0.45,
+                )
+                self.server.scene.add_label(
+                    f"/cell/ghost/{m}/label", info.label, position=(0.0, 0.0, 0.12)
                 )
                 self._ghosts[m] = h
             # The head mesh is in link-6 coordinates: place it from the tip pose.

@@ -91,6 +91,8 @@ class PlanJob:
         self.error: str | None = None
         """Why it failed (a domain error's message), once done."""
         self.done = threading.Event()
+        self.note = ""
+        """Said after the progress in the status line (why a command waits)."""
         self._thread = threading.Thread(target=self._run, name="planning", daemon=True)
         self._thread.start()
 
@@ -184,7 +186,8 @@ class Session:
         self._laid_n = -1
         self._laid_version = 0
         self.errors: list[str] = []
-        self.latest = PanelSnapshot(self.status, None, None, None, {})
+        self._built = (self.settings.scenario, self.settings.method)
+        self.latest = self._panel_snapshot()
         """The last panel snapshot (replaced, never changed: safe to read from any thread)."""
 
     # ------------------------------------------------------------------ GUI side
@@ -267,10 +270,22 @@ class Session:
         except Exception as e:  # a scene glitch must not stop the simulation
             self.errors.append(f"scene: {e}")
 
-    def _publish_panel(self) -> None:
-        self.latest = snap = PanelSnapshot(
-            self.status, self.plot_data(), self.planned, self.summary, self.downloads
+    def _panel_snapshot(self) -> PanelSnapshot:
+        return PanelSnapshot(
+            self.status,
+            self.plot_data(),
+            self.planned,
+            self.summary,
+            self.downloads,
+            self._built[0],
+            self._built[1],
+            self.running,
+            self.preview_k,
+            self.playing_plan,
         )
+
+    def _publish_panel(self) -> None:
+        self.latest = snap = self._panel_snapshot()
         try:
             self._on_panel(snap)
         except Exception as e:  # a panel glitch must not stop the simulation
@@ -293,15 +308,17 @@ class Session:
             self.playing_plan = False
         if self.planning is not None and cmd in ("run", "step", "preview", "play_plan"):
             # The page shows the course being planned: running the old one would mislead.
-            self.status = self._planning_status() + " (Run waits for the new course: try again)"
+            self.planning.note = " (Run waits for the new course: click it again when ready)"
+            self.status = self._planning_status()
             return
         if cmd == "run":
             if self.finished or not self.loops or self._previewed:
                 self._reset()
             self.running = bool(self.loops)
         elif cmd == "pause":
-            self.running = False
-            self.status = f"paused at t = {self.sim_time:.2f} s"
+            if self.running:
+                self.running = False
+                self.status = f"paused at t = {self.sim_time:.2f} s"
         elif cmd == "step":
             self.running = False
             if self.finished or not self.loops or self._previewed:
@@ -314,11 +331,15 @@ class Session:
         elif cmd in ("reset", "settings"):
             # A new scenario, method or gains: stop, rebuild the loops (the course stays).
             # Reset also cancels a course being planned: the loaded course stays.
+            had_run = bool(self.samples) and any(self.samples.values())
             self.running = False
             if cmd == "reset":
                 self._cancel_planning()
             if self.planning is None:
                 self._reset()
+                if had_run and self.loops:
+                    why = arg or "reset"
+                    self.status += f" ({why}: the last run's plots and results were cleared)"
         elif cmd == "trajectory":
             self.running = False
             self._load(arg, self.planned.mandrel if self.planned else None)
@@ -333,9 +354,14 @@ class Session:
             self.preview_k = int(arg)
             self._pose_preview()
         elif cmd == "play_plan":
+            # From where the scrubber is (from the start if it is at the end).
             self.running = False
             self.playing_plan = True
-            self.preview_k = 0
+            n = len(self.planned.trajectory) if self.planned else 0
+            k = int(arg) if arg is not None else self.preview_k
+            self.preview_k = 0 if k >= n - 1 else max(0, k)
+        elif cmd == "stop_plan":
+            self.playing_plan = False
 
     # ------------------------------------------------------------------ scenario
     def _load(self, traj: RelativeTrajectory | None, mandrel: Mandrel | None) -> None:
@@ -360,7 +386,7 @@ class Session:
         job = self.planning
         if job is None:
             return self.status
-        return f"planning: {job.stage} {100 * job.fraction:.0f} %"
+        return f"planning: {job.stage} {100 * job.fraction:.0f} %{job.note}"
 
     def _poll_planning(self) -> None:
         """Adopt a finished planning job's course, or report why it failed."""
@@ -397,6 +423,7 @@ class Session:
             st = self.settings
             methods = METHOD_KEYS if st.method == COMPARE else (st.method,)
             sc = replace(st.scenario, methods=methods)
+            self._built = (st.scenario, st.method)
         try:
             self.prep = prepare(sc, self.planned, self.cell)
             for m in sc.methods:

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from twin.plant.plant import PartPoses
 from twin.run.course import PlannedCourse
+from twin.run.scenario import Scenario
 
 __all__ = ["LaidPath", "SceneSnapshot", "PlotData", "PanelSnapshot"]
 
@@ -78,3 +79,13 @@ class PanelSnapshot(NamedTuple):
     """The finished run's summary.json document."""
     downloads: dict[str, bytes]
     """File name -> bytes offered for download (summary.json, runs.zip)."""
+    scenario: Scenario
+    """The scenario of the loops now built (errors, gains, seed)."""
+    method: str
+    """The method setting they were built for (a key, or 'compare')."""
+    running: bool
+    """The loops are stepping."""
+    preview_k: int
+    """The plan sample the preview posed last."""
+    playing_plan: bool
+    """The plan preview is playing."""

@@ -1,0 +1,144 @@
+"""The page as a newcomer meets it (Chromium): state that never lies, controls that say what they
+do. One test per fault found in a newcomer's pass through the page."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def twin() -> Iterator[tuple[str, Any]]:
+    """A running app.py and a Chromium."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with app_server() as (url, _proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            yield url, browser
+        finally:
+            browser.close()
+
+
+def _page(browser: Any, url: str) -> Any:
+    page = browser.new_page(viewport={"width": 1200, "height": 860})
+    page.goto(url)
+    page.get_by_text(re.compile(r"^status: (ready|paused|finished|running)")).wait_for(
+        timeout=120_000
+    )
+    return page
+
+
+def _status(page: Any) -> str:
+    return str(page.get_by_text(re.compile(r"^status:")).first.inner_text())
+
+
+def _wait_status(page: Any, pattern: str, timeout: float = 120_000) -> None:
+    page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)
+
+
+def _choose(page: Any, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _open(page: Any, folder: str) -> None:
+    page.get_by_text(folder, exact=True).first.click()
+
+
+def _field(page: Any, label_start: str) -> Any:
+    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
+
+
+def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
+    """After a few seconds of a run, a new method resets it: plots empty, and the status says why."""
+    url, browser = twin
+    page = _page(browser, url)
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.wait_for_function(
+        "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
+    )
+    _choose(page, "Method", "PBLF-FF")
+    _wait_status(
+        page, r"ready: .*method changed to PBLF-FF: the last run's plots and results were cleared"
+    )
+    assert "plotted samples: 0" in _status(page)
+    _choose(page, "Method", "PBLF")
+    _wait_status(page, "ready")
+    page.close()
+
+
+def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str, Any]) -> None:
+    """10 mm of arm error and 2.5 samples of latency are refused by name and range, not clamped."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Injected errors")
+    arm = _field(page, "Arm kinematic error [mm]")
+    arm.fill("10")
+    arm.press("Tab")
+    page.get_by_role("button", name="Apply errors (resets the run)").click()
+    page.get_by_text("Errors refused").wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"Arm kinematic error must be in \[0, 5\] mm, got 10\.0")).wait_for(
+        timeout=10_000
+    )
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('input')].some(i => i.value === '0')", timeout=10_000
+    )
+    lat = _field(page, "Sensor latency [samples of 30 ms]")
+    lat.fill("2.5")
+    lat.press("Tab")
+    page.get_by_role("button", name="Apply errors (resets the run)").click()
+    page.get_by_text(
+        re.compile(
+            r"latency_samples must be an integer in \[0, 20\] samples, got 2\.5|Sensor latency must be an integer in \[0, 20\] samples, got 2\.5"
+        )
+    ).wait_for(timeout=10_000)
+    page.close()
+
+
+def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[str, Any]) -> None:
+    """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Course and mandrel")
+    _choose(page, "Trajectory", "y_shape")
+    _wait_status(page, "planning", timeout=2_000)
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, r"planning.*Run waits for the new course", timeout=10_000)
+    _wait_status(page, r"ready: y_shape on y_shape")
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, "running", timeout=30_000)
+    page.get_by_role("button", name="Pause", exact=True).click()
+    _wait_status(page, "paused", timeout=30_000)
+    _choose(page, "Trajectory", "semicircle")
+    _wait_status(page, r"ready: semicircle on d_prism")
+    page.close()
+
+
+def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> None:
+    """The semicircle on the Y tube is NOT feasible: Run warns first, a second click runs it."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Course and mandrel")
+    _choose(page, "Mandrel", "y_shape")
+    _wait_status(page, r"ready: semicircle on y_shape")
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.get_by_text("Run warning").wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"The plan is NOT feasible .*Click Run again")).wait_for(
+        timeout=10_000
+    )
+    assert "running" not in _status(page)
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, "running", timeout=30_000)
+    page.get_by_role("button", name="Pause", exact=True).click()
+    _choose(page, "Mandrel", "d_prism")
+    _wait_status(page, r"ready: semicircle on d_prism")
+    page.close()
