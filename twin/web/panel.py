@@ -106,14 +106,11 @@ def _time_plot(
     cursor: bool = False,
 ) -> viser.GuiUplotHandle:
     """A uPlot of series (label, colour) against simulated time [s] (not clock time); with
-    cursor, one more series that marks a single sample with a dot."""
+    cursor, one more series that repeats the first and marks one sample of it with a dot
+    (``_cursor``). No series may hold NaN: uPlot then draws nothing at all."""
     n = len(series) + (1 if cursor else 0)
     empty = tuple(np.zeros(1) for _ in range(n + 1))
-    extra = (
-        (uplot.Series(label="sample", stroke="#000000", width=0, points={"show": True, "size": 9}),)
-        if cursor
-        else ()
-    )
+    extra = (_cursor(0),) if cursor else ()
     scales: dict[str, uplot.Scale] = {"x": uplot.Scale(time=False)}
     if y_range is not None:
         scales["y"] = uplot.Scale(auto=False, range=y_range)
@@ -128,6 +125,13 @@ def _time_plot(
         scales=scales,
         aspect=aspect,
         padding=(18, 14, 6, 6),
+    )
+
+
+def _cursor(k: int) -> uplot.Series:
+    """A series drawn only as a dot at sample k (uPlot's point filter), no line."""
+    return uplot.Series(
+        label="sample", stroke="#000000", width=0, points={"show": True, "size": 10, "filter": (k,)}
     )
 
 
@@ -705,9 +709,9 @@ class Panel:
             self.plot_ang.data = (t, e[:, 3], e[:, 4], e[:, 5])
             self.plot_leader.data = (t, el[:, 0], el[:, 1], el[:, 2])
             cols = []
-            for m in METHODS:
+            for m in METHODS:  # zeros for a method not run (the plot shows only in Compare)
                 v = a.norm_mm.get(m)
-                cols.append(v if v is not None and len(v) == len(t) else np.full(len(t), np.nan))
+                cols.append(v if v is not None and len(v) == len(t) else np.zeros(len(t)))
             self.plot_cmp.data = (t, *cols)
         elif self._had_plots:  # a reset, a new course or new settings: no stale curves
             self._had_plots = False
@@ -773,9 +777,8 @@ class Panel:
         for plot, y in zip(
             (self.plot_theta, self.plot_zp, self.plot_beta), self._plan_y, strict=True
         ):
-            mark = np.full(n, np.nan)
-            mark[k] = y[k]
-            plot.data = (ld.plan.t, y, mark)
+            plot.series = (*plot.series[:2], _cursor(k))
+            plot.data = (ld.plan.t, y, y)
         if snap.playing_plan and int(self.scrub.value) != k:  # the slider follows the player
             self._syncing = True
             try:

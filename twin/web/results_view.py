@@ -19,8 +19,8 @@ _STATS = (("mae", "MAE"), ("rmse", "RMSE"), ("steady", "steady"))
 
 
 def _table(summary: dict[str, Any], axes: tuple[str, ...], unit: str) -> list[str]:
-    names = [a.split("_")[0] for a in axes]
-    lines = [f"| method | {' | '.join(names)} [{unit}] |", "|---|" + "---:|" * len(axes)]
+    names = [f"{a.split('_')[0]} [{unit}]" for a in axes]
+    lines = [f"| method | {' | '.join(names)} |", "|---|" + "---:|" * len(axes)]
     for m, d in summary["methods"].items():
         rel = d["relative"]
         for key, label in _STATS:

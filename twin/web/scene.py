@@ -230,8 +230,10 @@ class CellScene:
                     color=(int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)),
                     opacity=0.45,
                 )
+                # Labels stacked by registry order: the heads nearly coincide when all track well.
+                rank = list(METHODS).index(m)
                 self.server.scene.add_label(
-                    f"/cell/ghost/{m}/label", info.label, position=(0.0, 0.0, 0.12)
+                    f"/cell/ghost/{m}/label", info.label, position=(0.0, 0.0, 0.10 + 0.06 * rank)
                 )
                 self._ghosts[m] = h
             # The head mesh is in link-6 coordinates: place it from the tip pose.

@@ -487,7 +487,7 @@ class Session:
         self._previewed = True
         self.status = (
             f"plan preview: sample {k}, t = {plan.t[k]:.2f} s "
-            "(nominal plan, posed kinematically; Run starts afresh)"
+            "(the nominal plan, posed; Run starts afresh)"
         )
 
     # ------------------------------------------------------------------ snapshots

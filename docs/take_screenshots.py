@@ -1,0 +1,74 @@
+"""Take the README's pictures of the page: ``python -m docs.take_screenshots`` (about 2 min).
+
+Builds the twin in this process (as app.py does), opens it in Debian's Chromium at 1400 x 900 and
+writes docs/first_screen.png (the page as it opens), docs/compare_finished.png (Compare run to the
+end at full speed, results in view) and docs/plan_preview.png (the Y course's plan preview,
+posed at mid-course).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+from typing import Any
+
+from tests.browser import CHROMIUM, CHROMIUM_ARGS
+
+DOCS = Path(__file__).resolve().parent
+
+
+def _choose(page: Any, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _fold(page: Any, folder: str) -> None:
+    page.get_by_text(folder, exact=True).first.click()
+    time.sleep(0.5)
+
+
+def main() -> None:
+    """Write the three pictures."""
+    from playwright.sync_api import sync_playwright
+
+    import app
+
+    server, session = app.build_twin("127.0.0.1", 0)
+    url = f"http://127.0.0.1:{server.get_port()}"
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(url)
+            page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+            time.sleep(3)
+            page.screenshot(path=str(DOCS / "first_screen.png"))
+            _choose(page, "Method", "Compare all methods")
+            _choose(page, "Speed", "as fast as possible")
+            page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=60_000)
+            page.get_by_role("button", name="Run", exact=True).click()
+            page.get_by_text(re.compile(r"^status: finished")).wait_for(timeout=300_000)
+            _fold(page, "Plots")
+            time.sleep(2)
+            page.screenshot(path=str(DOCS / "compare_finished.png"))
+            _fold(page, "Results")
+            _choose(page, "Method", "PBLF")
+            _fold(page, "Course and mandrel")
+            _choose(page, "Trajectory", "y_shape")
+            page.get_by_text(re.compile(r"^status: ready: y_shape")).wait_for(timeout=120_000)
+            _fold(page, "Course and mandrel")
+            _fold(page, "Run")
+            _fold(page, "Plan preview")
+            k = len(session.latest.planned.trajectory) // 2  # type: ignore[union-attr]
+            session.post("preview", k)
+            time.sleep(3)
+            page.screenshot(path=str(DOCS / "plan_preview.png"))
+            browser.close()
+    finally:
+        session.stop()
+        server.stop()
+
+
+if __name__ == "__main__":
+    main()
