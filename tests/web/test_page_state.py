@@ -138,7 +138,11 @@ def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> 
     assert "running" not in _status(page)
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, "running", timeout=30_000)
+    page.wait_for_function(
+        "() => /plotted samples: ([2-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
+    )
     page.get_by_role("button", name="Pause", exact=True).click()
     _choose(page, "Mandrel", "d_prism")
     _wait_status(page, r"ready: semicircle on d_prism")
+    assert "plotted samples: 0" in _status(page)  # no curves of the run on the other part
     page.close()
