@@ -189,10 +189,13 @@ BUILTIN_TRAJECTORIES = {"semicircle": ("d_prism", semicircle), "y_shape": ("y_sh
 """Built-in course name -> (its mandrel, its builder)."""
 
 
-def builtin_trajectory(name: str, dt: float = CONTROL_DT) -> RelativeTrajectory:
-    """A built-in course by name (``semicircle`` or ``y_shape``) sampled at dt [s]."""
+def builtin_trajectory(
+    name: str, dt: float = CONTROL_DT, speed: float = PAPER_SPEED
+) -> RelativeTrajectory:
+    """A built-in course by name (``semicircle`` or ``y_shape``) sampled at dt [s], run at
+    speed [m/s] (with the same ramps at its ends)."""
     if name not in BUILTIN_TRAJECTORIES:
         raise TrajectoryError(
             f"unknown built-in trajectory {name!r}; choose one of {', '.join(BUILTIN_TRAJECTORIES)}"
         )
-    return BUILTIN_TRAJECTORIES[name][1](dt=dt)  # type: ignore[operator]
+    return BUILTIN_TRAJECTORIES[name][1](dt=dt, speed=speed)  # type: ignore[operator]

@@ -9,12 +9,14 @@ from twin.control.gains import GAIN_PRESETS
 from twin.control.registry import build_method
 from twin.model.control_interval import CONTROL_DT
 from twin.model.pose_error import pose_error_mm_deg
+from twin.model.timing import TIMING_PROFILES
 from twin.run.build import prepare_scenario
 from twin.run.experiment import run_method
 from twin.run.loop import ClosedLoop, LoopConfig, RunPlan
 from twin.run.scenario import Scenario
 
 SIM = GAIN_PRESETS["sim"]
+IDEAL = TIMING_PROFILES["ideal"]
 
 
 def _norm_mm(rec, mask=None):  # type: ignore[no-untyped-def]
@@ -25,7 +27,7 @@ def _norm_mm(rec, mask=None):  # type: ignore[no-untyped-def]
 
 def test_pblf_converges_from_an_initial_offset_on_a_static_leader() -> None:
     """From ~20 mm off, PBLF closes the gap on a still leader; its mean error then stays under 0.2 mm."""
-    prep = prepare_scenario(Scenario(trajectory="semicircle", duration_s=0.06))
+    prep = prepare_scenario(Scenario(trajectory="semicircle", duration_s=0.06, timing=IDEAL))
     rp = prep.run_plan
     static = RunPlan(
         rp.p_rs_d[:2].copy(), rp.theta_d[:2].copy(), rp.p_dp[:2].copy(), rp.q_arm0 + 0.015
@@ -51,7 +53,8 @@ def test_pblf_converges_from_an_initial_offset_on_a_static_leader() -> None:
 
 @pytest.fixture(scope="module")
 def semicircle_runs():  # type: ignore[no-untyped-def]
-    prep = prepare_scenario(Scenario(trajectory="semicircle"))
+    # The lag formula is the delay-free loop's: ideal timing.
+    prep = prepare_scenario(Scenario(trajectory="semicircle", timing=IDEAL))
     return {m: run_method(prep, m)[0] for m in ("pblf", "pblf_ff")}
 
 
@@ -81,6 +84,7 @@ def _steady_mm(calib_mm: float, method: str) -> float:
             duration_s=0.6,
             hold_s=3.0,
             calib_error_mm_deg=(calib_mm, calib_mm, 0, 0, 0, 0),
+            timing=IDEAL,
         )
     )
     rec, _ = run_method(prep, method)

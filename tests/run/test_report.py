@@ -29,13 +29,18 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 2
+    assert s["schema"] == SCHEMA == 3
     sc = s["scenario"]
     assert set(sc) == {
         "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",
-        "latency_samples", "dropout", "seed", "gains", "dt_s", "settle_s", "hold_s",
-        "course_samples", "duration_s", "steps",
+        "timing", "controller_latency_ms", "speed_mm_s", "dropout", "seed", "gains", "dt_s",
+        "settle_s", "hold_s", "course_samples", "duration_s", "steps",
     }  # fmt: skip
+    assert sc["timing"]["profile"] == "ideal" and sc["timing"]["latency_ms"] == 0  # paper-sim's
+    assert set(s["stability"]) == set(METHODS)
+    for st in s["stability"].values():
+        assert isinstance(st["stable"], bool) and st["spectral_radius"] > 0
+        assert st["latency_margin_ms"] is None or st["latency_margin_ms"] >= 0
     assert sc["gains"]["preset"] == "sim" and sc["gains"]["values"]["k_s1"] == 0.23
     assert sc["methods"] == list(METHODS) and sc["course_samples"] == 51
     assert sc["preset"] == "paper-sim" and sc["dt_s"] == 0.03 and sc["seed"] == 2

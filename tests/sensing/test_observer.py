@@ -9,7 +9,8 @@ from twin.model.cell import Cell
 from twin.model.frames import pose_from_T, se3_inv
 from twin.model.injection import CalibrationError, true_cell
 from twin.plant.plant import Plant
-from twin.sensing.observer import Observation, Observer
+from twin.sensing.observer import EncoderConfig, Observation, Observer, SensingConfig
+from twin.sensing.sensor import SensorConfig
 
 
 def _run(plant: Plant, observer: Observer, n: int) -> np.ndarray:
@@ -108,3 +109,61 @@ def test_dropouts_leave_the_observation_finite(plant: Plant, cell: Cell) -> None
         assert obs.p_rs_measured is None
     plant.remove_body(wall)
     assert observer.sample(plant).dropout == {"platform": False, "head": False}
+
+
+def _exact(cell: Cell, latency_ms: int) -> Observer:
+    """An observer with a noise-free sensor and encoder, and the given latency."""
+    return Observer(
+        cell,
+        SensingConfig(
+            sensor=SensorConfig(pixel_noise_px=0.0),
+            encoder=EncoderConfig(stage_resolution_rad=0.0, stage_noise_rad=0.0),
+            latency_ms=latency_ms,
+        ),
+    )
+
+
+def test_a_latency_of_whole_samples_delivers_the_exposure_that_many_samples_late(
+    plant: Plant, cell: Cell
+) -> None:
+    """With 90 ms of latency the raw relative pose at sample k is the one exposed at k - 3."""
+    fast, slow = _exact(cell, 0), _exact(cell, 90)
+    assert slow.exposure_substep is None
+    plant.command(np.full(6, 0.05), np.full(6, 0.01), 0.2)
+    ref, late = [], []
+    for _ in range(10):
+        ref.append(fast.sample(plant).p_rs_measured)
+        late.append(slow.sample(plant).p_rs_measured)
+        plant.step()
+    assert all(x is None for x in late[:3])
+    for k in range(3, 10):
+        np.testing.assert_allclose(late[k], ref[k - 3], atol=1e-12)
+
+
+def test_a_latency_between_samples_exposes_between_them(plant: Plant, cell: Cell) -> None:
+    """With 40 ms the pose delivered at sample k is the true one 40 ms before (exposed after the
+    first of the interval's three physics steps), paired with the stage angle of that instant."""
+    obs_40 = _exact(cell, 40)
+    assert obs_40.exposure_substep == 1  # after physics step 1: 10 ms before the next sample
+    plant.command(np.full(6, 0.05), np.full(6, 0.01), 0.2)
+    true_rel: dict[int, np.ndarray] = {}  # [ms since start] -> true relative pose
+    got: dict[int, np.ndarray | None] = {}
+
+    def record(t_ms: int) -> None:
+        tr = plant.truth()
+        true_rel[t_ms] = pose_from_T(se3_inv(tr.T_pb_ref) @ tr.T_pb_se)
+
+    for k in range(8):
+        record(30 * k)
+        got[30 * k] = obs_40.sample(plant).p_rs_measured
+
+        def hook(j: int, k: int = k) -> None:
+            if j == obs_40.exposure_substep:
+                obs_40.expose(plant)
+            record(30 * k + 10 * (j + 1))
+
+        plant.step(hook)
+    for t_ms, p in got.items():
+        if t_ms >= 60:
+            assert p is not None
+            np.testing.assert_allclose(p, true_rel[t_ms - 40], atol=1e-9)

@@ -136,21 +136,6 @@ def test_a_full_block_gives_a_reported_dropout(plant: Plant, cell: Cell) -> None
         assert om.reason == "0 reflectors visible (< 4)"
 
 
-def test_latency_shifts_the_measurement_by_n_samples(plant: Plant, cell: Cell) -> None:
-    """With latency N the measurement at sample k is the undelayed one of sample k - N."""
-    fast = PhotogrammetrySensor(cell, SensorConfig(pixel_noise_px=0.0))
-    slow = PhotogrammetrySensor(cell, SensorConfig(pixel_noise_px=0.0, latency_samples=3))
-    plant.command(np.full(6, 0.05), np.zeros(6), 0.2)
-    ref, late = [], []
-    for _ in range(10):
-        ref.append(fast.measure(plant).head.T_ps_obj)
-        late.append(slow.measure(plant).head.T_ps_obj)
-        plant.step()
-    assert all(x is None for x in late[:3])
-    for k in range(3, 10):
-        np.testing.assert_allclose(late[k], ref[k - 3], atol=1e-12)
-
-
 def test_random_dropouts_are_reported(plant: Plant, cell: Cell) -> None:
     """With dropout probability 0.5 about half the samples drop out, each marked 'random dropout'."""
     sensor = PhotogrammetrySensor(cell, SensorConfig(dropout_prob=0.5, seed=4))
@@ -199,8 +184,6 @@ def test_cameras_that_cannot_see_the_cell_are_a_config_error(cell: Cell) -> None
         ({"noise_scale": float("nan")}, r"noise_scale must be in \[0, 100\], got nan"),
         ({"min_reflectors": 3}, "min_reflectors must be >= 4"),
         ({"dropout_prob": 1.5}, r"dropout_prob must be in \[0, 0.95\], got 1.5"),
-        ({"latency_samples": -1}, r"latency_samples must be an integer in \[0, 20\] samples"),
-        ({"latency_samples": 2.5}, "latency_samples must be an integer"),
     ],
 )
 def test_bad_sensor_config_is_refused(kwargs: dict[str, float], match: str) -> None:

@@ -77,7 +77,7 @@ def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
 
 
 def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str, Any]) -> None:
-    """10 mm of arm error and 2.5 samples of latency are refused by name and range, not clamped."""
+    """10 mm of arm error and 25 ms of latency (not a 10 ms step) are refused by name, not clamped."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Injected errors")
@@ -92,15 +92,19 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
     page.wait_for_function(
         "() => [...document.querySelectorAll('input')].some(i => i.value === '0')", timeout=10_000
     )
-    lat = _field(page, "Sensor latency [samples of 30 ms]")
-    lat.fill("2.5")
+    _open(page, "Timing")
+    lat = _field(page, "Measurement latency [ms]")
+    lat.fill("25")
     lat.press("Tab")
-    page.get_by_role("button", name="Apply errors (resets the run)").click()
+    page.get_by_role("button", name="Apply timing (resets the run)").click()
+    page.get_by_text("Timing refused").wait_for(timeout=10_000)
     page.get_by_text(
-        re.compile(
-            r"latency_samples must be an integer in \[0, 20\] samples, got 2\.5|Sensor latency must be an integer in \[0, 20\] samples, got 2\.5"
-        )
+        re.compile(r"Measurement latency must be a multiple of the 10 ms physics step, got 25")
     ).wait_for(timeout=10_000)
+    page.wait_for_function(
+        "() => ![...document.querySelectorAll('input')].some(i => i.value === '25')",
+        timeout=10_000,
+    )
     page.close()
 
 

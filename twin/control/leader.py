@@ -50,16 +50,20 @@ class LeaderPD:
         p_p_measured: Vec | None,
         q_encoders: Vec,
         theta_f: float,
+        q_measured: Vec | None = None,
     ) -> LeaderCommand:
         """Command for desired leader pose p_dp (6,) and stage angle theta_d [rad].
 
         p_p_measured: filtered platform pose (Eq. 15) or None before the first measurement, when
-        the crank encoders stand in for Eq. 27.
+        the crank encoders stand in for Eq. 27. q_measured: the crank angles of the measured pose
+        if the caller has them already (PBLF-FF's latency prediction); Eq. 27 is then skipped.
         """
         g = self.gains
         q_d = rss_ik(self.robot, p_dp, check_limits=False)  # Eq. 26
         q_p = q_encoders
-        if p_p_measured is not None:
+        if q_measured is not None:
+            q_p = np.asarray(q_measured, dtype=float)
+        elif p_p_measured is not None:
             try:
                 q_p = rss_ik(self.robot, p_p_measured, check_limits=False)  # Eq. 27
             except KinematicsError:

@@ -20,7 +20,7 @@ from twin.control.gains import Gains
 from twin.model.cell import Cell
 from twin.sensing.observer import Observation
 
-__all__ = ["SetPoint", "Command", "FollowerCommand", "Method", "MethodInfo"]
+__all__ = ["SetPoint", "Command", "FollowerCommand", "Method", "MethodInfo", "LoopTiming"]
 
 Vec = NDArray[np.float64]
 
@@ -38,6 +38,21 @@ class SetPoint(NamedTuple):
     """(6,) leader pose plan p_d,p(k) in F_pb [m, rad]."""
     theta_d: float
     """Stage angle plan theta_d(k) [rad]."""
+    ahead: Callable[[float], SetPoint] | None = None
+    """ahead(s): the set-point s seconds later (interpolated; held at the plan's ends), for a
+    method that leads its plan by a known delay. None where no plan is ahead (a test's step)."""
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """What a controller is configured to know of its loop's delays (design.md §9)."""
+
+    latency_s: float = 0.0
+    """Photogrammetry latency, exposure to controller [s]."""
+    arm_delay_s: float = 0.0
+    """From an arm command to the arm's motion: transport delay plus the drives' time constant [s]."""
+    leader_delay_s: float = 0.0
+    """The same for the cranks and the stage [s]."""
 
 
 class FollowerCommand(NamedTuple):
@@ -86,5 +101,6 @@ class MethodInfo:
     """Colour of its curves and ghost head (``#1f77b4``)."""
     description: str
     """One line on what it does."""
-    build: Callable[[Cell, Gains], Method]
-    """Constructor from the nominal cell and a gain set."""
+    build: Callable[[Cell, Gains, LoopTiming], Method]
+    """Constructor from the nominal cell, a gain set and the loop timing the controller is
+    configured for (a method that compensates no delay ignores it)."""

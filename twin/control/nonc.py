@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from twin.control.gains import Gains
 from twin.control.leader import LeaderPD
-from twin.control.method import Command, FollowerCommand, SetPoint
+from twin.control.method import Command, FollowerCommand, LoopTiming, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.cell_frames import follower_setpoint
@@ -59,7 +59,8 @@ class NonCFollower:
 class NonC:
     """Non-C: leader PD towards its plan, follower towards its offline plan; no sensor link."""
 
-    def __init__(self, cell: Cell, gains: Gains) -> None:
+    def __init__(self, cell: Cell, gains: Gains, timing: LoopTiming | None = None) -> None:
+        """timing: the loop's configured delays; as printed, this method compensates none."""
         self.cell = cell
         self.leader = LeaderPD(cell.leader, gains)
         self.follower = NonCFollower(cell, gains)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from twin.control.gains import Gains
 from twin.control.leader import LeaderPD
-from twin.control.method import Command, FollowerCommand, SetPoint
+from twin.control.method import Command, FollowerCommand, LoopTiming, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.frames import T_ra, damped_inverse, pose_from_T, se3_inv
@@ -111,7 +111,8 @@ class PBPTFollower:
 class Pblf:
     """PBLF (Zhang et al. 2023): leader PD (Eq. 26-28) + the PBPT follower as published."""
 
-    def __init__(self, cell: Cell, gains: Gains) -> None:
+    def __init__(self, cell: Cell, gains: Gains, timing: LoopTiming | None = None) -> None:
+        """timing: the loop's configured delays; as printed, this method compensates none."""
         self.leader = LeaderPD(cell.leader, gains)
         self.follower = PBPTFollower(cell, gains)
 

@@ -8,7 +8,7 @@ from ``METHODS``. To add a method, write its module (a class with ``step(obs, sp
 from __future__ import annotations
 
 from twin.control.gains import Gains
-from twin.control.method import Method, MethodInfo
+from twin.control.method import LoopTiming, Method, MethodInfo
 from twin.control.nonc import NonC
 from twin.control.pblf import Pblf
 from twin.control.pblf_ff import PblfFF
@@ -66,6 +66,7 @@ def method_info(key: str) -> MethodInfo:
         ) from None
 
 
-def build_method(key: str, cell: Cell, gains: Gains) -> Method:
-    """A fresh instance of the method ``key`` for the nominal cell and a gain set."""
-    return method_info(key).build(cell, gains)
+def build_method(key: str, cell: Cell, gains: Gains, timing: LoopTiming | None = None) -> Method:
+    """A fresh instance of the method ``key`` for the nominal cell, a gain set and the loop
+    timing the controller is configured for (default: no delays)."""
+    return method_info(key).build(cell, gains, timing or LoopTiming())

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from twin.control.gains import Gains
 from twin.control.leader import LeaderPD
-from twin.control.method import Command, SetPoint
+from twin.control.method import Command, LoopTiming, SetPoint
 from twin.control.nonc import NonCFollower
 from twin.model.cell import Cell
 from twin.model.cell_frames import T_pe_ref, follower_setpoint
@@ -64,7 +64,8 @@ def sots_offsets(
 class Sots:
     """SOTS (reconstruction): Non-C's plans, both set-points shifted by the measured error."""
 
-    def __init__(self, cell: Cell, gains: Gains) -> None:
+    def __init__(self, cell: Cell, gains: Gains, timing: LoopTiming | None = None) -> None:
+        """timing: the loop's configured delays; as printed, this method compensates none."""
         self.cell = cell
         self.gains = gains
         self.leader = LeaderPD(cell.leader, gains)

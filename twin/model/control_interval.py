@@ -1,12 +1,17 @@
-"""The control interval: one constant that every default of the twin reads (design.md §10).
+"""The control interval and the physics step: the constants that every default reads (design.md §10).
 
 The photogrammetry bar samples at most every 30 ms; the loop, the planner's resampling, the
-filters, the plant's physics stepping and the web page's pacing all run on that grid.
+filters and the web page's pacing run on that grid. The plant steps physics three times per
+interval (10 ms), and every delay of the timing model (design.md §5) is counted in those steps.
 """
 
 from __future__ import annotations
 
-__all__ = ["CONTROL_DT"]
+__all__ = ["CONTROL_DT", "PHYSICS_SUBSTEPS", "PHYSICS_DT"]
 
 CONTROL_DT = 0.03
 """Control interval [s]: the photogrammetry sensor's fastest sample."""
+PHYSICS_SUBSTEPS = 3
+"""Physics steps per control interval."""
+PHYSICS_DT = CONTROL_DT / PHYSICS_SUBSTEPS
+"""Physics step [s] (10 ms): the resolution of latencies and transport delays."""

@@ -27,7 +27,9 @@ import functools
 import math
 import tempfile
 import weakref
-from dataclasses import dataclass
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
@@ -39,7 +41,7 @@ from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell, nominal_cell
 from twin.model.cell_frames import T_pe_ref
-from twin.model.control_interval import CONTROL_DT
+from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
 from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
@@ -47,6 +49,7 @@ from twin.model.frames import (
     se3,
     transform_points,
 )
+from twin.model.timing import TimingProfile
 from twin.plant.bullet import pybullet
 from twin.plant.description import mesh_files, mesh_obj_text, urdfs
 
@@ -69,7 +72,7 @@ class PlantConfig:
 
     control_dt: float = CONTROL_DT
     """Control interval [s] (the C-Track's fastest sample)."""
-    substeps: int = 3
+    substeps: int = PHYSICS_SUBSTEPS
     """Physics steps per control interval (3 -> 10 ms steps); dt_phys = control_dt / substeps.
     The joints move at constant commanded rates within an interval and nothing collides
     dynamically, so more steps change nothing measurable (the tests hold 1e-5 rad either way)."""
@@ -78,6 +81,9 @@ class PlantConfig:
     solver_iterations: int = 50
     """Constraint solver iterations per physics step. With pybullet's defaults the wrist joints
     trail their velocity command by up to 0.5 %; 50 iterations bring that below 1e-5."""
+    drives: TimingProfile = field(default_factory=TimingProfile)
+    """Transport delay and drive response (the profile's measurement latency is the sensor's
+    business, not the plant's). The default, ideal drives, follow each command at once."""
 
     def __post_init__(self) -> None:
         if not self.control_dt > 0:
@@ -414,6 +420,10 @@ class Plant:
         self._cmd_arm = np.zeros(6)
         self._cmd_crank = np.zeros(6)
         self._cmd_stage = 0.0
+        self._v_drive = np.zeros(13)  # the drives' actual velocities (dynamic drives only)
+        self._in_transit: deque[tuple[int, Vec]] = deque()  # (substep it arrives, command)
+        self._v_target = np.zeros(13)  # the command the drives are following
+        self._substep = 0  # physics steps since reset
         self.time_s = 0.0
         self.steps = 0
         no = np.zeros(6, bool)
@@ -436,55 +446,104 @@ class Plant:
         self._cmd_crank = k.copy()
         self._cmd_stage = float(thetad)
 
-    def step(self) -> LimitFlags:
+    def step(self, after_substep: Callable[[int], None] | None = None) -> LimitFlags:
         """Advance one control interval in ``substeps`` physics steps; returns the clamping flags.
 
-        The commands are clamped once per interval: to the speed limits, and so that every joint
-        ends the interval inside its position range (q + v dt in [lo, hi]); a joint driven into a
-        limit thus stops at the limit, not past it.
+        With ideal drives the commands are clamped once per interval: to the speed limits, and so
+        that every joint ends the interval inside its position range (q + v dt in [lo, hi]); a
+        joint driven into a limit thus stops at the limit, not past it. With dynamic drives
+        (``PlantConfig.drives``) each command reaches the drives after the transport delay and
+        each joint's velocity follows it, lagging and acceleration-capped, step by step.
+
+        after_substep(j): called after physics step j (0-based) with the leader's loops closed, for
+        a measurement taken between control samples.
         """
         c = self._cid
-        dt = self.config.control_dt
+        n_sub = self.config.substeps
+        v_cmd = np.concatenate([self._cmd_arm, self._cmd_crank, [self._cmd_stage]])
         q = np.concatenate([self.arm_q(), self.crank_q(), [self.stage_theta()]])
-        v = np.concatenate([self._cmd_arm, self._cmd_crank, [self._cmd_stage]])
-        vs = np.minimum(np.maximum(v, -self._vmax), self._vmax)
-        vp = np.minimum(np.maximum(vs, (self._lo - q) / dt), (self._hi - q) / dt)
-        speed = vs != v
-        pos = np.abs(vp - vs) > 1e-15
-        force = self._force6
+        speed = np.zeros(13, bool)
+        pos = np.zeros(13, bool)
+        if self.config.drives.drives_ideal:
+            dt = self.config.control_dt
+            vs = np.minimum(np.maximum(v_cmd, -self._vmax), self._vmax)
+            vp = np.minimum(np.maximum(vs, (self._lo - q) / dt), (self._hi - q) / dt)
+            speed, pos = vs != v_cmd, np.abs(vp - vs) > 1e-15
+            self._set_velocities(vp)
+            for j in range(n_sub):
+                pybullet.stepSimulation(physicsClientId=c)
+                if after_substep is not None and j < n_sub - 1:
+                    self._close_loops()
+                    after_substep(j)
+        else:
+            h = self.config.physics_dt
+            d = self.config.drives
+            self._in_transit.append((self._substep + round(d.transport_ms * 1e-3 / h), v_cmd))
+            for j in range(n_sub):
+                while self._in_transit and self._in_transit[0][0] <= self._substep:
+                    self._v_target = self._in_transit.popleft()[1]
+                v = self._drive_velocities(h)
+                vs = np.minimum(np.maximum(v, -self._vmax), self._vmax)
+                vp = np.minimum(np.maximum(vs, (self._lo - q) / h), (self._hi - q) / h)
+                speed |= np.abs(vs - v) > 1e-12
+                pos |= np.abs(vp - vs) > 1e-15
+                self._v_drive = vp
+                self._set_velocities(vp)
+                pybullet.stepSimulation(physicsClientId=c)
+                self._substep += 1
+                q = q + vp * h
+                if after_substep is not None and j < n_sub - 1:
+                    self._close_loops()
+                    after_substep(j)
+        blocked = self._close_loops()
+        self.time_s += self.config.control_dt
+        self.steps += 1
+        self.last_limits = LimitFlags(
+            speed[:6], pos[:6], speed[6:12], pos[6:12], bool(speed[12] or pos[12]), blocked
+        )
+        return self.last_limits
+
+    def _drive_velocities(self, h: float) -> Vec:
+        """One physics step of the drives: v follows the command through a first-order lag of
+        time constant tau [s], its change capped at accel_max h (design.md §5)."""
+        d = self.config.drives
+        out = self._v_drive.copy()
+        for sl, drive in ((slice(0, 6), d.arm), (slice(6, 12), d.cranks), (slice(12, 13), d.stage)):
+            err = self._v_target[sl] - out[sl]
+            step = err * (1.0 - math.exp(-h / drive.tau_s)) if drive.tau_s > 0 else err
+            if drive.accel_max:
+                cap = np.asarray(drive.accel_max) * h
+                step = np.clip(step, -cap, cap)
+            out[sl] += step
+        return out
+
+    def _set_velocities(self, v: Vec) -> None:
+        """The velocity servos' targets [rad/s] for the next physics step(s), all 13 joints."""
+        c = self._cid
         pybullet.setJointMotorControlArray(
             self.arm,
             self._arm_joints,
             pybullet.VELOCITY_CONTROL,
-            targetVelocities=vp[:6].tolist(),
-            forces=force,
+            targetVelocities=v[:6].tolist(),
+            forces=self._force6,
             physicsClientId=c,
         )
         pybullet.setJointMotorControlArray(
             self.rss_base,
             self._crank_joints,
             pybullet.VELOCITY_CONTROL,
-            targetVelocities=vp[6:12].tolist(),
-            forces=force,
+            targetVelocities=v[6:12].tolist(),
+            forces=self._force6,
             physicsClientId=c,
         )
         pybullet.setJointMotorControl2(
             self.platform,
             self._stage_joint,
             pybullet.VELOCITY_CONTROL,
-            targetVelocity=float(vp[12]),
+            targetVelocity=float(v[12]),
             force=self.config.motor_force,
             physicsClientId=c,
         )
-        for _ in range(self.config.substeps):
-            pybullet.stepSimulation(physicsClientId=c)
-        blocked = self._close_loops()
-        self.time_s += dt
-        self.steps += 1
-        self.last_limits = LimitFlags(
-            speed[:6], pos[:6], speed[6:12], pos[6:12], bool(speed[12] or pos[12]), blocked
-        )
-        return self.last_limits
 
     def _close_loops(self) -> bool:
         """Platform pose := 6-RSS FK of the crank angles; returns True if the cranks had to be held."""

@@ -11,17 +11,19 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from twin.control.method import LoopTiming
 from twin.control.registry import build_method
 from twin.model.cell import Cell, nominal_cell
 from twin.model.control_interval import CONTROL_DT
 from twin.model.injection import CalibrationError, random_arm_error, true_cell
+from twin.plant.plant import PlantConfig
 from twin.run.course import PlannedCourse, load_course, plan_course
 from twin.run.loop import ClosedLoop, LoopConfig, RunPlan
 from twin.run.scenario import Scenario
 from twin.sensing.observer import EncoderConfig, SensingConfig
 from twin.sensing.sensor import SensorConfig
 
-__all__ = ["Prepared", "prepare", "prepare_scenario", "build_loop", "sensing_config"]
+__all__ = ["Prepared", "prepare", "prepare_scenario", "build_loop", "sensing_config", "loop_timing"]
 
 
 class Prepared(NamedTuple):
@@ -47,13 +49,26 @@ class Prepared(NamedTuple):
 
 def sensing_config(sc: Scenario) -> SensingConfig:
     """The sensing chain a scenario asks for (noise scale, latency, dropouts, seed)."""
-    sensor = SensorConfig(
-        noise_scale=sc.noise_scale,
-        latency_samples=sc.latency_samples,
-        dropout_prob=sc.dropout,
-        seed=sc.seed,
+    sensor = SensorConfig(noise_scale=sc.noise_scale, dropout_prob=sc.dropout, seed=sc.seed)
+    return SensingConfig(
+        sensor=sensor,
+        encoder=EncoderConfig(seed=sc.seed),
+        dt=CONTROL_DT,
+        latency_ms=sc.timing.latency_ms,
     )
-    return SensingConfig(sensor=sensor, encoder=EncoderConfig(seed=sc.seed), dt=CONTROL_DT)
+
+
+def loop_timing(sc: Scenario) -> LoopTiming:
+    """What the controllers are configured to know of the loop's delays: the latency they are
+    told (the timing's own unless set apart) and the drives' nominal delay (transport plus time
+    constant), as a cell's commissioning would measure them."""
+    t = sc.timing
+    transport_s = t.transport_ms * 1e-3
+    return LoopTiming(
+        latency_s=sc.assumed_latency_ms * 1e-3,
+        arm_delay_s=transport_s + t.arm.tau_s,
+        leader_delay_s=transport_s + t.cranks.tau_s,
+    )
 
 
 def prepare(sc: Scenario, planned: PlannedCourse, nominal: Cell | None = None) -> Prepared:
@@ -87,13 +102,15 @@ def prepare_scenario(sc: Scenario, *, preview: bool = False) -> Prepared:
 def build_loop(prep: Prepared, method: str) -> ClosedLoop:
     """One method's closed loop for a prepared scenario (a fresh plant, observer and method)."""
     mandrel = prep.planned.mandrel
+    sc = prep.scenario
     return ClosedLoop(
         prep.true,
         prep.run_plan,
-        build_method(method, prep.nominal, prep.scenario.gains),
+        build_method(method, prep.nominal, sc.gains, loop_timing(sc)),
         prep.loop,
         observer_cell=prep.nominal,
         mandrel_mesh=mandrel.mesh if mandrel else None,
         sensing=prep.sensing,
+        plant_config=PlantConfig(drives=sc.timing),
         course_samples=prep.course_samples,
     )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from dataclasses import replace
@@ -29,6 +30,17 @@ from twin.control.gains import GAIN_PRESETS, gains_preset
 from twin.control.registry import METHOD_KEYS
 from twin.model.cell import nominal_cell
 from twin.model.errors import CourseError, RangeError, ScenarioError, TwinError, shown
+from twin.model.ranges import NumberRange
+from twin.model.timing import (
+    LATENCY_MS_RANGE,
+    PHYSICS_STEP_MS,
+    TAU_RANGE_S,
+    TIMING_PROFILES,
+    TRANSPORT_MS_RANGE,
+    DriveResponse,
+    TimingProfile,
+    timing_profile,
+)
 from twin.run.build import prepare_scenario
 from twin.run.course import load_course, plan_course
 from twin.run.experiment import run_methods
@@ -47,7 +59,16 @@ FIELD_OPTIONS = {
     **{a: "--calib-error" for a in CALIB_AXES},
     "arm_error_mm": "--arm-error",
     "noise_scale": "--noise-scale",
-    "latency_samples": "--latency",
+    "latency": "--latency",
+    "latency_ms": "--latency-ms",
+    "transport_ms": "--transport-ms",
+    "arm_tau_ms": "--arm-tau-ms",
+    "crank_tau_ms": "--crank-tau-ms",
+    "stage_tau_ms": "--stage-tau-ms",
+    "accel_max": "--accel-scale",
+    "timing": "--timing",
+    "controller_latency_ms": "--controller-latency-ms",
+    "speed_mm_s": "--speed",
     "dropout": "--dropout",
     "seed": "--seed",
     "gains": "--gains",
@@ -121,9 +142,49 @@ def build_parser() -> argparse.ArgumentParser:
         help=_ranged_help("multiplies the photogrammetry pixel noise [-]", "noise_scale"),
     )
     p.add_argument(
+        "--timing",
+        choices=sorted(TIMING_PROFILES),
+        help="the cell's timing: cell (a real cell's latency, transport and drives; the default) "
+        "or ideal (none of it); the options below change single figures",
+    )
+    p.add_argument(
+        "--latency-ms",
+        type=float,
+        help=f"photogrammetry latency, exposure to controller [ms], {LATENCY_MS_RANGE.text()}, "
+        f"a multiple of {PHYSICS_STEP_MS} ms",
+    )
+    p.add_argument(
         "--latency",
         type=int,
-        help=_ranged_help("photogrammetry latency [samples of 30 ms]", "latency_samples"),
+        help="photogrammetry latency in samples of 30 ms (--latency N is --latency-ms 30N)",
+    )
+    p.add_argument(
+        "--transport-ms",
+        type=float,
+        help=f"controller-to-drives delay [ms], {TRANSPORT_MS_RANGE.text()}, a multiple of "
+        f"{PHYSICS_STEP_MS} ms",
+    )
+    for who in ("arm", "crank", "stage"):
+        p.add_argument(
+            f"--{who}-tau-ms",
+            type=float,
+            help=f"time constant of the {who} drives' velocity lag [ms], "
+            f"[0, {TAU_RANGE_S.hi * 1e3:g}] (0: none)",
+        )
+    p.add_argument(
+        "--accel-scale",
+        type=float,
+        help="multiplies every drive's acceleration cap of the timing profile, in (0, 100]",
+    )
+    p.add_argument(
+        "--controller-latency-ms",
+        type=float,
+        help="the latency the controllers are configured for [ms] (default: the true one)",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        help=_ranged_help("speed of a built-in course [mm/s] (default 20)", "speed_mm_s"),
     )
     p.add_argument(
         "--dropout",
@@ -183,18 +244,65 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     for name, value in (
         ("arm_error_mm", args.arm_error),
         ("noise_scale", args.noise_scale),
-        ("latency_samples", args.latency),
         ("dropout", args.dropout),
         ("seed", args.seed),
         ("duration_s", args.duration),
+        ("speed_mm_s", args.speed),
     ):
         if value is not None:
             fields[name] = value
+    if args.controller_latency_ms is not None:
+        fields["controller_latency_ms"] = _whole_ms(
+            "controller_latency_ms", args.controller_latency_ms
+        )
     if args.gains is not None:
         fields["gains"] = gains_preset(args.gains)
-    if args.preset:
-        return Scenario.from_preset(args.preset, **fields)
-    return replace(Scenario(), **fields)
+    sc = (
+        Scenario.from_preset(args.preset, **fields)
+        if args.preset
+        else replace(Scenario(), **fields)
+    )
+    return replace(sc, timing=_timing(args, sc.timing))
+
+
+def _whole_ms(name: str, value: float) -> int:
+    """A delay option as whole milliseconds (the profile then checks its range and step)."""
+    if not math.isfinite(value) or value != round(value):
+        raise RangeError(name, "a whole number of ms", shown(value))
+    return int(round(value))
+
+
+def _timing(args: argparse.Namespace, base: TimingProfile) -> TimingProfile:
+    """The timing the options describe: the profile (--timing, or the scenario's), then single
+    figures over it."""
+    t = timing_profile(args.timing) if args.timing is not None else base
+    changes: dict[str, Any] = {}
+    if args.latency is not None and args.latency_ms is not None:
+        raise ScenarioError("latency_ms", "give --latency or --latency-ms, not both")
+    if args.latency is not None:
+        n_max = int(LATENCY_MS_RANGE.hi // 30)
+        NumberRange(0, n_max, "samples", integer=True).check("latency", args.latency)
+        changes["latency_ms"] = 30 * args.latency
+    if args.latency_ms is not None:
+        changes["latency_ms"] = _whole_ms("latency_ms", args.latency_ms)
+    if args.transport_ms is not None:
+        changes["transport_ms"] = _whole_ms("transport_ms", args.transport_ms)
+    for who, field in (("arm", "arm"), ("crank", "cranks"), ("stage", "stage")):
+        tau = getattr(args, f"{who}_tau_ms")
+        if tau is not None:
+            NumberRange(0, TAU_RANGE_S.hi * 1e3, "ms").check(f"{who}_tau_ms", tau)
+            changes[field] = DriveResponse(
+                tau * 1e-3, changes.get(field, getattr(t, field)).accel_max
+            )
+    if args.accel_scale is not None:
+        if not (0 < args.accel_scale <= 100):
+            raise RangeError("accel_max", "in (0, 100]", shown(args.accel_scale))
+        for field in ("arm", "cranks", "stage"):
+            d = changes.get(field, getattr(t, field))
+            changes[field] = DriveResponse(
+                d.tau_s, tuple(a * args.accel_scale for a in d.accel_max)
+            )
+    return t.with_changes(**changes) if changes else t
 
 
 def option_message(e: ScenarioError) -> str:
@@ -205,7 +313,10 @@ def option_message(e: ScenarioError) -> str:
     if isinstance(e, RangeError):
         name = f"{option} {e.field}" if e.field in CALIB_AXES else option
         return f"{name} must be {e.range_text}, got {e.value_text}"
-    text = str(e).removeprefix(f"{e.field}: ")
+    text = str(e)
+    if text.startswith(f"{e.field} "):  # 'latency_ms must be ...' -> '--latency-ms must be ...'
+        return option + text[len(e.field) :]
+    text = text.removeprefix(f"{e.field}: ")
     return text if text.startswith(option) else f"{option}: {text}"
 
 

@@ -116,12 +116,20 @@ def scenario_trajectory(sc: Scenario) -> RelativeTrajectory:
     """The trajectory a scenario names: a built-in course, or a .csv/.json file."""
     name = sc.trajectory
     if name in BUILTIN_TRAJECTORIES:
-        return builtin_trajectory(name)
+        if sc.speed_mm_s is None:
+            return builtin_trajectory(name)
+        return builtin_trajectory(name, speed=sc.speed_mm_s * 1e-3)
     if Path(name).suffix.lower() not in (".csv", ".json"):
         raise ScenarioError(
             "trajectory",
             f"trajectory {shown(name)} is neither a built-in ({', '.join(BUILTIN_TRAJECTORIES)}) "
             "nor a .csv/.json file",
+        )
+    if sc.speed_mm_s is not None:
+        raise ScenarioError(
+            "speed_mm_s",
+            "speed_mm_s: a speed applies to built-in and section courses; a file's own times "
+            "set its speed (stretch them to slow it down)",
         )
     return load_trajectory(name)
 

@@ -179,6 +179,13 @@ class ClosedLoop:
             self.plant.close()
             raise
         self.T_ref_se_d = np.array([T_from_pose(p) for p in plan.p_rs_d])
+        j_exp = self.observer.exposure_substep
+        # A latency that is not a whole number of samples: expose between the samples.
+        self._expose = (
+            None
+            if j_exp is None
+            else (lambda j: self.observer.expose(self.plant) if j == j_exp else None)
+        )
         self.k = 0
         self._last_limited = False
 
@@ -202,8 +209,34 @@ class ClosedLoop:
         j_next, _ = self._index(k + 1)
         p = self.plan
         return SetPoint(
-            p.p_rs_d[j], p.p_rs_d[j_next], self.T_ref_se_d[j], p.p_dp[j], float(p.theta_d[j])
+            p.p_rs_d[j],
+            p.p_rs_d[j_next],
+            self.T_ref_se_d[j],
+            p.p_dp[j],
+            float(p.theta_d[j]),
+            lambda s: self._setpoint_at(k + s / self.cfg.dt),
         )
+
+    def _setpoint_at(self, k: float) -> SetPoint:
+        """The set-point at a fractional sample k: the plan interpolated linearly (its angles
+        are continuous), held at its ends."""
+        n = self.n_course
+
+        def at(kk: float) -> tuple[Vec, Vec, float]:
+            x = min(max(kk - self.n_settle, 0.0), n - 1.0)
+            j0 = int(np.floor(x))
+            j1 = min(j0 + 1, n - 1)
+            f = x - j0
+            p = self.plan
+            return (
+                (1 - f) * p.p_rs_d[j0] + f * p.p_rs_d[j1],
+                (1 - f) * p.p_dp[j0] + f * p.p_dp[j1],
+                float((1 - f) * p.theta_d[j0] + f * p.theta_d[j1]),
+            )
+
+        p_rs, p_dp, theta = at(k)
+        p_rs_next, _, _ = at(k + 1)
+        return SetPoint(p_rs, p_rs_next, T_from_pose(p_rs), p_dp, theta)
 
     def step(self) -> Sample:
         """One control sample."""
@@ -234,7 +267,7 @@ class ClosedLoop:
             self._last_limited,
         )
         self.plant.command(cmd.u_arm / dt, cmd.u_cranks / dt, cmd.u_stage / dt)
-        lim = self.plant.step()
+        lim = self.plant.step(self._expose)
         self._last_limited = bool(
             lim.arm_speed.any()
             or lim.arm_position.any()

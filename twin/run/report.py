@@ -13,6 +13,7 @@ import io
 import json
 import math
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ from twin.run.build import Prepared
 from twin.run.course import PlannedCourse
 from twin.run.experiment import MethodRun
 from twin.run.loop import Record
+from twin.run.loop_stability import scenario_stability, stability_dict
 from twin.run.metrics import error_stats, phase_masks, reduction_pct
 from twin.run.phases import COURSE, PHASES
 
@@ -44,8 +46,9 @@ __all__ = [
 
 CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 """Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 2
-"""Version of summary.json (2: the gains are recorded by value, with the preset they match)."""
+SCHEMA = 3
+"""Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
+controllers' latency replace latency_samples, speed and per-method stability are added)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -111,7 +114,9 @@ def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
             "calib_error": dict(zip(CALIB_KEYS, map(float, sc.calib_error_mm_deg), strict=True)),
             "arm_error_mm": sc.arm_error_mm,
             "noise_scale": sc.noise_scale,
-            "latency_samples": sc.latency_samples,
+            "timing": sc.timing.as_dict(),
+            "controller_latency_ms": sc.assumed_latency_ms,
+            "speed_mm_s": sc.speed_mm_s,
             "dropout": sc.dropout,
             "seed": sc.seed,
             "gains": {"preset": preset_name(sc.gains), "values": sc.gains.as_dict()},
@@ -124,6 +129,9 @@ def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
         },
         "methods": methods,
         "reduction_vs_nonc_pct": reductions,
+        "stability": stability_dict(
+            scenario_stability(replace(sc, methods=tuple(results)), prep.nominal)
+        ),
     }
 
 

@@ -16,8 +16,9 @@ from twin.control.registry import METHOD_KEYS, method_info
 from twin.model.errors import ScenarioError, shown
 from twin.model.injection import ARM_ERROR_MM, CALIB_SHIFT_MM, CALIB_TURN_DEG
 from twin.model.ranges import NumberRange
+from twin.model.timing import LATENCY_MS_RANGE, TIMING_PROFILES, TimingProfile
 from twin.run.loop import HOLD_RANGE, SETTLE_RANGE
-from twin.sensing.sensor import DROPOUT_RANGE, LATENCY_SAMPLES_RANGE, NOISE_SCALE_RANGE
+from twin.sensing.sensor import DROPOUT_RANGE, NOISE_SCALE_RANGE
 
 __all__ = [
     "Scenario",
@@ -27,6 +28,8 @@ __all__ = [
     "CALIB_AXES",
     "field_range",
     "MANDREL_UNITS",
+    "SPEED_RANGE",
+    "DEFAULT_TIMING",
 ]
 
 SEED_RANGE = NumberRange(0, 2**32 - 1, integer=True)
@@ -37,6 +40,10 @@ CALIB_AXES = ("dx", "dy", "dz", "rx", "ry", "rz")
 """Components of the serial-base error: translations [mm] along F_pb, rotations [deg]."""
 MANDREL_UNITS = ("mm", "m")
 """Length units a mandrel file may be in."""
+SPEED_RANGE = NumberRange(1.0, 100.0, "mm/s")
+"""Accepted course speed of built-in and section courses (100 mm/s: the trajectory limit)."""
+DEFAULT_TIMING = "cell"
+"""The timing profile of a scenario that names none: a real cell's (design.md §5)."""
 
 
 def _ranged(default: Any, rng: NumberRange) -> Any:
@@ -63,8 +70,13 @@ class Scenario:
     """Scale of the arm's kinematic error [mm]."""
     noise_scale: float = _ranged(1.0, NOISE_SCALE_RANGE)
     """Multiplies the photogrammetry pixel noise [-]."""
-    latency_samples: int = _ranged(0, LATENCY_SAMPLES_RANGE)
-    """Photogrammetry latency [samples]."""
+    timing: TimingProfile = field(default_factory=lambda: TIMING_PROFILES[DEFAULT_TIMING])
+    """Measurement latency, transport delay and drive response of the true cell."""
+    controller_latency_ms: int | None = _ranged(None, LATENCY_MS_RANGE)
+    """The latency the controllers are configured for [ms] (None: the timing's own, as a cell's
+    commissioning would measure it); set it apart to study a wrong setting."""
+    speed_mm_s: float | None = _ranged(None, SPEED_RANGE)
+    """Course speed of a built-in or section course [mm/s] (None: the course's own, 20 mm/s)."""
     dropout: float = _ranged(0.0, DROPOUT_RANGE)
     """Probability of losing an object's measurement per sample [-]."""
     seed: int = _ranged(0, SEED_RANGE)
@@ -104,6 +116,17 @@ class Scenario:
             )
         if not isinstance(self.gains, Gains):
             raise ScenarioError("gains", f"gains must be a Gains, got {type(self.gains).__name__}")
+        if not isinstance(self.timing, TimingProfile):
+            raise ScenarioError(
+                "timing", f"timing must be a TimingProfile, got {type(self.timing).__name__}"
+            )
+
+    @property
+    def assumed_latency_ms(self) -> int:
+        """The latency the controllers are configured for [ms]."""
+        if self.controller_latency_ms is None:
+            return self.timing.latency_ms
+        return int(self.controller_latency_ms)
 
     @staticmethod
     def from_preset(name: str, **overrides: Any) -> Scenario:
@@ -126,11 +149,13 @@ def field_range(name: str) -> NumberRange:
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Table 2's simulation: semicircle, dx = dy = 20 mm, simulation gains.
+    # The paper's simulation has no latency or drive dynamics: ideal timing.
     "paper-sim": {
         "trajectory": "semicircle",
         "mandrel": "d_prism",
         "calib_error_mm_deg": (20.0, 20.0, 0.0, 0.0, 0.0, 0.0),
         "gains": gains_preset("sim"),
+        "timing": TIMING_PROFILES["ideal"],
     },
     # Table 4's experiment: Y-shape, experiment gains, a real cell's errors (see the README).
     "paper-exp": {
@@ -139,6 +164,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "calib_error_mm_deg": (0.5, -0.4, 0.3, 0.02, -0.02, 0.03),
         "arm_error_mm": 0.3,
         "gains": gains_preset("exp"),
+        "timing": TIMING_PROFILES["cell"],
     },
 }
 """Scenario presets (field values); explicit settings override them."""

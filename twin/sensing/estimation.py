@@ -123,6 +123,11 @@ class PoseFilter:
         self._v0 = config.initial_velocity_std
         self.initialized = False
 
+    @property
+    def R(self) -> Vec:
+        """(6, 6) measurement covariance of the filter's coordinates."""
+        return np.asarray(self._kf.R, dtype=float).copy()
+
     def step(self, T_meas: Vec | None) -> None:
         """One sample: predict, then update with the measured pose (4, 4), or predict only (None)."""
         kf = self._kf

@@ -14,6 +14,7 @@ relative pose stays right when that calibration is wrong.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -23,9 +24,10 @@ from numpy.typing import NDArray
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
 from twin.model.cell_frames import relative_pose
-from twin.model.control_interval import CONTROL_DT
+from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
 from twin.model.errors import CellConfigError
 from twin.model.frames import T_from_pose, pose_from_T, rot_x
+from twin.model.timing import LATENCY_MS_RANGE, PHYSICS_STEP_MS
 from twin.sensing.estimation import EstimatorConfig, OrientationChart, PoseFilter, StageFilter
 from twin.sensing.plant_view import PlantView
 from twin.sensing.sensor import Measurement, PhotogrammetrySensor, SensorConfig
@@ -70,6 +72,27 @@ class SensingConfig:
     """Stage encoder."""
     dt: float = CONTROL_DT
     """Sample interval [s]."""
+    latency_ms: int = 0
+    """Photogrammetry latency, exposure to controller [ms]: a multiple of the physics step,
+    ``twin.model.timing.LATENCY_MS_RANGE`` (the encoders have none)."""
+
+    def __post_init__(self) -> None:
+        LATENCY_MS_RANGE.check("latency_ms", self.latency_ms)
+        if self.latency_ms % PHYSICS_STEP_MS:
+            raise CellConfigError(
+                f"sensing: latency_ms must be a multiple of {PHYSICS_STEP_MS} ms, got {self.latency_ms}"
+            )
+
+
+class _Exposure(NamedTuple):
+    """One photogrammetry exposure on its way to the controller."""
+
+    measurement: Measurement
+    """What the sensor will report."""
+    theta_reading: float
+    """The stage encoder's reading at the exposure [rad]."""
+    theta_filtered: float
+    """The stage filter's estimate at the exposure [rad]."""
 
 
 class Observation(NamedTuple):
@@ -124,6 +147,15 @@ class Observer:
 
     Built from the *nominal* cell (camera calibration, T_ps_pb, reflector model, nominal home
     poses for the noise propagation); the true cell is only reached through the plant's physics.
+
+    **Latency** (``SensingConfig.latency_ms`` = m control intervals + r physics steps): each pose
+    reaches the controller latency_ms after its exposure. With r = 0 the exposure is taken at a
+    control sample and delivered m samples later; otherwise the loop calls ``expose(plant)`` after
+    physics step ``exposure_substep`` of the interval, r steps before the next sample, and that
+    exposure is delivered m samples after it. Each exposure carries the stage encoder's reading at
+    its own instant, so the relative pose (Eq. 16-18) pairs the platform and head with the stage
+    angle they were seen at. The filters therefore run latency_ms behind the cell, as a real
+    controller's would; predicting over the latency is a method's business (PBLF-FF does).
     """
 
     def __init__(self, cell: Cell, config: SensingConfig | None = None) -> None:
@@ -151,6 +183,22 @@ class Observer:
         self._T_pb_ps = cell.sensor.T_pb_ps
         self.k = 0
         self.last_measurement: Measurement | None = None
+        step = round(cfg.dt * 1e3 / PHYSICS_SUBSTEPS)
+        self._whole = cfg.latency_ms // round(cfg.dt * 1e3)
+        r = (cfg.latency_ms % round(cfg.dt * 1e3)) // step
+        self.exposure_substep: int | None = None if r == 0 else PHYSICS_SUBSTEPS - 1 - r
+        """Physics step of each interval after which to call ``expose`` (None: at the samples)."""
+        self._r_s = r * step * 1e-3
+        self._pending: _Exposure | None = None
+        self._pipe: deque[_Exposure] = deque()
+
+    def filter_noise(self) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """Per object: (measurement noise std (6,), process acceleration std (6,)) of its
+        filter's axes, in the filter's coordinates [m, rad; m/s^2, rad/s^2] (for the linear
+        stability check of design.md §9)."""
+        est = self.config.estimator
+        acc = np.array([est.accel_linear] * 3 + [est.accel_angular] * 3)
+        return {o: (np.sqrt(np.diag(f.R)), acc) for o, f in self.filters.items()}
 
     def read_stage_encoder(self, theta_true: float) -> float:
         """Encoder reading [rad]: quantised to the resolution, plus noise."""
@@ -161,18 +209,50 @@ class Observer:
             reading += float(self._rng.normal(0.0, enc.stage_noise_rad))
         return reading
 
+    def expose(self, plant: PlantView) -> None:
+        """Take this interval's exposure now (between samples; see the class docstring)."""
+        dt_ahead = self.config.dt - self._r_s  # time since the last sample [s]
+        sf = self.stage_filter
+        self._pending = _Exposure(
+            self.sensor.measure(plant),
+            self.read_stage_encoder(plant.stage_theta()),
+            sf.theta + sf.rate * dt_ahead,
+        )
+
+    def _deliver(self, plant: PlantView, theta_meas: float) -> _Exposure:
+        """The exposure that reaches the controller at this sample."""
+        if self.exposure_substep is None:
+            now = _Exposure(self.sensor.measure(plant), theta_meas, self.stage_filter.theta)
+        else:
+            now = self._pending or _Exposure(
+                self.sensor.no_measurement("latency: no sample yet"),
+                theta_meas,
+                self.stage_filter.theta,
+            )
+            self._pending = None
+        self._pipe.append(now)
+        if len(self._pipe) > self._whole:
+            return self._pipe.popleft()
+        return _Exposure(
+            self.sensor.no_measurement("latency: no sample yet"),
+            theta_meas,
+            self.stage_filter.theta,
+        )
+
     def sample(self, plant: PlantView) -> Observation:
         """Sense, estimate and derive at the plant's current state (one control sample)."""
-        meas = self.sensor.measure(plant)
-        self.last_measurement = meas
-        theta_meas = self.read_stage_encoder(plant.stage_theta())
+        theta_now = self.read_stage_encoder(plant.stage_theta())
         q_arm = plant.arm_q()
         q_cranks = plant.crank_q()
+        self.stage_filter.step(theta_now)
+        exposure = self._deliver(plant, theta_now)
+        meas = exposure.measurement
+        self.last_measurement = meas
+        theta_meas = exposure.theta_reading
         fp, fh = self.filters["platform"], self.filters["head"]
         fp.step(meas.platform.T_ps_obj)
         fh.step(meas.head.T_ps_obj)
-        self.stage_filter.step(theta_meas)
-        theta = self.stage_filter.theta
+        theta = exposure.theta_filtered
         T_pe = fp.T if fp.initialized else None
         T_se = fh.T if fh.initialized else None
         # Eq. 15: T_pb_pe = inv(T_ps_pb) T_ps_pe.
@@ -189,7 +269,7 @@ class Observer:
             k=self.k,
             T_ps_pe=T_pe,
             T_ps_se=T_se,
-            theta=theta,
+            theta=self.stage_filter.theta,
             theta_rate=self.stage_filter.rate,
             p_p=p_p,
             T_ref_se=T_rel,

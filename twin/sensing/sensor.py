@@ -14,14 +14,14 @@ Per sample and object (the platform F_pe, the head F_se):
 
 The reflector model error of design.md §4 is here: the true reflectors are the model ones displaced by a
 common tool offset (head only) and a per-reflector scatter, both seeded, so a perfect measurement
-of the true reflectors still yields a pose off by the model error. Latency delays the whole
-measurement by N samples; random dropouts remove an object's measurement with a probability.
+of the true reflectors still yields a pose off by the model error. Random dropouts remove an
+object's measurement with a probability. The latency from exposure to controller is the
+observer's (``twin.sensing.observer``): it decides when to expose and when a pose arrives.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -37,7 +37,6 @@ from twin.sensing.plant_view import PlantView
 
 __all__ = [
     "NOISE_SCALE_RANGE",
-    "LATENCY_SAMPLES_RANGE",
     "DROPOUT_RANGE",
     "SensorConfig",
     "ObjectMeasurement",
@@ -52,8 +51,6 @@ OBJECTS = ("platform", "head")
 """Measured objects: the leader's platform (F_pe) and the fiber head (F_se)."""
 NOISE_SCALE_RANGE = NumberRange(0.0, 100.0)
 """Accepted noise scale [-]: 100 is 2 px of noise, a badly focused camera; beyond, no fit holds."""
-LATENCY_SAMPLES_RANGE = NumberRange(0, 20, "samples", integer=True)
-"""Accepted measurement latency [samples] (20 samples = 600 ms)."""
 DROPOUT_RANGE = NumberRange(0.0, 0.95)
 """Accepted probability of losing an object's measurement per sample [-]."""
 
@@ -72,8 +69,6 @@ class SensorConfig:
     """A reflector is seen only within this angle of its facing direction [deg]."""
     min_reflectors: int = 4
     """Fewest visible reflectors for a pose fit (>= 4, Sec. 2.4)."""
-    latency_samples: int = 0
-    """Measurement delay [samples]."""
     dropout_prob: float = 0.0
     """Probability that an object's measurement is lost in a sample [-]."""
     reflector_error_m: float = 0.0
@@ -88,7 +83,6 @@ class SensorConfig:
 
     def __post_init__(self) -> None:
         NOISE_SCALE_RANGE.check("noise_scale", self.noise_scale)
-        LATENCY_SAMPLES_RANGE.check("latency_samples", self.latency_samples)
         DROPOUT_RANGE.check("dropout_prob", self.dropout_prob)
         for name in ("pixel_noise_px", "reflector_error_m", "los_margin_m"):
             v = getattr(self, name)
@@ -201,7 +195,6 @@ class PhotogrammetrySensor:
         off_lead = rng.normal(0.0, cfg.reflector_error_m, (len(lead), 3))
         self._objects = {"platform": _Object(lead, off_lead), "head": _Object(head, off_head)}
         self._rng = np.random.default_rng([cfg.seed, 23])
-        self._queue: deque[Measurement] = deque()
         self._cos_cone = math.cos(math.radians(cfg.visibility_cone_deg))
         T_pb_ps = cell.sensor.T_pb_ps
         self.T_ps_pb = cell.sensor.T_ps_pb
@@ -297,7 +290,7 @@ class PhotogrammetrySensor:
             tri[sel] = self._triangulate([uv[0], uv[1]])
         n_p = len(op.model)
         m = Measurement(self._fit(op, ok[:n_p], tri[:n_p]), self._fit(oh, ok[n_p:], tri[n_p:]))
-        return self._delay(self._drop(m))
+        return self._drop(m)
 
     def _triangulate(self, pix: list[Vec]) -> Vec:
         """Midpoint of the two viewing rays of each point's noisy pixels, in F_ps (N, 3) [m]."""
@@ -342,21 +335,14 @@ class PhotogrammetrySensor:
             objs.append(om)
         return Measurement(*objs)
 
-    def _delay(self, m: Measurement) -> Measurement:
-        """Return the measurement taken latency_samples ago (dropouts until the pipe fills)."""
-        n = self.config.latency_samples
-        if n == 0:
-            return m
-        self._queue.append(m)
-        if len(self._queue) <= n:
-            empty = [
-                ObjectMeasurement(
-                    None, np.zeros_like(om.visible), math.nan, "latency: no sample yet"
-                )
-                for om in m
-            ]
-            return Measurement(*empty)
-        return self._queue.popleft()
+    def no_measurement(self, reason: str) -> Measurement:
+        """A sample without a pose of either object (nothing seen), for the given reason."""
+        return Measurement(
+            *(
+                ObjectMeasurement(None, np.zeros(len(o.model), bool), math.nan, reason)
+                for o in (self._objects["platform"], self._objects["head"])
+            )
+        )
 
     def pose_covariance(self, obj: str, T_ps_obj: Vec, to_coords: Callable[[Vec], Vec]) -> Vec:
         """Covariance (6, 6) of ``to_coords(measured pose)`` for ``obj`` at pose T_ps_obj (4, 4).

@@ -33,7 +33,17 @@ from twin.control.stability import StabilityReport, stability_at_home
 from twin.model.cell import Cell
 from twin.model.errors import RangeError, ScenarioError, TwinError
 from twin.model.ranges import NumberRange
+from twin.model.timing import (
+    LATENCY_MS_RANGE,
+    PHYSICS_STEP_MS,
+    TAU_RANGE_S,
+    TIMING_PROFILES,
+    TRANSPORT_MS_RANGE,
+    DriveResponse,
+    TimingProfile,
+)
 from twin.run.course import PlannedCourse
+from twin.run.loop_stability import method_stability
 from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, Scenario, field_range
 from twin.web.plain_text import one_line, plain
 from twin.web.results_view import results_markdown
@@ -57,11 +67,21 @@ CONFIRM_S = 15.0
 ERROR_FIELDS = {
     "arm_error_mm": "Arm kinematic error",
     "noise_scale": "Sensor noise scale",
-    "latency_samples": "Sensor latency",
+    "latency_ms": "Measurement latency",
+    "transport_ms": "Transport delay",
+    **{
+        f"{k} tau_ms": f"{v} drives' lag tau"
+        for k, v in (("arm", "Arm"), ("cranks", "Cranks'"), ("stage", "Stage"))
+    },
     "dropout": "Dropout probability",
     **{a: f"Base error {a}" for a in CALIB_AXES},
 }
 """Scenario field -> the label of its field on the page (for messages)."""
+TIMING_NOTE = (
+    "The cell profile: a C-Track-class sensor's latency, an M-20iA on a streaming interface, "
+    "drives with a velocity lag and acceleration caps (design.md §5); ideal: none of it. "
+    "Delays are multiples of the 10 ms physics step."
+)
 LEGEND = (
     "**Scene.** Reflectors: green = seen by both cameras in the last measurement, red = hidden, "
     "grey = not measured yet. Course (moves with the stage): blue = desired, or the colour of a "
@@ -242,6 +262,14 @@ class Panel:
             self.mandrel_upload = gui.add_upload_button(
                 "Upload mandrel (STL/OBJ/PLY/GLB)", mime_type="*/*"
             )
+            self.speed_mm_s = _number(
+                gui,
+                "Course speed [mm/s] (built-in and cut courses)",
+                defaults.speed_mm_s or 20.0,
+                field_range("speed_mm_s"),
+                1.0,
+            )
+            self.apply_speed = gui.add_button("Apply speed (re-plans a built-in course)")
             self.cut_origin = gui.add_vector3(
                 "Section plane point [mm]", (0.0, 0.0, 255.0), step=1.0
             )
@@ -266,17 +294,30 @@ class Panel:
             self.noise = _number(
                 gui, "Sensor noise scale [-]", defaults.noise_scale, field_range("noise_scale"), 0.1
             )
-            self.latency = _number(
-                gui,
-                "Sensor latency [samples of 30 ms]",
-                defaults.latency_samples,
-                field_range("latency_samples"),
-                1,
-            )
             self.dropout = _number(
                 gui, "Dropout probability [-]", defaults.dropout, field_range("dropout"), 0.05
             )
             self.apply = gui.add_button("Apply errors (resets the run)")
+        with gui.add_folder("Timing", expand_by_default=False):
+            tm = defaults.timing
+            self.timing_profile = gui.add_dropdown(
+                "Profile", [*TIMING_PROFILES, "custom"], initial_value=tm.name
+            )
+            self.latency = _number(
+                gui, "Measurement latency [ms]", tm.latency_ms, LATENCY_MS_RANGE, PHYSICS_STEP_MS
+            )
+            self.transport = _number(
+                gui, "Transport delay [ms]", tm.transport_ms, TRANSPORT_MS_RANGE, PHYSICS_STEP_MS
+            )
+            tau_ms = NumberRange(0, TAU_RANGE_S.hi * 1e3, "ms")
+            self.taus = {
+                field: _number(
+                    gui, f"{label} drives' lag tau [ms]", getattr(tm, field).tau_s * 1e3, tau_ms, 1
+                )
+                for field, label in (("arm", "Arm"), ("cranks", "Cranks'"), ("stage", "Stage"))
+            }
+            self.timing_note = gui.add_markdown(TIMING_NOTE)
+            self.apply_timing = gui.add_button("Apply timing (resets the run)")
         with gui.add_folder("Gains", expand_by_default=False):
             g = defaults.gains
             self.gain_preset = gui.add_dropdown(
@@ -470,10 +511,13 @@ class Panel:
                 self._notify(event.client, "Course not cut", "load a mandrel first", error=True)
                 return
             try:
+                with s.lock:
+                    v = s.settings.scenario.speed_mm_s
                 traj = course_from_section(
                     ld.mandrel.mesh,
                     np.asarray(self.cut_origin.value, dtype=float) / 1e3,
                     self.cut_normal.value,
+                    speed=(v or 20.0) * 1e-3,
                     name=f"section of {ld.mandrel.name}",
                 )
             except TwinError as e:
@@ -484,10 +528,32 @@ class Panel:
                 event.client, "Course cut", f"{traj.name}: {traj.duration:.1f} s; planning..."
             )
 
+        @self.apply_speed.on_click
+        def _(event: Any) -> None:
+            v = float(self.speed_mm_s.value)
+            try:
+                with s.lock:
+                    s.settings.scenario = replace(s.settings.scenario, speed_mm_s=v)
+            except ScenarioError as e:
+                self._notify(event.client, "Course speed refused", str(e), error=True)
+                with s.lock:
+                    old = s.settings.scenario.speed_mm_s
+                self.speed_mm_s.value = old or 20.0
+                return
+            ld = s.latest.planned
+            if ld is not None and ld.trajectory.name in BUILTIN_TRAJECTORIES:
+                s.post("builtin")
+                self._notify(event.client, "Course speed applied", f"{v:g} mm/s: re-planning...")
+            else:
+                self._notify(
+                    event.client,
+                    "Course speed applied",
+                    f"{v:g} mm/s for the next built-in course or cut (a file's times set its own)",
+                )
+
         @self.apply.on_click
         def _(event: Any) -> None:
             cal = (*self.calib_t.value, *self.calib_r.value)
-            lat = float(self.latency.value)
             try:
                 with s.lock:
                     s.settings.scenario = sc = replace(
@@ -495,7 +561,6 @@ class Panel:
                         calib_error_mm_deg=tuple(float(v) for v in cal),
                         arm_error_mm=float(self.arm_err.value),
                         noise_scale=float(self.noise.value),
-                        latency_samples=int(lat) if lat.is_integer() else lat,  # type: ignore[arg-type]  # refused by the range check
                         dropout=float(self.dropout.value),
                     )
             except ScenarioError as e:
@@ -510,6 +575,48 @@ class Panel:
                 return
             s.post("settings", "errors applied")
             self._notify(event.client, "Errors applied", self._errors_text(sc))
+
+        @self.timing_profile.on_update
+        def _(_: Any) -> None:
+            if self._syncing or self.timing_profile.value not in TIMING_PROFILES:
+                return
+            t = TIMING_PROFILES[self.timing_profile.value]
+            self._syncing = True
+            try:
+                self.latency.value = float(t.latency_ms)
+                self.transport.value = float(t.transport_ms)
+                for field, h in self.taus.items():
+                    h.value = getattr(t, field).tau_s * 1e3
+            finally:
+                self._syncing = False
+
+        @self.apply_timing.on_click
+        def _(event: Any) -> None:
+            try:
+                with s.lock:
+                    base = s.settings.scenario.timing
+                    if self.timing_profile.value in TIMING_PROFILES:
+                        base = TIMING_PROFILES[self.timing_profile.value]
+                    t = self._timing_from_fields(base)
+                    s.settings.scenario = replace(s.settings.scenario, timing=t)
+            except TwinError as e:
+                self._show_settings(s.settings.scenario)
+                why = self._field_message(e) if isinstance(e, ScenarioError) else str(e)
+                self._notify(
+                    event.client,
+                    "Timing refused",
+                    f"{why}; nothing was applied and the fields show the timing in use again",
+                    error=True,
+                )
+                return
+            self._update_stability()
+            s.post("settings", "timing applied")
+            self._notify(
+                event.client,
+                "Timing applied",
+                f"{t.name}: latency {t.latency_ms} ms, transport {t.transport_ms} ms, drive lags "
+                f"{t.arm.tau_s * 1e3:g} / {t.cranks.tau_s * 1e3:g} / {t.stage.tau_s * 1e3:g} ms",
+            )
 
         @self.gain_preset.on_update
         def _(_: Any) -> None:
@@ -612,7 +719,8 @@ class Panel:
                 f"{ff.kind.value}: {ff.detail})."
             )
         with s.lock:
-            method, gains = s.settings.method, s.settings.scenario.gains
+            method, sc = s.settings.method, s.settings.scenario
+        gains = sc.gains
         if method in ("pblf", "pblf_ff", COMPARE):
             r = stability_at_home(self.cell, gains)
             if not r.recursion_stable:
@@ -620,7 +728,31 @@ class Panel:
                     f"With these gains PBLF's loop is UNSTABLE (spectral radius "
                     f"{r.spectral_radius:.2f} >= 1): its error will grow."
                 )
+        for m in METHODS if method == COMPARE else (method,):
+            d = method_stability(m, gains, sc.timing, sc.noise_scale, sc.assumed_latency_ms)
+            if not d.stable:
+                margin = d.latency_margin_ms
+                out.append(
+                    f"{METHODS[m].label}'s loop is UNSTABLE with {sc.timing.latency_ms} ms of "
+                    f"latency (its margin is {margin} ms): it will oscillate."
+                )
         return " ".join(out)
+
+    def _timing_from_fields(self, base: TimingProfile) -> TimingProfile:
+        """The timing the Timing fields describe, over a profile; refused by name and range."""
+        changes: dict[str, Any] = {}
+        for name, h, rng in (
+            ("latency_ms", self.latency, LATENCY_MS_RANGE),
+            ("transport_ms", self.transport, TRANSPORT_MS_RANGE),
+        ):
+            v = float(h.value)
+            rng.check(name, v)
+            changes[name] = int(v) if v.is_integer() else v
+        for field, h in self.taus.items():
+            tau = float(h.value)
+            NumberRange(0, TAU_RANGE_S.hi * 1e3, "ms").check(f"{field} tau_ms", tau)
+            changes[field] = DriveResponse(tau * 1e-3, getattr(base, field).accel_max)
+        return base.with_changes(**changes)
 
     @staticmethod
     def _field_message(e: ScenarioError) -> str:
@@ -628,6 +760,8 @@ class Panel:
         label = ERROR_FIELDS.get(e.field)
         if isinstance(e, RangeError) and label is not None:
             return f"{label} must be {e.range_text}, got {e.value_text}"
+        if label is not None and str(e).startswith(f"{e.field} "):
+            return label + str(e)[len(e.field) :]
         return str(e)
 
     @staticmethod
@@ -635,8 +769,7 @@ class Panel:
         c = sc.calib_error_mm_deg
         return (
             f"base error ({c[0]:g}, {c[1]:g}, {c[2]:g}) mm, ({c[3]:g}, {c[4]:g}, {c[5]:g}) deg; "
-            f"arm error {sc.arm_error_mm:g} mm; noise x{sc.noise_scale:g}; latency "
-            f"{sc.latency_samples} samples; dropout {sc.dropout:g}"
+            f"arm error {sc.arm_error_mm:g} mm; noise x{sc.noise_scale:g}; dropout {sc.dropout:g}"
         )
 
     def _show_settings(self, sc: Scenario) -> None:
@@ -648,7 +781,12 @@ class Panel:
             _set(self.calib_r, (float(c[3]), float(c[4]), float(c[5])))
             self.arm_err.value = sc.arm_error_mm
             self.noise.value = sc.noise_scale
-            self.latency.value = sc.latency_samples
+            t = sc.timing
+            _set(self.timing_profile, t.name)
+            self.latency.value = float(t.latency_ms)
+            self.transport.value = float(t.transport_ms)
+            for field, h in self.taus.items():
+                h.value = getattr(t, field).tau_s * 1e3
             self.dropout.value = sc.dropout
             for name, h in self.gain_fields.items():
                 h.value = getattr(sc.gains, name)
@@ -686,7 +824,23 @@ class Panel:
         except TwinError as e:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return
-        self.stability.content = stability_words(stability_at_home(self.cell, g))
+        sc = self.session.settings.scenario if self.session is not None else None
+        text = stability_words(stability_at_home(self.cell, g))
+        if sc is not None:
+            t = sc.timing
+            parts = []
+            for m, info in METHODS.items():
+                r = method_stability(m, g, t, sc.noise_scale, sc.assumed_latency_ms)
+                margin = (
+                    "beyond 1 s" if r.latency_margin_ms is None else f"{r.latency_margin_ms} ms"
+                )
+                verdict = "stable" if r.stable else "**UNSTABLE**"
+                parts.append(f"{info.label} {verdict} (latency margin {margin})")
+            text += (
+                f"\n\nWith the {t.name} timing ({t.latency_ms} ms latency, {t.transport_ms} ms "
+                f"transport, drive lags): " + "; ".join(parts) + "."
+            )
+        self.stability.content = text
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
     def on_scene(self, snap: SceneSnapshot) -> None:
@@ -751,8 +905,12 @@ class Panel:
         extra = []
         if sc.arm_error_mm:
             extra.append(f"arm error {sc.arm_error_mm:g} mm")
-        if sc.latency_samples:
-            extra.append(f"latency {sc.latency_samples} samples")
+        t = sc.timing
+        extra.append(
+            f"timing {t.name} ({t.latency_ms} ms latency, {t.transport_ms} ms transport)"
+            if t.name != "ideal"
+            else "ideal timing"
+        )
         if sc.dropout:
             extra.append(f"dropout {sc.dropout:g}")
         if sc.noise_scale != 1.0:
