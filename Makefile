@@ -17,15 +17,15 @@ run: $(STAMP)
 	$(PY) app.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m ruff check twin planner tests app.py assets examples
-	$(PY) -m ruff format --check twin planner tests app.py assets examples
+	$(PY) -m ruff check twin planner tests app.py assets examples docs
+	$(PY) -m ruff format --check twin planner tests app.py assets examples docs
 	$(PY) -m mypy twin planner app.py
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest tests
 
 lint: $(STAMP)
-	$(PY) -m ruff check --fix twin planner tests app.py assets examples
-	$(PY) -m ruff format twin planner tests app.py assets examples
+	$(PY) -m ruff check --fix twin planner tests app.py assets examples docs
+	$(PY) -m ruff format twin planner tests app.py assets examples docs
 
 bench: $(STAMP)
 	$(PY) -m tests.bench.run_all

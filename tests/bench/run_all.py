@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from tests.bench import bench_loop, bench_sensing, bench_web
+from tests.bench import bench_latency, bench_loop, bench_sensing, bench_web
 
 
 def main() -> None:
@@ -13,6 +13,7 @@ def main() -> None:
     bench_sensing.main()
     bench_loop.main()
     bench_web.main()
+    bench_latency.main()
 
 
 if __name__ == "__main__":

@@ -19,8 +19,7 @@ The map of the whole state over one control interval is linear; its matrix is bu
 the same arithmetic on unit states, and the loop is stable iff its spectral radius is below 1. The
 **latency margin** is the largest measurement latency (10 ms steps, up to 1 s) at which the loop
 stays stable, everything else as configured; PBLF-FF is taken as configured for the latency it
-meets (matched), and ``mismatch_ms`` says how much longer than configured the latency may be
-before it loses stability.
+meets (matched).
 """
 
 from __future__ import annotations
@@ -37,11 +36,15 @@ from twin.control.gains import Gains
 from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
 from twin.model.timing import TimingProfile
 
-__all__ = ["FilterAxis", "DelayStability", "delay_stability", "MARGIN_LIMIT_MS"]
+__all__ = ["FilterAxis", "DelayStability", "delay_stability", "MARGIN_LIMIT_MS", "EDGE_RADIUS"]
 
 Vec = NDArray[np.float64]
 MARGIN_LIMIT_MS = 1000
 """Latencies are searched up to this [ms]; a loop stable there has no margin to report (None)."""
+EDGE_RADIUS = 0.002
+"""A spectral radius within this of 1 is at the edge of stability: a disturbance grows or decays
+by less than a factor e in 500 samples (15 s), and the check's simplifications (no acceleration
+caps, one filter mix per axis) are larger than that; the page says so instead of a verdict."""
 _H_MS = round(CONTROL_DT * 1e3 / PHYSICS_SUBSTEPS)
 
 
@@ -78,7 +81,13 @@ class DelayStability(NamedTuple):
     spectral_radius: float
     """Of the loop's map over one control interval [-]."""
     latency_margin_ms: int | None
-    """Largest latency at which it stays stable [ms]; None if stable up to 1 s."""
+    """Largest latency at which it stays stable [ms]; None if stable up to 1 s (0 if unstable
+    even without latency)."""
+
+    @property
+    def at_edge(self) -> bool:
+        """The radius is within ``EDGE_RADIUS`` of 1: neither verdict is safe."""
+        return abs(self.spectral_radius - 1.0) < EDGE_RADIUS
 
 
 class _Drive:
@@ -310,7 +319,7 @@ def delay_stability(
 
     axes: per control axis (x, y, z, gamma, beta, alpha), how the observer's filters see the
     leader's and the relative pose along it: (weight, FilterAxis) of each filter axis that shares
-    in it (``twin.run.stability_report`` builds them from the cell); the verdict is the worst
+    in it (``twin.run.loop_stability`` builds them from the cell); the verdict is the worst
     axis'. assumed_latency_ms: the latency PBLF-FF is configured for (default: the timing's own).
     """
     lat = timing.latency_ms

@@ -27,7 +27,7 @@ from typing import Any, NoReturn
 from planner.courses import BUILTIN_TRAJECTORIES
 from planner.mandrels import BUILTIN_MANDRELS
 from twin.control.gains import GAIN_PRESETS, gains_preset
-from twin.control.registry import METHOD_KEYS
+from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.cell import nominal_cell
 from twin.model.errors import CourseError, RangeError, ScenarioError, TwinError, shown
 from twin.model.ranges import NumberRange
@@ -44,6 +44,7 @@ from twin.model.timing import (
 from twin.run.build import prepare_scenario
 from twin.run.course import load_course, plan_course
 from twin.run.experiment import run_methods
+from twin.run.loop_stability import scenario_stability, stability_warning
 from twin.run.report import plan_document, results_table, write_report
 from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, PRESETS, Scenario, field_range
 
@@ -355,6 +356,14 @@ def _run(sc: Scenario, out: Path) -> int:
     t0 = time.perf_counter()
     prep = prepare_scenario(sc)
     _warn(prep.planned.warnings)
+    checks = scenario_stability(sc, prep.nominal)
+    _warn(
+        tuple(
+            w
+            for m, d in checks.items()
+            if (w := stability_warning(METHODS[m].label, d, sc.timing.latency_ms)) is not None
+        )
+    )
     print(
         f"running {', '.join(sc.methods)} on {prep.planned.description} "
         f"({prep.course_samples} course samples)",

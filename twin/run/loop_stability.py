@@ -20,7 +20,7 @@ from twin.run.scenario import Scenario
 from twin.sensing.observer import Observer, SensingConfig
 from twin.sensing.sensor import SensorConfig
 
-__all__ = ["method_stability", "scenario_stability", "stability_dict"]
+__all__ = ["method_stability", "scenario_stability", "stability_dict", "stability_warning"]
 
 _Axes = tuple[
     tuple[tuple[tuple[float, FilterAxis], ...], tuple[tuple[float, FilterAxis], ...]], ...
@@ -82,3 +82,20 @@ def stability_dict(checks: dict[str, DelayStability]) -> dict[str, Any]:
         }
         for m, r in checks.items()
     }
+
+
+def stability_warning(label: str, check: DelayStability, latency_ms: int) -> str | None:
+    """What a user is told before running a method whose loop is unstable (or at the edge of
+    stability) with this latency; None for a stable loop."""
+    if check.at_edge:
+        return (
+            f"{label}'s loop is at the EDGE of stability with {latency_ms} ms of latency "
+            f"(spectral radius {check.spectral_radius:.4f}, margin {check.latency_margin_ms} ms): "
+            "an oscillation may grow slowly."
+        )
+    if not check.stable:
+        return (
+            f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency (its margin is "
+            f"{check.latency_margin_ms} ms): it will oscillate."
+        )
+    return None

@@ -157,7 +157,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gains": gains_preset("sim"),
         "timing": TIMING_PROFILES["ideal"],
     },
-    # Table 4's experiment: Y-shape, experiment gains, a real cell's errors (see the README).
+    # Table 4's experiment: Y-shape, experiment gains, a real cell's errors and timing (see the
+    # README). The paper gives no speed; 2 mm/s is where the published PBLF's largest relative
+    # position error comes closest to the paper's 1.8 mm (python -m docs.exp_speed_search).
     "paper-exp": {
         "trajectory": "y_shape",
         "mandrel": "y_shape",
@@ -165,6 +167,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "arm_error_mm": 0.3,
         "gains": gains_preset("exp"),
         "timing": TIMING_PROFILES["cell"],
+        "speed_mm_s": 2.0,
     },
 }
 """Scenario presets (field values); explicit settings override them."""

@@ -43,7 +43,7 @@ from twin.model.timing import (
     TimingProfile,
 )
 from twin.run.course import PlannedCourse
-from twin.run.loop_stability import method_stability
+from twin.run.loop_stability import method_stability, stability_warning
 from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, Scenario, field_range
 from twin.web.plain_text import one_line, plain
 from twin.web.results_view import results_markdown
@@ -730,12 +730,9 @@ class Panel:
                 )
         for m in METHODS if method == COMPARE else (method,):
             d = method_stability(m, gains, sc.timing, sc.noise_scale, sc.assumed_latency_ms)
-            if not d.stable:
-                margin = d.latency_margin_ms
-                out.append(
-                    f"{METHODS[m].label}'s loop is UNSTABLE with {sc.timing.latency_ms} ms of "
-                    f"latency (its margin is {margin} ms): it will oscillate."
-                )
+            w = stability_warning(METHODS[m].label, d, sc.timing.latency_ms)
+            if w is not None:
+                out.append(w)
         return " ".join(out)
 
     def _timing_from_fields(self, base: TimingProfile) -> TimingProfile:
@@ -834,7 +831,11 @@ class Panel:
                 margin = (
                     "beyond 1 s" if r.latency_margin_ms is None else f"{r.latency_margin_ms} ms"
                 )
-                verdict = "stable" if r.stable else "**UNSTABLE**"
+                verdict = (
+                    "at the edge of stability"
+                    if r.at_edge
+                    else ("stable" if r.stable else "**UNSTABLE**")
+                )
                 parts.append(f"{info.label} {verdict} (latency margin {margin})")
             text += (
                 f"\n\nWith the {t.name} timing ({t.latency_ms} ms latency, {t.transport_ms} ms "
