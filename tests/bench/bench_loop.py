@@ -1,11 +1,12 @@
 """Benchmark: cost of the closed loop per control sample, split by stage; real-time factors.
 
 Run: ``make bench`` or ``python -m tests.bench.bench_loop``. For each method on the paper-sim
-scenario it reports the wall time per 30 ms sample split into physics (plant.step), sensing (the
-photogrammetry measurement), estimation (the rest of the sensing call: encoders, Kalman filters,
-derived poses), control (leader and follower laws) and the rest (recording the truth); the
-real-time factor; the ratio of the loop's cost to bare pybullet stepping of the same scene over the
-same simulated time; and the wall time of three methods run side by side in parallel processes.
+scenario, with the cell's timing and with the ideal one, it reports the wall time per 30 ms sample
+split into physics (plant.step), sensing (the photogrammetry measurement), estimation (the rest of
+the sensing call: encoders, Kalman filters, derived poses), control (leader and follower laws) and
+the rest (recording the truth); the real-time factor; the ratio of the loop's cost to bare
+pybullet stepping of the same scene over the same simulated time; and the wall time of three
+methods run side by side in parallel processes (cell timing).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from twin.control.registry import METHOD_KEYS
 from twin.model.control_interval import CONTROL_DT
+from twin.model.timing import TIMING_PROFILES
 from twin.plant.bullet import pybullet
 from twin.run.build import build_loop, prepare_scenario
 from twin.run.experiment import run_methods
@@ -74,12 +76,16 @@ def bench_method(prep: Any, method: str) -> dict[str, float]:
 
 def main() -> None:
     """Print one JSON line per method, and one for the parallel run."""
-    prep = prepare_scenario(Scenario.from_preset("paper-sim"))
-    for m in METHOD_KEYS:
-        # This machine is shared: timings move by tens of percent between runs. Report the
-        # fastest of three full runs (the least disturbed), with its own split.
-        best = min((bench_method(prep, m) for _ in range(3)), key=lambda r: r["sample_ms"])
-        print(json.dumps({"bench": "loop", "method": m, "of_runs": 3, **best}), flush=True)
+    for timing in ("cell", "ideal"):
+        sc = Scenario.from_preset("paper-sim", timing=TIMING_PROFILES[timing])
+        prep = prepare_scenario(sc)
+        for m in METHOD_KEYS:
+            # This machine is shared: timings move by tens of percent between runs. Report the
+            # fastest of three full runs (the least disturbed), with its own split.
+            best = min((bench_method(prep, m) for _ in range(3)), key=lambda r: r["sample_ms"])
+            line = {"bench": "loop", "timing": timing, "method": m, "of_runs": 3, **best}
+            print(json.dumps(line), flush=True)
+    prep = prepare_scenario(Scenario.from_preset("paper-sim", timing=TIMING_PROFILES["cell"]))
     methods = ("pblf", "nonc", "sots")
     t0 = time.perf_counter()
     results = run_methods(prep, methods, parallel=True)

@@ -31,6 +31,7 @@ from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.model.frames import T_from_pose
 from twin.model.pose_error import pose_error_mm_deg
+from twin.model.timing import timing_profile
 from twin.run.build import Prepared, build_loop, prepare
 from twin.run.course import (
     Course,
@@ -43,7 +44,7 @@ from twin.run.experiment import MethodRun
 from twin.run.loop import ClosedLoop, Record, Sample
 from twin.run.phases import COURSE
 from twin.run.report import runs_zip, summarize
-from twin.run.scenario import Scenario
+from twin.run.scenario import DEFAULT_TIMING, Scenario
 from twin.sensing.sensor import OBJECTS
 from twin.web.snapshot import LaidPath, PanelSnapshot, PlotData, SceneSnapshot
 
@@ -134,11 +135,17 @@ class PlanJob:
             self.done.set()
 
 
+def page_scenario() -> Scenario:
+    """The page's first scenario: paper-sim's course, errors and gains on a real cell's timing
+    (the default profile; the preset itself is delay-free, as the paper's simulation was)."""
+    return Scenario.from_preset("paper-sim", preset=None, timing=timing_profile(DEFAULT_TIMING))
+
+
 @dataclass
 class Settings:
     """What the panel sets (written under the session's lock, read by the thread)."""
 
-    scenario: Scenario = field(default_factory=lambda: Scenario.from_preset("paper-sim"))
+    scenario: Scenario = field(default_factory=lambda: page_scenario())
     """The scenario of the next run (its gains included)."""
     method: str = "pblf"
     """A method key, or COMPARE (every method side by side)."""
