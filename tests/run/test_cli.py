@@ -57,6 +57,11 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--duration", "-1"], "--duration must be in (0, 3600] s, got -1.0"),
         (["--duration", "1e308"], "--duration must be in (0, 3600] s, got 1e+308"),
         (["--gains", "fast"], "argument --gains: invalid choice"),
+        (["--ply", "0"], "--ply must be an integer in [1, 20] courses, got 0"),
+        (["--ply", "2", "--mandrel", "none"], "--ply: a ply is laid on a mandrel"),
+        (["--tow-width", "0"], "--tow-width must be in (0, 100] mm, got 0.0"),
+        (["--fiber-angle-tol", "90"], "--fiber-angle-tol must be in (0, 45] deg, got 90.0"),
+        (["--gap-tol", "-1"], "--gap-tol must be in [0, 20] mm, got -1.0"),
         (["--preset", "paper-xyz"], "argument --preset: invalid choice"),
     ],
 )

@@ -29,13 +29,14 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 3
+    assert s["schema"] == SCHEMA == 4
     sc = s["scenario"]
     assert set(sc) == {
         "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",
-        "timing", "controller_latency_ms", "speed_mm_s", "dropout", "seed", "gains", "dt_s",
-        "settle_s", "hold_s", "course_samples", "duration_s", "steps",
+        "timing", "controller_latency_ms", "speed_mm_s", "tow", "ply", "dropout", "seed", "gains",
+        "dt_s", "settle_s", "hold_s", "course_samples", "duration_s", "steps",
     }  # fmt: skip
+    assert sc["tow"]["tow_width_mm"] == 6.35 and sc["ply"] == 1
     assert sc["timing"]["profile"] == "ideal" and sc["timing"]["latency_ms"] == 0  # paper-sim's
     assert set(s["stability"]) == set(METHODS)
     for st in s["stability"].values():
@@ -54,6 +55,12 @@ def test_summary_json_matches_the_schema(report: Path) -> None:
             for st in STATS:
                 assert set(m[part][st]) == AXES
         assert isinstance(m["dropouts"], int) and m["wall_s"] > 0 and m["realtime_factor"] > 0
+        p = m["placement"]
+        for q in ("lateral_mm", "normal_mm", "fiber_angle_deg", "tilt_deg"):
+            assert set(p[q]) == {"mae", "rmse", "max_abs"}
+        assert 0 <= p["within_tolerance_pct"] <= 100
+        assert set(p["worst"]) == {"sample", "arc_length_mm", "quantity", "value", "tolerance"}
+        assert m["ply"] is None
     assert set(s["reduction_vs_nonc_pct"]) == {"pblf", "pblf_ff", "sots"}
     for r in s["reduction_vs_nonc_pct"].values():
         assert set(r) == {"mae_position", "mae_orientation", "rmse_position", "rmse_orientation"}
@@ -66,4 +73,23 @@ def test_csv_and_plot_are_written(report: Path) -> None:
         with (report / f"{m}.csv").open() as f:
             rows = list(csv.reader(f))
         assert rows[0] == CSV_COLUMNS and len(rows) - 1 == s["scenario"]["steps"]
+        i = CSV_COLUMNS.index("lateral_mm")
+        course = [r for r in rows[1:] if r[1] == "course"]
+        assert course and all(r[i] != "" for r in course)
+        assert all(r[i] == "" for r in rows[1:] if r[1] != "course")
     assert (report / "errors.png").stat().st_size > 10_000
+
+
+def test_a_ply_writes_each_course_and_its_gaps(tmp_path: Path) -> None:
+    """--ply 2 runs two courses: a CSV per method and course, and the ply's gap figures."""
+    r = run_app(
+        "--headless", "--preset", "paper-sim", "--methods", "pblf_ff", "--ply", "2",
+        "--duration", "2", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    ply = s["methods"]["pblf_ff"]["ply"]
+    assert ply["courses"] == 2 and ply["max_gap_mm"] >= 0 and ply["max_overlap_mm"] >= 0
+    assert 0 <= ply["within_gap_overlap_pct"] <= 100 and len(ply["per_course"]) == 2
+    assert (tmp_path / "pblf_ff.csv").exists() and (tmp_path / "pblf_ff_course2.csv").exists()
+    assert "ply: courses" in r.stdout

@@ -42,6 +42,7 @@ class LeaderPD:
         self.gains = gains
         self._e_prev: Vec | None = None
         self._e_stage_prev: float | None = None
+        self._q_d_last: Vec | None = None
 
     def step(
         self,
@@ -59,7 +60,16 @@ class LeaderPD:
         if the caller has them already (PBLF-FF's latency prediction); Eq. 27 is then skipped.
         """
         g = self.gains
-        q_d = rss_ik(self.robot, p_dp, check_limits=False)  # Eq. 26
+        try:
+            q_d = rss_ik(self.robot, p_dp, check_limits=False)  # Eq. 26
+        except KinematicsError:
+            # A set-point outside the workspace (SOTS moves it by the measured error, which a
+            # diverging loop makes huge): hold the last reachable one, as a real cell's leader
+            # would refuse the unreachable target; the run goes on and shows the divergence.
+            if self._q_d_last is None:
+                raise
+            q_d = self._q_d_last
+        self._q_d_last = q_d
         q_p = q_encoders
         if q_measured is not None:
             q_p = np.asarray(q_measured, dtype=float)

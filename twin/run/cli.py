@@ -41,14 +41,33 @@ from twin.model.timing import (
     TimingProfile,
     timing_profile,
 )
-from twin.run.build import prepare_scenario
+from twin.model.tow import TowSpec, tow_range
 from twin.run.course import load_course, plan_course
-from twin.run.experiment import run_methods
 from twin.run.loop_stability import scenario_stability, stability_warning
+from twin.run.ply import prepare_ply, run_ply
 from twin.run.report import plan_document, results_table, write_report
-from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, PRESETS, Scenario, field_range
+from twin.run.scenario import (
+    CALIB_AXES,
+    MANDREL_UNITS,
+    PLY_RANGE,
+    PRESETS,
+    Scenario,
+    field_range,
+)
 
 __all__ = ["build_parser", "scenario_from_args", "option_message", "main"]
+
+TOW_OPTIONS = (
+    "tow_width_mm",
+    "roller_width_mm",
+    "compaction_stroke_mm",
+    "lateral_tol_mm",
+    "fiber_angle_tol_deg",
+    "tilt_tol_deg",
+    "gap_tol_mm",
+    "overlap_tol_mm",
+)
+"""TowSpec fields with an option each: --tow-width MM, ..., --fiber-angle-tol DEG."""
 
 FIELD_OPTIONS = {
     "preset": "--preset",
@@ -74,6 +93,9 @@ FIELD_OPTIONS = {
     "seed": "--seed",
     "gains": "--gains",
     "duration_s": "--duration",
+    "ply": "--ply",
+    "tow": "--tow-width",
+    **{f"{name}": f"--{name.rsplit('_', 1)[0].replace('_', '-')}" for name in TOW_OPTIONS},
 }
 """Scenario field -> the option that sets it."""
 
@@ -202,6 +224,22 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument(
+        "--ply",
+        type=int,
+        help=f"lay this many courses side by side, each one tow width across from the last, "
+        f"{PLY_RANGE.text()} (default 1)",
+    )
+    for name in TOW_OPTIONS:
+        option, unit = name.rsplit("_", 1)
+        doc = TowSpec.__dataclass_fields__[name]
+        p.add_argument(
+            f"--{option.replace('_', '-')}",
+            type=float,
+            metavar=unit.upper(),
+            help=f"{option.replace('_', ' ')} [{unit}], {tow_range(name).text()} "
+            f"(default {doc.default:g})",
+        )
+    p.add_argument(
         "--plan-only", action="store_true", help="offline planning and feasibility only, no control"
     )
     return p
@@ -258,11 +296,17 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         )
     if args.gains is not None:
         fields["gains"] = gains_preset(args.gains)
+    if args.ply is not None:
+        fields["ply"] = args.ply
+    tow = {n: getattr(args, n.rsplit("_", 1)[0]) for n in TOW_OPTIONS}
+    tow = {n: v for n, v in tow.items() if v is not None}
     sc = (
         Scenario.from_preset(args.preset, **fields)
         if args.preset
         else replace(Scenario(), **fields)
     )
+    if tow:
+        sc = replace(sc, tow=replace(sc.tow, **tow))
     return replace(sc, timing=_timing(args, sc.timing))
 
 
@@ -354,8 +398,11 @@ def print_progress(method: str, done: int, total: int) -> None:
 def _run(sc: Scenario, out: Path) -> int:
     """The headless run: prepare, run every method, write the report, print the table."""
     t0 = time.perf_counter()
-    prep = prepare_scenario(sc)
+    preps = prepare_ply(sc)
+    prep = preps[0]
     _warn(prep.planned.warnings)
+    for i, p in enumerate(preps[1:], start=2):
+        _warn(tuple(f"ply course {i}: {w}" for w in p.planned.warnings))
     checks = scenario_stability(sc, prep.nominal)
     _warn(
         tuple(
@@ -370,11 +417,12 @@ def _run(sc: Scenario, out: Path) -> int:
         file=sys.stderr,
         flush=True,
     )
-    results = run_methods(prep, progress=print_progress)
-    summary = write_report(out, prep, results)
+    runs = run_ply(preps, progress=print_progress)
+    results = runs[0]
+    summary = write_report(out, prep, results, list(zip(preps[1:], runs[1:], strict=True)))
     print(results_table(summary))
     print(
-        f"wrote {out / 'summary.json'}, {len(results)} CSV file(s) and errors.png "
+        f"wrote {out / 'summary.json'}, {sum(len(r) for r in runs)} CSV file(s) and errors.png "
         f"in {time.perf_counter() - t0:.1f} s"
     )
     return 0

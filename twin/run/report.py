@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from planner.surface import surface_of
 from twin.control.gains import preset_name
 from twin.control.registry import METHODS
 from twin.model.control_interval import CONTROL_DT
@@ -30,11 +31,14 @@ from twin.run.loop import Record
 from twin.run.loop_stability import scenario_stability, stability_dict
 from twin.run.metrics import error_stats, phase_masks, reduction_pct
 from twin.run.phases import COURSE, PHASES
+from twin.run.placement import QUANTITIES, Placement, placement, ply_gaps
 
 __all__ = [
     "SCHEMA",
     "CSV_COLUMNS",
     "method_metrics",
+    "method_placements",
+    "Courses",
     "summarize",
     "csv_text",
     "runs_zip",
@@ -46,9 +50,10 @@ __all__ = [
 
 CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 """Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 3
+SCHEMA = 4
 """Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
-controllers' latency replace latency_samples, speed and per-method stability are added)."""
+controllers' latency replace latency_samples, speed and per-method stability are added; 4: the
+tow, the ply and per-method placement and ply metrics are added)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -58,6 +63,7 @@ CSV_COLUMNS = (
     + [f"measured_error_{a}" for a in AXES]
     + [f"leader_error_{a}" for a in AXES]
     + ["stage_deg", "stage_desired_deg", "dropout_platform", "dropout_head"]
+    + ["arc_length_mm", *QUANTITIES]
 )
 """Columns of <method>.csv (one row per control sample; poses in F_ref, mm and deg)."""
 
@@ -76,9 +82,36 @@ def method_metrics(rec: Record) -> dict[str, Any]:
     }
 
 
-def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
-    """The summary.json document (design.md §12)."""
+Courses = list[tuple[Prepared, dict[str, MethodRun]]]
+"""A ply's further courses: each one's prepared runs and every method's run of it."""
+
+
+def method_placements(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Placement]:
+    """Each method's placement on the course's mandrel (empty when the course has none)."""
+    mandrel = prep.planned.mandrel
+    if mandrel is None:
+        return {}
+    surface = surface_of(mandrel.mesh)
+    tow = prep.scenario.tow
+    return {
+        m: placement(r.record.p_rs_d, r.record.p_rs_true, r.record.phase, surface, tow, CONTROL_DT)
+        for m, r in results.items()
+    }
+
+
+def summarize(
+    prep: Prepared,
+    results: dict[str, MethodRun],
+    more: Courses | None = None,
+    *,
+    placements: list[dict[str, Placement]] | None = None,
+) -> dict[str, Any]:
+    """The summary.json document (design.md §12). more: a ply's further courses (the scenario's
+    own course is prep's); placements: each course's, if already computed."""
     sc = prep.scenario
+    more = more or []
+    if placements is None:
+        placements = [method_placements(prep, results)] + [method_placements(p, r) for p, r in more]
     rec0 = next(iter(results.values())).record
     duration = float(len(rec0) * CONTROL_DT)
     methods: dict[str, dict[str, Any]] = {}
@@ -87,6 +120,13 @@ def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
         wall = run.wall_s
         d["wall_s"] = None if wall is None else round(wall, 3)
         d["realtime_factor"] = None if not wall else round(duration / wall, 2)
+        d["placement"] = placements[0][m].summary if m in placements[0] else None
+        d["ply"] = None
+        if len(placements) > 1 and all(m in pl for pl in placements):
+            d["ply"] = ply_gaps([pl[m] for pl in placements], sc.tow).summary
+            d["ply"]["relative_mae"] = [
+                method_metrics(r[m].record)["relative"]["mae"] for _, r in [(prep, results), *more]
+            ]
         methods[m] = d
     reductions: dict[str, dict[str, float]] = {}
     if "nonc" in methods:
@@ -117,6 +157,8 @@ def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
             "timing": sc.timing.as_dict(),
             "controller_latency_ms": sc.assumed_latency_ms,
             "speed_mm_s": sc.speed_mm_s,
+            "tow": sc.tow.as_dict(),
+            "ply": sc.ply,
             "dropout": sc.dropout,
             "seed": sc.seed,
             "gains": {"preset": preset_name(sc.gains), "values": sc.gains.as_dict()},
@@ -135,9 +177,14 @@ def summarize(prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
     }
 
 
-def csv_text(rec: Record) -> str:
-    """One run as CSV text: ``CSV_COLUMNS``, one row per control sample."""
+def csv_text(rec: Record, laid: Placement | None = None) -> str:
+    """One run as CSV text: ``CSV_COLUMNS``, one row per control sample (the placement columns
+    empty outside the course, or without a mandrel)."""
     e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
+    extra = [[""] * (1 + len(QUANTITIES)) for _ in range(len(rec))]
+    if laid is not None:
+        for j, k in enumerate(laid.k):
+            extra[k] = [f"{laid.arc_mm[j]:.6g}"] + [f"{laid.values[q][j]:.6g}" for q in QUANTITIES]
     em = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_meas)
     el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
     out = io.StringIO()
@@ -157,16 +204,25 @@ def csv_text(rec: Record) -> str:
                 int(rec.dropout[i, 0]),
                 int(rec.dropout[i, 1]),
             ]
+            + extra[i]
         )
     return out.getvalue()
 
 
-def runs_zip(results: dict[str, MethodRun]) -> bytes:
-    """Every method's CSV in one zip archive (the web page's download)."""
+def _csv_name(m: str, course: int) -> str:
+    return f"{m}.csv" if course == 0 else f"{m}_course{course + 1}.csv"
+
+
+def runs_zip(
+    courses: list[dict[str, MethodRun]], placements: list[dict[str, Placement]] | None = None
+) -> bytes:
+    """Every method's CSV of every course in one zip archive (the web page's download)."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
-        for m, run in results.items():
-            z.writestr(f"{m}.csv", csv_text(run.record))
+        for i, results in enumerate(courses):
+            pl = placements[i] if placements else {}
+            for m, run in results.items():
+                z.writestr(_csv_name(m, i), csv_text(run.record, pl.get(m)))
     return buf.getvalue()
 
 
@@ -203,13 +259,19 @@ def plot_errors(path: Path, results: dict[str, MethodRun]) -> None:
     plt.close(fig)
 
 
-def write_report(out: Path, prep: Prepared, results: dict[str, MethodRun]) -> dict[str, Any]:
-    """summary.json, <method>.csv and errors.png in out; returns the summary."""
+def write_report(
+    out: Path, prep: Prepared, results: dict[str, MethodRun], more: Courses | None = None
+) -> dict[str, Any]:
+    """summary.json, <method>.csv (and <method>_course<N>.csv for a ply's further courses) and
+    errors.png in out; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize(prep, results)
+    courses = [(prep, results), *(more or [])]
+    placements = [method_placements(p, r) for p, r in courses]
+    summary = summarize(prep, results, more, placements=placements)
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=True))
-    for m, run in results.items():
-        (out / f"{m}.csv").write_text(csv_text(run.record))
+    for i, (_, runs) in enumerate(courses):
+        for m, run in runs.items():
+            (out / _csv_name(m, i)).write_text(csv_text(run.record, placements[i].get(m)))
     plot_errors(out / "errors.png", results)
     return summary
 
@@ -260,4 +322,26 @@ def results_table(summary: dict[str, Any]) -> str:
         rel = d["relative"]
         cols = [" ".join(f"{rel[k][a]:8.3f}" for a in AXES[:3]) for k in ("steady", "mae", "rmse")]
         lines.append(f"{m:8s} {cols[0]}   {cols[1]}   {cols[2]}")
+    placed = {m: d["placement"] for m, d in summary["methods"].items() if d.get("placement")}
+    if placed:
+        lines.append(
+            "method    placement: within tolerance   lateral max   normal max   "
+            "lift-off / into part     (tow as laid)"
+        )
+        for m, p in placed.items():
+            lines.append(
+                f"{m:8s}   {p['within_tolerance_pct']:8.1f} %   {p['lateral_mm']['max_abs']:9.3f} mm"
+                f"   {p['normal_mm']['max_abs']:8.3f} mm   {p['lift_off_pct']:5.1f} % / "
+                f"{p['into_part_pct']:5.1f} %"
+            )
+    plies = {m: d["ply"] for m, d in summary["methods"].items() if d.get("ply")}
+    if plies:
+        lines.append(
+            "method    ply: courses   max gap   max overlap   within gap/overlap tolerance"
+        )
+        for m, p in plies.items():
+            lines.append(
+                f"{m:8s}   {p['courses']:7d}   {p['max_gap_mm']:7.3f} mm   "
+                f"{p['max_overlap_mm']:7.3f} mm   {p['within_gap_overlap_pct']:6.1f} %"
+            )
     return "\n".join(lines)

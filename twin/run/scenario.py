@@ -17,6 +17,7 @@ from twin.model.errors import ScenarioError, shown
 from twin.model.injection import ARM_ERROR_MM, CALIB_SHIFT_MM, CALIB_TURN_DEG
 from twin.model.ranges import NumberRange
 from twin.model.timing import LATENCY_MS_RANGE, TIMING_PROFILES, TimingProfile
+from twin.model.tow import TowSpec
 from twin.run.loop import HOLD_RANGE, SETTLE_RANGE
 from twin.sensing.sensor import DROPOUT_RANGE, NOISE_SCALE_RANGE
 
@@ -30,6 +31,7 @@ __all__ = [
     "MANDREL_UNITS",
     "SPEED_RANGE",
     "DEFAULT_TIMING",
+    "PLY_RANGE",
 ]
 
 SEED_RANGE = NumberRange(0, 2**32 - 1, integer=True)
@@ -42,6 +44,8 @@ MANDREL_UNITS = ("mm", "m")
 """Length units a mandrel file may be in."""
 SPEED_RANGE = NumberRange(1.0, 100.0, "mm/s")
 """Accepted course speed of built-in and section courses (100 mm/s: the trajectory limit)."""
+PLY_RANGE = NumberRange(1, 20, "courses", integer=True)
+"""Courses of a ply (design.md §8)."""
 DEFAULT_TIMING = "cell"
 """The timing profile of a scenario that names none: a real cell's (design.md §5)."""
 
@@ -77,6 +81,10 @@ class Scenario:
     commissioning would measure it); set it apart to study a wrong setting."""
     speed_mm_s: float | None = _ranged(None, SPEED_RANGE)
     """Course speed of a built-in or section course [mm/s] (None: the course's own, 20 mm/s)."""
+    tow: TowSpec = field(default_factory=TowSpec)
+    """Tow, roller and placement tolerances."""
+    ply: int = _ranged(1, PLY_RANGE)
+    """Courses laid side by side, each one tow width across from the last (1: one course)."""
     dropout: float = _ranged(0.0, DROPOUT_RANGE)
     """Probability of losing an object's measurement per sample [-]."""
     seed: int = _ranged(0, SEED_RANGE)
@@ -116,6 +124,10 @@ class Scenario:
             )
         if not isinstance(self.gains, Gains):
             raise ScenarioError("gains", f"gains must be a Gains, got {type(self.gains).__name__}")
+        if self.ply > 1 and self.mandrel in ("", "none"):
+            raise ScenarioError("ply", "ply: a ply is laid on a mandrel; choose one (or ply 1)")
+        if not isinstance(self.tow, TowSpec):
+            raise ScenarioError("tow", f"tow must be a TowSpec, got {type(self.tow).__name__}")
         if not isinstance(self.timing, TimingProfile):
             raise ScenarioError(
                 "timing", f"timing must be a TimingProfile, got {type(self.timing).__name__}"

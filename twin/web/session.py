@@ -459,7 +459,7 @@ class Session:
         self.summary = summarize(self.prep, results)
         self.downloads = {
             "summary.json": json.dumps(self.summary, indent=1).encode(),
-            "runs.zip": runs_zip(results),
+            "runs.zip": runs_zip([results]),
         }
         self.status = f"finished: t = {self.sim_time:.2f} s; results below"
 

@@ -1,0 +1,195 @@
+"""The mandrel's surface as a query: exact closest points, signed distances and normals on a mesh.
+
+``Surface(mesh).closest(points)`` returns, for each query point, the nearest point of the triangle
+mesh (exact, not a vertex or a sampled approximation), the face it lies on, the signed distance
+(positive outside the part, negative inside) and the face's outward normal. Placement metrics and
+ply offsets (design.md §10, §8) both stand on it.
+
+How it stays exact and fast without a spatial index package: the mesh's triangles are first split,
+without changing the surface, until no edge is longer than ``max_edge_m``; then for a query point the
+nearest *vertex* gives an upper bound d0 on the distance, and only faces whose centroid lies within
+d0 + r (r the largest distance from a face's centroid to its corners) can hold a closer point. Those
+candidates get the exact point-triangle closest point (the seven Voronoi regions of a triangle,
+vectorised). Meshes made of long thin triangles, as CAD exports of prisms are, would otherwise
+make every face a candidate.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from twin.model.errors import MeshError
+
+__all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
+
+Vec = NDArray[np.float64]
+MAX_EDGE_M = 0.01
+"""Longest edge of the query mesh [m] (the surface is unchanged; only the candidate search uses it)."""
+_CHUNK = 200_000
+"""Point-triangle pairs evaluated per numpy batch (bounds the memory of one batch)."""
+
+
+class Closest(NamedTuple):
+    """The surface's answer for N query points."""
+
+    points: Vec
+    """(N, 3) nearest points of the surface [m]."""
+    distance: Vec
+    """(N,) signed distance [m]: positive outside the part, negative inside."""
+    normal: Vec
+    """(N, 3) outward unit normal of the face each nearest point lies on."""
+    face: NDArray[np.int_]
+    """(N,) that face's index in the query mesh."""
+
+
+def closest_on_triangles(p: Vec, a: Vec, b: Vec, c: Vec) -> Vec:
+    """(M, 3) the closest point of each triangle (a, b, c) to the point p (rows paired) [m].
+
+    The point's projection is sorted into the triangle's Voronoi regions: a corner, an edge or the
+    face itself, and the closest point is taken in that region (C. Ericson's formulation).
+    """
+    ab, ac, ap = b - a, c - a, p - a
+    d1 = np.einsum("ij,ij->i", ab, ap)
+    d2 = np.einsum("ij,ij->i", ac, ap)
+    bp = p - b
+    d3 = np.einsum("ij,ij->i", ab, bp)
+    d4 = np.einsum("ij,ij->i", ac, bp)
+    cp = p - c
+    d5 = np.einsum("ij,ij->i", ab, cp)
+    d6 = np.einsum("ij,ij->i", ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    out = np.empty_like(p)
+    done = np.zeros(len(p), bool)
+
+    def take(mask: NDArray[np.bool_], value: Vec) -> None:
+        m = mask & ~done
+        out[m] = value[m]
+        done[m] = True
+
+    take((d1 <= 0) & (d2 <= 0), a)  # corner a
+    take((d3 >= 0) & (d4 <= d3), b)  # corner b
+    take((d6 >= 0) & (d5 <= d6), c)  # corner c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = d1 / (d1 - d3)
+        take((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + v[:, None] * ab)  # edge ab
+        w = d2 / (d2 - d6)
+        take((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + w[:, None] * ac)  # edge ac
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        take((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b + w[:, None] * (c - b))  # edge bc
+        denom = 1.0 / (va + vb + vc)
+        v, w = vb * denom, vc * denom
+    inside = a + v[:, None] * ab + w[:, None] * ac  # the face itself
+    rest = ~done
+    out[rest] = inside[rest]
+    return out
+
+
+def _split_long_edges(tri: Vec, max_edge: float) -> Vec:
+    """(F', 3, 3) the triangles (F, 3, 3), each halved across its longest edge until no edge is
+    longer than max_edge: the same surface, with children of the same orientation. Halving only
+    the longest edge keeps a long thin face (a CAD prism's side) to a few dozen children, where
+    halving every edge would make thousands of slivers."""
+    done = []
+    while len(tri):
+        e = np.stack(
+            [
+                np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1),
+                np.linalg.norm(tri[:, 2] - tri[:, 1], axis=1),
+                np.linalg.norm(tri[:, 0] - tri[:, 2], axis=1),
+            ],
+            axis=1,
+        )
+        longest = np.argmax(e, axis=1)
+        big = e[np.arange(len(tri)), longest] > max_edge
+        done.append(tri[~big])
+        tri, k = tri[big], longest[big]
+        # Rotate each triangle so its longest edge is (0, 1), then split that edge at its middle.
+        idx = (np.arange(3)[None, :] + k[:, None]) % 3
+        t = np.take_along_axis(tri, idx[:, :, None], axis=1)
+        mid = 0.5 * (t[:, 0] + t[:, 1])
+        tri = np.concatenate(
+            [np.stack([t[:, 0], mid, t[:, 2]], 1), np.stack([mid, t[:, 1], t[:, 2]], 1)]
+        )
+    return np.concatenate(done)
+
+
+class Surface:
+    """A mandrel's surface in F_ref [m], ready for closest-point queries."""
+
+    def __init__(self, mesh: trimesh.Trimesh, max_edge_m: float = MAX_EDGE_M) -> None:
+        if mesh.is_empty or len(mesh.faces) == 0:
+            raise MeshError("surface: the mesh has no faces")
+        tri = _split_long_edges(
+            np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)], max_edge_m
+        )
+        self.vertices = tri.reshape(-1, 3)
+        self.faces = np.arange(len(self.vertices)).reshape(-1, 3)
+        self._a, self._b, self._c = tri[:, 0], tri[:, 1], tri[:, 2]
+        n = np.cross(self._b - self._a, self._c - self._a)
+        norm = np.linalg.norm(n, axis=1)
+        keep = norm > 1e-18
+        n[keep] /= norm[keep, None]
+        self.face_normals = n
+        """(F, 3) outward unit normals (trimesh's winding), zero for degenerate faces."""
+        centroid = tri.mean(axis=1)
+        self._reach = float(np.max(np.linalg.norm(tri - centroid[:, None, :], axis=2)))
+        self._centroids = cKDTree(centroid)
+        self._vertex_tree = cKDTree(self.vertices)
+
+    def closest(self, points: ArrayLike) -> Closest:
+        """The nearest surface point to each of the (N, 3) points [m], with its signed distance."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        d0, _ = self._vertex_tree.query(p)
+        cand = self._centroids.query_ball_point(p, d0 + self._reach + 1e-12)
+        sizes = np.fromiter((len(c) for c in cand), int, len(cand))
+        owner = np.repeat(np.arange(len(p)), sizes)
+        faces = (
+            np.concatenate([np.asarray(c, int) for c in cand]) if len(cand) else np.zeros(0, int)
+        )
+        d = np.empty(len(faces))
+        side = np.empty(len(faces))
+        q = np.empty((len(faces), 3))
+        for lo in range(0, len(faces), _CHUNK):
+            sl = slice(lo, lo + _CHUNK)
+            o, fc = owner[sl], faces[sl]
+            q[sl] = closest_on_triangles(p[o], self._a[fc], self._b[fc], self._c[fc])
+            diff = p[o] - q[sl]
+            d[sl] = np.linalg.norm(diff, axis=1)
+            side[sl] = np.einsum("ij,ij->i", diff, self.face_normals[fc])
+        # The nearest candidate per point (candidates of one point are contiguous).
+        order = np.lexsort((d, owner))
+        first = np.ones(len(order), bool)
+        first[1:] = owner[order][1:] != owner[order][:-1]
+        pick = order[first]
+        best_d = d[pick]
+        best_pt = q[pick]
+        best_f = faces[pick]
+        # Inside or outside: on a corner or an edge several faces share the nearest point, and one
+        # face's side can be wrong where the surface folds; the sum over the faces that tie says.
+        tied = d <= best_d[owner] + 1e-12
+        sides = np.bincount(owner[tied], weights=side[tied], minlength=len(p))
+        sign = np.where(sides < 0, -1.0, 1.0)
+        n = self.face_normals[best_f]
+        return Closest(best_pt, sign * best_d, n, best_f)
+
+
+_CACHE: dict[int, tuple[trimesh.Trimesh, Surface]] = {}
+
+
+def surface_of(mesh: trimesh.Trimesh) -> Surface:
+    """The Surface of a mesh, built once per mesh object (the few most recent are kept)."""
+    hit = _CACHE.get(id(mesh))
+    if hit is not None and hit[0] is mesh:
+        return hit[1]
+    surface = Surface(mesh)
+    if len(_CACHE) >= 4:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[id(mesh)] = (mesh, surface)
+    return surface

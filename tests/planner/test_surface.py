@@ -1,0 +1,61 @@
+"""planner/surface.py: exact closest points and signed distances on triangle meshes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from planner.surface import Surface, closest_on_triangles, surface_of
+from twin.model.errors import MeshError
+
+
+def _brute(mesh: trimesh.Trimesh, p: np.ndarray) -> np.ndarray:
+    tri = mesh.vertices[mesh.faces]
+    out = []
+    for q in p:
+        c = closest_on_triangles(np.repeat(q[None], len(tri), 0), tri[:, 0], tri[:, 1], tri[:, 2])
+        out.append(np.linalg.norm(c - q, axis=1).min())
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    "mesh",
+    [
+        trimesh.creation.cylinder(radius=0.05, height=0.2, sections=12),
+        trimesh.creation.box(extents=(0.3, 0.02, 0.01)),  # long thin faces
+        trimesh.creation.icosphere(subdivisions=2, radius=0.08),
+    ],
+)
+def test_distances_equal_a_brute_force_search_over_every_face(mesh: trimesh.Trimesh) -> None:
+    """For 200 random points the distance is the smallest over all faces, to 1e-12 m."""
+    p = np.random.default_rng(1).uniform(-0.2, 0.2, (200, 3))
+    got = Surface(mesh).closest(p)
+    np.testing.assert_allclose(np.abs(got.distance), _brute(mesh, p), atol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(got.points - p, axis=1), np.abs(got.distance), atol=1e-12
+    )
+
+
+def test_inside_is_negative_and_outside_positive() -> None:
+    """Points inside a box have negative distance, outside positive, each the gap to the nearest face."""
+    s = Surface(trimesh.creation.box(extents=(0.2, 0.2, 0.2)))
+    got = s.closest(np.array([[0.0, 0.0, 0.05], [0.0, 0.0, 0.15], [0.12, 0.13, 0.0]]))
+    np.testing.assert_allclose(got.distance, [-0.05, 0.05, np.hypot(0.02, 0.03)], atol=1e-12)
+    np.testing.assert_allclose(got.normal[1], [0, 0, 1], atol=1e-12)
+
+
+def test_a_point_on_the_surface_is_its_own_closest_point() -> None:
+    """The vertices of a sphere mesh are at distance 0 and their own nearest points."""
+    m = trimesh.creation.icosphere(subdivisions=2, radius=0.08)
+    got = Surface(m).closest(m.vertices)
+    np.testing.assert_allclose(got.points, m.vertices, atol=1e-12)
+    np.testing.assert_allclose(got.distance, 0.0, atol=1e-12)
+
+
+def test_an_empty_mesh_is_refused_and_surfaces_are_cached_per_mesh() -> None:
+    """An empty mesh raises MeshError; surface_of builds one Surface per mesh object."""
+    with pytest.raises(MeshError, match="no faces"):
+        Surface(trimesh.Trimesh())
+    m = trimesh.creation.box()
+    assert surface_of(m) is surface_of(m)
