@@ -38,13 +38,13 @@ def test_leader_uses_encoders_before_the_first_measurement(cell: Cell) -> None:
 
 
 def test_an_unreachable_set_point_holds_the_last_reachable_one(cell: Cell) -> None:
-    """A set-point 0.2 m above the workspace (a diverging SOTS can ask for it) is not an error:
+    """A set-point 0.3 m above home, out of the workspace (a diverging SOTS asks for such), is not an error:
     the PD keeps aiming at the last reachable set-point."""
     lr = cell.leader
     pd = LeaderPD(lr, G)
     p_ok = lr.home_pose + [0, 0, 0.01, 0, 0, 0]
     q = rss_ik(lr, lr.home_pose)
     pd.step(p_ok, 0.0, lr.home_pose, q, 0.0)
-    c = pd.step(lr.home_pose + [0, 0, 0.2, 0, 0, 0], 0.0, lr.home_pose, q, 0.0)
+    c = pd.step(lr.home_pose + [0, 0, 0.3, 0, 0, 0], 0.0, lr.home_pose, q, 0.0)
     e = rss_ik(lr, p_ok) - q
     np.testing.assert_allclose(c.u_cranks, G.k_p1 * e, atol=1e-12)
