@@ -2,8 +2,9 @@
 
 Builds the twin in this process (as app.py does), opens it in Debian's Chromium at 1400 x 900 and
 writes docs/first_screen.png (the page as it opens), docs/compare_finished.png (Compare run to the
-end at full speed, results in view) and docs/plan_preview.png (the Y course's plan preview,
-posed at mid-course).
+end at full speed, results in view), docs/plan_preview.png (the Y course's plan preview,
+posed at mid-course) and docs/ply_laid.png (a 3-course ply laid by the published PBLF, the
+camera close on the part). ``python -m docs.take_screenshots ply`` takes the last one only.
 """
 
 from __future__ import annotations
@@ -28,8 +29,33 @@ def _fold(page: Any, folder: str) -> None:
     time.sleep(0.5)
 
 
+def _ply_picture(page: Any, server: Any, session: Any) -> None:
+    """docs/ply_laid.png: three courses laid by PBLF, tow coloured by lateral deviation."""
+    _fold(page, "Tow and ply")
+    ply = page.get_by_label(re.compile(r"^Ply courses")).first
+    ply.fill("3")
+    ply.press("Tab")
+    page.get_by_role("button", name="Apply tow and ply (resets the run)").click()
+    page.get_by_text(re.compile(r"^status: ready: .*a ply of 3")).wait_for(timeout=180_000)
+    _choose(page, "Method", "PBLF")
+    _choose(page, "Speed", "as fast as possible")
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.get_by_text(re.compile(r"^status: finished")).wait_for(timeout=300_000)
+    snap = session.scene_snapshot()
+    T = snap.parts.stage  # F_ref in F_pb: look at the course's height on the part
+    target = T[:3, :3] @ [0.0, 0.0, 0.26] + T[:3, 3]
+    for client in server.get_clients().values():
+        # Position first (it drags look_at along), then the point to look at.
+        client.camera.position = tuple(target + [-0.30, -0.26, 0.20])
+        client.camera.look_at = tuple(target)
+    time.sleep(3)
+    page.screenshot(path=str(DOCS / "ply_laid.png"))
+
+
 def main() -> None:
-    """Write the three pictures."""
+    """Write the four pictures (the ply's alone with the argument ``ply``)."""
+    import sys
+
     from playwright.sync_api import sync_playwright
 
     import app
@@ -43,6 +69,10 @@ def main() -> None:
             page.goto(url)
             page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
             time.sleep(3)
+            if sys.argv[1:] == ["ply"]:
+                _ply_picture(page, server, session)
+                browser.close()
+                return
             page.screenshot(path=str(DOCS / "first_screen.png"))
             _choose(page, "Method", "Compare all methods")
             _choose(page, "Speed", "as fast as possible")
@@ -64,6 +94,11 @@ def main() -> None:
             session.post("preview", k)
             time.sleep(3)
             page.screenshot(path=str(DOCS / "plan_preview.png"))
+            _fold(page, "Plan preview")
+            _choose(page, "Trajectory", "semicircle")
+            page.get_by_text(re.compile(r"^status: ready: semicircle")).wait_for(timeout=120_000)
+            _fold(page, "Course and mandrel")
+            _ply_picture(page, server, session)
             browser.close()
     finally:
         session.stop()

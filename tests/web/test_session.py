@@ -67,3 +67,33 @@ def test_the_page_and_the_command_line_give_the_same_numbers() -> None:
             m.pop("wall_s"), m.pop("realtime_factor")
     assert web == cli
     assert web["scenario"]["gains"]["values"] == sc.gains.as_dict()
+
+
+def test_a_ply_runs_course_after_course_and_matches_the_command_line() -> None:
+    """With ply 2 the session lays both courses one after the other, keeps the first course's tow
+    in the scene while the second is laid, and reports the same ply figures as headless."""
+    from twin.run.ply import prepare_ply, run_ply
+
+    sc = Scenario.from_preset("paper-sim", duration_s=1.5, settle_s=0.5, hold_s=1.0, ply=2)
+    settings = Settings(scenario=sc, method="pblf_ff", speed="as fast as possible")
+    snaps: list = []  # type: ignore[type-arg]
+    s = Session(nominal_cell(), snaps.append, lambda snap: None, settings)
+    s.start()
+    try:
+        assert _wait(lambda: s.status.startswith("ready") and "ply of 2" in s.status, 180)
+        assert len(s.latest.ply_planned) == 1
+        s.post("run")
+        assert _wait(lambda: s.course_i == 1, 120)
+        assert _wait(lambda: s.summary is not None, 120)
+        web = s.summary
+        assert web is not None and not s.errors
+        tows = [x.tow for x in snaps if x.tow is not None]
+        assert tows and max(len(t.ribbons) for t in tows) == 2
+        assert s.latest.placement is not None and s.latest.placement.course == 2
+    finally:
+        s.stop()
+    preps = prepare_ply(sc)
+    runs = run_ply(preps, ("pblf_ff",), parallel=False)
+    cli = summarize(preps[0], runs[0], list(zip(preps[1:], runs[1:], strict=True)))
+    assert web["methods"]["pblf_ff"]["ply"] == cli["methods"]["pblf_ff"]["ply"]
+    assert web["methods"]["pblf_ff"]["placement"] == cli["methods"]["pblf_ff"]["placement"]

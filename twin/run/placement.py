@@ -50,6 +50,7 @@ __all__ = [
     "tolerances",
     "CourseFrame",
     "Deviations",
+    "gaps_between",
 ]
 
 Vec = NDArray[np.float64]
@@ -285,6 +286,38 @@ class PlyGaps(NamedTuple):
     """summary.json's ``ply`` of the method."""
 
 
+def gaps_between(
+    laid_a: Vec, across_a: Vec, normal_a: Vec, laid_b: Vec, normal_b: Vec, width_m: float
+) -> tuple[Vec, Vec]:
+    """Gap [mm] along course A's laid points to the tow of course B beside it (B one tow width
+    along +b of A; negative: overlap; NaN where B does not run beside A), and the nearest point
+    of B's laid centre line to each point of A (M, 3)."""
+    if len(laid_a) == 0 or len(laid_b) < 2:
+        return np.full(len(laid_a), np.nan), np.zeros_like(laid_a)
+    _, j = cKDTree(laid_b).query(laid_a)
+    # Refine on B's two segments at the nearest point.
+    best = np.full(len(laid_a), np.inf)
+    Q = np.zeros_like(laid_a)
+    for dj in (-1, 0):
+        i0 = np.clip(j + dj, 0, len(laid_b) - 2)
+        a, d = laid_b[i0], laid_b[i0 + 1] - laid_b[i0]
+        dd = np.einsum("ij,ij->i", d, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.clip(np.einsum("ij,ij->i", laid_a - a, d) / dd, 0, 1)
+        f[dd == 0] = 0
+        q = a + f[:, None] * d
+        dist = np.linalg.norm(q - laid_a, axis=1)
+        better = dist < best
+        best[better], Q[better] = dist[better], q[better]
+    off = Q - laid_a
+    across = np.einsum("ij,ij->i", off, across_a)
+    beside = np.abs(across) > 0.5 * np.linalg.norm(off, axis=1)  # B runs beside, not ahead
+    # Along the surface, not the chord: on a 25 mm tube a tow width's chord is 0.2 % short.
+    g = (np.sign(across) * arc_across(off, normal_a, normal_b[j]) - width_m) * 1e3
+    g[~beside] = np.nan
+    return g, Q
+
+
 def ply_gaps(courses: list[Placement], tow: TowSpec) -> PlyGaps:
     """Gaps and overlaps of the as-laid tow edges of neighbouring courses (course i + 1 lies one
     tow width along +b of course i)."""
@@ -292,33 +325,7 @@ def ply_gaps(courses: list[Placement], tow: TowSpec) -> PlyGaps:
     gaps: list[Vec] = []
     weights: list[Vec] = []
     for A, B in zip(courses[:-1], courses[1:], strict=True):
-        if len(A.laid_ref) == 0 or len(B.laid_ref) < 2:
-            gaps.append(np.zeros(0))
-            weights.append(np.zeros(0))
-            continue
-        tree = cKDTree(B.laid_ref)
-        _, j = tree.query(A.laid_ref)
-        # Refine on B's two segments at the nearest point.
-        best = np.full(len(A.laid_ref), np.inf)
-        Q = np.zeros_like(A.laid_ref)
-        nQ = B.normal_ref[j]
-        for dj in (-1, 0):
-            i0 = np.clip(j + dj, 0, len(B.laid_ref) - 2)
-            a, d = B.laid_ref[i0], B.laid_ref[i0 + 1] - B.laid_ref[i0]
-            dd = np.einsum("ij,ij->i", d, d)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                f = np.clip(np.einsum("ij,ij->i", A.laid_ref - a, d) / dd, 0, 1)
-            f[dd == 0] = 0
-            q = a + f[:, None] * d
-            dist = np.linalg.norm(q - A.laid_ref, axis=1)
-            better = dist < best
-            best[better], Q[better] = dist[better], q[better]
-        off = Q - A.laid_ref
-        across = np.einsum("ij,ij->i", off, A.across_ref)
-        beside = np.abs(across) > 0.5 * np.linalg.norm(off, axis=1)  # B runs beside, not ahead
-        # Along the surface, not the chord: on a 25 mm tube a tow width's chord is 0.2 % short.
-        g = (np.sign(across) * arc_across(off, A.normal_ref, nQ) - w) * 1e3
-        g[~beside] = np.nan
+        g, _ = gaps_between(A.laid_ref, A.across_ref, A.normal_ref, B.laid_ref, B.normal_ref, w)
         gaps.append(g)
         arc = A.arc_mm
         weights.append(np.gradient(arc) if len(arc) > 1 else np.ones(len(arc)))

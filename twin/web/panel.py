@@ -42,9 +42,10 @@ from twin.model.timing import (
     DriveResponse,
     TimingProfile,
 )
+from twin.model.tow import TowSpec, tow_range
 from twin.run.course import PlannedCourse
 from twin.run.loop_stability import method_stability, stability_warning
-from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, Scenario, field_range
+from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, PLY_RANGE, Scenario, field_range
 from twin.web.plain_text import one_line, plain
 from twin.web.results_view import results_markdown
 from twin.web.scene import FINDING_COLORS, CellScene
@@ -64,9 +65,29 @@ EDITED = "edited"
 """Gain preset dropdown entry for gains that match no preset."""
 CONFIRM_S = 15.0
 """A second click on Run within this time runs a plan or gains that the first click warned of."""
+TOW_FIELDS = {
+    "tow_width_mm": ("Tow width [mm]", 0.1),
+    "roller_width_mm": ("Roller width [mm]", 0.5),
+    "compaction_stroke_mm": ("Compaction stroke [mm]", 0.5),
+    "lateral_tol_mm": ("Lateral tolerance +- [mm]", 0.05),
+    "fiber_angle_tol_deg": ("Fiber angle tolerance +- [deg]", 0.5),
+    "tilt_tol_deg": ("Roller tilt tolerance +- [deg]", 0.5),
+    "gap_tol_mm": ("Gap tolerance [mm]", 0.05),
+    "overlap_tol_mm": ("Overlap tolerance [mm]", 0.05),
+}
+"""TowSpec field -> (its field's label on the page, step)."""
+COLOUR_BY = {
+    "lateral": "lateral_mm",
+    "normal (lift-off +, into the part -)": "normal_mm",
+    "fiber angle": "fiber_angle_deg",
+    "roller tilt": "tilt_deg",
+}
+"""The tow ribbon's colouring (and the placement plot's quantity) -> the deviation it shows."""
 ERROR_FIELDS = {
     "arm_error_mm": "Arm kinematic error",
     "noise_scale": "Sensor noise scale",
+    "ply": "Ply courses",
+    **{k: v[0].split(" [")[0] for k, v in TOW_FIELDS.items()},
     "latency_ms": "Measurement latency",
     "transport_ms": "Transport delay",
     **{
@@ -242,6 +263,19 @@ class Panel:
                 [(m.label, m.color) for m in METHODS.values()],
             )
             self.plot_cmp.visible = False
+            self.plot_place = gui.add_uplot(
+                tuple(np.zeros(1) for _ in range(4)),
+                (
+                    uplot.Series(label="arc length [mm]"),
+                    uplot.Series(label="lateral [mm]", stroke="#1f77b4", width=1.5),
+                    uplot.Series(label="+tolerance", stroke="#2ca02c", width=1, dash=(4.0, 4.0)),
+                    uplot.Series(label="-tolerance", stroke="#2ca02c", width=1, dash=(4.0, 4.0)),
+                ),
+                title="placement: lateral deviation along the course",
+                scales={"x": uplot.Scale(time=False)},
+                aspect=1.6,
+                padding=(18, 14, 6, 6),
+            )
         with gui.add_folder("Results"):
             self.results = gui.add_markdown("Run a course to the end to see the results.")
             self.dl_summary = gui.add_button("Download summary.json", disabled=True)
@@ -298,6 +332,21 @@ class Panel:
                 gui, "Dropout probability [-]", defaults.dropout, field_range("dropout"), 0.05
             )
             self.apply = gui.add_button("Apply errors (resets the run)")
+        with gui.add_folder("Tow and ply", expand_by_default=False):
+            self.ply = _number(gui, "Ply courses [-]", defaults.ply, PLY_RANGE, 1)
+            self.tow_fields = {
+                name: _number(gui, label, getattr(defaults.tow, name), tow_range(name), step)
+                for name, (label, step) in TOW_FIELDS.items()
+            }
+            self.apply_tow = gui.add_button("Apply tow and ply (resets the run)")
+            self.colour_by = gui.add_dropdown(
+                "Colour the tow by", list(COLOUR_BY), initial_value="lateral"
+            )
+            gui.add_markdown(
+                "The laid tow is drawn on the part, one tow wide: green within tolerance, "
+                "orange up to twice it, red beyond; a ply's gaps beyond tolerance are marked red "
+                "across them, overlaps magenta (design.md §10)."
+            )
         with gui.add_folder("Timing", expand_by_default=False):
             tm = defaults.timing
             self.timing_profile = gui.add_dropdown(
@@ -362,6 +411,8 @@ class Panel:
         self._armed_until = 0.0
         self._shown_results: object = None
         self._shown_plan: object = None
+        self._shown_ply: object = None
+        self._placement_shown: object = None
         self._shown_settings: object = None
         self._had_plots = False
         self._plan_y: tuple[np.ndarray, ...] = ()
@@ -527,6 +578,46 @@ class Panel:
             self._notify(
                 event.client, "Course cut", f"{traj.name}: {traj.duration:.1f} s; planning..."
             )
+
+        @self.apply_tow.on_click
+        def _(event: Any) -> None:
+            try:
+                with s.lock:
+                    old = s.settings.scenario
+                    tow = TowSpec(**{n: float(h.value) for n, h in self.tow_fields.items()})
+                    ply = float(self.ply.value)
+                    PLY_RANGE.check("ply", ply)
+                    new = replace(old, tow=tow, ply=int(ply))
+                    s.settings.scenario = new
+            except ScenarioError as e:
+                self._show_tow(old)
+                self._notify(
+                    event.client,
+                    "Tow refused",
+                    f"{self._field_message(e)}; nothing was applied and the fields show the "
+                    "values in use again",
+                    error=True,
+                )
+                return
+            ld = s.latest.planned
+            replan = (new.ply, new.tow.tow_width_mm) != (old.ply, old.tow.tow_width_mm)
+            if replan and ld is not None and (new.ply > 1 or old.ply > 1):
+                s.post("trajectory", ld.trajectory)  # the ply's courses are planned anew
+                what = f"a ply of {new.ply} course(s): planning..."
+            else:
+                s.post("settings", "tow applied")
+                what = "the next run is judged with these figures"
+            self._notify(
+                event.client,
+                "Tow applied",
+                f"{tow.tow_width_mm:g} mm tow, lateral +-{tow.lateral_tol_mm:g} mm, normal "
+                f"+-{tow.normal_tol_mm:g} mm, fiber +-{tow.fiber_angle_tol_deg:g} deg; {what}",
+            )
+
+        @self.colour_by.on_update
+        def _(_: Any) -> None:
+            self.scene.set_tow_colouring(COLOUR_BY[self.colour_by.value])
+            self._placement_shown = None  # the plot follows
 
         @self.apply_speed.on_click
         def _(event: Any) -> None:
@@ -770,7 +861,8 @@ class Panel:
         )
 
     def _show_settings(self, sc: Scenario) -> None:
-        """Put the scenario's values back into the error and gain fields."""
+        """Put the scenario's values back into the error, tow and gain fields."""
+        self._show_tow(sc)
         self._syncing = True
         try:
             c = np.asarray(sc.calib_error_mm_deg, dtype=float)
@@ -876,6 +968,15 @@ class Panel:
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
+        ply_key = (id(snap.planned), *(id(p) for p in snap.ply_planned))
+        if ply_key != self._shown_ply:
+            self._shown_ply = ply_key
+            courses = [] if snap.planned is None else [snap.planned, *snap.ply_planned]
+            self.scene.set_planned_tows(
+                [c.trajectory for c in courses if c.mandrel is not None],
+                snap.scenario.tow.tow_width_mm * 1e-3,
+            )
+        self._show_placement(snap)
         if snap.planned is not None:
             self._show_cursor(snap)
         if (snap.scenario, snap.method, snap.planned) != self._shown_settings:
@@ -891,6 +992,41 @@ class Panel:
             self.results.content = "Run a course to the end to see the results."
             self.dl_summary.disabled = True
             self.dl_csv.disabled = True
+
+    def _show_placement(self, snap: PanelSnapshot) -> None:
+        """The placement plot: the chosen deviation of the shown method along the course being
+        laid, with its tolerance band (cleared when nothing is placed)."""
+        pp = snap.placement
+        if pp is self._placement_shown:
+            return
+        self._placement_shown = pp
+        q = COLOUR_BY[self.colour_by.value]
+        label = next(k for k, v in COLOUR_BY.items() if v == q).split(" (")[0]
+        unit = q.rsplit("_", 1)[1]
+        if pp is None or len(pp.arc_mm) < 2:
+            self.plot_place.data = tuple(np.zeros(1) for _ in range(4))
+            return
+        v = np.nan_to_num(pp.values[q])
+        tol = pp.tolerances.get(q)
+        band = np.full(len(v), tol if tol is not None else 0.0)
+        course = f" (course {pp.course})" if pp.course > 1 or snap.ply_planned else ""
+        self.plot_place.title = f"placement: {label} [{unit}] along the course{course}"
+        self.plot_place.series = (
+            uplot.Series(label="arc length [mm]"),
+            uplot.Series(label=f"{label} [{unit}]", stroke="#1f77b4", width=1.5),
+            *self.plot_place.series[2:],
+        )
+        self.plot_place.data = (pp.arc_mm, v, band, -band)
+
+    def _show_tow(self, sc: Scenario) -> None:
+        """Put the scenario's tow and ply back into their fields."""
+        self._syncing = True
+        try:
+            self.ply.value = float(sc.ply)
+            for name, h in self.tow_fields.items():
+                h.value = float(getattr(sc.tow, name))
+        finally:
+            self._syncing = False
 
     @staticmethod
     def _scenario_markdown(snap: PanelSnapshot) -> str:
@@ -916,6 +1052,8 @@ class Panel:
             extra.append(f"dropout {sc.dropout:g}")
         if sc.noise_scale != 1.0:
             extra.append(f"noise x{sc.noise_scale:g}")
+        if sc.ply > 1:
+            extra.append(f"a ply of {sc.ply} courses")
         gains = preset_name(sc.gains) or "edited"
         course = plain(snap.planned.description, 80) if snap.planned else "loading"
         preset = f"{sc.preset}: " if sc.preset else ""

@@ -2,7 +2,8 @@
 
 Two tables of the relative error (true), positions in mm and orientations in deg, one row per
 method and statistic, method names from the registry; the reductions against Non-C with what a
-negative number means; the SOTS note only when SOTS ran. Numbers come from the same summary
+negative number means; the tow as laid and, for a ply, its gaps and overlaps; the SOTS note only
+when SOTS ran. Numbers come from the same summary
 document the download offers.
 """
 
@@ -57,6 +58,42 @@ def results_markdown(summary: dict[str, Any]) -> str:
                 for k in ("mae_position", "mae_orientation", "rmse_position", "rmse_orientation")
             )
             lines.append(f"| {METHODS[m].label} | {cells} |")
+    placed = {m: d.get("placement") for m, d in summary["methods"].items() if d.get("placement")}
+    if placed:
+        tow = summary["scenario"].get("tow", {})
+        lines += [
+            "",
+            f"**The tow as laid** ({tow.get('tow_width_mm', 0):g} mm tow; within tolerance = "
+            f"lateral within +-{tow.get('lateral_tol_mm', 0):g} mm, normal within the "
+            f"+-{tow.get('compaction_stroke_mm', 0) / 2:g} mm the stroke absorbs, fiber angle "
+            f"+-{tow.get('fiber_angle_tol_deg', 0):g} deg, tilt +-{tow.get('tilt_tol_deg', 0):g} "
+            "deg; share of the course length):",
+            "",
+            "| method | within tol. | lateral max [mm] | normal max [mm] | fiber max [deg] "
+            "| tilt max [deg] | lift-off / into part |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for m, p in placed.items():
+            lines.append(
+                f"| {METHODS[m].label} | {p['within_tolerance_pct']:.1f} % "
+                f"| {p['lateral_mm']['max_abs']:.3f} | {p['normal_mm']['max_abs']:.3f} "
+                f"| {p['fiber_angle_deg']['max_abs']:.3f} | {p['tilt_deg']['max_abs']:.3f} "
+                f"| {p['lift_off_pct']:.1f} % / {p['into_part_pct']:.1f} % |"
+            )
+    plies = {m: d.get("ply") for m, d in summary["methods"].items() if d.get("ply")}
+    if plies:
+        lines += [
+            "",
+            "**The ply** (neighbouring tows as laid; a gap is bare part, an overlap doubled tow):",
+            "",
+            "| method | courses | max gap [mm] | max overlap [mm] | within gap/overlap tol. |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for m, p in plies.items():
+            lines.append(
+                f"| {METHODS[m].label} | {p['courses']} | {p['max_gap_mm']:.3f} "
+                f"| {p['max_overlap_mm']:.3f} | {p['within_gap_overlap_pct']:.1f} % |"
+            )
     if "sots" in summary["methods"]:
         lines += [
             "",

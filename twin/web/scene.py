@@ -9,6 +9,7 @@ scene's names for the parts live here, and only here.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -16,12 +17,13 @@ import viser
 from numpy.typing import NDArray
 
 from planner.feasibility import FindingKind
+from planner.trajectory import RelativeTrajectory
 from twin.control.registry import METHODS
 from twin.model.cell import Cell
 from twin.model.frames import quat_wxyz_from_R, se3_inv
 from twin.plant.description import all_parts, sensor_bar_mesh
 from twin.plant.plant import PartPoses
-from twin.web.snapshot import LaidPath, SceneSnapshot
+from twin.web.snapshot import LaidPath, LaidTow, SceneSnapshot
 
 __all__ = ["CellScene", "FINDING_COLORS", "part_paths"]
 
@@ -149,6 +151,10 @@ class CellScene:
         self.ref = scene.add_frame("/cell/ref", show_axes=False)
         self._desired: viser.LineSegmentsHandle | None = None
         self._laid: viser.LineSegmentsHandle | None = None
+        self._tow_handles: list[Any] = []
+        self._planned_tows: viser.LineSegmentsHandle | None = None
+        self._tow_snapshot: LaidTow | None = None
+        self._tow_quantity = "lateral_mm"
         n_refl = len(cell.head.reflectors) + len(cell.leader.reflectors)
         self._refl = scene.add_point_cloud(
             "/cell/reflectors",
@@ -194,6 +200,109 @@ class CellScene:
         ).astype(np.uint8)
         self._laid = self.server.scene.add_line_segments(
             "/cell/ref/laid", seg, np.repeat(col[:, None, :], 2, axis=1), thickness=0.003
+        )
+
+    def set_tow_colouring(self, quantity: str) -> None:
+        """Colour the laid tow by this deviation (a ``QUANTITIES`` name) from now on."""
+        self._tow_quantity = quantity
+        self.set_tow(self._tow_snapshot)
+
+    def set_tow(self, tow: LaidTow | None) -> None:
+        """The laid tow: a ribbon one tow wide on the part per course, coloured by the chosen
+        deviation against its tolerance (green within, orange up to twice, red beyond), and a
+        ply's gaps (red) and overlaps (magenta) beyond tolerance marked across them."""
+        self._tow_snapshot = tow
+        for h in self._tow_handles:
+            h.remove()
+        self._tow_handles = []
+        if tow is None:
+            return
+        q = self._tow_quantity
+        tol = tow.tolerances.get(q, 1.0)
+        half = 0.5 * tow.width_m
+        classes: dict[int, tuple[list[Vec], list[Vec]]] = {0: ([], []), 1: ([], []), 2: ([], [])}
+        for rib in tow.ribbons:
+            P, b, n = rib.laid_ref, rib.across_ref, rib.normal_ref
+            if len(P) < 2:
+                continue
+            lift = P + 4e-4 * n  # just above the part, so the mandrel does not hide it
+            verts = np.concatenate([lift - half * b, lift + half * b])  # left edge, right edge
+            m = len(P)
+            ratio = np.abs(np.nan_to_num(rib.values[q], nan=np.inf)) / tol
+            cls = np.where(ratio <= 1.0, 0, np.where(ratio <= 2.0, 1, 2))[:-1]
+            i = np.arange(m - 1)
+            quads = np.stack(
+                [
+                    np.stack([i, i + 1, m + i + 1], 1),
+                    np.stack([i, m + i + 1, m + i], 1),
+                ],
+                1,
+            )  # (m - 1, 2, 3)
+            for c in (0, 1, 2):
+                sel = quads[cls == c].reshape(-1, 3)
+                if len(sel):
+                    classes[c][0].append(verts)
+                    classes[c][1].append(sel)
+        colours = {0: (40, 180, 60), 1: (240, 150, 30), 2: (225, 40, 40)}
+        for c, (vs, fs) in classes.items():
+            if not vs:
+                continue
+            base, all_v, all_f = 0, [], []
+            for v, f in zip(vs, fs, strict=True):
+                all_v.append(v)
+                all_f.append(f + base)
+                base += len(v)
+            self._tow_handles.append(
+                self.server.scene.add_mesh_simple(
+                    f"/cell/ref/tow/{c}",
+                    np.concatenate(all_v).astype(np.float32),
+                    np.concatenate(all_f).astype(np.uint32),
+                    color=colours[c],
+                    side="double",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+            )
+        marks = tow.marks
+        if marks is not None and len(marks.start_ref):
+            seg = np.stack([marks.start_ref, marks.end_ref], axis=1).astype(np.float32)
+            col = np.where(marks.gap[:, None], [225, 30, 30], [200, 40, 200]).astype(np.uint8)
+            self._tow_handles.append(
+                self.server.scene.add_line_segments(
+                    "/cell/ref/tow/marks",
+                    seg,
+                    np.repeat(col[:, None, :], 2, axis=1),
+                    thickness=0.003,
+                )
+            )
+
+    def set_planned_tows(self, courses: list[RelativeTrajectory], width_m: float) -> None:
+        """The planned tows' edges on the part (light blue), one pair per course of the ply:
+        where the tows should land, before anything is laid."""
+        if self._planned_tows is not None:
+            self._planned_tows.remove()
+            self._planned_tows = None
+        segs = []
+        for traj in courses:
+            R = traj.rotations().as_matrix()
+            n = -R[:, :, 2]
+            t = np.gradient(traj.positions, axis=0)
+            t -= np.einsum("ij,ij->i", t, n)[:, None] * n
+            norm = np.linalg.norm(t, axis=1)
+            keep = norm > 1e-12
+            if keep.sum() < 2:
+                continue
+            P, n, t = traj.positions[keep], n[keep], t[keep] / norm[keep, None]
+            b = np.cross(n, t)
+            for side in (-0.5, 0.5):
+                e = P + side * width_m * b + 3e-4 * n
+                segs.append(np.stack([e[:-1], e[1:]], axis=1))
+        if not segs:
+            return
+        seg = np.concatenate(segs).astype(np.float32)
+        col = np.tile(np.array([120, 170, 255], np.uint8), (len(seg), 2, 1))
+        self._planned_tows = self.server.scene.add_line_segments(
+            "/cell/ref/planned_tows", seg, col, thickness=0.0012
         )
 
     def _update_reflectors(self, snap: SceneSnapshot) -> None:
@@ -279,4 +388,6 @@ class CellScene:
             self.update_ghosts(snap.ghosts)
             if snap.laid_version != self._laid_version:
                 self._laid_version = snap.laid_version
-                self.set_laid_path(snap.laid)
+                # With a part, the tow on it tells more than the tip's path: show one of them.
+                self.set_laid_path(snap.laid if snap.tow is None else None)
+                self.set_tow(snap.tow)

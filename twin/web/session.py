@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from planner.mandrels import Mandrel
+from planner.ply import ply_courses
+from planner.surface import surface_of
 from planner.trajectory import RelativeTrajectory
 from twin.control.registry import METHOD_KEYS
 from twin.model.cell import Cell
@@ -43,10 +45,20 @@ from twin.run.course import (
 from twin.run.experiment import MethodRun
 from twin.run.loop import ClosedLoop, Record, Sample
 from twin.run.phases import COURSE
-from twin.run.report import runs_zip, summarize
+from twin.run.placement import QUANTITIES, CourseFrame, Deviations, gaps_between, tolerances
+from twin.run.report import method_placements, runs_zip, summarize
 from twin.run.scenario import DEFAULT_TIMING, Scenario
 from twin.sensing.sensor import OBJECTS
-from twin.web.snapshot import LaidPath, PanelSnapshot, PlotData, SceneSnapshot
+from twin.web.snapshot import (
+    GapMarks,
+    LaidPath,
+    LaidTow,
+    PanelSnapshot,
+    PlacementPlot,
+    PlotData,
+    SceneSnapshot,
+    TowRibbon,
+)
 
 __all__ = ["COMPARE", "Settings", "Session", "SPEEDS", "PlanJob"]
 
@@ -89,6 +101,8 @@ class PlanJob:
         """How far into that stage [0, 1]."""
         self.result: PlannedCourse | None = None
         """The planned course, once done."""
+        self.ply: list[PlannedCourse] = []
+        """A ply's further courses, planned (empty for ply 1), once done."""
         self.error: str | None = None
         """Why it failed (a domain error's message), once done."""
         self.done = threading.Event()
@@ -124,7 +138,24 @@ class PlanJob:
             traj = self._traj if self._traj is not None else scenario_trajectory(self._sc)
             course = Course(traj, mandrel, warnings)
             self._progress("arm path", 0.0)
-            self.result = plan_course(self._cell, course, preview=True, progress=self._progress)
+            first = plan_course(self._cell, course, preview=True, progress=self._progress)
+            n = self._sc.ply
+            if n > 1 and mandrel is not None:
+                self._progress(f"ply: offsetting {n - 1} course(s)", 0.0)
+                trajs = ply_courses(
+                    traj, surface_of(mandrel.mesh), n, self._sc.tow.tow_width_mm * 1e-3
+                )
+                for i, t in enumerate(trajs[1:], start=2):
+
+                    def step(stage: str, f: float, i: int = i) -> None:
+                        self._progress(f"ply course {i} of {n}: {stage}", f)
+
+                    self.ply.append(
+                        plan_course(self._cell, Course(t, mandrel, warnings), progress=step)
+                    )
+            if mandrel is not None:
+                surface_of(mandrel.mesh)  # built here, not on the simulation thread at Reset
+            self.result = first
         except _SupersededError:
             pass
         except TwinError as e:
@@ -179,6 +210,19 @@ class Session:
         self.planning: PlanJob | None = None
         """The course being loaded and planned (None: none)."""
         self.prep: Prepared | None = None
+        self.ply_planned: list[PlannedCourse] = []
+        """A ply's further courses (empty: one course)."""
+        self.course_i = 0
+        """The course of the ply being laid (0: the first)."""
+        self.done_courses: list[tuple[Prepared, dict[str, MethodRun]]] = []
+        """The ply's courses laid so far, with every method's record."""
+        self._frame: CourseFrame | None = None
+        self._ribbons_done: list[TowRibbon] = []
+        self._marks: GapMarks | None = None
+        self._devs: list[Deviations] = []
+        self._devs_n = 0
+        self._tow_method: str | None = None
+        self._tow: LaidTow | None = None
         self.loops: dict[str, ClosedLoop] = {}
         self.samples: dict[str, list[Sample]] = {}
         self.running = False
@@ -289,6 +333,8 @@ class Session:
             self.running,
             self.preview_k,
             self.playing_plan,
+            tuple(self.ply_planned),
+            self.placement_plot(),
         )
 
     def _publish_panel(self) -> None:
@@ -406,6 +452,7 @@ class Session:
         self.planning = None
         if job.result is not None:
             self.planned = job.result
+            self.ply_planned = list(job.ply)
             self._reset()
         else:
             keep = f"; still loaded: {self.planned.description}" if self.planned else ""
@@ -416,6 +463,11 @@ class Session:
             loop.close()
         self.loops = {}
 
+    @property
+    def n_courses(self) -> int:
+        """Courses of the ply that runs (1: a single course)."""
+        return 1 + len(self.ply_planned)
+
     def _reset(self) -> None:
         self._close_loops()
         self.samples = {}
@@ -423,45 +475,92 @@ class Session:
         self._previewed = False
         self.summary = None
         self.downloads = {}
+        self.course_i = 0
+        self.done_courses = []
+        self._ribbons_done = []
+        self._marks = None
         self._set_laid(None)
         if self.planned is None:
             return
         with self.lock:
             st = self.settings
-            methods = METHOD_KEYS if st.method == COMPARE else (st.method,)
-            sc = replace(st.scenario, methods=methods)
             self._built = (st.scenario, st.method)
+        if self._build_course(0):
+            ply = f" (a ply of {self.n_courses} courses)" if self.n_courses > 1 else ""
+            self.status = f"ready: {self.planned.description}{ply}"
+
+    def _build_course(self, i: int) -> bool:
+        """Fresh loops for course i of the ply; False (and the reason in the status) if the
+        course cannot run."""
+        self._close_loops()
+        self.samples = {}
+        planned = self.planned if i == 0 else self.ply_planned[i - 1]
+        assert planned is not None
+        sc_built, method = self._built
+        methods = METHOD_KEYS if method == COMPARE else (method,)
+        sc = replace(sc_built, methods=methods)
         try:
-            self.prep = prepare(sc, self.planned, self.cell)
+            self.prep = prepare(sc, planned, self.cell)
             for m in sc.methods:
                 self.loops[m] = build_loop(self.prep, m)
                 self.samples[m] = []
         except TwinError as e:
             self._close_loops()
             self.prep = None
-            self.status = f"cannot run this course: {e}"
-            return
-        self.status = f"ready: {self.planned.description}"
+            where = f"course {i + 1} of the ply: " if i else ""
+            self.status = f"cannot run this course: {where}{e}"
+            return False
+        self.course_i = i
+        mandrel = planned.mandrel
+        self._frame = None
+        if mandrel is not None:
+            desired = planned.trajectory.poses[: self.prep.course_samples]
+            self._frame = CourseFrame(desired, surface_of(mandrel.mesh), sc.tow, CONTROL_DT)
+        self._devs, self._devs_n = [], 0
+        return True
 
     def _step_all(self) -> None:
         for m, loop in self.loops.items():
             if not loop.done:
                 self.samples[m].append(loop.step())
-        self.finished = bool(self.loops) and all(loop.done for loop in self.loops.values())
+        done = bool(self.loops) and all(loop.done for loop in self.loops.values())
+        if done and self.course_i < self.n_courses - 1:
+            self._next_course()
+            return
+        self.finished = done
         n = len(self.samples.get(self.shown, []))
         total = self.loops[self.shown].n_total if self.shown in self.loops else 0
-        self.status = f"running: t = {self.sim_time:.2f} s, sample {n} of {total}"
+        course = f"course {self.course_i + 1} of {self.n_courses}, " if self.n_courses > 1 else ""
+        self.status = f"running: {course}t = {self.sim_time:.2f} s, sample {n} of {total}"
+
+    def _course_results(self) -> dict[str, MethodRun]:
+        # Wall time means nothing when the page paces the run: None.
+        return {m: MethodRun(Record.from_samples(s), None) for m, s in self.samples.items()}
+
+    def _next_course(self) -> None:
+        """Keep the course just laid and start the next one of the ply."""
+        assert self.prep is not None
+        self._update_laid(force=True)  # this course's tow in full, before it joins the done ones
+        self.done_courses.append((self.prep, self._course_results()))
+        if self._tow is not None and self._tow.ribbons:
+            self._ribbons_done = list(self._tow.ribbons)
+            self._update_marks()
+        if not self._build_course(self.course_i + 1):
+            self.running = False
+            self.finished = False
 
     def _finish(self) -> None:
         assert self.prep is not None
-        # Wall time means nothing when the page paces the run: None.
-        results = {m: MethodRun(Record.from_samples(s), None) for m, s in self.samples.items()}
-        self.summary = summarize(self.prep, results)
+        courses = [*self.done_courses, (self.prep, self._course_results())]
+        placements = [method_placements(p, r) for p, r in courses]
+        (prep0, results0), more = courses[0], courses[1:]
+        self.summary = summarize(prep0, results0, more, placements=placements)
         self.downloads = {
             "summary.json": json.dumps(self.summary, indent=1).encode(),
-            "runs.zip": runs_zip([results]),
+            "runs.zip": runs_zip([r for _, r in courses], placements),
         }
-        self.status = f"finished: t = {self.sim_time:.2f} s; results below"
+        ply = f" ({self.n_courses} courses)" if self.n_courses > 1 else ""
+        self.status = f"finished: t = {self.sim_time:.2f} s{ply}; results below"
 
     def _play_plan_step(self) -> None:
         """Advance the plan preview by one sample (paced at real time)."""
@@ -500,18 +599,102 @@ class Session:
     # ------------------------------------------------------------------ snapshots
     def _set_laid(self, laid: LaidPath | None) -> None:
         self._laid = laid
+        if laid is None and not self.done_courses:
+            self._tow = None
+            self._tow_method = None
         self._laid_version += 1
         self._laid_n = -1 if laid is None else self._laid_n
 
-    def _update_laid(self) -> None:
+    def _ribbon(self, frame: CourseFrame, devs: list[Deviations]) -> TowRibbon | None:
+        if not devs:
+            return None
+        return TowRibbon(
+            np.concatenate([d.laid_ref for d in devs]),
+            np.concatenate([d.across_ref for d in devs]),
+            np.concatenate([d.normal_ref for d in devs]),
+            {q: np.concatenate([d.values[q] for d in devs]) for q in QUANTITIES},
+        )
+
+    def _redo_done_ribbons(self) -> None:
+        """The finished courses' ribbons for the method now shown (Compare's choice changed)."""
+        self._ribbons_done = []
+        for prep, results in self.done_courses:
+            run = results.get(self.shown)
+            mandrel = prep.planned.mandrel
+            if run is None or mandrel is None:
+                continue
+            rec = run.record
+            k = np.flatnonzero(rec.phase == COURSE)
+            frame = CourseFrame(
+                prep.planned.trajectory.poses[: prep.course_samples],
+                surface_of(mandrel.mesh),
+                prep.scenario.tow,
+                CONTROL_DT,
+            )
+            rib = self._ribbon(frame, [frame.deviations(np.arange(len(k)), rec.p_rs_true[k])])
+            if rib is not None:
+                self._ribbons_done.append(rib)
+        self._update_marks()
+
+    def _update_marks(self) -> None:
+        """Gaps and overlaps beyond tolerance between the finished neighbouring courses."""
+        sc = self._built[0]
+        w = sc.tow.tow_width_mm * 1e-3
+        starts, ends, gap = [], [], []
+        for A, B in zip(self._ribbons_done[:-1], self._ribbons_done[1:], strict=False):
+            g, Q = gaps_between(A.laid_ref, A.across_ref, A.normal_ref, B.laid_ref, B.normal_ref, w)
+            bad = np.isfinite(g) & ((g > sc.tow.gap_tol_mm) | (g < -sc.tow.overlap_tol_mm))
+            # From A's edge to B's facing edge, across the gap (or the doubled strip).
+            edge_a = A.laid_ref[bad] + 0.5 * w * A.across_ref[bad]
+            edge_b = Q[bad] - 0.5 * w * A.across_ref[bad]
+            starts.append(edge_a)
+            ends.append(edge_b)
+            gap.append(g[bad] > 0)
+        self._marks = None
+        if starts and sum(len(x) for x in starts):
+            self._marks = GapMarks(np.vstack(starts), np.vstack(ends), np.concatenate(gap))
+
+    def _update_tow(self, course: list[Sample]) -> None:
+        """Place the shown method's new course samples on the part; the tow snapshot."""
+        frame = self._frame
+        if frame is None:
+            self._tow = None
+            return
+        if self._tow_method != self.shown:
+            self._tow_method = self.shown
+            self._devs, self._devs_n = [], 0
+            self._redo_done_ribbons()
+        n = min(len(course), len(frame))
+        if n > self._devs_n:
+            j = np.arange(self._devs_n, n)
+            poses = np.array([course[i].p_rs_true for i in j])
+            self._devs.append(frame.deviations(j, poses))
+            self._devs_n = n
+        current = self._ribbon(frame, self._devs)
+        ribbons = (*self._ribbons_done, *([current] if current is not None else []))
+        sc = self._built[0]
+        self._tow = LaidTow(
+            tuple(ribbons), tolerances(sc.tow), sc.tow.tow_width_mm * 1e-3, self._marks
+        )
+
+    def placement_plot(self) -> PlacementPlot | None:
+        """The shown method's deviations along the course being laid."""
+        if self._frame is None or not self._devs:
+            return None
+        arc = np.concatenate([d.arc_mm for d in self._devs])
+        values = {q: np.concatenate([d.values[q] for d in self._devs]) for q in QUANTITIES}
+        return PlacementPlot(arc, values, tolerances(self._built[0].tow), self.course_i + 1)
+
+    def _update_laid(self, force: bool = False) -> None:
         samples = self.samples.get(self.shown, [])
         n = len(samples)
-        if n == self._laid_n or (self.running and n % LAID_EVERY):
+        if not force and (n == self._laid_n or (self.running and n % LAID_EVERY)):
             return
         self._laid_n = n
         course = [x for x in samples if x.phase >= COURSE]
+        self._update_tow([x for x in course if x.phase == COURSE])
         if len(course) < 2:
-            if self._laid is not None:
+            if self._laid is not None or self._tow is not None:
                 self._set_laid(None)
             return
         pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
@@ -547,6 +730,7 @@ class Session:
             ghosts,
             self._laid,
             self._laid_version,
+            self._tow,
         )
 
     def plot_data(self) -> PlotData | None:

@@ -16,7 +16,16 @@ from twin.plant.plant import PartPoses
 from twin.run.course import PlannedCourse
 from twin.run.scenario import Scenario
 
-__all__ = ["LaidPath", "SceneSnapshot", "PlotData", "PanelSnapshot"]
+__all__ = [
+    "LaidPath",
+    "TowRibbon",
+    "GapMarks",
+    "LaidTow",
+    "PlacementPlot",
+    "SceneSnapshot",
+    "PlotData",
+    "PanelSnapshot",
+]
 
 Vec = NDArray[np.float64]
 
@@ -28,6 +37,56 @@ class LaidPath(NamedTuple):
     """(K, 3) true head tip in the true F_ref [m]."""
     error_mm: Vec
     """(K,) relative position error norm [mm]."""
+
+
+class TowRibbon(NamedTuple):
+    """One course's tow as laid: its centre line on the part and the deviations along it."""
+
+    laid_ref: Vec
+    """(M, 3) laid points on the mandrel, in F_ref [m]."""
+    across_ref: Vec
+    """(M, 3) unit vectors across the course (b)."""
+    normal_ref: Vec
+    """(M, 3) outward surface normals (n)."""
+    values: dict[str, Vec]
+    """Deviation -> (M,) values [mm or deg] (``twin.run.placement.QUANTITIES``)."""
+
+
+class GapMarks(NamedTuple):
+    """Where neighbouring tows of a ply leave a gap or overlap beyond tolerance."""
+
+    start_ref: Vec
+    """(G, 3) on the edge of one tow, in F_ref [m]."""
+    end_ref: Vec
+    """(G, 3) on the facing edge of its neighbour."""
+    gap: NDArray[np.bool_]
+    """(G,) True for a gap, False for an overlap."""
+
+
+class LaidTow(NamedTuple):
+    """The tows laid so far by the shown method, one ribbon per course, and the ply's marks."""
+
+    ribbons: tuple[TowRibbon, ...]
+    """Finished courses, then the one being laid."""
+    tolerances: dict[str, float]
+    """Deviation -> its tolerance [mm or deg] (``twin.run.placement.tolerances``)."""
+    width_m: float
+    """Tow width [m]."""
+    marks: GapMarks | None
+    """Gaps and overlaps beyond tolerance between neighbouring courses (None: none yet)."""
+
+
+class PlacementPlot(NamedTuple):
+    """The deviations of the course being laid, against its arc length, for the placement plot."""
+
+    arc_mm: Vec
+    """(M,) arc length along the desired course [mm]."""
+    values: dict[str, Vec]
+    """Deviation -> (M,) values [mm or deg]."""
+    tolerances: dict[str, float]
+    """Deviation -> tolerance [mm or deg]."""
+    course: int
+    """Which course of the ply (1-based)."""
 
 
 class SceneSnapshot(NamedTuple):
@@ -48,7 +107,9 @@ class SceneSnapshot(NamedTuple):
     laid: LaidPath | None
     """The laid course of the shown method (None: nothing laid)."""
     laid_version: int
-    """Changes whenever ``laid`` does (the scene re-sends the path only then)."""
+    """Changes whenever ``laid`` or ``tow`` does (the scene re-sends them only then)."""
+    tow: LaidTow | None
+    """The tow as laid on the mandrel (None: no mandrel, or nothing laid yet)."""
 
 
 class PlotData(NamedTuple):
@@ -89,3 +150,7 @@ class PanelSnapshot(NamedTuple):
     """The plan sample the preview posed last."""
     playing_plan: bool
     """The plan preview is playing."""
+    ply_planned: tuple[PlannedCourse, ...]
+    """A ply's further courses, planned (empty for a single course)."""
+    placement: PlacementPlot | None
+    """The shown method's deviations on the course being laid (None: no mandrel or no run)."""

@@ -1,0 +1,70 @@
+"""The tow and the ply in the browser (Chromium): a 3-course ply on each built-in course, laid
+and reported on the page."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def page() -> Iterator[Any]:
+    """A running app.py and one Chromium page on it."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with app_server() as (url, _proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            pg = browser.new_page(viewport={"width": 1200, "height": 860})
+            pg.goto(url)
+            _wait_status(pg, "ready")
+            yield pg
+        finally:
+            browser.close()
+
+
+def _wait_status(page: Any, pattern: str, timeout: float = 180_000) -> None:
+    page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)
+
+
+def _choose(page: Any, label: str, option: str) -> None:
+    page.get_by_label(label, exact=True).first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _field(page: Any, label_start: str) -> Any:
+    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
+
+
+@pytest.mark.parametrize("course", ["semicircle", "y_shape"])
+def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None:
+    """Ply 3 on a built-in: the page plans three courses, lays them one after the other with
+    PBLF-FF and shows the tow's placement and the ply's gaps and overlaps in the results."""
+    if course == "semicircle":
+        page.get_by_text("Tow and ply", exact=True).first.click()
+        ply = _field(page, "Ply courses")
+        ply.fill("3")
+        ply.press("Tab")
+        page.get_by_role("button", name="Apply tow and ply (resets the run)").click()
+        page.get_by_text("Tow applied").wait_for(timeout=10_000)
+        page.get_by_text("Course and mandrel", exact=True).first.click()
+    else:
+        _choose(page, "Trajectory", "y_shape")
+    _wait_status(page, rf"ready: {course} on .*\(a ply of 3 courses\)")
+    _choose(page, "Method", "PBLF-FF")
+    _choose(page, "Speed", "as fast as possible")
+    _wait_status(page, "ready")
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, r"running: course 2 of 3", timeout=120_000)
+    _wait_status(page, r"finished: .*\(3 courses\)", timeout=180_000)
+    text = page.inner_text("body")
+    assert "The tow as laid" in text and "The ply" in text
+    assert re.search(r"PBLF-FF\s+3\s+\d+\.\d{3}\s+\d+\.\d{3}\s+\d+\.\d %", text), text[-2000:]
