@@ -23,6 +23,8 @@ __all__ = ["offset_course", "ply_courses", "across", "arc_across"]
 Vec = NDArray[np.float64]
 SMOOTH_M = 0.004
 """Gaussian width of the normal smoothing along the offset curve [m] (facets must not show)."""
+RESAMPLE_M = 5e-4
+"""Spacing of the points an offset course is built from [m]."""
 MAX_COURSES = 20
 """Most courses in one ply."""
 
@@ -76,9 +78,20 @@ def offset_course(
     """
     b, n = across(traj)
     P = traj.positions
-    step = np.linalg.norm(np.diff(P, axis=0), axis=1)
-    keep = np.concatenate([[True], step > 1e-7])  # the ramps' standstill samples add nothing
-    Q, b, n = P[keep], b[keep], n[keep]
+    # Resample by arc length (the ramps of a slow course crowd thousands of samples into a
+    # millimetre, where tangents from differences would be noise).
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    L = float(s[-1])
+    if L < 3 * RESAMPLE_M:
+        raise TrajectoryError(f"{traj.name}: a course of {L * 1e3:.2f} mm is too short to offset")
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])
+    sq = np.linspace(0.0, L, int(np.ceil(L / RESAMPLE_M)) + 1)
+
+    def along(v: Vec, unit: bool) -> Vec:
+        out = np.column_stack([np.interp(sq, s[keep], v[keep, k]) for k in range(3)])
+        return out / np.linalg.norm(out, axis=1, keepdims=True) if unit else out
+
+    Q, b, n = along(P, False), along(b, True), along(n, True)
     t = np.cross(b, n)  # the course direction (b = n x t)
     normal = n
     for _ in range(steps):
@@ -88,7 +101,7 @@ def offset_course(
         b = np.cross(nn, t - np.einsum("ij,ij->i", t, nn)[:, None] * nn)
         b /= np.linalg.norm(b, axis=1, keepdims=True)
     seg = np.linalg.norm(np.diff(Q, axis=0), axis=1)
-    ok = np.concatenate([[True], seg > 1e-7])
+    ok = np.concatenate([[True], seg > 1e-6])
     Q, normal = Q[ok], normal[ok]
     if len(Q) < 3:
         raise TrajectoryError(

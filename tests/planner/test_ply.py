@@ -52,3 +52,12 @@ def test_a_ply_of_no_courses_is_refused() -> None:
     ring = course_from_section(mesh, [0, 0, 0.0], [0, 0, 1.0])
     with pytest.raises(TrajectoryError, match=r"in \[1, 20\]"):
         ply_courses(ring, Surface(mesh), 0, 6.35e-3)
+
+
+def test_a_slow_course_offsets_without_turning_the_head_round(cell: Cell) -> None:
+    """At 2 mm/s (thousands of samples crowded into the ramps) the offset courses' head frames
+    still turn smoothly: under 0.5 deg between samples."""
+    surface = Surface(builtin_mandrel("y_shape", cell).mesh)
+    trajs = ply_courses(builtin_trajectory("y_shape", speed=0.002), surface, 3, 6.35e-3)
+    for t in trajs[1:]:
+        assert t.angle_steps_deg().max() < 0.5
