@@ -131,7 +131,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--headless", action="store_true", help="run without the UI, write a report to --out, exit"
     )
-    p.add_argument("--out", help="output folder of a headless run")
+    p.add_argument("--out", help="output folder of a headless run, a study or a tuning")
+    p.add_argument(
+        "--study",
+        metavar="FILE.toml",
+        help="run the study this file describes (a sweep of headless runs on Dask) into --out",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the study's local Dask cluster, [1, 64] (default: one per core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="submit the study to this running Dask scheduler instead of a local cluster",
+    )
+    p.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the local Dask cluster's dashboard (at http://127.0.0.1:8787) during a study",
+    )
     p.add_argument(
         "--preset", choices=sorted(PRESETS), help="scenario preset (explicit options override it)"
     )

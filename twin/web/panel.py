@@ -106,8 +106,12 @@ TIMING_NOTE = (
 LEGEND = (
     "**Scene.** Reflectors: green = seen by both cameras in the last measurement, red = hidden, "
     "grey = not measured yet. Course (moves with the stage): blue = desired, or the colour of a "
-    "feasibility finding (Plan preview); laid = green under 0.2 mm of error, yellow under 1 mm, "
-    "red above. Frames: F_pb (world), F_ps (sensor), F_ref (stage), F_se (head tip), the arm's "
+    "feasibility finding (Plan preview); light blue lines = the planned tows' edges. Laid tow "
+    "(a ribbon one tow wide on the part, coloured by the deviation chosen in Tow and ply): "
+    "green within its tolerance, orange up to twice, red beyond; across a ply, red ticks = gaps "
+    "and magenta ticks = overlaps beyond tolerance. Without a mandrel the laid course is a line: "
+    "green under 0.2 mm of error, yellow under 1 mm, red above. "
+    "Frames: F_pb (world), F_ps (sensor), F_ref (stage), F_se (head tip), the arm's "
     "base as calibrated (thin) and as it truly is (red origin). In Compare, the methods not shown "
     "are translucent heads in their plot colours."
 )
