@@ -43,6 +43,9 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
+_E_Z = np.array([0.0, 0.0, 1.0])
+_E_Z.flags.writeable = False
+"""The crank plane's vertical, F_pb's z axis."""
 
 
 class LegPoints(NamedTuple):
@@ -66,8 +69,7 @@ def crank_tips(robot: ParallelRobot, q: ArrayLike) -> Vec:
     qv = np.asarray(q, dtype=float).reshape(6)
     c = np.cos(qv)[:, None]
     s = np.sin(qv)[:, None]
-    z = np.array([0.0, 0.0, 1.0])
-    return robot.base_points_pb + robot.crank_m * (c * robot.crank_dirs_pb + s * z)
+    return robot.base_points_pb + robot.crank_m * (c * robot.crank_dirs_pb + s * _E_Z)
 
 
 def leg_points(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> LegPoints:

@@ -28,12 +28,15 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
+_I4 = np.eye(4)
+_I4.flags.writeable = False
+"""The base of the chain, made once (never written: the first product makes a new array)."""
 
 
 def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
     """Poses T_sb_li (4, 4) of links 1..6 for joint angles q (6,) [rad]."""
     qv = np.asarray(q, dtype=float).reshape(6)
-    T = np.eye(4)
+    T = _I4
     out = []
     for joint, qi in zip(arm.joints, qv, strict=True):
         T = T @ joint.T_parent_joint

@@ -21,12 +21,15 @@ from twin.model.frames import T_from_pose, se3_inv
 __all__ = ["T_pe_ref", "relative_pose", "follower_setpoint"]
 
 Vec = NDArray[np.float64]
+_I4 = np.eye(4)
+_I4.flags.writeable = False
+"""The 4 x 4 identity, made once (``T_pe_ref`` runs several times a sample)."""
 
 
 def T_pe_ref(theta: float) -> Vec:
     """Eq. 17: pose (4, 4) of F_ref in F_pe at stage angle theta [rad]."""
     c, s = math.cos(theta), math.sin(theta)
-    T = np.eye(4)
+    T = _I4.copy()
     # Rz(theta)^T = Rz(-theta)
     T[0, 0], T[0, 1], T[1, 0], T[1, 1] = c, s, -s, c
     return T

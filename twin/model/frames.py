@@ -33,6 +33,7 @@ __all__ = [
     "transform_points",
     "wrap_angle",
     "quat_xyzw_from_R",
+    "quats_xyzw_from_R",
     "quat_wxyz_from_R",
     "R_from_quat_xyzw",
     "R_from_quat_wxyz",
@@ -44,6 +45,12 @@ __all__ = [
 ]
 
 Mat = NDArray[np.float64]
+_I3 = np.eye(3)
+_I3.flags.writeable = False
+"""The 3 x 3 identity, made once: np.eye costs more than the arithmetic of the small helpers."""
+_I4 = np.eye(4)
+_I4.flags.writeable = False
+"""The 4 x 4 identity; ``_I4.copy()`` starts a transform."""
 
 
 def rot_x(a: float) -> Mat:
@@ -99,7 +106,7 @@ def zyx_from_rot(R: ArrayLike) -> tuple[float, float, float]:
 
 def se3(R: ArrayLike, p: ArrayLike) -> Mat:
     """Homogeneous (4, 4) from rotation R (3, 3) and translation p (3,) [m]."""
-    T = np.eye(4)
+    T = _I4.copy()
     T[:3, :3] = R
     T[:3, 3] = p
     return T
@@ -109,7 +116,7 @@ def se3_inv(T: ArrayLike) -> Mat:
     """Inverse of a rigid transform (4, 4): inv(T_a_b) = T_b_a, using R^T rather than a general inverse."""
     m = np.asarray(T, dtype=float)
     R_t = m[:3, :3].T
-    out = np.eye(4)
+    out = _I4.copy()
     out[:3, :3] = R_t
     out[:3, 3] = -R_t @ m[:3, 3]
     return out
@@ -153,8 +160,8 @@ def rotvec_to_R(w: ArrayLike) -> Mat:
     K = skew(v)
     if th < 1e-9:
         # Second-order series keeps the result orthonormal to rounding for tiny angles.
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * K @ K
+        return _I3 + K + 0.5 * K @ K
+    return _I3 + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * K @ K
 
 
 def R_to_rotvec(R: ArrayLike) -> Mat:
@@ -206,6 +213,34 @@ def quat_xyzw_from_R(R: ArrayLike) -> Mat:
     q = np.array([x, y, z, w])
     q /= np.linalg.norm(q)
     return -q if q[3] < 0.0 else q
+
+
+def quats_xyzw_from_R(R: ArrayLike) -> Mat:
+    """``quat_xyzw_from_R`` of a stack of rotations (N, 3, 3): (N, 4), in a few array operations
+    (the plant places eight bodies per sample). The same branches by the largest of the trace
+    and the diagonal, so each row equals the single call's, bit for bit."""
+    m = np.asarray(R, dtype=float)
+    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    tr = d0 + d1 + d2
+    a21, a12 = m[:, 2, 1], m[:, 1, 2]
+    a02, a20 = m[:, 0, 2], m[:, 2, 0]
+    a10, a01 = m[:, 1, 0], m[:, 0, 1]
+    # 2 sqrt(1 + the chosen diagonal combination) per branch, then the four components.
+    branch = np.where(tr > 0.0, 0, np.where((d0 > d1) & (d0 > d2), 1, np.where(d1 > d2, 2, 3)))
+    arg = np.choose(branch, [tr + 1.0, 1.0 + d0 - d1 - d2, 1.0 + d1 - d0 - d2, 1.0 + d2 - d0 - d1])
+    s = np.sqrt(np.maximum(arg, 0.0)) * 2.0
+    s = np.where(s > 0.0, s, 1.0)
+    cols = [
+        [(a21 - a12) / s, 0.25 * s, (a01 + a10) / s, (a02 + a20) / s],  # x
+        [(a02 - a20) / s, (a01 + a10) / s, 0.25 * s, (a12 + a21) / s],  # y
+        [(a10 - a01) / s, (a02 + a20) / s, (a12 + a21) / s, 0.25 * s],  # z
+        [0.25 * s, (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s],  # w
+    ]
+    q = np.column_stack([np.choose(branch, c) for c in cols])
+    # |q| as a stack of (1, 4) @ (4, 1) products: the same dot as np.linalg.norm of one row, so
+    # each quaternion is bit for bit the single call's (a row-wise sum rounds differently).
+    q /= np.sqrt(q[:, None, :] @ q[:, :, None])[:, 0]
+    return np.where(q[:, 3:] < 0.0, -q, q)
 
 
 def quat_wxyz_from_R(R: ArrayLike) -> Mat:

@@ -46,6 +46,7 @@ from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
     quat_xyzw_from_R,
+    quats_xyzw_from_R,
     se3,
     transform_points,
 )
@@ -316,6 +317,12 @@ class Plant:
         self.mandrel_name = ""
         self._T_pb_pe = np.eye(4)  # set by reset(); only needed here to place a mandrel
         self._tip_cache: tuple[Vec, Vec] | None = None  # (arm_q, T_pb_se) of the last truth query
+        # Joint readings of the current physics state: one sample asks for them about ten times,
+        # pybullet is asked once per state (``_forget_joints`` after every physics step and reset).
+        self._arm_read: Vec | None = None
+        self._cranks_read: Vec | None = None
+        self._stage_read: float | None = None
+        self._drive_consts: tuple[float, Vec, Vec] | None = None  # (h, gain, cap) of the drives
         self._names = {
             self.arm: "follower",
             self.rss_base: "leader_base",
@@ -415,6 +422,7 @@ class Plant:
         pybullet.resetJointState(
             self.platform, self._stage_joint, float(theta), 0.0, physicsClientId=c
         )
+        self._forget_joints()
         self._T_pb_pe = rss_fk(self.cell.leader, qc)
         self._qc = qc
         self._cmd_arm = np.zeros(6)
@@ -458,7 +466,6 @@ class Plant:
         after_substep(j): called after physics step j (0-based) with the leader's loops closed, for
         a measurement taken between control samples.
         """
-        c = self._cid
         n_sub = self.config.substeps
         v_cmd = np.concatenate([self._cmd_arm, self._cmd_crank, [self._cmd_stage]])
         q = np.concatenate([self.arm_q(), self.crank_q(), [self.stage_theta()]])
@@ -471,7 +478,7 @@ class Plant:
             speed, pos = vs != v_cmd, np.abs(vp - vs) > 1e-15
             self._set_velocities(vp)
             for j in range(n_sub):
-                pybullet.stepSimulation(physicsClientId=c)
+                self._step_physics()
                 if after_substep is not None and j < n_sub - 1:
                     self._close_loops()
                     after_substep(j)
@@ -489,7 +496,7 @@ class Plant:
                 pos |= np.abs(vp - vs) > 1e-15
                 self._v_drive = vp
                 self._set_velocities(vp)
-                pybullet.stepSimulation(physicsClientId=c)
+                self._step_physics()
                 self._substep += 1
                 q = q + vp * h
                 if after_substep is not None and j < n_sub - 1:
@@ -503,19 +510,39 @@ class Plant:
         )
         return self.last_limits
 
+    def _step_physics(self) -> None:
+        """One pybullet step; the joint readings of the last state are stale from here."""
+        pybullet.stepSimulation(physicsClientId=self._cid)
+        self._forget_joints()
+
+    def _forget_joints(self) -> None:
+        """The joints moved (a physics step or a reset): read them from pybullet again."""
+        self._arm_read = self._cranks_read = self._stage_read = None
+
     def _drive_velocities(self, h: float) -> Vec:
         """One physics step of the drives: v follows the command through a first-order lag of
         time constant tau [s], its change capped at accel_max h (design.md §5)."""
+        gain, cap = self._drive_gain_cap(h)
+        # All 13 joints in one go: gain is 1 - exp(-h / tau) (1 where tau = 0, so the step is the
+        # error itself) and cap accel_max h (inf where uncapped, which clips nothing): the same
+        # numbers as a drive-by-drive loop, in three array operations.
+        step = (self._v_target - self._v_drive) * gain
+        return self._v_drive + np.minimum(np.maximum(step, -cap), cap)
+
+    def _drive_gain_cap(self, h: float) -> tuple[Vec, Vec]:
+        """Per joint (13,): the drives' lag gain over one step of h [s] and their velocity
+        change cap [rad/s], made once per plant."""
+        cached = self._drive_consts
+        if cached is not None and cached[0] == h:
+            return cached[1], cached[2]
         d = self.config.drives
-        out = self._v_drive.copy()
+        gain = np.empty(13)
+        cap = np.empty(13)
         for sl, drive in ((slice(0, 6), d.arm), (slice(6, 12), d.cranks), (slice(12, 13), d.stage)):
-            err = self._v_target[sl] - out[sl]
-            step = err * (1.0 - math.exp(-h / drive.tau_s)) if drive.tau_s > 0 else err
-            if drive.accel_max:
-                cap = np.asarray(drive.accel_max) * h
-                step = np.clip(step, -cap, cap)
-            out[sl] += step
-        return out
+            gain[sl] = (1.0 - math.exp(-h / drive.tau_s)) if drive.tau_s > 0 else 1.0
+            cap[sl] = np.asarray(drive.accel_max) * h if drive.accel_max else np.inf
+        self._drive_consts = (h, gain, cap)
+        return gain, cap
 
     def _set_velocities(self, v: Vec) -> None:
         """The velocity servos' targets [rad/s] for the next physics step(s), all 13 joints."""
@@ -559,6 +586,7 @@ class Plant:
                 pybullet.resetJointState(
                     self.rss_base, i, float(self._qc[i]), 0.0, physicsClientId=self._cid
                 )
+            self._cranks_read = None
         self._place_leader()
         return blocked
 
@@ -566,12 +594,6 @@ class Plant:
         """Put platform, rods and mandrel where the crank angles say (the kinematic loop closure)."""
         c = self._cid
         T = self._T_pb_pe
-        pybullet.resetBasePositionAndOrientation(
-            self.platform,
-            T[:3, 3].tolist(),
-            quat_xyzw_from_R(T[:3, :3]).tolist(),
-            physicsClientId=c,
-        )
         C = crank_tips(self.cell.leader, self._qc)
         P = transform_points(T, self.cell.leader.platform_points_pe)
         # Rod frames, all six at once: z along the rod, x = (e_y or e_x) x z, y = z x x.
@@ -584,13 +606,23 @@ class Plant:
             np.column_stack([np.zeros(6), -z[:, 2], z[:, 1]]),
         )
         x /= np.linalg.norm(x, axis=1, keepdims=True)
-        y = np.cross(z, x)
-        for i, rod in enumerate(self.rods):
-            R = np.column_stack([x[i], y[i], z[i]])
-            pybullet.resetBasePositionAndOrientation(
-                rod, C[i].tolist(), quat_xyzw_from_R(R).tolist(), physicsClientId=c
-            )
-        self._place_mandrel()
+        y = np.empty_like(z)  # z x x, written out (np.cross costs more than these six rows)
+        y[:, 0] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]
+        y[:, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
+        y[:, 2] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
+        # One quaternion batch for the platform, the six rods and the mandrel (F_ref).
+        R_all = np.empty((8, 3, 3))
+        R_all[0] = T[:3, :3]
+        R_all[1:7] = np.stack([x, y, z], axis=2)
+        T_ref = self._T_pb_pe @ T_pe_ref(self.stage_theta())
+        R_all[7] = T_ref[:3, :3]
+        quats = quats_xyzw_from_R(R_all).tolist()
+        reset = pybullet.resetBasePositionAndOrientation
+        reset(self.platform, T[:3, 3].tolist(), quats[0], physicsClientId=c)
+        for i, (rod, tip) in enumerate(zip(self.rods, C.tolist(), strict=True)):
+            reset(rod, tip, quats[1 + i], physicsClientId=c)
+        if self.mandrel is not None:
+            reset(self.mandrel, T_ref[:3, 3].tolist(), quats[7], physicsClientId=c)
 
     def _place_mandrel(self) -> None:
         if self.mandrel is None:
@@ -606,8 +638,10 @@ class Plant:
     # ------------------------------------------------------------------ encoders
     def arm_q(self) -> Vec:
         """Arm joint encoders (6,) [rad]."""
-        s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
-        return np.array([x[0] for x in s])
+        if self._arm_read is None:
+            s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
+            self._arm_read = np.array([x[0] for x in s])
+        return self._arm_read.copy()
 
     def arm_qd(self) -> Vec:
         """Arm joint velocities (6,) [rad/s]."""
@@ -616,14 +650,22 @@ class Plant:
 
     def crank_q(self) -> Vec:
         """Crank encoders (6,) [rad]."""
-        s = pybullet.getJointStates(self.rss_base, self._crank_joints, physicsClientId=self._cid)
-        return np.array([x[0] for x in s])
+        if self._cranks_read is None:
+            s = pybullet.getJointStates(
+                self.rss_base, self._crank_joints, physicsClientId=self._cid
+            )
+            self._cranks_read = np.array([x[0] for x in s])
+        return self._cranks_read.copy()
 
     def stage_theta(self) -> float:
         """True stage angle [rad] (unwrapped); the sensor layer adds encoder resolution and noise."""
-        return float(
-            pybullet.getJointState(self.platform, self._stage_joint, physicsClientId=self._cid)[0]
-        )
+        if self._stage_read is None:
+            self._stage_read = float(
+                pybullet.getJointState(self.platform, self._stage_joint, physicsClientId=self._cid)[
+                    0
+                ]
+            )
+        return self._stage_read
 
     # ------------------------------------------------------------------ truth
     def _link_T(self, body: int, link: int) -> Vec:
@@ -711,19 +753,20 @@ class Plant:
         if a.shape != b.shape:
             raise PlantError(f"ray_test: from {a.shape} and to {b.shape} differ")
         n = len(a)
-        hit = np.zeros(n, bool)
-        frac = np.ones(n)
-        body = [""] * n
+        res: list[tuple[object, ...]] = []
         chunk = 16000  # below pybullet's batch limit
         for k in range(0, n, chunk):
-            res = pybullet.rayTestBatch(
+            res += pybullet.rayTestBatch(
                 a[k : k + chunk].tolist(), b[k : k + chunk].tolist(), physicsClientId=self._cid
             )
-            for i, r in enumerate(res, start=k):
-                if r[0] >= 0:
-                    hit[i] = True
-                    frac[i] = r[2]
-                    body[i] = self._names.get(r[0], str(r[0]))
+        # Unpacked with list comprehensions (the sensor asks ~100 rays a sample).
+        ids = [int(r[0]) for r in res]  # type: ignore[call-overload]
+        hit = np.array(ids, dtype=np.int64) >= 0 if n else np.zeros(0, bool)
+        frac = np.array(
+            [r[2] if i >= 0 else 1.0 for r, i in zip(res, ids, strict=True)], dtype=float
+        )
+        names = self._names
+        body = [names.get(i, str(i)) if i >= 0 else "" for i in ids]
         return RayHits(hit, frac, body)
 
     def contacts(self, distance_m: float = 0.0) -> list[Contact]:

@@ -151,7 +151,7 @@ class PoseFilter:
         # Wrapped angle innovation: hand filterpy a measurement that lies within pi of the
         # prediction, so its z - Hx is the wrapped innovation and the state stays continuous.
         z[3:] = pred[3:] + wrap_angle(z[3:] - pred[3:])
-        kf.update(z)
+        kf.update(z, H=kf.H)  # H given: filterpy takes z as it is (already (6,)), no reshaping
 
     @property
     def T(self) -> Vec:
@@ -197,7 +197,7 @@ class StageFilter:
             self.initialized = True
             return
         kf.predict()
-        kf.update(np.array([theta_meas]))
+        kf.update(np.array([theta_meas]), H=kf.H)
 
     @property
     def theta(self) -> float:

@@ -43,6 +43,7 @@ __all__ = [
     "Measurement",
     "PhotogrammetrySensor",
     "kabsch",
+    "kabsch_many",
     "OBJECTS",
 ]
 
@@ -134,26 +135,41 @@ def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
     row flipped when that would be a reflection, so R is a proper rotation even for noisy, nearly
     planar sets.
     """
-    n = len(model_o)
-    ca = model_o.sum(axis=0) / n
-    cb = measured_ps.sum(axis=0) / n
-    H = (model_o - ca).T @ (measured_ps - cb)
-    U, _, Vt = np.linalg.svd(H)
-    R = Vt.T @ U.T
-    # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
-    m = R.tolist()
-    det = (
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    )
-    if det < 0.0:
-        Vt[2] *= -1.0
+    return kabsch_many([model_o], [measured_ps])[0]
+
+
+def kabsch_many(models_o: list[Vec], measured_ps: list[Vec]) -> list[Vec]:
+    """``kabsch`` of several point sets at once: one stacked SVD for all of them (numpy's SVD
+    call costs far more than a 3 x 3 decomposition; stacked, each matrix is decomposed exactly as
+    alone, so every T is bit for bit the single call's)."""
+    cs = []
+    Hs = np.empty((len(models_o), 3, 3))
+    for i, (a, b) in enumerate(zip(models_o, measured_ps, strict=True)):
+        n = len(a)
+        ca = a.sum(axis=0) / n
+        cb = b.sum(axis=0) / n
+        Hs[i] = (a - ca).T @ (b - cb)
+        cs.append((ca, cb))
+    Us, _, Vts = np.linalg.svd(Hs)
+    out = []
+    for (ca, cb), U, Vt in zip(cs, Us, Vts, strict=True):
         R = Vt.T @ U.T
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = cb - R @ ca
-    return T
+        # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
+        m = R.tolist()
+        det = (
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        )
+        if det < 0.0:
+            Vt[2] *= -1.0
+            R = Vt.T @ U.T
+        T = np.zeros((4, 4))
+        T[3, 3] = 1.0
+        T[:3, :3] = R
+        T[:3, 3] = cb - R @ ca
+        out.append(T)
+    return out
 
 
 class _Object:
@@ -289,7 +305,7 @@ class PhotogrammetrySensor:
         if len(sel):
             tri[sel] = self._triangulate([uv[0], uv[1]])
         n_p = len(op.model)
-        m = Measurement(self._fit(op, ok[:n_p], tri[:n_p]), self._fit(oh, ok[n_p:], tri[n_p:]))
+        m = Measurement(*self._fit_both((op, oh), (ok[:n_p], ok[n_p:]), (tri[:n_p], tri[n_p:])))
         return self._drop(m)
 
     def _triangulate(self, pix: list[Vec]) -> Vec:
@@ -311,18 +327,34 @@ class PhotogrammetrySensor:
             t = (a * e - b * dd) / den
         return 0.5 * ((c0 + s[:, None] * d0) + (c1 + t[:, None] * d1))
 
-    def _fit(self, o: _Object, vis: NDArray[np.bool_], tri: Vec) -> ObjectMeasurement:
-        n = int(vis.sum())
-        if n < self.config.min_reflectors:
-            return ObjectMeasurement(
-                None,
-                vis.copy(),
-                math.nan,
-                f"{n} reflectors visible (< {self.config.min_reflectors})",
-            )
-        T = kabsch(o.model[vis], tri[vis])
-        res = transform_points(T, o.model[vis]) - tri[vis]
-        return ObjectMeasurement(T, vis.copy(), float(np.sqrt(np.mean(np.sum(res**2, axis=1)))), "")
+    def _fit_both(
+        self,
+        objs: tuple[_Object, _Object],
+        vis: tuple[NDArray[np.bool_], NDArray[np.bool_]],
+        tri: tuple[Vec, Vec],
+    ) -> list[ObjectMeasurement]:
+        """Each object's rigid fit of its visible reflectors (one stacked SVD for both)."""
+        k_min = self.config.min_reflectors
+        out: list[ObjectMeasurement | None] = [None, None]
+        fit, models, points = [], [], []
+        for i, (o, v, t) in enumerate(zip(objs, vis, tri, strict=True)):
+            n = int(v.sum())
+            if n < k_min:
+                out[i] = ObjectMeasurement(
+                    None, v.copy(), math.nan, f"{n} reflectors visible (< {k_min})"
+                )
+            else:
+                fit.append(i)
+                models.append(o.model[v])
+                points.append(t[v])
+        if fit:
+            for i, T, model, pts in zip(
+                fit, kabsch_many(models, points), models, points, strict=True
+            ):
+                res = transform_points(T, model) - pts
+                rms = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
+                out[i] = ObjectMeasurement(T, vis[i].copy(), rms, "")
+        return [m for m in out if m is not None]
 
     def _drop(self, m: Measurement) -> Measurement:
         p = self.config.dropout_prob
@@ -364,11 +396,9 @@ class PhotogrammetrySensor:
         model = o.model[ok]
         base = [p[ok] for p in pix]
 
-        def coords(px: list[Vec]) -> Vec:
-            return to_coords(kabsch(model, self._triangulate(px)))
-
+        # Central differences of every pixel coordinate; all the perturbed fits in one batch.
         h = 1e-3  # [px]
-        cols = []
+        sets = []
         for j in range(2):
             for i in range(len(model)):
                 for c in range(2):
@@ -376,9 +406,13 @@ class PhotogrammetrySensor:
                     minus = [b.copy() for b in base]
                     plus[j][i, c] += h
                     minus[j][i, c] -= h
-                    d = coords(plus) - coords(minus)
-                    d[3:] = wrap_angle(d[3:])
-                    cols.append(d / (2 * h))
+                    sets += [plus, minus]
+        fits = kabsch_many([model] * len(sets), [self._triangulate(px) for px in sets])
+        cols = []
+        for T_plus, T_minus in zip(fits[0::2], fits[1::2], strict=True):
+            d = to_coords(T_plus) - to_coords(T_minus)
+            d[3:] = wrap_angle(d[3:])
+            cols.append(d / (2 * h))
         J = np.column_stack(cols)
         return self.config.sigma_px**2 * (J @ J.T)
 
