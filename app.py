@@ -80,6 +80,10 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    if args.study:
+        from twin.study.cli import main as study_main
+
+        return study_main(args)
     if args.headless:
         return headless_main(argv)
     from twin.web.origin_guard import parse_allowed

@@ -51,6 +51,7 @@ from twin.web.results_view import results_markdown
 from twin.web.scene import FINDING_COLORS, CellScene
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
+from twin.web.studies_view import StudiesView
 from twin.web.upload_guard import Refusal, UploadGuard
 
 __all__ = ["Panel", "results_markdown", "LABELS"]
@@ -404,6 +405,8 @@ class Panel:
             self.play_plan = gui.add_button("Play the plan from this sample (real time)")
             self.stop_plan = gui.add_button("Stop playing")
             self.findings = gui.add_markdown("")
+        with gui.add_folder("Studies", expand_by_default=False):
+            self.studies = StudiesView(gui, self._notify)
         with gui.add_folder("View", expand_by_default=False):
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True

@@ -1,0 +1,111 @@
+"""A study submitted with --scheduler to a separately started Dask cluster (a real `dask
+scheduler` and `dask worker` on 127.0.0.1) gives the same numbers as on a local cluster."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tests.cli import ROOT, run_app
+from tests.study.test_engine import numbers
+
+STUDY = """\
+[base]
+methods = ["pblf_ff"]
+duration = 1
+[grid]
+latency_ms = [0, 60]
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_for_worker(address: str, timeout_s: float) -> None:
+    from distributed import Client
+
+    with Client(address, timeout=timeout_s) as c:
+        c.wait_for_workers(1, timeout=timeout_s)
+
+
+def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path) -> None:
+    """Scheduler and worker started as a user would; the study's results equal a local run's."""
+    (tmp_path / "s.toml").write_text(STUDY)
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask = [sys.executable, "-m", "dask"]
+    procs = [
+        subprocess.Popen(
+            [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        time.sleep(1.0)
+        procs.append(
+            subprocess.Popen(
+                [
+                    *dask,
+                    "worker",
+                    address,
+                    "--nworkers",
+                    "1",
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                cwd=tmp_path,  # the worker needs only the installed project, not this folder
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+        _wait_for_worker(address, 60)
+        r = run_app(
+            "--study",
+            str(tmp_path / "s.toml"),
+            "--out",
+            str(tmp_path / "remote"),
+            "--scheduler",
+            address,
+        )
+        assert r.returncode == 0, r.stderr
+        assert f"Dask scheduler {address}" in r.stdout
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    r = run_app(
+        "--study", str(tmp_path / "s.toml"), "--out", str(tmp_path / "local"), "--workers", "1"
+    )
+    assert r.returncode == 0, r.stderr
+    assert numbers(tmp_path / "remote") == numbers(tmp_path / "local")
+    assert len(numbers(tmp_path / "local")) == 2
+
+
+def test_an_unreachable_scheduler_is_one_clear_error(tmp_path: Path) -> None:
+    """No scheduler at the address: exit 2, one line saying how to start one."""
+    (tmp_path / "s.toml").write_text(STUDY)
+    r = run_app(
+        "--study",
+        str(tmp_path / "s.toml"),
+        "--out",
+        str(tmp_path / "o"),
+        "--scheduler",
+        f"tcp://127.0.0.1:{_free_port()}",
+    )
+    assert r.returncode == 2, r.stderr
+    assert "cannot reach a Dask scheduler" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,90 @@
+"""A study runs on a local Dask cluster, stores each run as it finishes, resumes without
+recomputing, keeps what finished when interrupted, and gives the same numbers with one worker."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from twin.study.engine import run_study
+from twin.study.spec import RunTask, load_study
+
+STUDY = """\
+seeds = [1]
+[base]
+methods = ["pblf_ff", "nonc"]
+duration = 1
+[grid]
+calib_error = ["0,0,0", "12,0,0"]
+latency_ms = [0, 60]
+"""
+
+
+def numbers(folder: Path) -> list[dict[str, str]]:
+    """results.csv without the wall time (the only column that may differ between engines)."""
+    with (folder / "results.csv").open(newline="") as f:
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The study file."""
+    d = tmp_path_factory.mktemp("study")
+    (d / "study.toml").write_text(STUDY)
+    return d / "study.toml"
+
+
+@pytest.fixture(scope="module")
+def two_workers(study: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The study run once on two local workers."""
+    out = tmp_path_factory.mktemp("two")
+    res = run_study(load_study(study), out, workers=2, progress=False)
+    assert res.computed == 8 and res.failed == 0 and not res.interrupted
+    return out
+
+
+def test_a_study_writes_one_row_per_point_method_and_seed(two_workers: Path) -> None:
+    """results.csv has the swept options as written, every metric, and status ok."""
+    rows = numbers(two_workers)
+    assert len(rows) == 8
+    assert [r["calib_error"] for r in rows[::2]] == ["0,0,0", "0,0,0", "12,0,0", "12,0,0"]
+    assert {r["latency_ms"] for r in rows} == {"0", "60"}
+    assert all(r["status"] == "ok" and float(r["rmse_x_mm"]) > 0 for r in rows)
+    assert "placement_pct" in rows[0] and "max_alpha_deg" in rows[0]
+    nonc = [r for r in rows if r["method"] == "nonc"]
+    # Non-C follows the calibration: 12 mm of base error shows in x.
+    assert float(nonc[2]["mae_x_mm"]) > 5 * float(nonc[0]["mae_x_mm"])
+    assert (two_workers / "map_calib_error__latency_ms.png").stat().st_size > 10_000
+    assert (two_workers / "metrics_latency_ms.png").is_file()
+
+
+def test_running_it_again_computes_nothing_and_rewrites_the_same_results(
+    study: Path, two_workers: Path
+) -> None:
+    """A second call finds every run stored."""
+    before = (two_workers / "results.csv").read_text()
+    res = run_study(load_study(study), two_workers, progress=False)
+    assert res.computed == 0 and res.reused == 8
+    assert (two_workers / "results.csv").read_text() == before
+
+
+def test_an_interrupted_study_keeps_what_finished_and_one_worker_agrees(
+    study: Path, two_workers: Path, tmp_path: Path
+) -> None:
+    """Ctrl-C after the first result keeps it; the rest then runs on one worker, and every number
+    equals the two-worker study's."""
+    seen: list[Any] = []
+
+    def stop(task: RunTask, row: dict[str, Any]) -> None:
+        seen.append(task)
+        raise KeyboardInterrupt
+
+    res = run_study(load_study(study), tmp_path, workers=1, progress=False, on_result=stop)
+    assert res.interrupted and res.computed == 1
+    assert len(numbers(tmp_path)) == 1
+    res = run_study(load_study(study), tmp_path, workers=1, progress=False)
+    assert res.computed == 7 and res.reused == 1
+    assert numbers(tmp_path) == numbers(two_workers)

@@ -1,0 +1,113 @@
+"""A study file expands into the runs it describes, and a bad one is refused with its file, line,
+key and the fix, before anything runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.cli import assert_one_error_line, run_app
+from twin.study.spec import StudyError, load_study, study_tasks
+
+GOOD = """\
+seeds = [0, 3]
+[base]
+methods = ["pblf", "nonc"]
+duration = 1.5
+[grid]
+calib_error = ["0,0,0", [12, 0, 0]]
+latency_ms = [0, 30, 60]
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "study.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_grid_is_every_combination_times_seeds_and_methods(tmp_path: Path) -> None:
+    """2 x 3 points, 2 seeds and 2 methods make 24 runs with the values the file gave."""
+    spec = load_study(_write(tmp_path, GOOD))
+    points, tasks = study_tasks(spec)
+    assert len(points) == 6 and len(tasks) == 24
+    assert spec.swept == ["calib_error", "latency_ms"]
+    t = next(t for t in tasks if t.point == 5 and t.method == "nonc" and t.seed == 3)
+    assert t.scenario.calib_error_mm_deg == (12.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert t.scenario.timing.latency_ms == 60 and t.scenario.seed == 3
+    assert t.scenario.methods == ("nonc",) and t.scenario.duration_s == 1.5
+    assert len({t.key for t in tasks}) == 24
+
+
+def test_random_draws_are_reproducible_and_honour_steps(tmp_path: Path) -> None:
+    """The same draw seed gives the same points; latency is drawn on its 10 ms grid."""
+    text = '[base]\nmethods = ["pblf"]\n[random]\nn = 6\nseed = 4\narm_error = [0, 1]\nlatency_ms = [0, 55]\n'
+    a = [p.values for p in study_tasks(load_study(_write(tmp_path, text)))[0]]
+    b = [p.values for p in study_tasks(load_study(_write(tmp_path, text)))[0]]
+    assert a == b and len(a) == 6
+    assert all(0 <= v["arm_error"] <= 1 for v in a)
+    assert all(v["latency_ms"] % 10 == 0 and 0 <= v["latency_ms"] <= 50 for v in a)
+
+
+def test_a_changed_option_changes_the_key(tmp_path: Path) -> None:
+    """Keys follow the complete scenario: another noise scale, another key."""
+    one = study_tasks(load_study(_write(tmp_path, GOOD)))[1]
+    two = study_tasks(
+        load_study(
+            _write(tmp_path, GOOD.replace("duration = 1.5", "duration = 1.5\nnoise_scale = 2"))
+        )
+    )[1]
+    assert {t.key for t in one}.isdisjoint({t.key for t in two})
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "[base]\nlatecy_ms = 3\n",
+            "line 2, key base.latecy_ms: unknown option; did you mean latency_ms?",
+        ),
+        (
+            "[grid]\nlatency_ms = [0, 25]\n",
+            "line 2, key grid.latency_ms: point 1 (latency_ms = 25): --latency-ms",
+        ),
+        (
+            "[grid]\narm_error = [0, 9]\n",
+            "line 2, key grid.arm_error: point 1 (arm_error = 9): --arm-error must be",
+        ),
+        (
+            "[grid]\nlatency_ms = 30\n",
+            "line 2, key grid.latency_ms: a grid option maps to a non-empty list",
+        ),
+        ("[base]\nseed = 3\n", "line 2, key base.seed: list the seeds at the top"),
+        ("seeds = [1, 1]\n", "line 1, key seeds: a seed is listed twice"),
+        ('[grid]\nmethods = ["pblf"]\n', "key grid.methods: every point runs every method"),
+        ('[base]\nmethods = ["pblf", "foo"]\n', "--methods"),
+        (
+            "[random]\nn = 3\narm_error = [1, 0]\n",
+            "line 3, key random.arm_error: a random option maps to [low, high]",
+        ),
+        ('[base]\ntrajectory = "nope.csv"\n', "nope.csv"),
+        ("[base\n", "not valid TOML"),
+        ("[base]\nspeed = true\n", "key base.speed: value True: true/false is not a value"),
+        ('[base]\nout = "x"\n', "key base.out: unknown option"),
+    ],
+)
+def test_bad_study_files_are_refused_with_where_and_fix(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    """Each mistake gives one StudyError naming the file, the line and key, and the fix."""
+    path = _write(tmp_path, text)
+    with pytest.raises(StudyError) as e:
+        study_tasks(load_study(path))
+    assert str(e.value).startswith(str(path)) and message in str(e.value), str(e.value)
+
+
+def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> None:
+    """app.py --study with a bad file exits 2 with one error line and no traceback."""
+    path = _write(tmp_path, "[grid]\nlatency_ms = [0, 25]\n")
+    r = run_app("--study", str(path), "--out", str(tmp_path / "o"))
+    assert_one_error_line(r, "line 2, key grid.latency_ms")
+    r = run_app("--study", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
+    assert_one_error_line(r, "cannot read the study file")

@@ -1,0 +1,50 @@
+"""``python app.py --study FILE.toml --out DIR [--workers N] [--scheduler ADDR] [--dashboard]``.
+
+Exit codes as for a headless run: 0 done (failed runs are recorded in results.csv and counted in
+the last line, they do not fail the study), 2 bad input (one ``error:`` line: the study file,
+line and key, or the option), 130 interrupted by Ctrl-C (what finished is kept), 1 a bug.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from twin.model.errors import TwinError
+
+__all__ = ["main"]
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the study the parsed options name."""
+    from twin.study.engine import WORKERS_MAX, run_study
+    from twin.study.spec import load_study
+
+    try:
+        if not args.out:
+            raise TwinError("--study needs --out DIR (the folder for the results)")
+        if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
+            raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
+        if args.workers is not None and args.scheduler is not None:
+            raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
+        spec = load_study(args.study)
+        out = Path(args.out)
+        res = run_study(
+            spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
+        )
+    except TwinError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+        return 2
+    factor = f", {res.sim_s / res.wall_s:.1f}x real time in aggregate" if res.computed else ""
+    print(
+        f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} failed"
+        f" ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"
+    )
+    if res.interrupted:
+        print("interrupted: run the same command again to finish", file=sys.stderr)
+        return 130
+    return 0

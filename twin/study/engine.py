@@ -1,0 +1,174 @@
+"""Run a study on Dask: a local cluster of single-threaded worker processes, or a running one.
+
+``run_study`` expands the study into runs, skips those already stored (resumption), submits the
+rest to Dask's distributed scheduler, stores each result the moment it arrives, and then writes
+results.csv, study.json and the plots from the store. Ctrl-C keeps everything that finished: the
+next call computes only the rest. The numbers do not depend on the engine: a run is a pure
+function of its scenario (design.md §15).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+from twin.model.errors import TwinError
+from twin.study.results import write_results
+from twin.study.spec import RunTask, StudySpec, study_tasks
+from twin.study.store import ResultStore
+
+__all__ = ["StudyOutcome", "run_study", "WORKERS_MAX", "EngineError"]
+
+WORKERS_MAX = 64
+"""Worker processes a local cluster may have."""
+
+
+class EngineError(TwinError):
+    """The Dask engine could not be started or reached."""
+
+
+@dataclass(frozen=True)
+class StudyOutcome:
+    """What a study call did."""
+
+    runs: int
+    """Runs the study has."""
+    computed: int
+    """Runs computed by this call."""
+    reused: int
+    """Runs found stored from an earlier call."""
+    failed: int
+    """Runs whose status is not ``ok``."""
+    interrupted: bool
+    """Whether Ctrl-C stopped it before every run finished."""
+    wall_s: float
+    """Wall time of the call [s]."""
+    sim_s: float
+    """Simulated time of the runs computed by this call [s]."""
+    engine: str
+    """Where the runs ran."""
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("afp-twin", "numpy", "scipy", "pybullet", "filterpy", "dask", "distributed"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
+    """A Dask client: on the given scheduler, or on a new local cluster."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=15)
+        except (OSError, TimeoutError) as e:
+            raise EngineError(
+                f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
+                "with `dask scheduler` and its workers with `dask worker ADDRESS`"
+            ) from None
+        n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        return client, f"Dask scheduler {scheduler} ({n} worker(s) at the start)"
+    n = workers or os.cpu_count() or 1
+    if not 1 <= n <= WORKERS_MAX:
+        raise EngineError(f"--workers must be in [1, {WORKERS_MAX}], got {n}")
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address="127.0.0.1:8787" if dashboard else None,
+        host="127.0.0.1",
+        silence_logs=logging.ERROR,
+    )
+    client = Client(cluster)
+    if dashboard:
+        print(f"Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
+    return client, f"local Dask cluster, {n} single-threaded worker process(es)"
+
+
+def run_study(
+    spec: StudySpec,
+    out: Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dashboard: bool = False,
+    progress: bool = True,
+    on_result: Callable[[RunTask, dict[str, Any]], None] | None = None,
+) -> StudyOutcome:
+    """Run what is missing of the study, then write its results into ``out``."""
+    from tqdm import tqdm
+
+    from twin.study.runs import run_task
+
+    t0 = time.perf_counter()
+    points, tasks = study_tasks(spec)
+    store = ResultStore(out / "runs")
+    todo: dict[str, RunTask] = {}
+    for t in tasks:
+        if t.key not in todo and not store.has(t.key):
+            todo[t.key] = t
+    reused = len({t.key for t in tasks}) - len(todo)
+    computed, sim_s, interrupted, engine = 0, 0.0, False, "nothing to compute"
+    if todo:
+        client, engine = _client(workers, scheduler, dashboard)
+        bar = tqdm(total=len(todo), unit="run", file=sys.stderr, disable=not progress)
+        from distributed import as_completed
+
+        futures = {}
+        try:
+            # Tasks of one course next to each other: a warm worker replans nothing.
+            for key, task in todo.items():
+                futures[client.submit(run_task, task, key=f"run-{key}", pure=False)] = task
+            for fut in as_completed(futures):
+                task = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as e:  # noqa: BLE001 (a worker died: record it, go on)
+                    row = {"status": f"worker failure: {type(e).__name__}: {e}"}
+                store.put(task.key, row)
+                computed += 1
+                sim_s += float(row.get("sim_s") or 0.0)
+                bar.update(1)
+                if on_result is not None:
+                    on_result(task, row)
+        except KeyboardInterrupt:
+            interrupted = True
+            client.cancel(list(futures))
+        finally:
+            bar.close()
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wall = time.perf_counter() - t0
+    outcome = write_results(
+        spec,
+        points,
+        tasks,
+        store,
+        out,
+        meta={
+            "engine": engine,
+            "versions": _versions(),
+            "computed": computed,
+            "reused": reused,
+            "interrupted": interrupted,
+            "wall_s": round(wall, 3),
+            "sim_s_computed": round(sim_s, 3),
+            "aggregate_realtime_factor": round(sim_s / wall, 2) if computed and wall > 0 else None,
+        },
+    )
+    return StudyOutcome(len(tasks), computed, reused, outcome, interrupted, wall, sim_s, engine)

@@ -1,0 +1,189 @@
+"""A study's plots: every metric against every swept option, one line per method; heat maps.
+
+``metrics_<option>.png``: a panel per metric (rows MAE, RMSE, steady, max; columns the six axes;
+a last row for the placement figures when there are any), the metric averaged over the seeds and
+the other swept options, one line per method (a scatter for randomly drawn options).
+``map_<a>__<b>.png``: for each pair of grid options, the course RMSE of the position (the mean
+over x, y, z [mm]) per method, averaged over seeds and the other options: the robustness map.
+Failed runs are left out of every average.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.study.spec import StudySpec, written
+
+__all__ = ["write_plots", "position_rmse"]
+
+_UNITS = {"mm": "mm", "deg": "deg"}
+_COLOURS = {"pblf": "#d62728", "pblf_ff": "#2ca02c", "nonc": "#7f7f7f", "sots": "#1f77b4"}
+
+
+def position_rmse(row: dict[str, Any]) -> float:
+    """The course RMSE of the position, the mean over x, y and z [mm]."""
+    return float(np.mean([float(row[f"rmse_{a}_mm"]) for a in "xyz"]))
+
+
+def _number(text: str) -> float | None:
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _axis_values(spec: StudySpec, option: str, rows: list[dict[str, Any]]) -> list[str]:
+    """The option's values in the file's order (grid) or sorted (random)."""
+    if option in spec.grid:
+        return [written(v) for v in spec.grid[option]]
+    return sorted({r[option] for r in rows}, key=lambda s: _number(s) or 0.0)
+
+
+def _ok(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [r for r in rows if r.get("status") == "ok"]
+
+
+def _methods(rows: list[dict[str, Any]]) -> list[str]:
+    return list(dict.fromkeys(r["method"] for r in rows))
+
+
+def write_plots(spec: StudySpec, rows: list[dict[str, Any]], out: Path) -> list[str]:
+    """Write the plots into out; their file names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from twin.model.pose_error import AXES
+    from twin.study.runs import PLACEMENT_COLUMNS
+
+    ok = _ok(rows)
+    names: list[str] = []
+    if not ok:
+        return names
+    methods = _methods(ok)
+    stats = (("mae", "course MAE"), ("rmse", "course RMSE"), ("steady", "steady"), ("max", "max"))
+    extra = [c for c in PLACEMENT_COLUMNS if any(_is_num(r.get(c)) for r in ok)]
+    for option in spec.swept:
+        values = _axis_values(spec, option, ok)
+        numeric = all(_number(v) is not None for v in values)
+        xs = [_number(v) if numeric else i for i, v in enumerate(values)]
+        n_rows = len(stats) + (1 if extra else 0)
+        fig, axes = plt.subplots(n_rows, 6, figsize=(18, 2.6 * n_rows), squeeze=False)
+        panels = [
+            (f"{s}_{a}", f"{label} {a.rsplit('_', 1)[0]} [{a.rsplit('_', 1)[1]}]")
+            for s, label in stats
+            for a in AXES
+        ]
+        for c in extra:
+            name, unit = c.rsplit("_", 1)
+            panels.append((c, f"{name.replace('_', ' ')} [{'%' if unit == 'pct' else unit}]"))
+        for ax in axes.flat[len(panels) :]:
+            ax.axis("off")
+        for ax, (col, title) in zip(axes.flat, panels, strict=False):
+            for m in methods:
+                mine = [r for r in ok if r["method"] == m and _is_num(r.get(col))]
+                if option in spec.grid:
+                    ys = []
+                    for v in values:
+                        sel = [float(r[col]) for r in mine if r[option] == v]
+                        ys.append(float(np.mean(sel)) if sel else math.nan)
+                    ax.plot(xs, ys, "o-", color=_COLOURS.get(m), label=m, ms=3)
+                else:
+                    ax.plot(
+                        [float(r[option]) for r in mine],
+                        [float(r[col]) for r in mine],
+                        "o",
+                        color=_COLOURS.get(m),
+                        label=m,
+                        ms=3,
+                    )
+            ax.set_title(title, fontsize=9)
+            ax.tick_params(labelsize=7)
+            if not numeric and option in spec.grid:
+                ax.set_xticks(xs, values, rotation=30, fontsize=7)
+            ax.set_xlabel(option, fontsize=8)
+        axes.flat[0].legend(fontsize=7)
+        fig.suptitle(f"Every metric against {option} (mean over seeds and the other options)")
+        # Fixed margins: tight_layout would draw every one of the panels' ticks twice more.
+        fig.subplots_adjust(left=0.04, right=0.99, bottom=0.07, top=0.92, wspace=0.3, hspace=0.6)
+        name = f"metrics_{option}.png"
+        fig.savefig(out / name, dpi=80)
+        plt.close(fig)
+        names.append(name)
+    grid = list(spec.grid)
+    for i, a in enumerate(grid):
+        for b in grid[i + 1 :]:
+            names.append(_heat_map(spec, ok, methods, a, b, out, plt))
+    return names
+
+
+def _is_num(v: Any) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
+def _heat_map(
+    spec: StudySpec,
+    ok: list[dict[str, Any]],
+    methods: list[str],
+    a: str,
+    b: str,
+    out: Path,
+    plt: Any,
+) -> str:
+    va, vb = [written(v) for v in spec.grid[a]], [written(v) for v in spec.grid[b]]
+    cells: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for r in ok:
+        cells[(r["method"], r[a], r[b])].append(position_rmse(r))
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.8), squeeze=False)
+    grids = {
+        m: np.array(
+            [[np.mean(cells[(m, x, y)]) if cells[(m, x, y)] else np.nan for x in va] for y in vb]
+        )
+        for m in methods
+    }
+    finite = np.concatenate([g[np.isfinite(g)] for g in grids.values()])
+    lo, hi = (float(finite.min()), float(finite.max())) if len(finite) else (0.0, 1.0)
+    from matplotlib.colors import LogNorm, Normalize
+
+    # A log scale when the methods' errors span decades (a diverging loop beside a good one).
+    norm: Normalize = Normalize(lo, hi)
+    if lo > 0 and hi / lo > 20:
+        norm = LogNorm(max(lo, 1e-3), max(hi, 2e-3))
+    for ax, m in zip(axes[0], methods, strict=True):
+        g = grids[m]
+        im = ax.imshow(g, origin="lower", cmap="viridis", norm=norm, aspect="auto")
+        for (iy, ix), v in np.ndenumerate(g):
+            if np.isfinite(v):
+                bright = norm(v) > 0.6  # viridis turns yellow: dark text there
+                ax.text(
+                    ix,
+                    iy,
+                    f"{v:.3g}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="k" if bright else "w",
+                )
+        ax.set_xticks(range(len(va)), va, rotation=30, fontsize=7)
+        ax.set_yticks(range(len(vb)), vb, fontsize=7)
+        ax.set_xlabel(a)
+        ax.set_ylabel(b)
+        ax.set_title(m)
+    fig.subplots_adjust(left=0.08, right=0.88, bottom=0.22, top=0.85, wspace=0.35)
+    cax = fig.add_axes((0.9, 0.22, 0.015, 0.63))
+    fig.colorbar(im, cax=cax, label="course RMSE of position,\nmean of x, y, z [mm]")
+    fig.suptitle(f"Robustness map: {a} x {b}", x=0.45)
+    name = f"map_{a}__{b}.png"
+    fig.savefig(out / name, dpi=90)
+    plt.close(fig)
+    return name

@@ -1,0 +1,493 @@
+"""A study file: headless options swept over a grid and random draws, and the runs it makes.
+
+A study is a TOML file (design.md §15)::
+
+    seeds = [0, 1]                  # every point runs with each seed (default [0])
+
+    [base]                          # headless options by their long names, dashes as underscores
+    trajectory = "semicircle"
+    methods = ["pblf", "pblf_ff"]   # default: every method
+    duration = 6
+
+    [grid]                          # every combination of these values is a point
+    calib_error = ["0,0,0", "12,0,0", "24,0,0"]
+    latency_ms = [0, 30, 60]
+
+    [random]                        # optional: n points drawn uniformly in [low, high]
+    n = 10
+    seed = 7                        # the draw's own seed (default 0)
+    arm_error = [0.0, 1.0]
+
+Values are what the command line takes (a list for ``methods``; a calibration error as the text
+"12,0,0" or the list [12, 0, 0]). Each point, method and seed is one run. With both a grid and
+random draws, every grid point is crossed with every draw. Options that take whole numbers or
+steps (``latency_ms`` and the other delays: multiples of 10 ms; ``ply``, ``latency``) are drawn
+among the allowed values in [low, high]. Every value of every point is checked before anything
+runs; a bad one is refused with the file, line, key and the fix (``StudyError``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+from twin.model.errors import ScenarioError, TwinError, shown
+from twin.model.timing import PHYSICS_STEP_MS
+from twin.run.cli import build_parser, option_message, scenario_from_args
+from twin.run.scenario import Scenario
+
+__all__ = [
+    "StudyError",
+    "StudySpec",
+    "Point",
+    "RunTask",
+    "load_study",
+    "study_from_text",
+    "study_tasks",
+    "scenario_key",
+    "MAX_RUNS",
+    "written",
+]
+
+MAX_RUNS = 100_000
+"""Runs one study may ask for (points x methods x seeds)."""
+
+_NOT_STUDY_OPTIONS = frozenset(
+    {
+        "out",
+        "study",
+        "tune",
+        "headless",
+        "plan_only",
+        "host",
+        "port",
+        "allow_origin",
+        "workers",
+        "scheduler",
+        "dashboard",
+        "help",
+    }
+)
+"""Options of the command line that are not a run's settings."""
+
+_STEPS: dict[str, float] = {
+    "latency_ms": PHYSICS_STEP_MS,
+    "transport_ms": PHYSICS_STEP_MS,
+    "controller_latency_ms": PHYSICS_STEP_MS,
+    "latency": 1,
+    "ply": 1,
+    "seed": 1,
+}
+"""Options whose values come in steps: random draws pick among the multiples of the step."""
+
+_TOP_KEYS = frozenset({"seeds", "base", "grid", "random"})
+
+
+class StudyError(TwinError):
+    """A study file is wrong; the message names the file, line and key and says how to fix it."""
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of the study: the swept options' values, as written in the file."""
+
+    id: int
+    """Its number, from 0 in the order grid x random."""
+    values: dict[str, Any]
+    """Swept option -> value (as the file wrote it, or as drawn)."""
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A parsed study file."""
+
+    path: Path
+    """Where it was read from (relative paths in it are relative to its folder)."""
+    text: str
+    """The file's text."""
+    base: dict[str, Any]
+    """Options every run shares."""
+    grid: dict[str, list[Any]]
+    """Swept options and their values."""
+    random_n: int
+    """Random points drawn (0: none)."""
+    random_seed: int
+    """Seed of the random draws."""
+    random: dict[str, tuple[float, float]]
+    """Randomly drawn options and their [low, high]."""
+    seeds: tuple[int, ...]
+    """Seeds each point runs with."""
+
+    @property
+    def swept(self) -> list[str]:
+        """The swept options, grid first, in the file's order."""
+        return [*self.grid, *(k for k in self.random if k not in self.grid)]
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run of a study: a point, a method, a seed and the complete scenario."""
+
+    point: int
+    """The point's id."""
+    method: str
+    """The method's registry key."""
+    seed: int
+    """The run's seed."""
+    scenario: Scenario
+    """Everything the run needs (one method)."""
+    key: str
+    """Hash of the complete scenario: where its result is stored."""
+
+
+def _line_of(text: str, table: str | None, key: str) -> int | None:
+    """The line (from 1) where ``key`` is set inside ``[table]`` (None: the top level)."""
+    current: str | None = None
+    pattern = re.compile(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=")
+    for i, line in enumerate(text.splitlines(), start=1):
+        head = re.match(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
+        if head:
+            current = head.group(1).strip()
+            continue
+        if current == table and pattern.match(line):
+            return i
+    return None
+
+
+class _Where:
+    """Builds messages that point into the study file."""
+
+    def __init__(self, path: Path, text: str) -> None:
+        self.path, self.text = path, text
+
+    def fail(self, table: str | None, key: str | None, message: str) -> NoReturn:
+        where = str(self.path)
+        if key is not None:
+            line = _line_of(self.text, table, key)
+            if line is None and table is None:
+                line = _line_of(self.text, key, key)
+            full = key if table is None else f"{table}.{key}"
+            where += f", line {line}, key {full}" if line else f", key {full}"
+        elif table is not None:
+            line = next(
+                (
+                    i
+                    for i, s in enumerate(self.text.splitlines(), 1)
+                    if re.match(rf"^\s*\[{re.escape(table)}\]", s)
+                ),
+                None,
+            )
+            where += f", line {line}, [{table}]" if line else f", [{table}]"
+        raise StudyError(f"{where}: {message}")
+
+
+def _quiet_parser() -> argparse.ArgumentParser:
+    """The command line's parser, raising instead of exiting."""
+    p = build_parser()
+
+    def error(message: str) -> NoReturn:
+        raise ScenarioError("", message)
+
+    p.error = error  # type: ignore[method-assign]
+    return p
+
+
+def _study_options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
+    """Run options by their study key (long name, dashes as underscores)."""
+    out = {}
+    for action in parser._actions:  # noqa: SLF001 (argparse keeps its actions here)
+        longs = [s for s in action.option_strings if s.startswith("--")]
+        if not longs:
+            continue
+        key = longs[0][2:].replace("-", "_")
+        if key in _NOT_STUDY_OPTIONS or action.nargs == 0:
+            continue
+        out[key] = action
+    return out
+
+
+def _as_text(key: str, value: Any) -> str:
+    """A study value as the command line would take it."""
+    if isinstance(value, bool):
+        raise ValueError("true/false is not a value of this option")
+    if isinstance(value, list):
+        if not value or not all(
+            isinstance(v, int | float | str) and not isinstance(v, bool) for v in value
+        ):
+            raise ValueError("a list must hold numbers or names")
+        return ",".join(_as_text(key, v) for v in value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"{value} is not a finite number")
+        return repr(value)
+    if isinstance(value, int | str):
+        return str(value)
+    raise ValueError(f"{type(value).__name__} is not a value of this option")
+
+
+def written(value: Any) -> str:
+    """A swept value as a results.csv cell: as the file wrote it (a list joined by commas)."""
+    if isinstance(value, list):
+        return ",".join(written(v) for v in value)
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def load_study(path: str | Path) -> StudySpec:
+    """Read and check a study file (``StudyError`` for anything wrong with it)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise StudyError(f"{p}: cannot read the study file ({e.strerror})") from None
+    if len(raw) > 1_000_000:
+        raise StudyError(f"{p}: a study file over 1 MB is not a study file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise StudyError(f"{p}: not UTF-8 text (byte {e.start}); save it as UTF-8") from None
+    return study_from_text(text, p)
+
+
+def study_from_text(text: str, path: Path) -> StudySpec:
+    """A study from its text (path: where it came from, for messages and relative paths)."""
+    w = _Where(path, text)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise StudyError(f"{path}: not valid TOML: {e}") from None
+    for k in doc:
+        if k not in _TOP_KEYS:
+            w.fail(None, k, "unknown key; a study has seeds, [base], [grid] and [random]")
+    parser = _quiet_parser()
+    options = _study_options(parser)
+
+    def table(name: str) -> dict[str, Any]:
+        t = doc.get(name, {})
+        if not isinstance(t, dict):
+            w.fail(None, name, f"{name} must be a table: write [{name}] on a line of its own")
+        return t
+
+    base, grid, rnd = table("base"), table("grid"), table("random")
+    for name, t in (("base", base), ("grid", grid)):
+        for k in t:
+            if k not in options:
+                w.fail(name, k, f"unknown option; {_suggest(k, options)}")
+    for k in ("seed",):
+        if k in base or k in grid or k in rnd:
+            where = "base" if k in base else "grid" if k in grid else None
+            if where is not None:
+                w.fail(where, k, "list the seeds at the top of the file: seeds = [0, 1, 2]")
+    for k in ("methods",):
+        if k in grid:
+            w.fail(
+                "grid", k, "every point runs every method: list them in [base] as methods = [...]"
+            )
+    for k, values in grid.items():
+        if not isinstance(values, list) or not values:
+            w.fail("grid", k, "a grid option maps to a non-empty list of values, e.g. [0, 30, 60]")
+        if k in base:
+            w.fail("grid", k, "is set in [base] too; keep it in one place")
+    seeds = doc.get("seeds", [0])
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+    ):
+        w.fail(None, "seeds", "seeds must be a non-empty list of whole numbers, e.g. [0, 1, 2]")
+    if len(set(seeds)) != len(seeds):
+        w.fail(None, "seeds", "a seed is listed twice")
+    n: Any = 0
+    rseed: Any = 0
+    ranges: dict[str, tuple[float, float]] = {}
+    if rnd:
+        n = rnd.get("n")
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_RUNS:
+            w.fail(
+                "random", "n", f"n (the points to draw) must be a whole number in [1, {MAX_RUNS}]"
+            )
+        rseed = rnd.get("seed", 0)
+        if not isinstance(rseed, int) or isinstance(rseed, bool) or not 0 <= rseed < 2**32:
+            w.fail("random", "seed", "the draw's seed must be a whole number in [0, 4294967295]")
+        for k, v in rnd.items():
+            if k in ("n", "seed"):
+                continue
+            if k not in options:
+                w.fail("random", k, f"unknown option; {_suggest(k, options)}")
+            if k in base or k in grid:
+                w.fail("random", k, "is set in [base] or [grid] too; keep it in one place")
+            if (
+                not isinstance(v, list)
+                or len(v) != 2
+                or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+                or not all(math.isfinite(x) for x in v)
+                or v[0] > v[1]
+            ):
+                w.fail("random", k, "a random option maps to [low, high], two numbers, low <= high")
+            if k in _STEPS and math.floor(v[1] / _STEPS[k]) < math.ceil(v[0] / _STEPS[k]):
+                w.fail("random", k, f"takes multiples of {_STEPS[k]:g}; [low, high] holds none")
+            ranges[k] = (float(v[0]), float(v[1]))
+        if not ranges:
+            w.fail(None, "random", "[random] draws no option: add one, e.g. arm_error = [0, 1]")
+    spec = StudySpec(path, text, dict(base), dict(grid), n, rseed, ranges, tuple(seeds))
+    # Check every value of the file now, before anything runs (values first, one by one, so a
+    # message can name the key; then the combinations as whole scenarios, in study_tasks).
+    for name, t in (("base", base), ("grid", grid)):
+        for k, v in t.items():
+            for value in v if name == "grid" else [v]:
+                _check_value(w, parser, name, k, value)
+    return spec
+
+
+def _suggest(key: str, options: dict[str, Any]) -> str:
+    import difflib
+
+    close = difflib.get_close_matches(key, list(options), n=1)
+    hint = f"did you mean {close[0]}? " if close else ""
+    return (
+        f"{hint}options are the command line's long names with underscores (python app.py --help)"
+    )
+
+
+def _check_value(
+    w: _Where, parser: argparse.ArgumentParser, table: str, key: str, value: Any
+) -> None:
+    try:
+        text = _as_text(key, value)
+    except ValueError as e:
+        w.fail(table, key, f"value {shown(value)}: {e}")
+    try:
+        parser.parse_args([f"--{key.replace('_', '-')}={text}"])
+    except ScenarioError as e:
+        w.fail(table, key, f"value {shown(value)}: {e}")
+
+
+def _draws(spec: StudySpec) -> list[dict[str, Any]]:
+    """The random points: uniform in [low, high] from the study's own seed, steps honoured."""
+    if not spec.random_n:
+        return [{}]
+    rng = np.random.default_rng(spec.random_seed)
+    out = []
+    for _ in range(spec.random_n):
+        d: dict[str, Any] = {}
+        for k, (lo, hi) in spec.random.items():
+            step = _STEPS.get(k)
+            if step is None:
+                d[k] = float(rng.uniform(lo, hi))
+            else:
+                i = int(rng.integers(math.ceil(lo / step), math.floor(hi / step) + 1))
+                d[k] = int(i * step) if float(step).is_integer() else i * step
+        out.append(d)
+    return out
+
+
+def _points(spec: StudySpec) -> list[Point]:
+    combos = list(itertools.product(*spec.grid.values())) if spec.grid else [()]
+    points: list[Point] = []
+    for combo in combos:
+        for draw in _draws(spec):
+            values = dict(zip(spec.grid, combo, strict=True)) | draw
+            points.append(Point(len(points), values))
+    return points
+
+
+def _resolve_paths(spec: StudySpec, options: dict[str, Any]) -> dict[str, Any]:
+    """Course and mandrel files named relative to the study file's folder."""
+    out = dict(options)
+    for k in ("trajectory", "mandrel"):
+        v = out.get(k)
+        if isinstance(v, str) and ("/" in v or "." in v):
+            p = Path(v)
+            if not p.is_absolute():
+                p = (spec.path.parent / p).resolve()
+            out[k] = str(p)
+    return out
+
+
+def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
+    """Every point and every run of the study, each run with its complete scenario."""
+    w = _Where(spec.path, spec.text)
+    parser = _quiet_parser()
+    points = _points(spec)
+    n_methods = len(spec.base.get("methods", [])) or 4
+    total = len(points) * len(spec.seeds) * n_methods
+    if total > MAX_RUNS:
+        w.fail(None, None, f"asks for {total} runs; at most {MAX_RUNS} (split the study)")
+    tasks: list[RunTask] = []
+    for pt in points:
+        options = _resolve_paths(spec, spec.base | pt.values)
+        argv = ["--headless"]
+        for k, v in options.items():
+            argv.append(f"--{k.replace('_', '-')}={_as_text(k, v)}")
+        try:
+            sc = scenario_from_args(parser.parse_args(argv))
+        except ScenarioError as e:
+            culprit = _culprit(e, spec, pt)
+            table = (
+                "grid" if culprit in spec.grid else "random" if culprit in spec.random else "base"
+            )
+            detail = ", ".join(f"{k} = {written(v)}" for k, v in pt.values.items())
+            w.fail(
+                table,
+                culprit,
+                f"point {pt.id} ({detail or 'the base'}): {option_message(e)}",
+            )
+        except TwinError as e:
+            w.fail(None, None, f"point {pt.id}: {e}")
+        for k in ("trajectory", "mandrel"):
+            v = options.get(k)
+            if isinstance(v, str) and v != str(getattr(sc, k)):
+                continue
+            if isinstance(v, str) and ("/" in v or "." in v) and not Path(v).is_file():
+                table = "grid" if k in spec.grid else "base"
+                w.fail(
+                    table,
+                    k,
+                    f"no file {shown(v, 80)} (relative paths start at the study file's folder)",
+                )
+        for seed in spec.seeds:
+            for m in sc.methods:
+                try:
+                    one = replace(sc, methods=(m,), seed=seed)
+                except ScenarioError as e:
+                    w.fail(None, "seeds", option_message(e))
+                k = scenario_key(one)
+                tasks.append(RunTask(pt.id, m, seed, one, k))
+    return points, tasks
+
+
+def _culprit(e: ScenarioError, spec: StudySpec, pt: Point) -> str | None:
+    """The study key a scenario error is about (best guess from the field's name)."""
+    field = e.field.removesuffix("_mm").removesuffix("_ms").removesuffix("_mm_deg")
+    for k in [*pt.values, *spec.base]:
+        if k == e.field or k.startswith(field) or field.startswith(k):
+            return k
+    return None
+
+
+def scenario_key(sc: Scenario) -> str:
+    """A hash of everything that decides a run's result: the scenario's every field, the
+    contents of the files it names and the project's version."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        v = version("afp-twin")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        v = "source"
+    doc: dict[str, Any] = {"version": v, "scenario": asdict(sc)}
+    for k in ("trajectory", "mandrel"):
+        name = getattr(sc, k)
+        p = Path(name)
+        if ("/" in name or "." in name) and p.is_file():
+            doc[f"{k}_sha256"] = hashlib.sha256(p.read_bytes()).hexdigest()
+    text = json.dumps(doc, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]

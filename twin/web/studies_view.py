@@ -1,0 +1,155 @@
+"""The page's Studies folder: open a study's results folder and look at its plots and numbers.
+
+A study runs from the command line (``python app.py --study FILE.toml --out DIR``, design.md
+§15); here the user names DIR, and the folder shows what the study holds (points, runs, failures,
+where it ran), each method's mean and worst course RMSE of the position, and any of its plots.
+Only the files the study itself lists are read: study.json, results.csv and the PNGs named in
+study.json. Nothing here touches the simulation.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.control.registry import METHODS
+from twin.study.plots import position_rmse
+from twin.study.results import read_results
+from twin.web.plain_text import plain
+
+__all__ = ["StudiesView", "study_markdown"]
+
+_EMPTY = (
+    "No study open. Run one from a terminal, e.g. "
+    "`python app.py --study examples/robustness_study.toml --out study_out`, then give its "
+    "folder here (a path on the machine that serves this page)."
+)
+_NO_PLOT = "(no plot)"
+_PLOT_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
+
+Notify = Callable[[Any, str, str, bool], None]
+"""notify(client, title, body, error)."""
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
+    """What the study holds, and each method's course RMSE of the position (mean over the
+    finished runs and the worst point), as markdown with every user text made plain."""
+    swept = ", ".join(plain(str(s), 60) for s in doc.get("swept", [])) or "nothing"
+    lines = [
+        f"**{plain(Path(str(doc.get('study_file', '?'))).name, 80)}**: {doc.get('points')} "
+        f"point(s), {doc.get('runs')} run(s), {doc.get('finished')} finished, "
+        f"{doc.get('failed')} failed; swept: {swept}.",
+        f"Ran on: {plain(str(doc.get('engine', '?')), 120)}; {doc.get('wall_s')} s of wall time"
+        + (
+            " (interrupted: run the same command again to finish)."
+            if doc.get("interrupted")
+            else "."
+        ),
+        "",
+        "| method | runs ok | RMSE position, mean [mm] | worst [mm] | at point |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    methods = list(dict.fromkeys(r.get("method", "") for r in rows))
+    for m in methods:
+        ok = [r for r in rows if r.get("method") == m and r.get("status") == "ok"]
+        vals = []
+        for r in ok:
+            v = position_rmse({k: _float(x) for k, x in r.items() if k.startswith("rmse_")})
+            if math.isfinite(v):
+                vals.append((v, r.get("point", "?")))
+        label = METHODS[m].label if m in METHODS else plain(m, 40)
+        if vals:
+            worst = max(vals)
+            mean = float(np.mean([v for v, _ in vals]))
+            lines.append(
+                f"| {label} | {len(ok)} | {mean:.3g} | {worst[0]:.3g} | {plain(worst[1], 12)} |"
+            )
+        else:
+            lines.append(f"| {label} | 0 | - | - | - |")
+    return "\n".join(lines)
+
+
+class StudiesView:
+    """The folder's widgets and what they do (built inside the panel's Studies folder)."""
+
+    def __init__(self, gui: Any, notify: Notify) -> None:
+        self._notify = notify
+        self._folder: Path | None = None
+        self.path = gui.add_text(
+            "Results folder", "", hint="a study's --out folder, on the machine serving this page"
+        )
+        self.open = gui.add_button("Open the study")
+        self.summary = gui.add_markdown(_EMPTY)
+        self.plot = gui.add_dropdown("Plot", (_NO_PLOT,), initial_value=_NO_PLOT)
+        self.image = gui.add_image(np.zeros((2, 2, 3), np.uint8), format="png", visible=False)
+
+        @self.open.on_click
+        def _(event: Any) -> None:
+            self.open_folder(str(self.path.value), event.client)
+
+        @self.plot.on_update
+        def _(event: Any) -> None:
+            self.show_plot(str(self.plot.value), getattr(event, "client", None))
+
+    def open_folder(self, text: str, client: Any = None) -> bool:
+        """Open a results folder; a clear notification if it is not one (what was open stays)."""
+        folder = Path(text.strip()).expanduser()
+        try:
+            doc, rows = read_results(folder)
+        except FileNotFoundError as e:
+            name = Path(str(e.filename)).name if e.filename else "study.json"
+            self._notify(
+                client,
+                "Study not opened",
+                f"{plain(str(folder), 120)} has no {name}: give the --out folder of "
+                "`python app.py --study FILE.toml --out DIR`",
+                True,
+            )
+            return False
+        except (OSError, ValueError, UnicodeDecodeError) as e:
+            self._notify(
+                client, "Study not opened", f"{plain(str(folder), 120)}: {plain(str(e), 160)}", True
+            )
+            return False
+        plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
+        self._folder = folder
+        self.summary.content = study_markdown(doc, rows)
+        self.plot.options = tuple(plots) or (_NO_PLOT,)
+        first = plots[0] if plots else _NO_PLOT
+        self.plot.value = first
+        self.show_plot(first, client)
+        self._notify(
+            client, "Study opened", f"{len(rows)} result row(s), {len(plots)} plot(s)", False
+        )
+        return True
+
+    def show_plot(self, name: str, client: Any = None) -> None:
+        """Show one of the open study's plots (hide the image for none)."""
+        if self._folder is None or name == _NO_PLOT or not _PLOT_NAME.match(name):
+            self.image.visible = False
+            return
+        from PIL import Image
+
+        try:
+            with Image.open(self._folder / name) as im:
+                arr = np.asarray(im.convert("RGB"))
+        except (OSError, ValueError) as e:
+            self.image.visible = False
+            self._notify(
+                client, "Study plot not shown", f"{plain(name, 80)}: {plain(str(e), 120)}", True
+            )
+            return
+        self.image.image = arr
+        self.image.visible = True
