@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from tests.bench import bench_latency, bench_loop, bench_sensing, bench_web
+from tests.bench import bench_latency, bench_loop, bench_loop_cost, bench_sensing, bench_web
 
 
 def main() -> None:
@@ -12,6 +12,7 @@ def main() -> None:
     print(f"# {os.cpu_count()} CPUs")
     bench_sensing.main()
     bench_loop.main()
+    bench_loop_cost.main()
     bench_web.main()
     bench_latency.main()
 

@@ -35,19 +35,37 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
-from scipy.linalg import block_diag
 
 from twin.model.errors import CellConfigError
 from twin.model.frames import T_from_pose, pose_from_T, wrap_angle
+from twin.sensing.kalman_import import kalman_filter_class
 
 __all__ = ["EstimatorConfig", "OrientationChart", "PoseFilter", "StageFilter"]
 
 Vec = NDArray[np.float64]
 _POS = np.arange(0, 12, 2)
 """Indices of the pose components in the state (the velocities sit at odd indices)."""
+KalmanFilter = kalman_filter_class()
+"""filterpy's ``filterpy.kalman.KalmanFilter``, loaded without the rest of filterpy and the scipy
+modules it drags in (``twin.sensing.kalman_import``)."""
+
+
+def _white_noise_q(dt: float, var: float) -> Vec:
+    """Process noise (2, 2) of a white-noise acceleration of variance var over dt [s]: the
+    matrix of filterpy's ``Q_discrete_white_noise(dim=2, dt, var)``, the same numbers."""
+    return np.array([[0.25 * dt**4, 0.5 * dt**3], [0.5 * dt**3, dt**2]]) * var
+
+
+def _block_diag(*blocks: Vec) -> Vec:
+    """Block-diagonal matrix of square blocks (as scipy.linalg.block_diag)."""
+    n = sum(len(b) for b in blocks)
+    out = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        out[i : i + len(b), i : i + len(b)] = b
+        i += len(b)
+    return out
 
 
 @dataclass(frozen=True)
@@ -111,14 +129,14 @@ class PoseFilter:
         self.dt = dt
         self.chart = chart or OrientationChart.identity()
         kf = KalmanFilter(dim_x=12, dim_z=6)
-        kf.F = block_diag(*([np.array([[1.0, dt], [0.0, 1.0]])] * 6))
+        kf.F = _block_diag(*([np.array([[1.0, dt], [0.0, 1.0]])] * 6))
         H = np.zeros((6, 12))
         H[np.arange(6), _POS] = 1.0
         kf.H = H
         kf.R = np.asarray(R_pose, dtype=float).copy()
-        q_lin = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_linear**2)
-        q_ang = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_angular**2)
-        kf.Q = block_diag(q_lin, q_lin, q_lin, q_ang, q_ang, q_ang)
+        q_lin = _white_noise_q(dt, config.accel_linear**2)
+        q_ang = _white_noise_q(dt, config.accel_angular**2)
+        kf.Q = _block_diag(q_lin, q_lin, q_lin, q_ang, q_ang, q_ang)
         self._kf = kf
         self._v0 = config.initial_velocity_std
         self.initialized = False
@@ -183,7 +201,7 @@ class StageFilter:
         kf.F = np.array([[1.0, dt], [0.0, 1.0]])
         kf.H = np.array([[1.0, 0.0]])
         kf.R = np.array([[max(var_meas, 1e-18)]])
-        kf.Q = Q_discrete_white_noise(dim=2, dt=dt, var=config.accel_stage**2)
+        kf.Q = _white_noise_q(dt, config.accel_stage**2)
         self._kf = kf
         self._v0 = config.initial_velocity_std
         self.initialized = False
