@@ -129,12 +129,13 @@ def _residual_and_jacobian(robot: ParallelRobot, C: Vec, T_pb_pe: Vec) -> tuple[
     P = Rd + T_pb_pe[:3, 3]
     r = P - C
     f = 0.5 * (np.einsum("ij,ij->i", r, r) - robot.rod_m**2)
-    # (R d_i) x r_i, written out: np.cross costs ~20 us per call in this hot loop.
-    m = np.empty_like(r)
-    m[:, 0] = Rd[:, 1] * r[:, 2] - Rd[:, 2] * r[:, 1]
-    m[:, 1] = Rd[:, 2] * r[:, 0] - Rd[:, 0] * r[:, 2]
-    m[:, 2] = Rd[:, 0] * r[:, 1] - Rd[:, 1] * r[:, 0]
-    J = np.hstack([r, m])
+    # [r_i, (R d_i) x r_i] written into J directly: np.cross and np.hstack cost more than the
+    # arithmetic in this hot loop.
+    J = np.empty((len(r), 6))
+    J[:, :3] = r
+    J[:, 3] = Rd[:, 1] * r[:, 2] - Rd[:, 2] * r[:, 1]
+    J[:, 4] = Rd[:, 2] * r[:, 0] - Rd[:, 0] * r[:, 2]
+    J[:, 5] = Rd[:, 0] * r[:, 1] - Rd[:, 1] * r[:, 0]
     return f, J
 
 
@@ -170,9 +171,9 @@ def rss_fk(
                 f"6-RSS forward kinematics: loop Jacobian singular at crank angles "
                 f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg"
             ) from None
-        if not np.all(np.isfinite(dx)):
+        if not np.isfinite(dx).all():
             raise SingularityError("6-RSS forward kinematics: non-finite Newton step (singular)")
-        step = float(np.linalg.norm(dx))
+        step = math.sqrt(float(dx @ dx))  # |dx|, the same dot np.linalg.norm takes
         if step > 0.05:  # keep Newton in its basin: at most 5 cm / 0.05 rad per iteration
             dx *= 0.05 / step
         T = se3(rotvec_to_R(dx[3:]) @ T[:3, :3], T[:3, 3] + dx[:3])

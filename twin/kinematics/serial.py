@@ -137,10 +137,11 @@ def arm_ik(
     q = np.asarray(q0, dtype=float).reshape(6).copy()
     err_norm = math.inf
     for it in range(1, max_iter + 1):
-        T = arm_fk(arm, head, q)
+        # Pose and Jacobian from one pass over the links (the same numbers as arm_fk and
+        # arm_jacobian apart; the feasibility sweep runs this for every sample of a course).
+        T, J = arm_fk_and_jacobian(arm, head, q)
         e = np.concatenate([target[:3, 3] - T[:3, 3], R_to_rotvec(target[:3, :3] @ T[:3, :3].T)])
         if np.linalg.norm(e[:3]) < tol_m and np.linalg.norm(e[3:]) < tol_rad:
-            J = arm_jacobian(arm, head, q)
             w = manipulability(J)
             if w < min_manipulability:
                 raise SingularityError(
@@ -150,7 +151,6 @@ def arm_ik(
                 )
             check_joint_limits(arm, q)
             return ArmIkResult(q, it, w)
-        J = arm_jacobian(arm, head, q)
         # Levenberg-Marquardt step: dq = J^T (J J^T + mu^2 I)^-1 e, robust near singularities.
         err_norm = float(np.linalg.norm(e))
         mu2 = min(1e-2, err_norm) ** 2 * 1e-2
