@@ -80,10 +80,11 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
-    if args.study:
+    if args.study or args.tune:
         from twin.study.cli import main as study_main
+        from twin.study.cli import tune_main
 
-        return study_main(args)
+        return tune_main(args) if args.tune else study_main(args)
     if args.headless:
         return headless_main(argv)
     from twin.web.origin_guard import parse_allowed

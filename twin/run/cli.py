@@ -26,7 +26,8 @@ from typing import Any, NoReturn
 
 from planner.courses import BUILTIN_TRAJECTORIES
 from planner.mandrels import BUILTIN_MANDRELS
-from twin.control.gains import GAIN_PRESETS, gains_preset
+from twin.control.gains import GAIN_PRESETS
+from twin.control.gains_file import gains_option
 from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.cell import nominal_cell
 from twin.model.errors import CourseError, RangeError, ScenarioError, TwinError, shown
@@ -138,6 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the study this file describes (a sweep of headless runs on Dask) into --out",
     )
     p.add_argument(
+        "--tune",
+        metavar="FILE.toml",
+        help="tune a method's gains as this file says (Optuna trials on the study engine) into --out",
+    )
+    p.add_argument(
         "--workers",
         type=int,
         help="worker processes of the study's local Dask cluster, [1, 64] (default: one per core)",
@@ -235,7 +241,12 @@ def build_parser() -> argparse.ArgumentParser:
         help=_ranged_help("probability of losing an object's measurement per sample", "dropout"),
     )
     p.add_argument("--seed", type=int, help=_ranged_help("seed of every random draw", "seed"))
-    p.add_argument("--gains", choices=sorted(GAIN_PRESETS), help="gain preset (default sim)")
+    p.add_argument(
+        "--gains",
+        metavar="PRESET|PATH.json",
+        help=f"gain preset ({' | '.join(sorted(GAIN_PRESETS))}; default sim) or a gains file, "
+        "e.g. the gains.json of a tuning (--tune)",
+    )
     p.add_argument(
         "--duration",
         type=float,
@@ -315,7 +326,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             "controller_latency_ms", args.controller_latency_ms
         )
     if args.gains is not None:
-        fields["gains"] = gains_preset(args.gains)
+        fields["gains"] = gains_option(args.gains)
     if args.ply is not None:
         fields["ply"] = args.ply
     tow = {n: getattr(args, n.rsplit("_", 1)[0]) for n in TOW_OPTIONS}

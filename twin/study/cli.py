@@ -48,3 +48,43 @@ def main(args: argparse.Namespace) -> int:
         print("interrupted: run the same command again to finish", file=sys.stderr)
         return 130
     return 0
+
+
+def tune_main(args: argparse.Namespace) -> int:
+    """Run the tuning the parsed options name."""
+    from twin.study.engine import WORKERS_MAX
+    from twin.study.tune import OBJECTIVES, load_tune, run_tune
+
+    try:
+        if not args.out:
+            raise TwinError("--tune needs --out DIR (the folder for gains.json and the trials)")
+        if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
+            raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
+        if args.workers is not None and args.scheduler is not None:
+            raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
+        spec = load_tune(args.tune)
+        out = Path(args.out)
+        res = run_tune(
+            spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
+        )
+    except TwinError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+        return 2
+    if res.best_gains is None:
+        print(
+            f"{res.trials} trial(s), none complete: widen [tune.space] (see {out / 'trials.csv'})"
+        )
+    else:
+        tuned = ", ".join(f"{k} = {getattr(res.best_gains, k):.4g}" for k in spec.space)
+        print(
+            f"{res.trials} trial(s) ({res.new_trials} new, {res.wall_s:.1f} s): best "
+            f"{OBJECTIVES[spec.objective][0]} = {res.best_value:.4g} with {tuned}; "
+            f"wrote {out / 'gains.json'}"
+        )
+    if res.interrupted:
+        print("interrupted: run the same command again to go on", file=sys.stderr)
+        return 130
+    return 0

@@ -57,6 +57,7 @@ __all__ = [
     "scenario_key",
     "MAX_RUNS",
     "written",
+    "read_text",
 ]
 
 MAX_RUNS = 100_000
@@ -242,8 +243,8 @@ def written(value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def load_study(path: str | Path) -> StudySpec:
-    """Read and check a study file (``StudyError`` for anything wrong with it)."""
+def read_text(path: str | Path) -> str:
+    """A study or tuning file's text (``StudyError`` if it cannot be read)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -255,19 +256,28 @@ def load_study(path: str | Path) -> StudySpec:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
         raise StudyError(f"{p}: not UTF-8 text (byte {e.start}); save it as UTF-8") from None
-    return study_from_text(text, p)
+    return text
 
 
-def study_from_text(text: str, path: Path) -> StudySpec:
-    """A study from its text (path: where it came from, for messages and relative paths)."""
+def load_study(path: str | Path) -> StudySpec:
+    """Read and check a study file (``StudyError`` for anything wrong with it)."""
+    return study_from_text(read_text(path), Path(path))
+
+
+def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset()) -> StudySpec:
+    """A study from its text (path: where it came from, for messages and relative paths).
+    tables: further top-level tables the caller reads itself (a tuning's [tune])."""
     w = _Where(path, text)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None
     for k in doc:
-        if k not in _TOP_KEYS:
-            w.fail(None, k, "unknown key; a study has seeds, [base], [grid] and [random]")
+        if k not in _TOP_KEYS | tables:
+            known = ", ".join(
+                ["seeds", "[base]", "[grid]", "[random]", *(f"[{t}]" for t in tables)]
+            )
+            w.fail(None, k, f"unknown key; the file may have {known}")
     parser = _quiet_parser()
     options = _study_options(parser)
 
@@ -403,7 +413,7 @@ def _points(spec: StudySpec) -> list[Point]:
 def _resolve_paths(spec: StudySpec, options: dict[str, Any]) -> dict[str, Any]:
     """Course and mandrel files named relative to the study file's folder."""
     out = dict(options)
-    for k in ("trajectory", "mandrel"):
+    for k in ("trajectory", "mandrel", "gains"):
         v = out.get(k)
         if isinstance(v, str) and ("/" in v or "." in v):
             p = Path(v)

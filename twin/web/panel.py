@@ -28,6 +28,7 @@ from planner.mandrels import BUILTIN_MANDRELS
 from planner.section_course import course_from_section
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names, preset_name
+from twin.control.gains_file import MAX_GAINS_BYTES, gains_from_text
 from twin.control.registry import METHODS
 from twin.control.stability import StabilityReport, stability_at_home
 from twin.model.cell import Cell
@@ -388,6 +389,9 @@ class Panel:
                 h.precision = 6
                 self.gain_fields[name] = h
             self.apply_gains = gui.add_button("Apply gains (resets the run)")
+            self.gains_upload = gui.add_upload_button(
+                "Load gains (gains.json of a tuning)", mime_type="*/*"
+            )
             self.stability = gui.add_markdown("")
         with gui.add_folder("Plan preview", expand_by_default=False):
             self.plot_theta = _time_plot(
@@ -521,6 +525,47 @@ class Panel:
 
         self.uploads.cap(self.traj_upload, MAX_FILE_BYTES, too_big("Trajectory"))
         self.uploads.cap(self.mandrel_upload, MAX_MESH_BYTES, too_big("Mandrel"))
+        self.uploads.cap(self.gains_upload, MAX_GAINS_BYTES, too_big("Gains"))
+
+        @self.gains_upload.on_upload
+        def _(event: Any) -> None:
+            f = UploadGuard.take(self.gains_upload)
+            try:
+                text = f.content.decode("utf-8")
+                loaded = gains_from_text(text, f.name)
+            except UnicodeDecodeError as e:
+                self._notify(
+                    event.client,
+                    "Gains refused",
+                    f"{f.name}: not UTF-8 text (byte {e.start})",
+                    True,
+                )
+                return
+            except TwinError as e:
+                self._notify(
+                    event.client,
+                    "Gains refused",
+                    f"{e}; the gains in use stay as they were",
+                    error=True,
+                )
+                return
+            finally:
+                del f
+            g = loaded.gains
+            with s.lock:
+                s.settings.scenario = replace(s.settings.scenario, gains=g)
+            self._show_settings(s.settings.scenario)
+            self._update_stability()
+            s.post("settings", "gains loaded")
+            tuned = loaded.document.get("method")
+            verdict = stability_words(stability_at_home(self.cell, g)).split(".")[0]
+            self._notify(
+                event.client,
+                "Gains loaded",
+                (f"tuned for {tuned}; " if isinstance(tuned, str) else "")
+                + ", ".join(f"{k} {v:.4g}" for k, v in g.as_dict().items())
+                + f". {verdict}; each method's verdict is under the gains",
+            )
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:

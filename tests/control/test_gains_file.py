@@ -1,0 +1,72 @@
+"""A gains file sets the gains it names over its base preset; every mistake names the file, the
+line or field, and the fix."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.cli import assert_one_error_line, run_app
+from twin.control.gains import GAIN_PRESETS
+from twin.control.gains_file import gains_from_text, gains_option
+from twin.model.errors import ScenarioError
+
+
+def test_a_file_sets_its_gains_over_its_base_preset() -> None:
+    """k_s1 from the file, the rest from the exp preset it names."""
+    g = gains_from_text(json.dumps({"base": "exp", "gains": {"k_s1": 0.5}}), "g.json").gains
+    assert g.k_s1 == 0.5 and g.k_p1 == GAIN_PRESETS["exp"].k_p1
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('{"gains": {"k_s1": 0.5,}}', "g.json, line 1, column 24: not valid JSON"),
+        ('{"k_s1": 0.5}', 'a gains file is a JSON object with "gains"'),
+        ('{\n"gains": {\n"k_s9": 0.5}}', "g.json, line 3, field gains.k_s9: unknown gain"),
+        ('{"gains": {"lam": "x"}}', "field gains.lam: 'x' is not a finite number"),
+        ('{"gains": {"lam": -1}}', "field gains.lam: -1 is not in [0, 2]"),
+        ('{"base": "fast", "gains": {}}', "base 'fast' is not a preset"),
+    ],
+)
+def test_bad_gains_files_are_refused_with_where_and_fix(text: str, message: str) -> None:
+    """Each mistake: one ScenarioError on the gains field with the place and the fix."""
+    with pytest.raises(ScenarioError) as e:
+        gains_from_text(text, "g.json")
+    assert e.value.field == "gains" and message in str(e.value), str(e.value)
+
+
+def test_the_gains_option_takes_a_preset_or_a_file(tmp_path: Path) -> None:
+    """--gains exp is the preset; --gains PATH.json the file's; anything else is refused."""
+    assert gains_option("exp") == GAIN_PRESETS["exp"]
+    p = tmp_path / "gains.json"
+    p.write_text(json.dumps({"gains": {"k_s2": 0.2}}))
+    assert gains_option(str(p)).k_s2 == 0.2
+    with pytest.raises(ScenarioError, match="a preset"):
+        gains_option("fast")
+
+
+def test_the_headless_mode_reports_the_file_gains_it_ran(tmp_path: Path) -> None:
+    """A headless run with --gains FILE records the file's values; a missing file is one error."""
+    p = tmp_path / "gains.json"
+    p.write_text(json.dumps({"gains": {"k_s1": 0.45, "lam": 0.2}}))
+    r = run_app(
+        "--headless",
+        "--out",
+        str(tmp_path / "o"),
+        "--methods",
+        "pblf",
+        "--duration",
+        "1",
+        "--gains",
+        str(p),
+    )
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["scenario"]["gains"]["values"]["k_s1"] == 0.45
+    assert summary["scenario"]["gains"]["preset"] is None
+    r = run_app("--headless", "--out", str(tmp_path / "o"), "--gains", str(tmp_path / "no.json"))
+    assert_one_error_line(r, "--gains: ")
+    assert "cannot read the gains file" in r.stderr

@@ -1,0 +1,59 @@
+"""Load gains on the page (Chromium): a tuning's gains.json sets every gain, shows its values and
+verdict and runs with them; a bad gains file is refused with the field and the range, and the
+gains in use stay."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+
+pytestmark = pytest.mark.browser
+
+TUNED = {"k_p1": 0.2456, "k_p2": 0.1634, "k_s1": 0.6096, "k_s2": 0.1778, "lam": 0.1935}
+
+
+def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) -> None:
+    """Upload gains.json: notification with the values, the k_s1 field shows 0.6096, the scenario
+    line says edited gains, and a PBLF run finishes; then k_s1 = 5: refused, k_s1 stays."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    good = tmp_path / "gains.json"
+    good.write_text(json.dumps({"schema": 1, "method": "pblf", "gains": TUNED}, indent=1))
+    bad = tmp_path / "bad_gains.json"
+    bad.write_text('{\n "gains": {\n  "k_s1": 5\n }\n}\n')
+    with app_server() as (url, _proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1200, "height": 900})
+            page.goto(url)
+            page.get_by_text(re.compile(r"^status: ready")).first.wait_for(timeout=120_000)
+            page.get_by_text("Gains", exact=True).first.click()
+            uploads = page.locator("input[type=file]")
+            uploads.nth(2).set_input_files(str(good))
+            page.get_by_text("Gains loaded").first.wait_for(timeout=20_000)
+            page.get_by_text(re.compile(r"tuned for pblf; k_p1 0\.2456")).first.wait_for(
+                timeout=5_000
+            )
+            k_s1 = page.get_by_label(re.compile(r"^k_s1")).first
+            assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
+            page.get_by_text(re.compile(r"gains edited; ")).first.wait_for(
+                state="attached", timeout=10_000
+            )
+            page.locator("input[value='real time']").first.click()
+            page.get_by_role("option", name="as fast as possible", exact=True).click()
+            page.get_by_role("button", name="Run", exact=True).click()
+            page.get_by_text(re.compile(r"^status: finished")).first.wait_for(timeout=120_000)
+            uploads.nth(2).set_input_files(str(bad))
+            page.get_by_text("Gains refused").first.wait_for(timeout=20_000)
+            page.get_by_text(
+                re.compile(r"bad_gains.json, line 3, field gains.k_s1: 5 is not in \[0, 2\]")
+            ).first.wait_for(timeout=5_000)
+            assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
+        finally:
+            browser.close()

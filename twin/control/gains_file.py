@@ -1,0 +1,111 @@
+"""Gains files: a tuning's ``gains.json`` (or one written by hand), read into a ``Gains``.
+
+The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields) to numbers; the
+gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none). Anything
+else in it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored
+here. Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and
+column (or the field) and the fix; a file over 1 MiB is refused before it is parsed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names
+from twin.model.errors import ScenarioError, shown
+
+__all__ = ["LoadedGains", "gains_from_text", "load_gains_file", "gains_option", "MAX_GAINS_BYTES"]
+
+MAX_GAINS_BYTES = 1 << 20
+"""Largest gains file accepted [bytes]."""
+
+
+class LoadedGains(NamedTuple):
+    """A gains file's gains and the rest of its document."""
+
+    gains: Gains
+    """The gains it sets (the others from its base preset)."""
+    document: dict[str, Any]
+    """The whole JSON object (objective, stability, seeds, ... when a tuning wrote it)."""
+
+
+def _line_of_key(text: str, key: str) -> str:
+    m = re.search(rf'"{re.escape(key)}"\s*:', text)
+    if m is None:
+        return ""
+    return f", line {text.count(chr(10), 0, m.start()) + 1}"
+
+
+def gains_from_text(text: str, source: str) -> LoadedGains:
+    """Parse a gains file's text (source names it in messages)."""
+
+    def fail(where: str, message: str) -> ScenarioError:
+        return ScenarioError("gains", f"{source}{where}: {message}")
+
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise fail(
+            f", line {e.lineno}, column {e.colno}", f"not valid JSON ({e.msg}); fix the file"
+        ) from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("gains"), dict):
+        raise fail(
+            "",
+            'a gains file is a JSON object with "gains": {"k_s1": 0.3, ...} '
+            "(python app.py --tune writes one)",
+        )
+    base = doc.get("base", "sim")
+    if base not in GAIN_PRESETS:
+        raise fail(
+            _line_of_key(text, "base"),
+            f"base {shown(base)} is not a preset; use one of {', '.join(GAIN_PRESETS)}",
+        )
+    names = gain_names()
+    values: dict[str, float] = {}
+    for k, v in doc["gains"].items():
+        where = _line_of_key(text, k) + f", field gains.{k}"
+        if k not in names:
+            raise fail(where, f"unknown gain; the gains are {' '.join(names)}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise fail(where, f"{shown(v)} is not a finite number")
+        if not GAIN_RANGE.contains(float(v)):
+            raise fail(where, f"{shown(v)} is not {GAIN_RANGE.text()}; choose a gain there")
+        values[k] = float(v)
+    return LoadedGains(replace(GAIN_PRESETS[base], **values), doc)
+
+
+def load_gains_file(path: str | Path) -> LoadedGains:
+    """Read a gains file from disk."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_GAINS_BYTES:
+            raise ScenarioError(
+                "gains", f"{p}: {size} bytes; a gains file is at most {MAX_GAINS_BYTES} bytes"
+            )
+        raw = p.read_bytes()
+    except OSError as e:
+        raise ScenarioError("gains", f"{p}: cannot read the gains file ({e.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError("gains", f"{p}: not UTF-8 text (byte {e.start})") from None
+    return gains_from_text(text, str(p))
+
+
+def gains_option(value: str) -> Gains:
+    """``--gains``: a preset name, or the path of a gains file (ends in .json)."""
+    if value in GAIN_PRESETS:
+        return GAIN_PRESETS[value]
+    if value.lower().endswith(".json"):
+        return load_gains_file(value).gains
+    raise ScenarioError(
+        "gains",
+        f"--gains takes a preset ({', '.join(GAIN_PRESETS)}) or a gains file PATH.json, "
+        f"got {shown(value)}",
+    )
