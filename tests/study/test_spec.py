@@ -111,3 +111,10 @@ def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> Non
     assert_one_error_line(r, "line 2, key grid.latency_ms")
     r = run_app("--study", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
     assert_one_error_line(r, "cannot read the study file")
+
+
+def test_run_options_beside_a_study_are_refused_not_ignored(tmp_path: Path) -> None:
+    """--seed on the command line with --study would be ignored: it is refused instead."""
+    path = _write(tmp_path, GOOD)
+    r = run_app("--study", str(path), "--out", str(tmp_path / "o"), "--seed", "3")
+    assert_one_error_line(r, "--seed: a study's runs take their options from the file's [base]")

@@ -16,6 +16,23 @@ from twin.model.errors import TwinError
 __all__ = ["main"]
 
 
+def _no_run_options(args: argparse.Namespace, what: str) -> None:
+    """Run options on the command line beside --study/--tune would be ignored: refuse them."""
+    from twin.study.spec import _quiet_parser, _study_options
+
+    given = [
+        k
+        for k in _study_options(_quiet_parser())
+        if getattr(args, k, None) not in (None, False, [])
+    ]
+    if given or args.headless or args.plan_only:
+        names = ", ".join(f"--{k.replace('_', '-')}" for k in given) or "--headless/--plan-only"
+        raise TwinError(
+            f"{names}: a {what}'s runs take their options from the file's [base] and [grid]; "
+            "move them there"
+        )
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the study the parsed options name."""
     from twin.study.engine import WORKERS_MAX, run_study
@@ -28,6 +45,7 @@ def main(args: argparse.Namespace) -> int:
             raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
         if args.workers is not None and args.scheduler is not None:
             raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
+        _no_run_options(args, "study")
         spec = load_study(args.study)
         out = Path(args.out)
         res = run_study(
@@ -62,6 +80,9 @@ def tune_main(args: argparse.Namespace) -> int:
             raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
         if args.workers is not None and args.scheduler is not None:
             raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
+        _no_run_options(args, "tuning")
+        if args.study:
+            raise TwinError("give --study or --tune, not both")
         spec = load_tune(args.tune)
         out = Path(args.out)
         res = run_tune(
