@@ -56,7 +56,7 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--speed", "10", "--trajectory", "x.csv"], "--speed: a speed applies to built-in"),
         (["--duration", "-1"], "--duration must be in (0, 3600] s, got -1.0"),
         (["--duration", "1e308"], "--duration must be in (0, 3600] s, got 1e+308"),
-        (["--gains", "fast"], "argument --gains: invalid choice"),
+        (["--gains", "fast"], "--gains takes a preset (sim, exp) or a gains file PATH.json"),
         (["--ply", "0"], "--ply must be an integer in [1, 20] courses, got 0"),
         (["--ply", "2", "--mandrel", "none"], "--ply: a ply is laid on a mandrel"),
         (["--tow-width", "0"], "--tow-width must be in (0, 100] mm, got 0.0"),

@@ -18,7 +18,8 @@ table::
 A trial's objective is averaged over every grid point and seed (robust tuning across errors or
 courses). Safety first: a trial whose gains the linear check of §9 calls unstable at the
 scenario's timing, or whose latency margin is below the scenario's latency plus one control
-interval, is rejected (Optuna is told it was pruned) before anything is simulated. Trials are
+interval, is rejected before anything is simulated (Optuna is told it was pruned, with the
+spectral radius as its value, so the sampler moves towards stable gains). Trials are
 asked ``batch`` at a time and told in trial order, so the sequence of trials depends on the file
 only, not on the number of workers. The Optuna storage lives in DIR (``optuna.db``): running the
 same command again goes on from where it stopped.
@@ -314,6 +315,11 @@ def run_tune(
                     store.put(key, row)
             for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
                 if not tasks:
+                    # TPE ranks pruned trials by their last reported value: report the spectral
+                    # radius (closer to stable is better), so the sampler is led towards the
+                    # stable region instead of clustering round rejected gains.
+                    rho = float(trial.user_attrs.get("spectral_radius", 10.0))
+                    trial.report(rho if direction == "minimize" else -rho, step=0)
                     study.tell(trial, state=TrialState.PRUNED)
                 else:
                     rows = [store.get(t.key) or {"status": "lost"} for t in tasks]
