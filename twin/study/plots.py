@@ -106,15 +106,19 @@ def write_plots(spec: StudySpec, rows: list[dict[str, Any]], out: Path) -> list[
                     )
             ax.set_title(title, fontsize=9)
             ax.tick_params(labelsize=7)
+            ax.locator_params(axis="y", nbins=4)  # fewer tick labels: text is most of the cost
             if not numeric and option in spec.grid:
                 ax.set_xticks(xs, values, rotation=30, fontsize=7)
-            ax.set_xlabel(option, fontsize=8)
+            else:
+                ax.locator_params(axis="x", nbins=5)
         axes.flat[0].legend(fontsize=7)
-        fig.suptitle(f"Every metric against {option} (mean over seeds and the other options)")
+        fig.suptitle(
+            f"Every metric against {option} (x axes; mean over seeds and the other options)"
+        )
         # Fixed margins: tight_layout would draw every one of the panels' ticks twice more.
         fig.subplots_adjust(left=0.04, right=0.99, bottom=0.07, top=0.92, wspace=0.3, hspace=0.6)
         name = f"metrics_{option}.png"
-        fig.savefig(out / name, dpi=80)
+        fig.savefig(out / name, dpi=72)
         plt.close(fig)
         names.append(name)
     grid = list(spec.grid)
