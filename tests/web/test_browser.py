@@ -60,30 +60,43 @@ def _choose(page: Any, current: str, option: str) -> None:
 
 
 def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, Any]) -> None:
-    """Run on one page: the plots fill, sim time advances, and a page opened mid-run shows the same run."""
+    """Run on one page: the plots fill and sim time advances; a page opened mid-run (paused, so
+    that a slow machine cannot finish the run first) shows the same run, and resuming it there
+    runs it on both pages."""
     url, browser = twin
     page = _page(browser, url)
-    _reset(page)
-    page.get_by_role("button", name="Run", exact=True).click()
-    page.wait_for_function(
-        "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
-    )
-    assert "running" in _status(page)
-    second = browser.new_page(viewport={"width": 900, "height": 600})
-    second.goto(url)
-    second.get_by_text(re.compile(r"status: running")).wait_for(timeout=60_000)
-    second.wait_for_function(
-        "() => /plotted samples: \\d{2,}/.test(document.body.innerText)", timeout=60_000
-    )
-    n1, n2 = _plotted(page), _plotted(second)
-    assert n1 > 30 and n2 > 30
-    SCREENSHOTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOTS / "running.png"))
-    second.screenshot(path=str(SCREENSHOTS / "second_page.png"))
-    page.get_by_role("button", name="Pause", exact=True).click()
-    page.get_by_text(re.compile(r"status: paused")).wait_for(timeout=30_000)
-    second.close()
-    page.close()
+    second = None
+    try:
+        _reset(page)
+        page.get_by_role("button", name="Run", exact=True).click()
+        page.wait_for_function(
+            "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)",
+            timeout=60_000,
+        )
+        assert "running" in _status(page)
+        page.get_by_role("button", name="Pause", exact=True).click()
+        page.get_by_text(re.compile(r"status: paused")).wait_for(timeout=30_000)
+        paused = re.search(r"paused at t = [\d.]+ s", _status(page))
+        assert paused is not None
+        second = browser.new_page(viewport={"width": 900, "height": 600})
+        second.goto(url)
+        second.get_by_text(re.compile(re.escape(paused.group(0)))).wait_for(timeout=60_000)
+        n1, n2 = _plotted(page), _plotted(second)
+        assert n1 > 30 and n2 == n1
+        second.get_by_role("button", name="Run", exact=True).click()
+        page.get_by_text(re.compile(r"status: (running|finished)")).wait_for(timeout=30_000)
+        page.wait_for_function(
+            f"() => (m => m && +m[1] > {n1})"
+            "(/plotted samples: (\\d+)/.exec(document.body.innerText))",
+            timeout=60_000,
+        )
+        SCREENSHOTS.mkdir(exist_ok=True)
+        page.screenshot(path=str(SCREENSHOTS / "running.png"))
+        second.screenshot(path=str(SCREENSHOTS / "second_page.png"))
+    finally:
+        if second is not None:
+            second.close()
+        page.close()
 
 
 def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) -> None:
