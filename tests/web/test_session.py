@@ -87,8 +87,10 @@ def test_a_ply_runs_course_after_course_and_matches_the_command_line() -> None:
         assert _wait(lambda: s.summary is not None, 120)
         web = s.summary
         assert web is not None and not s.errors
+        # The summary is set just before the final scene snapshot goes out: wait for it.
+        assert _wait(lambda: any(x.tow is not None and len(x.tow.ribbons) == 2 for x in snaps), 20)
         tows = [x.tow for x in snaps if x.tow is not None]
-        assert tows and max(len(t.ribbons) for t in tows) == 2
+        assert max(len(t.ribbons) for t in tows) == 2
         assert s.latest.placement is not None and s.latest.placement.course == 2
     finally:
         s.stop()
