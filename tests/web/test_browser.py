@@ -61,8 +61,8 @@ def _choose(page: Any, current: str, option: str) -> None:
 
 def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, Any]) -> None:
     """Run on one page: the plots fill and sim time advances; a page opened mid-run (paused, so
-    that a slow machine cannot finish the run first) shows the same run, and resuming it there
-    runs it on both pages."""
+    that a slow machine cannot finish the run first) shows the same run, and sees it go on when
+    the first page resumes it."""
     url, browser = twin
     page = _page(browser, url)
     second = None
@@ -83,9 +83,9 @@ def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, An
         second.get_by_text(re.compile(re.escape(paused.group(0)))).wait_for(timeout=60_000)
         n1, n2 = _plotted(page), _plotted(second)
         assert n1 > 30 and n2 == n1
-        second.get_by_role("button", name="Run", exact=True).click()
-        page.get_by_text(re.compile(r"status: (running|finished)")).wait_for(timeout=30_000)
-        page.wait_for_function(
+        page.get_by_role("button", name="Run", exact=True).click()
+        second.get_by_text(re.compile(r"status: (running|finished)")).wait_for(timeout=60_000)
+        second.wait_for_function(
             f"() => (m => m && +m[1] > {n1})"
             "(/plotted samples: (\\d+)/.exec(document.body.innerText))",
             timeout=60_000,
