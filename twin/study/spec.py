@@ -29,6 +29,7 @@ runs; a bad one is refused with the file, line, key and the fix (``StudyError``)
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import itertools
 import json
@@ -428,10 +429,8 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
     w = _Where(spec.path, spec.text)
     parser = _quiet_parser()
     points = _points(spec)
-    n_methods = len(spec.base.get("methods", [])) or 4
-    total = len(points) * len(spec.seeds) * n_methods
-    if total > MAX_RUNS:
-        w.fail(None, None, f"asks for {total} runs; at most {MAX_RUNS} (split the study)")
+    if len(points) * len(spec.seeds) > MAX_RUNS:
+        w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
     tasks: list[RunTask] = []
     for pt in points:
         options = _resolve_paths(spec, spec.base | pt.values)
@@ -472,6 +471,8 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
                     w.fail(None, "seeds", option_message(e))
                 k = scenario_key(one)
                 tasks.append(RunTask(pt.id, m, seed, one, k))
+        if len(tasks) > MAX_RUNS:
+            w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
     return points, tasks
 
 
@@ -484,16 +485,20 @@ def _culprit(e: ScenarioError, spec: StudySpec, pt: Point) -> str | None:
     return None
 
 
-def scenario_key(sc: Scenario) -> str:
-    """A hash of everything that decides a run's result: the scenario's every field, the
-    contents of the files it names and the project's version."""
+@functools.cache
+def _project_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        v = version("afp-twin")
+        return version("afp-twin")
     except PackageNotFoundError:  # run from a source tree that was never installed
-        v = "source"
-    doc: dict[str, Any] = {"version": v, "scenario": asdict(sc)}
+        return "source"
+
+
+def scenario_key(sc: Scenario) -> str:
+    """A hash of everything that decides a run's result: the scenario's every field, the
+    contents of the files it names and the project's version."""
+    doc: dict[str, Any] = {"version": _project_version(), "scenario": asdict(sc)}
     for k in ("trajectory", "mandrel"):
         name = getattr(sc, k)
         p = Path(name)
