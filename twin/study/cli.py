@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from twin.model.errors import TwinError
 
-__all__ = ["main"]
+__all__ = ["main", "tune_main"]
 
 
 def _no_run_options(args: argparse.Namespace, what: str) -> None:
@@ -33,79 +34,83 @@ def _no_run_options(args: argparse.Namespace, what: str) -> None:
         )
 
 
+def _front(args: argparse.Namespace, what: str, out_holds: str) -> Path:
+    """The options a study and a tuning share, checked; the output folder."""
+    from twin.study.engine import WORKERS_MAX
+
+    flag = "--study" if what == "study" else "--tune"
+    if not args.out:
+        raise TwinError(f"{flag} needs --out DIR (the folder for {out_holds})")
+    if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
+        raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
+    _no_run_options(args, what)
+    return Path(args.out)
+
+
+def _guarded(body: Callable[[], int]) -> int:
+    """Run a command's body; its bad input as one ``error:`` line and exit 2."""
+    try:
+        return body()
+    except TwinError as e:
+        print(f"error: {e}", file=sys.stderr)
+    except OSError as e:
+        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+    return 2
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the study the parsed options name."""
-    from twin.study.engine import WORKERS_MAX, run_study
+    from twin.study.engine import run_study
     from twin.study.spec import load_study
 
-    try:
-        if not args.out:
-            raise TwinError("--study needs --out DIR (the folder for the results)")
-        if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
-            raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
-        if args.workers is not None and args.scheduler is not None:
-            raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
-        _no_run_options(args, "study")
+    def body() -> int:
+        out = _front(args, "study", "the results")
         spec = load_study(args.study)
-        out = Path(args.out)
         res = run_study(
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )
-    except TwinError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
-        return 2
-    factor = f", {res.sim_s / res.wall_s:.1f}x real time in aggregate" if res.computed else ""
-    print(
-        f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} failed"
-        f" ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"
-    )
-    if res.interrupted:
-        print("interrupted: run the same command again to finish", file=sys.stderr)
-        return 130
-    return 0
+        factor = f", {res.sim_s / res.wall_s:.1f}x real time in aggregate" if res.computed else ""
+        print(
+            f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} "
+            f"failed ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"
+        )
+        if res.interrupted:
+            print("interrupted: run the same command again to finish", file=sys.stderr)
+            return 130
+        return 0
+
+    return _guarded(body)
 
 
 def tune_main(args: argparse.Namespace) -> int:
     """Run the tuning the parsed options name."""
-    from twin.study.engine import WORKERS_MAX
     from twin.study.tune import OBJECTIVES, load_tune, run_tune
 
-    try:
-        if not args.out:
-            raise TwinError("--tune needs --out DIR (the folder for gains.json and the trials)")
-        if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
-            raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
-        if args.workers is not None and args.scheduler is not None:
-            raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
-        _no_run_options(args, "tuning")
+    def body() -> int:
+        out = _front(args, "tuning", "gains.json and the trials")
         if args.study:
             raise TwinError("give --study or --tune, not both")
         spec = load_tune(args.tune)
-        out = Path(args.out)
         res = run_tune(
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )
-    except TwinError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
-        return 2
-    if res.best_gains is None:
-        print(
-            f"{res.trials} trial(s), none complete: widen [tune.space] (see {out / 'trials.csv'})"
-        )
-    else:
-        tuned = ", ".join(f"{k} = {getattr(res.best_gains, k):.4g}" for k in spec.space)
-        print(
-            f"{res.trials} trial(s) ({res.new_trials} new, {res.wall_s:.1f} s): best "
-            f"{OBJECTIVES[spec.objective][0]} = {res.best_value:.4g} with {tuned}; "
-            f"wrote {out / 'gains.json'}"
-        )
-    if res.interrupted:
-        print("interrupted: run the same command again to go on", file=sys.stderr)
-        return 130
-    return 0
+        if res.best_gains is None:
+            print(
+                f"{res.trials} trial(s), none complete: widen [tune.space] "
+                f"(see {out / 'trials.csv'})"
+            )
+        else:
+            tuned = ", ".join(f"{k} = {getattr(res.best_gains, k):.4g}" for k in spec.space)
+            print(
+                f"{res.trials} trial(s) ({res.new_trials} new, {res.wall_s:.1f} s): best "
+                f"{OBJECTIVES[spec.objective][0]} = {res.best_value:.4g} with {tuned}; "
+                f"wrote {out / 'gains.json'}"
+            )
+        if res.interrupted:
+            print("interrupted: run the same command again to go on", file=sys.stderr)
+            return 130
+        return 0
+
+    return _guarded(body)

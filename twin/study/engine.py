@@ -25,7 +25,14 @@ from twin.study.results import write_results
 from twin.study.spec import RunTask, StudySpec, study_tasks
 from twin.study.store import ResultStore
 
-__all__ = ["StudyOutcome", "run_study", "WORKERS_MAX", "EngineError"]
+__all__ = [
+    "StudyOutcome",
+    "run_study",
+    "WORKERS_MAX",
+    "EngineError",
+    "start_client",
+    "close_client",
+]
 
 WORKERS_MAX = 64
 """Worker processes a local cluster may have."""
@@ -67,7 +74,7 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
+def start_client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
     """A Dask client: on the given scheduler, or on a new local cluster."""
     from distributed import Client, LocalCluster
 
@@ -98,6 +105,14 @@ def _client(workers: int | None, scheduler: str | None, dashboard: bool) -> tupl
     return client, f"local Dask cluster, {n} single-threaded worker process(es)"
 
 
+def close_client(client: Any) -> None:
+    """Close a client, and the local cluster if ``start_client`` made one."""
+    cluster = getattr(client, "cluster", None)
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
 def run_study(
     spec: StudySpec,
     out: Path,
@@ -123,7 +138,7 @@ def run_study(
     reused = len({t.key for t in tasks}) - len(todo)
     computed, sim_s, interrupted, engine = 0, 0.0, False, "nothing to compute"
     if todo:
-        client, engine = _client(workers, scheduler, dashboard)
+        client, engine = start_client(workers, scheduler, dashboard)
         bar = tqdm(total=len(todo), unit="run", file=sys.stderr, disable=not progress)
         from distributed import as_completed
 
@@ -149,10 +164,7 @@ def run_study(
             client.cancel(list(futures))
         finally:
             bar.close()
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            close_client(client)
     wall = time.perf_counter() - t0
     outcome = write_results(
         spec,

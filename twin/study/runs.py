@@ -12,7 +12,6 @@ import hashlib
 import math
 import time
 from collections import OrderedDict
-from pathlib import Path
 from typing import Any
 
 from twin.model.cell import Cell, nominal_cell
@@ -26,7 +25,7 @@ from twin.run.placement import ply_gaps
 from twin.run.ply import prepare_ply
 from twin.run.report import method_metrics, method_placements
 from twin.run.scenario import Scenario
-from twin.study.spec import RunTask
+from twin.study.spec import RunTask, file_digest
 
 __all__ = ["run_task", "METRIC_COLUMNS", "PLACEMENT_COLUMNS", "PLY_COLUMNS", "failed_row"]
 
@@ -44,20 +43,13 @@ _planned: OrderedDict[str, list[PlannedCourse]] = OrderedDict()
 _cell: list[Cell] = []
 
 
-def _file_digest(name: str) -> str:
-    p = Path(name)
-    if ("/" in name or "." in name) and p.is_file():
-        return hashlib.sha256(p.read_bytes()).hexdigest()
-    return ""
-
-
 def _course_key(sc: Scenario) -> str:
     """What decides the planned courses: the course, the mandrel, the speed and the ply."""
     parts = (
         sc.trajectory,
-        _file_digest(sc.trajectory),
+        file_digest(sc.trajectory),
         sc.mandrel,
-        _file_digest(sc.mandrel),
+        file_digest(sc.mandrel),
         sc.mandrel_units,
         repr(sc.speed_mm_s),
         str(sc.ply),

@@ -59,6 +59,8 @@ __all__ = [
     "MAX_RUNS",
     "written",
     "read_text",
+    "names_file",
+    "file_digest",
 ]
 
 MAX_RUNS = 100_000
@@ -416,7 +418,7 @@ def _resolve_paths(spec: StudySpec, options: dict[str, Any]) -> dict[str, Any]:
     out = dict(options)
     for k in ("trajectory", "mandrel", "gains"):
         v = out.get(k)
-        if isinstance(v, str) and ("/" in v or "." in v):
+        if isinstance(v, str) and names_file(v):
             p = Path(v)
             if not p.is_absolute():
                 p = (spec.path.parent / p).resolve()
@@ -456,7 +458,7 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
             v = options.get(k)
             if isinstance(v, str) and v != str(getattr(sc, k)):
                 continue
-            if isinstance(v, str) and ("/" in v or "." in v) and not Path(v).is_file():
+            if isinstance(v, str) and names_file(v) and not Path(v).is_file():
                 table = "grid" if k in spec.grid else "base"
                 w.fail(
                     table,
@@ -495,14 +497,27 @@ def _project_version() -> str:
         return "source"
 
 
+def names_file(value: str) -> bool:
+    """Whether a course, mandrel or gains value is a file path rather than a built-in name
+    (built-in names have neither a slash nor a dot)."""
+    return "/" in value or "." in value
+
+
+def file_digest(name: str) -> str:
+    """SHA-256 of the file a value names ('' for a built-in name or a missing file)."""
+    p = Path(name)
+    if names_file(name) and p.is_file():
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    return ""
+
+
 def scenario_key(sc: Scenario) -> str:
     """A hash of everything that decides a run's result: the scenario's every field, the
     contents of the files it names and the project's version."""
     doc: dict[str, Any] = {"version": _project_version(), "scenario": asdict(sc)}
     for k in ("trajectory", "mandrel"):
-        name = getattr(sc, k)
-        p = Path(name)
-        if ("/" in name or "." in name) and p.is_file():
-            doc[f"{k}_sha256"] = hashlib.sha256(p.read_bytes()).hexdigest()
+        digest = file_digest(getattr(sc, k))
+        if digest:
+            doc[f"{k}_sha256"] = digest
     text = json.dumps(doc, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:24]

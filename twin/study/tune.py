@@ -252,7 +252,7 @@ def run_tune(
     from optuna.trial import TrialState
     from tqdm import tqdm
 
-    from twin.study.engine import _client
+    from twin.study.engine import close_client, start_client
     from twin.study.runs import run_task
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -307,7 +307,7 @@ def run_tune(
                 for t in tasks:
                     if t.key not in futures and not store.has(t.key):
                         if client is None:
-                            client, _engine = _client(workers, scheduler, dashboard)
+                            client, _engine = start_client(workers, scheduler, dashboard)
                         futures[t.key] = client.submit(run_task, t, key=f"run-{t.key}", pure=False)
             if futures:
                 assert client is not None
@@ -347,10 +347,7 @@ def run_tune(
     finally:
         bar.close()
         if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            close_client(client)
     best = _write_outputs(spec, study, base_gains, base_tasks, out)
     return TuneOutcome(
         done,
