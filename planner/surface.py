@@ -30,6 +30,8 @@ __all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
 Vec = NDArray[np.float64]
 MAX_EDGE_M = 0.01
 """Longest edge of the query mesh [m] (the surface is unchanged; only the candidate search uses it)."""
+_FIRST_GUESS = 4
+"""Faces of the nearest centroids whose distance bounds a query's search radius."""
 _CHUNK = 200_000
 """Point-triangle pairs evaluated per numpy batch (bounds the memory of one batch)."""
 
@@ -140,19 +142,34 @@ class Surface:
         """(F, 3) outward unit normals (trimesh's winding), zero for degenerate faces."""
         centroid = tri.mean(axis=1)
         self._reach = float(np.max(np.linalg.norm(tri - centroid[:, None, :], axis=2)))
+        self._lo, self._hi = tri.min(axis=1), tri.max(axis=1)
+        """(F, 3) each face's axis-aligned bounding box [m]."""
         self._centroids = cKDTree(centroid)
-        self._vertex_tree = cKDTree(self.vertices)
 
     def closest(self, points: ArrayLike) -> Closest:
         """The nearest surface point to each of the (N, 3) points [m], with its signed distance."""
         p = np.asarray(points, float).reshape(-1, 3)
-        d0, _ = self._vertex_tree.query(p)
-        cand = self._centroids.query_ball_point(p, d0 + self._reach + 1e-12)
+        # An upper bound on each point's distance: its distance to the faces of the nearest few
+        # centroids. Any face nearer than that has its centroid within the bound + the reach.
+        k = min(_FIRST_GUESS, len(self._a))
+        _, near = self._centroids.query(p, k=k)
+        near = np.asarray(near, int).reshape(len(p), k)
+        o = np.repeat(np.arange(len(p)), k)
+        fc = near.reshape(-1)
+        q0 = closest_on_triangles(p[o], self._a[fc], self._b[fc], self._c[fc])
+        bound = np.linalg.norm(q0 - p[o], axis=1).reshape(len(p), k).min(axis=1)
+        cand = self._centroids.query_ball_point(p, bound + self._reach + 1e-12)
         sizes = np.fromiter((len(c) for c in cand), int, len(cand))
         owner = np.repeat(np.arange(len(p)), sizes)
         faces = (
             np.concatenate([np.asarray(c, int) for c in cand]) if len(cand) else np.zeros(0, int)
         )
+        # The ball used the largest reach; a face whose own bounding box lies beyond the bound
+        # cannot hold a nearer point (nor one that ties with the nearest).
+        po = p[owner]
+        out = np.maximum(self._lo[faces] - po, 0.0) + np.maximum(po - self._hi[faces], 0.0)
+        keep = np.einsum("ij,ij->i", out, out) <= (bound[owner] + 1e-12) ** 2
+        owner, faces = owner[keep], faces[keep]
         d = np.empty(len(faces))
         side = np.empty(len(faces))
         q = np.empty((len(faces), 3))
