@@ -221,6 +221,7 @@ class Plant:
         self.config = config or PlantConfig()
         self._cid = pybullet.connect(pybullet.DIRECT)
         self._closed = False
+        self._placed = False  # the leader's bodies stand where the last loop closure says
         try:
             self._build(mandrel_mesh)
             lr = cell.leader
@@ -454,7 +455,9 @@ class Plant:
         self._cmd_crank = k.copy()
         self._cmd_stage = float(thetad)
 
-    def step(self, after_substep: Callable[[int], None] | None = None) -> LimitFlags:
+    def step(
+        self, after_substep: Callable[[int], None] | None = None, *, only_after: int | None = None
+    ) -> LimitFlags:
         """Advance one control interval in ``substeps`` physics steps; returns the clamping flags.
 
         With ideal drives the commands are clamped once per interval: to the speed limits, and so
@@ -464,7 +467,8 @@ class Plant:
         each joint's velocity follows it, lagging and acceleration-capped, step by step.
 
         after_substep(j): called after physics step j (0-based) with the leader's loops closed, for
-        a measurement taken between control samples.
+        a measurement taken between control samples; only after step ``only_after`` when given
+        (the loops are then closed only there and at the end of the interval).
         """
         n_sub = self.config.substeps
         v_cmd = np.concatenate([self._cmd_arm, self._cmd_crank, [self._cmd_stage]])
@@ -479,7 +483,7 @@ class Plant:
             self._set_velocities(vp)
             for j in range(n_sub):
                 self._step_physics()
-                if after_substep is not None and j < n_sub - 1:
+                if after_substep is not None and j < n_sub - 1 and only_after in (None, j):
                     self._close_loops()
                     after_substep(j)
         else:
@@ -499,7 +503,7 @@ class Plant:
                 self._step_physics()
                 self._substep += 1
                 q = q + vp * h
-                if after_substep is not None and j < n_sub - 1:
+                if after_substep is not None and j < n_sub - 1 and only_after in (None, j):
                     self._close_loops()
                     after_substep(j)
         blocked = self._close_loops()
@@ -587,11 +591,17 @@ class Plant:
                     self.rss_base, i, float(self._qc[i]), 0.0, physicsClientId=self._cid
                 )
             self._cranks_read = None
-        self._place_leader()
+        self._placed = False
         return blocked
 
     def _place_leader(self) -> None:
-        """Put platform, rods and mandrel where the crank angles say (the kinematic loop closure)."""
+        """Put platform, rods and mandrel where the crank angles say (the kinematic loop closure).
+
+        Done when something reads the bodies (a ray test, a contact query, a viewer's part poses),
+        not at every loop closure: the leader's bodies take no part in the dynamics (no contact
+        response, no gravity), so a closure nobody looks at need not move them.
+        """
+        self._placed = True
         c = self._cid
         T = self._T_pb_pe
         C = crank_tips(self.cell.leader, self._qc)
@@ -623,6 +633,11 @@ class Plant:
             reset(rod, tip, quats[1 + i], physicsClientId=c)
         if self.mandrel is not None:
             reset(self.mandrel, T_ref[:3, 3].tolist(), quats[7], physicsClientId=c)
+
+    def _ensure_placed(self) -> None:
+        """The leader's bodies where the last loop closure put them (before pybullet reads them)."""
+        if not self._placed:
+            self._place_leader()
 
     def _place_mandrel(self) -> None:
         if self.mandrel is None:
@@ -688,6 +703,7 @@ class Plant:
 
     def stage_link_T(self) -> Vec:
         """pybullet's own pose (4, 4) of the stage link (a cross-check of ``T_pb_ref``)."""
+        self._ensure_placed()
         return self._link_T(self.platform, self._stage_joint)
 
     def T_pb_se(self) -> Vec:
@@ -722,6 +738,7 @@ class Plant:
     def part_poses(self) -> PartPoses:
         """World poses of every visible part (true), for a viewer."""
         c = self._cid
+        self._ensure_placed()
 
         def stack(states: list[tuple[object, ...]]) -> Vec:
             return np.array([se3(R_from_quat_xyzw(st[5]), st[4]) for st in states])  # type: ignore[arg-type]
@@ -752,6 +769,7 @@ class Plant:
         b = np.asarray(to_pb, dtype=float).reshape(-1, 3)
         if a.shape != b.shape:
             raise PlantError(f"ray_test: from {a.shape} and to {b.shape} differ")
+        self._ensure_placed()
         n = len(a)
         res: list[tuple[object, ...]] = []
         chunk = 16000  # below pybullet's batch limit
@@ -776,6 +794,7 @@ class Plant:
         the leader base. Negative distance = penetration; the head's roller touching the mandrel
         shows as a distance near 0.
         """
+        self._ensure_placed()
         c = self._cid
         out = []
         others = [self.platform, self.rss_base, *self.rods]

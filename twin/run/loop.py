@@ -267,7 +267,7 @@ class ClosedLoop:
             self._last_limited,
         )
         self.plant.command(cmd.u_arm / dt, cmd.u_cranks / dt, cmd.u_stage / dt)
-        lim = self.plant.step(self._expose)
+        lim = self.plant.step(self._expose, only_after=self.observer.exposure_substep)
         self._last_limited = bool(
             lim.arm_speed.any()
             or lim.arm_position.any()

@@ -254,7 +254,9 @@ def plot_errors(path: Path, results: dict[str, MethodRun]) -> None:
     axes[2].set_ylabel("leader position error |e| [mm]")
     axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
     axes[0].legend(loc="upper right", ncol=4)
-    fig.tight_layout()
+    # Fixed margins for this fixed figure: tight_layout would measure every label again (a third
+    # of the plot's time) to arrive at about the same.
+    fig.subplots_adjust(left=0.085, right=0.985, top=0.985, bottom=0.06, hspace=0.08)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
