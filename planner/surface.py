@@ -28,7 +28,7 @@ from twin.model.errors import MeshError
 __all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
 
 Vec = NDArray[np.float64]
-MAX_EDGE_M = 0.01
+MAX_EDGE_M = 0.03
 """Longest edge of the query mesh [m] (the surface is unchanged; only the candidate search uses it)."""
 _FIRST_GUESS = 4
 """Faces of the nearest centroids whose distance bounds a query's search radius."""
