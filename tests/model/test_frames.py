@@ -48,6 +48,8 @@ def test_quaternions_both_orders_match_scipy(seed: int) -> None:
     np.testing.assert_allclose(w, [q[3], q[0], q[1], q[2]])
     np.testing.assert_allclose(fr.R_from_quat_xyzw(q), R, atol=1e-9)
     np.testing.assert_allclose(fr.R_from_quat_wxyz(w), R, atol=1e-9)
+    # The scalar version the plant uses takes rows of floats and gives the same quaternion.
+    np.testing.assert_allclose(fr.quat_xyzw_from_rows(R.tolist()), q, atol=1e-15)
 
 
 @settings(max_examples=50)

@@ -19,6 +19,7 @@ from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.cell_frames import follower_setpoint
 from twin.model.frames import T_ra, damped_inverse, pose_from_T
+from twin.model.lapack import solve
 from twin.model.pose_error import pose_error
 from twin.sensing.observer import Observation
 
@@ -30,7 +31,7 @@ Vec = NDArray[np.float64]
 def J_rob(Jg: Vec, p_s: Vec) -> Vec:
     """(6, 6) joint rates -> [p_dot in F_sb; ZYX angle rates of the tip in F_sb], from J_g,s."""
     J = Jg.copy()
-    J[3:] = np.linalg.solve(T_ra(p_s[3], p_s[4]), Jg[3:])
+    J[3:] = solve(T_ra(p_s[3], p_s[4]), Jg[3:])
     return J
 
 

@@ -26,6 +26,7 @@ from twin.control.method import Command, FollowerCommand, LoopTiming, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.frames import T_ra, damped_inverse, pose_from_T, se3_inv
+from twin.model.lapack import solve
 from twin.model.pose_error import pose_error
 from twin.sensing.observer import Observation
 
@@ -40,7 +41,7 @@ def J_w(cell: Cell, q_s: Vec, R_ref_se: Vec, p_rs: Vec) -> Vec:
     R_ref_sb = R_ref_se @ T_sb_se[:3, :3].T
     J = np.empty((6, 6))
     J[:3] = R_ref_sb @ Jg[:3]
-    J[3:] = np.linalg.solve(T_ra(p_rs[3], p_rs[4]), R_ref_sb @ Jg[3:])
+    J[3:] = solve(T_ra(p_rs[3], p_rs[4]), R_ref_sb @ Jg[3:])
     return J
 
 

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from twin.model.cell import ParallelRobot
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
+from twin.model.lapack import solve
 
 __all__ = [
     "LegPoints",
@@ -165,7 +166,7 @@ def rss_fk(
         if float(np.max(np.abs(f))) / robot.rod_m < tol_m:
             return T
         try:
-            dx = np.linalg.solve(J, -f)
+            dx = solve(J, -f)
         except np.linalg.LinAlgError:
             raise SingularityError(
                 f"6-RSS forward kinematics: loop Jacobian singular at crank angles "

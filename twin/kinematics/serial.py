@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from twin.model.cell import Head, SerialArm
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import R_to_rotvec, rot_x, rot_y, rot_z, rotvec_to_R
+from twin.model.lapack import solve
 
 __all__ = [
     "link_frames",
@@ -154,7 +155,7 @@ def arm_ik(
         # Levenberg-Marquardt step: dq = J^T (J J^T + mu^2 I)^-1 e, robust near singularities.
         err_norm = float(np.linalg.norm(e))
         mu2 = min(1e-2, err_norm) ** 2 * 1e-2
-        dq = J.T @ np.linalg.solve(J @ J.T + mu2 * np.eye(6), e)
+        dq = J.T @ solve(J @ J.T + mu2 * np.eye(6), e)
         step = float(np.linalg.norm(dq))
         if step > 0.3:
             dq *= 0.3 / step

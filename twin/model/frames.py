@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from twin.model.lapack import svd
+
 __all__ = [
     "rot_x",
     "rot_y",
@@ -33,7 +35,7 @@ __all__ = [
     "transform_points",
     "wrap_angle",
     "quat_xyzw_from_R",
-    "quats_xyzw_from_R",
+    "quat_xyzw_from_rows",
     "quat_wxyz_from_R",
     "R_from_quat_xyzw",
     "R_from_quat_wxyz",
@@ -215,32 +217,28 @@ def quat_xyzw_from_R(R: ArrayLike) -> Mat:
     return -q if q[3] < 0.0 else q
 
 
-def quats_xyzw_from_R(R: ArrayLike) -> Mat:
-    """``quat_xyzw_from_R`` of a stack of rotations (N, 3, 3): (N, 4), in a few array operations
-    (the plant places eight bodies per sample). The same branches by the largest of the trace
-    and the diagonal, so each row equals the single call's, bit for bit."""
-    m = np.asarray(R, dtype=float)
-    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    tr = d0 + d1 + d2
-    a21, a12 = m[:, 2, 1], m[:, 1, 2]
-    a02, a20 = m[:, 0, 2], m[:, 2, 0]
-    a10, a01 = m[:, 1, 0], m[:, 0, 1]
-    # 2 sqrt(1 + the chosen diagonal combination) per branch, then the four components.
-    branch = np.where(tr > 0.0, 0, np.where((d0 > d1) & (d0 > d2), 1, np.where(d1 > d2, 2, 3)))
-    arg = np.choose(branch, [tr + 1.0, 1.0 + d0 - d1 - d2, 1.0 + d1 - d0 - d2, 1.0 + d2 - d0 - d1])
-    s = np.sqrt(np.maximum(arg, 0.0)) * 2.0
-    s = np.where(s > 0.0, s, 1.0)
-    cols = [
-        [(a21 - a12) / s, 0.25 * s, (a01 + a10) / s, (a02 + a20) / s],  # x
-        [(a02 - a20) / s, (a01 + a10) / s, 0.25 * s, (a12 + a21) / s],  # y
-        [(a10 - a01) / s, (a02 + a20) / s, (a12 + a21) / s, 0.25 * s],  # z
-        [0.25 * s, (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s],  # w
-    ]
-    q = np.column_stack([np.choose(branch, c) for c in cols])
-    # |q| as a stack of (1, 4) @ (4, 1) products: the same dot as np.linalg.norm of one row, so
-    # each quaternion is bit for bit the single call's (a row-wise sum rounds differently).
-    q /= np.sqrt(q[:, None, :] @ q[:, :, None])[:, 0]
-    return np.where(q[:, 3:] < 0.0, -q, q)
+def quat_xyzw_from_rows(m: list[list[float]]) -> list[float]:
+    """``quat_xyzw_from_R`` of a rotation given as rows of Python floats (a 3 x 3 or 4 x 4 nested
+    list; the top-left 3 x 3 is used), in scalar arithmetic: the plant places eight bodies per
+    sample, and on numbers this few numpy's per-call cost is most of the work."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m[0][:3], m[1][:3], m[2][:3]
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        x, y, z, w = (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s
+    elif m00 > m11 and m00 > m22:
+        s = math.sqrt(1.0 + m00 - m11 - m22) * 2.0
+        x, y, z, w = 0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s
+    elif m11 > m22:
+        s = math.sqrt(1.0 + m11 - m00 - m22) * 2.0
+        x, y, z, w = (m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s
+    else:
+        s = math.sqrt(1.0 + m22 - m00 - m11) * 2.0
+        x, y, z, w = (m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0:
+        n = -n
+    return [x / n, y / n, z / n, w / n]
 
 
 def quat_wxyz_from_R(R: ArrayLike) -> Mat:
@@ -287,7 +285,7 @@ def damped_inverse(J: ArrayLike, max_cond: float = 1e4) -> tuple[Mat, bool]:
     the result never holds NaN. Returns (inverse, damped?).
     """
     m = np.asarray(J, dtype=float)
-    U, s, Vt = np.linalg.svd(m)
+    U, s, Vt = svd(m)
     if s[-1] > 0 and s[0] / s[-1] <= max_cond:
         return (Vt.T / s) @ U.T, False
     mu = s[0] / max_cond if s[0] > 0 else 1e-12

@@ -46,7 +46,7 @@ from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
     quat_xyzw_from_R,
-    quats_xyzw_from_R,
+    quat_xyzw_from_rows,
     se3,
     transform_points,
 )
@@ -175,6 +175,19 @@ class PartPoses(NamedTuple):
 def _mesh_texts(parts_cell: Cell) -> dict[str, str]:
     """OBJ texts of a cell's part meshes, made once per process and kept in memory."""
     return {name: mesh_obj_text(mesh) for name, mesh in mesh_files(parts_cell).items()}
+
+
+def _rod_quat(tip: list[float], top: list[float]) -> list[float]:
+    """Orientation [x, y, z, w] of a rod from its crank tip to its platform joint: z along the
+    rod, x = (e_y or e_x) x z, y = z x x (scalar arithmetic: six rods a sample)."""
+    z0, z1, z2 = top[0] - tip[0], top[1] - tip[1], top[2] - tip[2]
+    n = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+    z0, z1, z2 = z0 / n, z1 / n, z2 / n
+    x0, x1, x2 = (z2, 0.0, -z0) if abs(z1) < 0.9 else (0.0, -z2, z1)
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / n, x1 / n, x2 / n
+    y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+    return quat_xyzw_from_rows([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
 
 
 _MESH_LISTS: dict[int, tuple[weakref.ref[trimesh.Trimesh], list[list[float]], list[int]]] = {}
@@ -604,35 +617,19 @@ class Plant:
         self._placed = True
         c = self._cid
         T = self._T_pb_pe
-        C = crank_tips(self.cell.leader, self._qc)
-        P = transform_points(T, self.cell.leader.platform_points_pe)
-        # Rod frames, all six at once: z along the rod, x = (e_y or e_x) x z, y = z x x.
-        z = P - C
-        z /= np.linalg.norm(z, axis=1, keepdims=True)
-        use_y = np.abs(z[:, 1]) < 0.9
-        x = np.where(
-            use_y[:, None],
-            np.column_stack([z[:, 2], np.zeros(6), -z[:, 0]]),
-            np.column_stack([np.zeros(6), -z[:, 2], z[:, 1]]),
-        )
-        x /= np.linalg.norm(x, axis=1, keepdims=True)
-        y = np.empty_like(z)  # z x x, written out (np.cross costs more than these six rows)
-        y[:, 0] = z[:, 1] * x[:, 2] - z[:, 2] * x[:, 1]
-        y[:, 1] = z[:, 2] * x[:, 0] - z[:, 0] * x[:, 2]
-        y[:, 2] = z[:, 0] * x[:, 1] - z[:, 1] * x[:, 0]
-        # One quaternion batch for the platform, the six rods and the mandrel (F_ref).
-        R_all = np.empty((8, 3, 3))
-        R_all[0] = T[:3, :3]
-        R_all[1:7] = np.stack([x, y, z], axis=2)
-        T_ref = self._T_pb_pe @ T_pe_ref(self.stage_theta())
-        R_all[7] = T_ref[:3, :3]
-        quats = quats_xyzw_from_R(R_all).tolist()
+        leader = self.cell.leader
+        C = crank_tips(leader, self._qc).tolist()
+        P = transform_points(T, leader.platform_points_pe).tolist()
         reset = pybullet.resetBasePositionAndOrientation
-        reset(self.platform, T[:3, 3].tolist(), quats[0], physicsClientId=c)
-        for i, (rod, tip) in enumerate(zip(self.rods, C.tolist(), strict=True)):
-            reset(rod, tip, quats[1 + i], physicsClientId=c)
+        rows = T.tolist()
+        reset(self.platform, [r[3] for r in rows[:3]], quat_xyzw_from_rows(rows), physicsClientId=c)
+        for rod, tip, top in zip(self.rods, C, P, strict=True):
+            reset(rod, tip, _rod_quat(tip, top), physicsClientId=c)
         if self.mandrel is not None:
-            reset(self.mandrel, T_ref[:3, 3].tolist(), quats[7], physicsClientId=c)
+            rows = (T @ T_pe_ref(self.stage_theta())).tolist()
+            reset(
+                self.mandrel, [r[3] for r in rows[:3]], quat_xyzw_from_rows(rows), physicsClientId=c
+            )
 
     def _ensure_placed(self) -> None:
         """The leader's bodies where the last loop closure put them (before pybullet reads them)."""

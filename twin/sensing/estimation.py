@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from twin.model.errors import CellConfigError
 from twin.model.frames import T_from_pose, pose_from_T, wrap_angle
+from twin.model.lapack import inv
 from twin.sensing.kalman_import import kalman_filter_class
 
 __all__ = ["EstimatorConfig", "OrientationChart", "PoseFilter", "StageFilter"]
@@ -129,6 +130,7 @@ class PoseFilter:
         self.dt = dt
         self.chart = chart or OrientationChart.identity()
         kf = KalmanFilter(dim_x=12, dim_z=6)
+        kf.inv = inv  # filterpy's hook for the innovation covariance's inverse
         kf.F = _block_diag(*([np.array([[1.0, dt], [0.0, 1.0]])] * 6))
         H = np.zeros((6, 12))
         H[np.arange(6), _POS] = 1.0
@@ -198,6 +200,7 @@ class StageFilter:
     def __init__(self, dt: float, var_meas: float, config: EstimatorConfig) -> None:
         """dt [s]; var_meas: encoder noise + quantisation variance [rad^2]."""
         kf = KalmanFilter(dim_x=2, dim_z=1)
+        kf.inv = inv
         kf.F = np.array([[1.0, dt], [0.0, 1.0]])
         kf.H = np.array([[1.0, 0.0]])
         kf.R = np.array([[max(var_meas, 1e-18)]])

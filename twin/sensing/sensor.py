@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from twin.model.cell import Cell, Reflector
 from twin.model.errors import CellConfigError
 from twin.model.frames import se3_inv, transform_points, wrap_angle
+from twin.model.lapack import svd
 from twin.model.ranges import NumberRange
 from twin.sensing.plant_view import PlantView
 
@@ -139,9 +140,8 @@ def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
 
 
 def kabsch_many(models_o: list[Vec], measured_ps: list[Vec]) -> list[Vec]:
-    """``kabsch`` of several point sets at once: one stacked SVD for all of them (numpy's SVD
-    call costs far more than a 3 x 3 decomposition; stacked, each matrix is decomposed exactly as
-    alone, so every T is bit for bit the single call's)."""
+    """``kabsch`` of several point sets at once (each one's SVD straight from LAPACK: numpy's
+    wrapper costs far more than a 3 x 3 decomposition)."""
     cs = []
     Hs = np.empty((len(models_o), 3, 3))
     for i, (a, b) in enumerate(zip(models_o, measured_ps, strict=True)):
@@ -150,9 +150,9 @@ def kabsch_many(models_o: list[Vec], measured_ps: list[Vec]) -> list[Vec]:
         cb = b.sum(axis=0) / n
         Hs[i] = (a - ca).T @ (b - cb)
         cs.append((ca, cb))
-    Us, _, Vts = np.linalg.svd(Hs)
     out = []
-    for (ca, cb), U, Vt in zip(cs, Us, Vts, strict=True):
+    for (ca, cb), H in zip(cs, Hs, strict=True):
+        U, _, Vt = svd(H)
         R = Vt.T @ U.T
         # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
         m = R.tolist()
