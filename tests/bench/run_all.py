@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import os
 
-from tests.bench import bench_latency, bench_loop, bench_loop_cost, bench_sensing, bench_web
+from tests.bench import (
+    bench_latency,
+    bench_loop,
+    bench_loop_cost,
+    bench_loop_instructions,
+    bench_sensing,
+    bench_web,
+)
 
 
 def main() -> None:
@@ -13,6 +20,7 @@ def main() -> None:
     bench_sensing.main()
     bench_loop.main()
     bench_loop_cost.main()
+    bench_loop_instructions.main()
     bench_web.main()
     bench_latency.main()
 

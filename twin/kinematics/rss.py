@@ -23,7 +23,7 @@ starting from the previous solution; the Jacobian row of leg i is [(P_i - C_i)^T
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, NoReturn
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -94,7 +94,26 @@ def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -
     C = (np.einsum("ij,ij->i", v, v) + robot.crank_m**2 - robot.rod_m**2) / (2.0 * robot.crank_m)
     rho = np.hypot(A, B)
     ratio = C / np.maximum(rho, 1e-15)
-    q = np.empty(6)
+    if not np.all(np.abs(ratio) <= 1.0 - robot.singular_margin):  # NaN fails too
+        _leg_failure(robot, p_p, P, ratio)
+    # Eq. 2 for all six legs at once (the loop of checks above runs only to name a failure).
+    q = np.arctan2(B, A) + robot.branch * np.arccos(ratio)
+    q = (q + math.pi) % (2.0 * math.pi) - math.pi
+    if check_limits:
+        lo, hi = robot.crank_limits_rad
+        if not np.all((lo <= q) & (q <= hi)):
+            for i in range(6):
+                if not lo <= q[i] <= hi:
+                    raise JointLimitError(
+                        f"6-RSS crank {i + 1}: {math.degrees(q[i]):.2f} deg is outside its range "
+                        f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg for platform pose "
+                        f"{np.round(np.asarray(p_p, float), 4).tolist()}"
+                    )
+    return q
+
+
+def _leg_failure(robot: ParallelRobot, p_p: ArrayLike, P: Vec, ratio: Vec) -> NoReturn:
+    """Raise ``WorkspaceError`` for the first leg that cannot close (or is nearly singular)."""
     for i in range(6):
         if not math.isfinite(ratio[i]) or abs(ratio[i]) > 1.0:
             raise WorkspaceError(
@@ -110,18 +129,7 @@ def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -
                 f" > {1.0 - robot.singular_margin:.5f}), a singular leg; bring the pose back "
                 "towards home"
             )
-        q[i] = math.atan2(B[i], A[i]) + robot.branch * math.acos(ratio[i])
-    q = (q + math.pi) % (2.0 * math.pi) - math.pi
-    if check_limits:
-        lo, hi = robot.crank_limits_rad
-        for i in range(6):
-            if not lo <= q[i] <= hi:
-                raise JointLimitError(
-                    f"6-RSS crank {i + 1}: {math.degrees(q[i]):.2f} deg is outside its range "
-                    f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg for platform pose "
-                    f"{np.round(np.asarray(p_p, float), 4).tolist()}"
-                )
-    return q
+    raise AssertionError("unreachable: a leg failed the check")  # pragma: no cover
 
 
 def _residual_and_jacobian(robot: ParallelRobot, C: Vec, T_pb_pe: Vec) -> tuple[Vec, Vec]:

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.model.cell import Head, SerialArm
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
-from twin.model.frames import R_to_rotvec, rot_x, rot_y, rot_z, rotvec_to_R
+from twin.model.frames import R_to_rotvec, rotvec_to_R
 from twin.model.lapack import solve
 
 __all__ = [
@@ -29,38 +29,97 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
-_I4 = np.eye(4)
-_I4.flags.writeable = False
-"""The base of the chain, made once (never written: the first product makes a new array)."""
+Rows = list[list[float]]
+"""A pose as the top three rows of its (4, 4) matrix, in Python floats (the last row is 0 0 0 1)."""
+
+# The chain is six small affine products a sample (and per Newton step of the IK): in scalar
+# arithmetic that is a few microseconds each, where numpy's per-call cost made it about 25 us.
+_ORIGINS: dict[int, tuple[SerialArm, list[tuple[Rows, int, float, Vec]]]] = {}
 
 
-def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
-    """Poses T_sb_li (4, 4) of links 1..6 for joint angles q (6,) [rad]."""
-    qv = np.asarray(q, dtype=float).reshape(6)
-    T = _I4
+def _origins(arm: SerialArm) -> list[tuple[Rows, int, float, Vec]]:
+    """Per joint: its origin's rows, the basis axis it turns about (0, 1, 2; -1 for another
+    axis), the axis' sign along it, and the axis (3,)."""
+    hit = _ORIGINS.get(id(arm))
+    if hit is not None and hit[0] is arm:
+        return hit[1]
     out = []
-    for joint, qi in zip(arm.joints, qv, strict=True):
-        T = T @ joint.T_parent_joint
-        T[:3, :3] = T[:3, :3] @ _axis_rotation(joint.axis, float(qi))
+    for joint in arm.joints:
+        axis = np.asarray(joint.axis, dtype=float)
+        nonzero = np.flatnonzero(axis)
+        k = int(nonzero[0]) if len(nonzero) == 1 else -1
+        out.append((joint.T_parent_joint[:3].tolist(), k, float(axis[k]) if k >= 0 else 1.0, axis))
+    if len(_ORIGINS) >= 8:
+        _ORIGINS.pop(next(iter(_ORIGINS)))
+    _ORIGINS[id(arm)] = (arm, out)
+    return out
+
+
+def _compose(A: Rows, B: Rows) -> Rows:
+    """The rows of A @ B for two poses given as rows."""
+    (a00, a01, a02, a03), (a10, a11, a12, a13), (a20, a21, a22, a23) = A
+    (b00, b01, b02, b03), (b10, b11, b12, b13), (b20, b21, b22, b23) = B
+    return [
+        [
+            a00 * b00 + a01 * b10 + a02 * b20,
+            a00 * b01 + a01 * b11 + a02 * b21,
+            a00 * b02 + a01 * b12 + a02 * b22,
+            a00 * b03 + a01 * b13 + a02 * b23 + a03,
+        ],
+        [
+            a10 * b00 + a11 * b10 + a12 * b20,
+            a10 * b01 + a11 * b11 + a12 * b21,
+            a10 * b02 + a11 * b12 + a12 * b22,
+            a10 * b03 + a11 * b13 + a12 * b23 + a13,
+        ],
+        [
+            a20 * b00 + a21 * b10 + a22 * b20,
+            a20 * b01 + a21 * b11 + a22 * b21,
+            a20 * b02 + a21 * b12 + a22 * b22,
+            a20 * b03 + a21 * b13 + a22 * b23 + a23,
+        ],
+    ]
+
+
+def _turn(T: Rows, k: int, angle: float) -> None:
+    """T := T @ Rot(e_k, angle) in place (only the two columns other than k change)."""
+    c, s = math.cos(angle), math.sin(angle)
+    # Rot(e_k) mixes the columns i, j that follow k cyclically: i' = c i + s j, j' = c j - s i.
+    i, j = (k + 1) % 3, (k + 2) % 3
+    for row in T:
+        ri, rj = row[i], row[j]
+        row[i] = c * ri + s * rj
+        row[j] = c * rj - s * ri
+
+
+def _chain(arm: SerialArm, q: ArrayLike) -> list[Rows]:
+    """Rows of T_sb_li for links 1..6 at joint angles q (6,) [rad]."""
+    qv = np.asarray(q, dtype=float).reshape(6).tolist()
+    T: Rows = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+    out = []
+    for (origin, k, sign, axis), qi in zip(_origins(arm), qv, strict=True):
+        T = _compose(T, origin)
+        if k >= 0:
+            _turn(T, k, sign * qi)
+        else:
+            R = rotvec_to_R(axis * qi)
+            T = _compose(T, [[*R[0].tolist(), 0.0], [*R[1].tolist(), 0.0], [*R[2].tolist(), 0.0]])
         out.append(T)
     return out
 
 
-def _axis_rotation(axis: tuple[float, float, float], q: float) -> Vec:
-    """Rotation (3, 3) by q [rad] about a unit axis; closed forms for the signed basis axes."""
-    ax, ay, az = axis
-    if ay == 0.0 and az == 0.0:
-        return rot_x(q * ax)
-    if ax == 0.0 and az == 0.0:
-        return rot_y(q * ay)
-    if ax == 0.0 and ay == 0.0:
-        return rot_z(q * az)
-    return rotvec_to_R(np.asarray(axis) * q)
+def _matrix(T: Rows) -> Vec:
+    return np.array([*T, [0.0, 0.0, 0.0, 1.0]])
+
+
+def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
+    """Poses T_sb_li (4, 4) of links 1..6 for joint angles q (6,) [rad]."""
+    return [_matrix(T) for T in _chain(arm, q)]
 
 
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
     """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
-    return link_frames(arm, q)[-1] @ head.T_l6_se
+    return _matrix(_compose(_chain(arm, q)[-1], head.T_l6_se[:3].tolist()))
 
 
 def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
@@ -73,19 +132,18 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 
 def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
     """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
-    frames = link_frames(arm, q)
-    T_tip = frames[-1] @ head.T_l6_se
-    p_tip = T_tip[:3, 3]
-    J = np.empty((6, 6))
-    for i, (joint, T) in enumerate(zip(arm.joints, frames, strict=True)):
-        a = T[:3, :3] @ np.asarray(joint.axis)
-        r = p_tip - T[:3, 3]
-        # a x r, written out (np.cross costs ~20 us per call here).
-        J[0, i] = a[1] * r[2] - a[2] * r[1]
-        J[1, i] = a[2] * r[0] - a[0] * r[2]
-        J[2, i] = a[0] * r[1] - a[1] * r[0]
-        J[3:, i] = a
-    return T_tip, J
+    frames = _chain(arm, q)
+    T_tip = _compose(frames[-1], head.T_l6_se[:3].tolist())
+    px, py, pz = T_tip[0][3], T_tip[1][3], T_tip[2][3]
+    cols = []
+    for (_, k, sign, axis), T in zip(_origins(arm), frames, strict=True):
+        if k >= 0:  # the axis in F_sb: column k of the link's rotation
+            ax, ay, az = sign * T[0][k], sign * T[1][k], sign * T[2][k]
+        else:
+            ax, ay, az = (np.array([r[:3] for r in T]) @ axis).tolist()
+        rx, ry, rz = px - T[0][3], py - T[1][3], pz - T[2][3]
+        cols.append((ay * rz - az * ry, az * rx - ax * rz, ax * ry - ay * rx, ax, ay, az))
+    return _matrix(T_tip), np.array(cols).T
 
 
 def manipulability(J: ArrayLike) -> float:

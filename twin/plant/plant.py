@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import trimesh
@@ -113,15 +113,28 @@ class TruthFrames(NamedTuple):
     """Head tip."""
 
 
-class RayHits(NamedTuple):
-    """Result of a batched line-of-sight query."""
+class RayHits:
+    """Result of a batched line-of-sight query (distances and names unpacked when asked: the
+    sensor asks only which rays hit, about fifty a sample)."""
 
-    hit: NDArray[np.bool_]
-    """(N,) True where something lies on the segment."""
-    fraction: Vec
-    """(N,) hit distance as a fraction of the segment (1 where nothing was hit)."""
-    body: list[str]
-    """(N,) name of the body hit ('' where nothing)."""
+    def __init__(self, raw: list[tuple[Any, ...]], names: dict[int, str]) -> None:
+        self._raw = raw
+        self._names = names
+        self._ids = [int(r[0]) for r in raw]
+        self.hit: NDArray[np.bool_] = np.array(self._ids, dtype=np.int64) >= 0
+        """(N,) True where something lies on the segment."""
+
+    @property
+    def fraction(self) -> Vec:
+        """(N,) hit distance as a fraction of the segment (1 where nothing was hit)."""
+        return np.array(
+            [r[2] if i >= 0 else 1.0 for r, i in zip(self._raw, self._ids, strict=True)], float
+        )
+
+    @property
+    def body(self) -> list[str]:
+        """(N,) name of the body hit ('' where nothing)."""
+        return [self._names.get(i, str(i)) if i >= 0 else "" for i in self._ids]
 
 
 class Contact(NamedTuple):
@@ -768,21 +781,13 @@ class Plant:
             raise PlantError(f"ray_test: from {a.shape} and to {b.shape} differ")
         self._ensure_placed()
         n = len(a)
-        res: list[tuple[object, ...]] = []
+        res: list[tuple[Any, ...]] = []
         chunk = 16000  # below pybullet's batch limit
         for k in range(0, n, chunk):
             res += pybullet.rayTestBatch(
                 a[k : k + chunk].tolist(), b[k : k + chunk].tolist(), physicsClientId=self._cid
             )
-        # Unpacked with list comprehensions (the sensor asks ~100 rays a sample).
-        ids = [int(r[0]) for r in res]  # type: ignore[call-overload]
-        hit = np.array(ids, dtype=np.int64) >= 0 if n else np.zeros(0, bool)
-        frac = np.array(
-            [r[2] if i >= 0 else 1.0 for r, i in zip(res, ids, strict=True)], dtype=float
-        )
-        names = self._names
-        body = [names.get(i, str(i)) if i >= 0 else "" for i in ids]
-        return RayHits(hit, frac, body)
+        return RayHits(res, self._names)
 
     def contacts(self, distance_m: float = 0.0) -> list[Contact]:
         """Closest-point pairs closer than distance_m [m] between the arm and everything else.
