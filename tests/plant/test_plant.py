@@ -110,6 +110,36 @@ def test_ray_test_sees_the_mandrel_and_free_space(plant: Plant) -> None:
     assert 0.0 < hits.fraction[0] < 1.0 and hits.fraction[1] == 1.0
 
 
+def test_the_leaders_bodies_stand_where_the_last_closure_put_them_when_read(plant: Plant) -> None:
+    """After the leader moves, its bodies (placed only when read) are at the new poses: the
+    platform body at FK of the cranks, each rod from its crank tip towards its platform joint,
+    and a ray test meets the mandrel where it now stands."""
+    from twin.kinematics.rss import crank_tips
+    from twin.model.frames import transform_points
+
+    plant.command(np.zeros(6), np.array([0.2, -0.1, 0.15, -0.2, 0.1, 0.05]), 0.4)
+    for _ in range(15):
+        plant.step()
+    parts = plant.part_poses()
+    import pybullet
+
+    pos, _ = pybullet.getBasePositionAndOrientation(plant.platform, physicsClientId=plant._cid)
+    np.testing.assert_allclose(pos, plant.T_pb_pe()[:3, 3], atol=1e-6)
+    leader = plant.cell.leader
+    tips = crank_tips(leader, plant.crank_q())
+    tops = transform_points(plant.T_pb_pe(), leader.platform_points_pe)
+    for T_rod, tip, top in zip(parts.rods, tips, tops, strict=True):
+        np.testing.assert_allclose(T_rod[:3, 3], tip, atol=1e-6)  # pybullet keeps floats
+        along = (top - tip) / np.linalg.norm(top - tip)
+        np.testing.assert_allclose(T_rod[:3, 2], along, atol=1e-6)
+        np.testing.assert_allclose(T_rod[:3, :3].T @ T_rod[:3, :3], np.eye(3), atol=1e-6)
+    T = plant.T_pb_ref()
+    centre = T[:3, 3] + T[:3, :3] @ [0.0, 0.0, 0.25]
+    outside = centre + T[:3, :3] @ [0.0, -0.5, 0.0]
+    hits = plant.ray_test([outside], [centre])
+    assert hits.hit.tolist() == [True] and hits.body == ["mandrel"]
+
+
 def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
     """With the D's round side towards the head, its fork (the roller is not a collision shape) is 60 mm away."""
     from planner.mandrels import DPrism
