@@ -103,3 +103,31 @@ def test_manipulability_vanishes_at_wrist_singularity(cell: Cell) -> None:
     J = arm_jacobian(cell.arm, cell.head, q)
     assert manipulability(J) < 1e-6  # sqrt(det) of a rank-5 matrix: rounding leaves ~1e-9
     assert np.linalg.svd(J, compute_uv=False)[-1] < 1e-12
+
+
+def test_a_joint_about_a_tilted_axis_composes_as_the_rotation_about_it(cell: Cell) -> None:
+    """An arm whose J2 turns about a tilted axis: FK is the product of every joint's origin and
+    its rotation about its axis (scipy's), and the Jacobian still matches finite differences."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    joints = list(cell.arm.joints)
+    joints[1] = replace(joints[1], axis=(0.0, 0.6, 0.8))
+    arm = replace(cell.arm, joints=tuple(joints))
+    q = np.array([0.3, -0.4, 0.2, 0.5, -0.6, 0.7])
+    T = np.eye(4)
+    for j, qi in zip(arm.joints, q, strict=True):
+        R = np.eye(4)
+        R[:3, :3] = Rotation.from_rotvec(np.asarray(j.axis) * qi).as_matrix()
+        T = T @ j.T_parent_joint @ R
+    np.testing.assert_allclose(arm_fk(arm, cell.head, q), T @ cell.head.T_l6_se, atol=1e-12)
+    J = arm_jacobian(arm, cell.head, q)
+    h = 1e-6
+    for i in range(6):
+        dq = np.zeros(6)
+        dq[i] = h
+        Tp, Tm = arm_fk(arm, cell.head, q + dq), arm_fk(arm, cell.head, q - dq)
+        np.testing.assert_allclose((Tp[:3, 3] - Tm[:3, 3]) / (2 * h), J[:3, i], atol=1e-6)
+        w = R_to_rotvec(Tp[:3, :3] @ Tm[:3, :3].T) / (2 * h)
+        np.testing.assert_allclose(w, J[3:, i], atol=1e-6)
