@@ -73,6 +73,11 @@ def serve(
         server.stop()
 
 
+WEB_OPTIONS = frozenset({"host", "port", "allow_origin"})
+"""The options of the web twin itself; any other on its command line would be ignored, so it is
+refused."""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
     from twin.run.cli import build_parser
@@ -87,6 +92,20 @@ def main(argv: list[str] | None = None) -> int:
         return tune_main(args) if args.tune else study_main(args)
     if args.headless:
         return headless_main(argv)
+    defaults = vars(build_parser().parse_args([]))
+    beside = [
+        f"--{k.replace('_', '-')}"
+        for k, v in vars(args).items()
+        if k not in WEB_OPTIONS and v != defaults.get(k)
+    ]
+    if beside:
+        print(
+            f"error: {', '.join(beside)}: the web twin takes only --host, --port and "
+            "--allow-origin; the page sets its scenario in its own folders (these options are "
+            "for a headless run, with --headless --out DIR, or a study file's [base])",
+            file=sys.stderr,
+        )
+        return 2
     from twin.web.origin_guard import parse_allowed
 
     try:

@@ -1,0 +1,16 @@
+"""app.py: the web twin refuses the options it would ignore, with one line, before serving."""
+
+from __future__ import annotations
+
+from tests.cli import assert_one_error_line, run_app
+
+
+def test_run_options_without_headless_are_refused_not_ignored() -> None:
+    r = run_app("--duration", "5", "--methods", "pblf", "--port", "0")
+    assert_one_error_line(r, "--methods, --duration: the web twin takes only --host, --port")
+    assert "--headless --out DIR" in r.stderr
+
+
+def test_an_output_folder_without_headless_is_refused() -> None:
+    r = run_app("--out", "somewhere")
+    assert_one_error_line(r, "--out: the web twin takes only")
