@@ -166,9 +166,14 @@ def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[
         {"name": "long.csv", "mimeType": "text/csv", "buffer": _long_csv(15)}
     )
     page.get_by_text("Trajectory loaded").wait_for(timeout=60_000)
-    page.get_by_text(re.compile(r"^status: planning: (arm path|feasibility) \d+ %")).wait_for(
-        timeout=1_000
-    )
+    # Any stage of the planning with its progress (on a loaded machine the first one, loading
+    # the course, can still be on when the notification shows).
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    try:
+        page.get_by_text(re.compile(r"^status: planning: [a-z ]+ \d+ %")).wait_for(timeout=1_000)
+    except PlaywrightTimeout:
+        raise AssertionError(f"no planning progress within 1 s; {_status(page)!r}") from None
     page.wait_for_function(
         "() => /planning: (arm path [1-9]|feasibility)/.test(document.body.innerText)",
         timeout=60_000,
