@@ -132,44 +132,35 @@ class Measurement(NamedTuple):
 def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
     """Least-squares rigid transform T_ps_o (4, 4) mapping model points (N, 3) onto measured (N, 3).
 
-    Kabsch/Umeyama without scale: R = V U^T from the SVD of the cross-covariance, with V's last
-    row flipped when that would be a reflection, so R is a proper rotation even for noisy, nearly
-    planar sets.
+    Kabsch/Umeyama without scale: R = V U^T from the SVD of the cross-covariance (straight from
+    LAPACK: numpy's wrapper costs far more than a 3 x 3 decomposition), with V's last row flipped
+    when that would be a reflection, so R is a proper rotation even for noisy, nearly planar sets.
     """
-    return kabsch_many([model_o], [measured_ps])[0]
+    n = len(model_o)
+    ca = model_o.sum(axis=0) / n
+    cb = measured_ps.sum(axis=0) / n
+    U, _, Vt = svd((model_o - ca).T @ (measured_ps - cb))
+    R = Vt.T @ U.T
+    # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
+    m = R.tolist()
+    det = (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+    if det < 0.0:
+        Vt[2] *= -1.0
+        R = Vt.T @ U.T
+    T = np.zeros((4, 4))
+    T[3, 3] = 1.0
+    T[:3, :3] = R
+    T[:3, 3] = cb - R @ ca
+    return T
 
 
 def kabsch_many(models_o: list[Vec], measured_ps: list[Vec]) -> list[Vec]:
-    """``kabsch`` of several point sets at once (each one's SVD straight from LAPACK: numpy's
-    wrapper costs far more than a 3 x 3 decomposition)."""
-    cs = []
-    Hs = np.empty((len(models_o), 3, 3))
-    for i, (a, b) in enumerate(zip(models_o, measured_ps, strict=True)):
-        n = len(a)
-        ca = a.sum(axis=0) / n
-        cb = b.sum(axis=0) / n
-        Hs[i] = (a - ca).T @ (b - cb)
-        cs.append((ca, cb))
-    out = []
-    for (ca, cb), H in zip(cs, Hs, strict=True):
-        U, _, Vt = svd(H)
-        R = Vt.T @ U.T
-        # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
-        m = R.tolist()
-        det = (
-            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-        )
-        if det < 0.0:
-            Vt[2] *= -1.0
-            R = Vt.T @ U.T
-        T = np.zeros((4, 4))
-        T[3, 3] = 1.0
-        T[:3, :3] = R
-        T[:3, 3] = cb - R @ ca
-        out.append(T)
-    return out
+    """``kabsch`` of several point sets."""
+    return [kabsch(a, b) for a, b in zip(models_o, measured_ps, strict=True)]
 
 
 class _Object:
