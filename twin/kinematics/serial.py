@@ -34,25 +34,7 @@ Rows = list[list[float]]
 
 # The chain is six small affine products a sample (and per Newton step of the IK): in scalar
 # arithmetic that is a few microseconds each, where numpy's per-call cost made it about 25 us.
-_ORIGINS: dict[int, tuple[SerialArm, list[tuple[Rows, int, float, Vec]]]] = {}
-
-
-def _origins(arm: SerialArm) -> list[tuple[Rows, int, float, Vec]]:
-    """Per joint: its origin's rows, the basis axis it turns about (0, 1, 2; -1 for another
-    axis), the axis' sign along it, and the axis (3,)."""
-    hit = _ORIGINS.get(id(arm))
-    if hit is not None and hit[0] is arm:
-        return hit[1]
-    out = []
-    for joint in arm.joints:
-        axis = np.asarray(joint.axis, dtype=float)
-        nonzero = np.flatnonzero(axis)
-        k = int(nonzero[0]) if len(nonzero) == 1 else -1
-        out.append((joint.T_parent_joint[:3].tolist(), k, float(axis[k]) if k >= 0 else 1.0, axis))
-    if len(_ORIGINS) >= 8:
-        _ORIGINS.pop(next(iter(_ORIGINS)))
-    _ORIGINS[id(arm)] = (arm, out)
-    return out
+# The joints' and the head's rows of floats are cached on the cell's (frozen) parts.
 
 
 def _compose(A: Rows, B: Rows) -> Rows:
@@ -97,12 +79,13 @@ def _chain(arm: SerialArm, q: ArrayLike) -> list[Rows]:
     qv = np.asarray(q, dtype=float).reshape(6).tolist()
     T: Rows = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
     out = []
-    for (origin, k, sign, axis), qi in zip(_origins(arm), qv, strict=True):
-        T = _compose(T, origin)
+    for joint, qi in zip(arm.joints, qv, strict=True):
+        T = _compose(T, joint.origin_rows)
+        k, sign = joint.basis_axis
         if k >= 0:
             _turn(T, k, sign * qi)
         else:
-            R = rotvec_to_R(axis * qi)
+            R = rotvec_to_R(np.asarray(joint.axis) * qi)
             T = _compose(T, [[*R[0].tolist(), 0.0], [*R[1].tolist(), 0.0], [*R[2].tolist(), 0.0]])
         out.append(T)
     return out
@@ -119,7 +102,7 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
 
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
     """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
-    return _matrix(_compose(_chain(arm, q)[-1], head.T_l6_se[:3].tolist()))
+    return _matrix(_compose(_chain(arm, q)[-1], head.tip_rows))
 
 
 def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
@@ -133,14 +116,15 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
     """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
     frames = _chain(arm, q)
-    T_tip = _compose(frames[-1], head.T_l6_se[:3].tolist())
+    T_tip = _compose(frames[-1], head.tip_rows)
     px, py, pz = T_tip[0][3], T_tip[1][3], T_tip[2][3]
     cols = []
-    for (_, k, sign, axis), T in zip(_origins(arm), frames, strict=True):
+    for joint, T in zip(arm.joints, frames, strict=True):
+        k, sign = joint.basis_axis
         if k >= 0:  # the axis in F_sb: column k of the link's rotation
             ax, ay, az = sign * T[0][k], sign * T[1][k], sign * T[2][k]
         else:
-            ax, ay, az = (np.array([r[:3] for r in T]) @ axis).tolist()
+            ax, ay, az = (np.array([r[:3] for r in T]) @ np.asarray(joint.axis)).tolist()
         rx, ry, rz = px - T[0][3], py - T[1][3], pz - T[2][3]
         cols.append((ay * rz - az * ry, az * rx - ax * rz, ax * ry - ay * rx, ax, ay, az))
     return _matrix(T_tip), np.array(cols).T

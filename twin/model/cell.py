@@ -78,6 +78,17 @@ class ArmJoint:
         r, p, y = self.origin_rpy
         return se3(rot_zyx(y, p, r), self.origin_xyz)
 
+    @cached_property
+    def origin_rows(self) -> list[list[float]]:
+        """``T_parent_joint``'s top three rows as Python floats (the FK's scalar chain)."""
+        return self.T_parent_joint[:3].tolist()
+
+    @cached_property
+    def basis_axis(self) -> tuple[int, float]:
+        """(k, sign) when the axis is +-e_k, else (-1, 1.0)."""
+        nonzero = [i for i, a in enumerate(self.axis) if a != 0.0]
+        return (nonzero[0], float(self.axis[nonzero[0]])) if len(nonzero) == 1 else (-1, 1.0)
+
 
 @dataclass(frozen=True)
 class SerialArm:
@@ -144,6 +155,11 @@ class Head:
     def T_l6_se(self) -> Vec:
         """(4, 4) pose of the head tip frame in link 6."""
         return T_from_pose(self.tip_pose_l6)
+
+    @cached_property
+    def tip_rows(self) -> list[list[float]]:
+        """``T_l6_se``'s top three rows as Python floats (the FK's scalar chain)."""
+        return self.T_l6_se[:3].tolist()
 
 
 @dataclass(frozen=True)
