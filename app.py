@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     from twin.run.cli import main as headless_main
 
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.study or args.tune:
         from twin.study.cli import main as study_main
         from twin.study.cli import tune_main
@@ -92,11 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         return tune_main(args) if args.tune else study_main(args)
     if args.headless:
         return headless_main(argv)
-    defaults = vars(build_parser().parse_args([]))
     beside = [
         f"--{k.replace('_', '-')}"
         for k, v in vars(args).items()
-        if k not in WEB_OPTIONS and v != defaults.get(k)
+        if k not in WEB_OPTIONS and v != parser.get_default(k)
     ]
     if beside:
         print(
