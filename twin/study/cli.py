@@ -60,6 +60,15 @@ def _guarded(body: Callable[[], int]) -> int:
     return 2
 
 
+def _ended(interrupted: bool, resume: str) -> int:
+    """The exit code of a finished command: 130 after Ctrl-C, saying that the same command will
+    ``resume``; else 0."""
+    if interrupted:
+        print(f"interrupted: run the same command again to {resume}", file=sys.stderr)
+        return 130
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the study the parsed options name."""
     from twin.study.engine import run_study
@@ -76,10 +85,7 @@ def main(args: argparse.Namespace) -> int:
             f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} "
             f"failed ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"
         )
-        if res.interrupted:
-            print("interrupted: run the same command again to finish", file=sys.stderr)
-            return 130
-        return 0
+        return _ended(res.interrupted, "finish")
 
     return _guarded(body)
 
@@ -108,9 +114,6 @@ def tune_main(args: argparse.Namespace) -> int:
                 f"{OBJECTIVES[spec.objective][0]} = {res.best_value:.4g} with {tuned}; "
                 f"wrote {out / 'gains.json'}"
             )
-        if res.interrupted:
-            print("interrupted: run the same command again to go on", file=sys.stderr)
-            return 130
-        return 0
+        return _ended(res.interrupted, "go on")
 
     return _guarded(body)
