@@ -11,6 +11,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -70,3 +71,13 @@ def app_server(*args: str, timeout_s: float = 60.0) -> Iterator[tuple[str, subpr
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+def apply_course_length(page: Any, seconds: float) -> None:
+    """Cut every course after ``seconds`` (0: the whole course) with the page's Course length
+    field; the Course and mandrel folder must be open."""
+    field = page.get_by_label(re.compile(r"^Course length \[s\]")).first
+    field.fill(f"{seconds:g}")
+    field.press("Tab")
+    page.get_by_role("button", name="Apply course length (resets the run)").click()
+    page.get_by_text("Course length applied").first.wait_for(timeout=10_000)

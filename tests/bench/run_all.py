@@ -8,6 +8,7 @@ from tests.bench import (
     bench_latency,
     bench_loop,
     bench_loop_cost,
+    bench_loop_floor,
     bench_loop_instructions,
     bench_sensing,
     bench_web,
@@ -20,6 +21,7 @@ def main() -> None:
     bench_sensing.main()
     bench_loop.main()
     bench_loop_cost.main()
+    bench_loop_floor.main()
     bench_loop_instructions.main()
     bench_web.main()
     bench_latency.main()

@@ -11,7 +11,14 @@ import pytest
 
 from planner.courses import semicircle
 from planner.trajectory_io import save_csv
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, app_server, require_chromium
+from tests.browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    SCREENSHOTS,
+    app_server,
+    apply_course_length,
+    require_chromium,
+)
 from twin.control.registry import METHODS
 
 pytestmark = pytest.mark.browser
@@ -128,10 +135,13 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
 
 
 def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any]) -> None:
-    """Compare at full speed runs every method side by side and ends with their results table."""
+    """Compare at full speed runs every method side by side (on the course's first 5 s) and ends
+    with their results table."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
+    page.get_by_text("Course and mandrel", exact=True).first.click()
+    apply_course_length(page, 5)
     _choose(page, "PBLF", "Compare all methods")
     _choose(page, "real time", "as fast as possible")
     page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=60_000)

@@ -9,7 +9,13 @@ from typing import Any
 
 import pytest
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+from tests.browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    app_server,
+    apply_course_length,
+    require_chromium,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -149,4 +155,42 @@ def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> 
     _choose(page, "Mandrel", "d_prism")
     _wait_status(page, r"ready: semicircle on d_prism")
     assert "plotted samples: 0" in _status(page)  # no curves of the run on the other part
+    page.close()
+
+
+def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
+    twin: tuple[str, Any],
+) -> None:
+    """-1 s is refused by name and the field shows the length in use; 4 s cuts the semicircle,
+    the status and the scenario line say so and a run ends after settle + 4 s + hold; 0 runs the
+    whole course again."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Course and mandrel")
+    length = _field(page, "Course length [s]")
+    length.fill("-1")
+    length.press("Tab")
+    page.get_by_role("button", name="Apply course length (resets the run)").click()
+    page.get_by_text("Course length refused").wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"Course length must be in \[0, 3600\] s, got -1\.0")).wait_for(
+        timeout=10_000
+    )
+    page.wait_for_function(
+        "() => ![...document.querySelectorAll('input')].some(i => i.value === '-1')",
+        timeout=10_000,
+    )
+    apply_course_length(page, 4)
+    _wait_status(page, r"ready: semicircle on d_prism \(cut after 4\.0 s of its 23\.\d s\)")
+    page.get_by_text(re.compile(r"each course cut after 4 s")).first.wait_for(
+        state="attached", timeout=10_000
+    )
+    _choose(page, "Speed", "as fast as possible")
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, r"finished: t = ")
+    t_end = re.search(r"finished: t = ([\d.]+) s", _status(page))
+    assert t_end is not None and abs(float(t_end.group(1)) - 10.0) < 0.05, _status(page)
+    apply_course_length(page, 0)
+    _wait_status(page, r"ready: semicircle on d_prism")
+    assert "cut after" not in _status(page)
+    _choose(page, "Speed", "real time")
     page.close()

@@ -9,7 +9,13 @@ from typing import Any
 
 import pytest
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+from tests.browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    app_server,
+    apply_course_length,
+    require_chromium,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -47,7 +53,8 @@ def _field(page: Any, label_start: str) -> Any:
 @pytest.mark.parametrize("course", ["semicircle", "y_shape"])
 def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None:
     """Ply 3 on a built-in: the page plans three courses, lays them one after the other with
-    PBLF-FF and shows the tow's placement and the ply's gaps and overlaps in the results."""
+    PBLF-FF (each cut after 6 s) and shows the tow's placement and the ply's gaps and overlaps in
+    the results."""
     if course == "semicircle":
         page.get_by_text("Tow and ply", exact=True).first.click()
         ply = _field(page, "Ply courses")
@@ -56,6 +63,7 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
         page.get_by_role("button", name="Apply tow and ply (resets the run)").click()
         page.get_by_text("Tow applied").wait_for(timeout=10_000)
         page.get_by_text("Course and mandrel", exact=True).first.click()
+        apply_course_length(page, 6)  # kept for the y_shape case: the page stays
     else:
         _choose(page, "Trajectory", "y_shape")
     _wait_status(page, rf"ready: {course} on .*\(a ply of 3 courses\)")

@@ -91,7 +91,10 @@ def test_a_ply_runs_course_after_course_and_matches_the_command_line() -> None:
         assert _wait(lambda: any(x.tow is not None and len(x.tow.ribbons) == 2 for x in snaps), 20)
         tows = [x.tow for x in snaps if x.tow is not None]
         assert max(len(t.ribbons) for t in tows) == 2
-        assert s.latest.placement is not None and s.latest.placement.course == 2
+        # The page's snapshot follows the scene's: wait for it too.
+        assert _wait(
+            lambda: s.latest.placement is not None and s.latest.placement.course == 2, 20
+        ), s.latest.status
     finally:
         s.stop()
     preps = prepare_ply(sc)

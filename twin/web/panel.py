@@ -46,7 +46,14 @@ from twin.model.timing import (
 from twin.model.tow import TowSpec, tow_range
 from twin.run.course import PlannedCourse
 from twin.run.loop_stability import method_stability, stability_warning
-from twin.run.scenario import CALIB_AXES, MANDREL_UNITS, PLY_RANGE, Scenario, field_range
+from twin.run.scenario import (
+    CALIB_AXES,
+    DURATION_RANGE,
+    MANDREL_UNITS,
+    PLY_RANGE,
+    Scenario,
+    field_range,
+)
 from twin.web.plain_text import one_line, plain
 from twin.web.results_view import results_markdown
 from twin.web.scene import FINDING_COLORS, CellScene
@@ -98,8 +105,11 @@ ERROR_FIELDS = {
     },
     "dropout": "Dropout probability",
     **{a: f"Base error {a}" for a in CALIB_AXES},
+    "duration_s": "Course length",
 }
 """Scenario field -> the label of its field on the page (for messages)."""
+COURSE_LENGTH_RANGE = NumberRange(0.0, DURATION_RANGE.hi, "s")
+"""The page's course length: the scenario's cut (``duration_s``), with 0 for the whole course."""
 TIMING_NOTE = (
     "The cell profile: a C-Track-class sensor's latency, an M-20iA on a streaming interface, "
     "drives with a velocity lag and acceleration caps (design.md §5); ideal: none of it. "
@@ -310,6 +320,14 @@ class Panel:
                 1.0,
             )
             self.apply_speed = gui.add_button("Apply speed (re-plans a built-in course)")
+            self.course_length = _number(
+                gui,
+                "Course length [s] (0: the whole course)",
+                defaults.duration_s or 0.0,
+                COURSE_LENGTH_RANGE,
+                1.0,
+            )
+            self.apply_length = gui.add_button("Apply course length (resets the run)")
             self.cut_origin = gui.add_vector3(
                 "Section plane point [mm]", (0.0, 0.0, 255.0), step=1.0
             )
@@ -694,6 +712,34 @@ class Panel:
                     f"{v:g} mm/s for the next built-in course or cut (a file's times set its own)",
                 )
 
+        @self.apply_length.on_click
+        def _(event: Any) -> None:
+            v = float(self.course_length.value)
+            try:
+                COURSE_LENGTH_RANGE.check("duration_s", v)
+                with s.lock:
+                    s.settings.scenario = replace(s.settings.scenario, duration_s=v or None)
+            except ScenarioError as e:
+                self._show_settings(s.settings.scenario)
+                self._notify(
+                    event.client,
+                    "Course length refused",
+                    f"{self._field_message(e)}; nothing was applied and the field shows the "
+                    "length in use again",
+                    error=True,
+                )
+                return
+            s.post("settings", "course length applied")
+            ld = s.latest.planned
+            whole = f" of {ld.trajectory.duration:.1f} s" if ld is not None else ""
+            self._notify(
+                event.client,
+                "Course length applied",
+                f"the first {v:g} s{whole} of the course run (settle and hold still run)"
+                if v
+                else "the whole course runs",
+            )
+
         @self.apply.on_click
         def _(event: Any) -> None:
             cal = (*self.calib_t.value, *self.calib_r.value)
@@ -929,6 +975,7 @@ class Panel:
             for field, h in self.taus.items():
                 h.value = getattr(t, field).tau_s * 1e3
             self.dropout.value = sc.dropout
+            self.course_length.value = sc.duration_s or 0.0
             for name, h in self.gain_fields.items():
                 h.value = getattr(sc.gains, name)
             _set(self.gain_preset, preset_name(sc.gains) or EDITED)
@@ -1106,6 +1153,8 @@ class Panel:
             extra.append(f"noise x{sc.noise_scale:g}")
         if sc.ply > 1:
             extra.append(f"a ply of {sc.ply} courses")
+        if sc.duration_s is not None:
+            extra.append(f"each course cut after {sc.duration_s:g} s")
         gains = preset_name(sc.gains) or "edited"
         course = plain(snap.planned.description, 80) if snap.planned else "loading"
         preset = f"{sc.preset}: " if sc.preset else ""

@@ -70,6 +70,16 @@ class CellScene:
         self._T_se_l6 = se3_inv(cell.head.T_l6_se)
         scene = server.scene
         scene.set_up_direction("+z")
+        # Plain lights instead of viser's image-based lighting and shadows: on a machine without
+        # a GPU (Chromium's software WebGL) those kept 1.45 cores busy at an idle page, these
+        # 0.46 (measured on the 2-core Xeon); the parts look the same.
+        scene.configure_default_lights(cast_shadow=False)
+        scene.configure_environment_map(hdri=None)
+        scene.add_light_hemisphere(
+            "/lights/sky", sky_color=(235, 240, 255), ground_color=(90, 85, 80), intensity=2.2
+        )
+        # A directional light shines from where it stands towards the origin of F_pb.
+        scene.add_light_directional("/lights/key", intensity=1.2, position=(1.5, -2.0, 3.0))
         scene.add_grid(
             "/floor", width=4.0, height=4.0, cell_size=0.25, position=(0.6, 0.0, cell.floor_z_m)
         )

@@ -487,7 +487,16 @@ class Session:
             self._built = (st.scenario, st.method)
         if self._build_course(0):
             ply = f" (a ply of {self.n_courses} courses)" if self.n_courses > 1 else ""
-            self.status = f"ready: {self.planned.description}{ply}"
+            self.status = f"ready: {self.planned.description}{self._cut_note()}{ply}"
+
+    def _cut_note(self) -> str:
+        """' (cut after T s of the course's D s)' when the scenario's course length cuts it."""
+        if self.prep is None or self.planned is None:
+            return ""
+        n, whole = self.prep.course_samples, self.planned.trajectory.duration
+        if n >= len(self.planned.trajectory):
+            return ""
+        return f" (cut after {(n - 1) * CONTROL_DT:.1f} s of its {whole:.1f} s)"
 
     def _build_course(self, i: int) -> bool:
         """Fresh loops for course i of the ply; False (and the reason in the status) if the
