@@ -88,3 +88,17 @@ def test_an_interrupted_study_keeps_what_finished_and_one_worker_agrees(
     res = run_study(load_study(study), tmp_path, workers=1, progress=False)
     assert res.computed == 7 and res.reused == 1
     assert numbers(tmp_path) == numbers(two_workers)
+
+
+def test_the_local_workers_run_without_the_profiler_unless_the_dashboard_is_asked() -> None:
+    """Without --dashboard, the local cluster's workers have Dask's statistical profiler off."""
+    from twin.study.engine import WORKER_PROFILER, close_client, start_client
+
+    client, _ = start_client(1, None, dashboard=False)
+    try:
+        import dask
+
+        seen = client.run(lambda: dask.config.get(WORKER_PROFILER))
+    finally:
+        close_client(client)
+    assert list(seen.values()) == [False]

@@ -74,6 +74,11 @@ def _versions() -> dict[str, str]:
     return out
 
 
+WORKER_PROFILER = "distributed.worker.profile.enabled"
+"""Dask's setting for the workers' statistical profiler (off on the local cluster without
+``--dashboard``; a remote worker takes it from its environment, design.md §15)."""
+
+
 def start_client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
     """A Dask client: on the given scheduler, or on a new local cluster."""
     from distributed import Client, LocalCluster
@@ -91,14 +96,20 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     n = workers or os.cpu_count() or 1
     if not 1 <= n <= WORKERS_MAX:
         raise EngineError(f"--workers must be in [1, {WORKERS_MAX}], got {n}")
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address="127.0.0.1:8787" if dashboard else None,
-        host="127.0.0.1",
-        silence_logs=logging.ERROR,
-    )
+    import dask
+
+    # The workers' statistical profiler samples the running task's stack every 10 ms: it cost
+    # a run 19 % of its time here (the same runs in a worker with and without it, and in the
+    # client's process). It feeds only the dashboard's profile page, so it runs only with it.
+    with dask.config.set({WORKER_PROFILER: dashboard}):
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address="127.0.0.1:8787" if dashboard else None,
+            host="127.0.0.1",
+            silence_logs=logging.ERROR,
+        )
     client = Client(cluster)
     if dashboard:
         print(f"Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
