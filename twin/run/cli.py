@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import replace
@@ -44,6 +45,7 @@ from twin.model.timing import (
 )
 from twin.model.tow import TowSpec, tow_range
 from twin.run.course import load_course, plan_course
+from twin.run.error_plot import ErrorPlotter
 from twin.run.loop_stability import scenario_stability, stability_warning
 from twin.run.ply import prepare_ply, run_ply
 from twin.run.report import plan_document, results_table, write_report
@@ -429,6 +431,20 @@ def print_progress(method: str, done: int, total: int) -> None:
 def _run(sc: Scenario, out: Path) -> int:
     """The headless run: prepare, run every method, write the report, print the table."""
     t0 = time.perf_counter()
+    # One method runs here; several run in parallel processes, one per core (run_methods).
+    busy = 1 if len(sc.methods) == 1 else min(len(sc.methods), os.cpu_count() or 1)
+    with ErrorPlotter(processes_busy=busy) as plotter:
+        summary, n_csv = _run_and_report(sc, out, plotter)
+    print(results_table(summary))
+    print(
+        f"wrote {out / 'summary.json'}, {n_csv} CSV file(s) and errors.png "
+        f"in {time.perf_counter() - t0:.1f} s"
+    )
+    return 0
+
+
+def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dict[str, Any], int]:
+    """Prepare, run every method and write the report; the summary and the CSV count."""
     preps = prepare_ply(sc)
     prep = preps[0]
     _warn(prep.planned.warnings)
@@ -449,14 +465,9 @@ def _run(sc: Scenario, out: Path) -> int:
         flush=True,
     )
     runs = run_ply(preps, progress=print_progress)
-    results = runs[0]
-    summary = write_report(out, prep, results, list(zip(preps[1:], runs[1:], strict=True)))
-    print(results_table(summary))
-    print(
-        f"wrote {out / 'summary.json'}, {sum(len(r) for r in runs)} CSV file(s) and errors.png "
-        f"in {time.perf_counter() - t0:.1f} s"
-    )
-    return 0
+    more = list(zip(preps[1:], runs[1:], strict=True))
+    summary = write_report(out, prep, runs[0], more, plotter=plotter)
+    return summary, sum(len(r) for r in runs)
 
 
 def main(argv: list[str] | None = None) -> int:

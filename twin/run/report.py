@@ -26,11 +26,12 @@ from twin.model.control_interval import CONTROL_DT
 from twin.model.pose_error import AXES, MM_DEG, pose_error_mm_deg
 from twin.run.build import Prepared
 from twin.run.course import PlannedCourse
+from twin.run.error_plot import ErrorPlotter, draw_errors, error_curves
 from twin.run.experiment import MethodRun
 from twin.run.loop import Record
 from twin.run.loop_stability import scenario_stability, stability_dict
 from twin.run.metrics import error_stats, phase_masks, reduction_pct
-from twin.run.phases import COURSE, PHASES
+from twin.run.phases import PHASES
 from twin.run.placement import QUANTITIES, Placement, placement, ply_gaps
 
 __all__ = [
@@ -42,7 +43,6 @@ __all__ = [
     "summarize",
     "csv_text",
     "runs_zip",
-    "plot_errors",
     "write_report",
     "plan_document",
     "results_table",
@@ -226,47 +226,19 @@ def runs_zip(
     return buf.getvalue()
 
 
-def plot_errors(path: Path, results: dict[str, MethodRun]) -> None:
-    """errors.png: relative position and orientation error norms, and the leader's, over time."""
-    import matplotlib  # here, not at the top: matplotlib costs half a second to import
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    for m, run in results.items():
-        rec = run.record
-        info = METHODS[m]
-        e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
-        el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
-        style = {"label": info.label, "color": info.color, "lw": 1}
-        axes[0].semilogy(rec.t, np.maximum(np.linalg.norm(e[:, :3], axis=1), 1e-4), **style)
-        axes[1].semilogy(rec.t, np.maximum(np.linalg.norm(e[:, 3:], axis=1), 1e-4), **style)
-        axes[2].plot(rec.t, np.linalg.norm(el[:, :3], axis=1), **style)
-    rec0 = next(iter(results.values())).record
-    for ax in axes:
-        c = rec0.t[rec0.phase == COURSE]
-        if len(c):
-            ax.axvspan(c[0], c[-1], color="0.93", zorder=0)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("relative position error |e| [mm]")
-    axes[1].set_ylabel("relative orientation error |e| [deg]")
-    axes[2].set_ylabel("leader position error |e| [mm]")
-    axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
-    axes[0].legend(loc="upper right", ncol=4)
-    # Fixed margins for this fixed figure: tight_layout would measure every label again (a third
-    # of the plot's time) to arrive at about the same.
-    fig.subplots_adjust(left=0.085, right=0.985, top=0.985, bottom=0.06, hspace=0.08)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 def write_report(
-    out: Path, prep: Prepared, results: dict[str, MethodRun], more: Courses | None = None
+    out: Path,
+    prep: Prepared,
+    results: dict[str, MethodRun],
+    more: Courses | None = None,
+    plotter: ErrorPlotter | None = None,
 ) -> dict[str, Any]:
     """summary.json, <method>.csv (and <method>_course<N>.csv for a ply's further courses) and
-    errors.png in out; returns the summary."""
+    errors.png in out; returns the summary. With a plotter, errors.png is handed to it first
+    (its helper process draws it while the rest is written; leaving the plotter waits for it)."""
     out.mkdir(parents=True, exist_ok=True)
+    if plotter is not None:
+        plotter.draw(out / "errors.png", results)
     courses = [(prep, results), *(more or [])]
     placements = [method_placements(p, r) for p, r in courses]
     summary = summarize(prep, results, more, placements=placements)
@@ -274,7 +246,8 @@ def write_report(
     for i, (_, runs) in enumerate(courses):
         for m, run in runs.items():
             (out / _csv_name(m, i)).write_text(csv_text(run.record, placements[i].get(m)))
-    plot_errors(out / "errors.png", results)
+    if plotter is None:
+        draw_errors(out / "errors.png", error_curves(results))
     return summary
 
 

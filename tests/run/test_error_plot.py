@@ -1,0 +1,56 @@
+"""errors.png drawn by the helper process is the same file as drawn in the run's own process; a
+failure in the helper reaches the run; leaving on an error stops the helper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from twin.run.build import prepare_scenario
+from twin.run.error_plot import ErrorPlotter, draw_errors, error_curves
+from twin.run.experiment import MethodRun, run_method
+from twin.run.scenario import Scenario
+
+
+@pytest.fixture(scope="module")
+def results() -> dict[str, MethodRun]:
+    """Two short runs."""
+    sc = Scenario(methods=("pblf", "nonc"), duration_s=0.6, settle_s=0.3, hold_s=1.0)
+    prep = prepare_scenario(sc)
+    return {m: run_method(prep, m) for m in sc.methods}
+
+
+def test_the_helper_draws_the_same_file(results: dict[str, MethodRun], tmp_path: Path) -> None:
+    """Helper and in-process drawing give byte-identical PNGs."""
+    here = tmp_path / "here.png"
+    draw_errors(here, error_curves(results))
+    with ErrorPlotter(processes_busy=0) as plotter:
+        assert plotter._proc is not None  # a helper was started
+        plotter.draw(tmp_path / "helper.png", results)
+    assert (tmp_path / "helper.png").read_bytes() == here.read_bytes()
+
+
+def test_a_failure_in_the_helper_is_raised(results: dict[str, MethodRun], tmp_path: Path) -> None:
+    """A folder that does not exist: the helper's error comes back as the run's."""
+    failed = pytest.raises(RuntimeError, match="drawing errors.png failed: FileNotFoundError")
+    with failed, ErrorPlotter(processes_busy=0) as plotter:
+        plotter.draw(tmp_path / "missing" / "errors.png", results)
+
+
+def test_leaving_on_an_error_stops_the_helper() -> None:
+    """An error inside the block ends the helper process at once."""
+    plotter = ErrorPlotter(processes_busy=0)
+    proc = plotter._proc
+    assert proc is not None
+    with pytest.raises(KeyError), plotter:
+        raise KeyError("the run failed")
+    assert not proc.is_alive()
+
+
+def test_without_a_free_core_it_draws_here(results: dict[str, MethodRun], tmp_path: Path) -> None:
+    """As many busy processes as cores: no helper, the file is drawn in this process."""
+    with ErrorPlotter(processes_busy=10_000) as plotter:
+        assert plotter._proc is None
+        plotter.draw(tmp_path / "errors.png", results)
+        assert (tmp_path / "errors.png").stat().st_size > 10_000

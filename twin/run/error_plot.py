@@ -1,0 +1,198 @@
+"""errors.png of a headless run: the error norms over time, drawn here or by a helper process.
+
+Drawing needs matplotlib, whose import (about 0.6 s) and drawing (about 0.5 s) were a sixth of a
+single headless run's wall time on the 2-core test machine. While one method runs on one core,
+the other is idle: ``ErrorPlotter`` starts a helper process at the start of the run that imports
+matplotlib there, and at the end hands it the curves (plain arrays, computed here) to draw while
+this process writes the CSVs and the summary. With no core to spare (several methods in parallel
+processes, or one core), the plot is drawn in this process, as it always was.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from twin.control.registry import METHODS
+from twin.model.pose_error import pose_error_mm_deg
+from twin.run.experiment import MethodRun
+from twin.run.phases import COURSE
+
+__all__ = ["ErrorCurves", "error_curves", "draw_errors", "ErrorPlotter"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ErrorCurves:
+    """What errors.png shows, as plain arrays (cheap to send to a helper process)."""
+
+    t: dict[str, Vec]
+    """Time of each method's samples [s]."""
+    position_mm: dict[str, Vec]
+    """|relative position error| [mm] per method (floored at 1e-4 for the log scale)."""
+    orientation_deg: dict[str, Vec]
+    """|relative orientation error| [deg] per method (floored at 1e-4)."""
+    leader_mm: dict[str, Vec]
+    """|leader position error| [mm] per method."""
+    labels: dict[str, str]
+    """The methods' display names."""
+    colors: dict[str, str]
+    """The methods' colours."""
+    course_s: tuple[float, float] | None
+    """Start and end of the course phase [s] (None if the run had none)."""
+
+
+def error_curves(results: dict[str, MethodRun]) -> ErrorCurves:
+    """The curves of errors.png from the methods' records."""
+    t, pos, ori, lead = {}, {}, {}, {}
+    for m, run in results.items():
+        rec = run.record
+        e = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)
+        el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
+        t[m] = np.asarray(rec.t, dtype=float)
+        pos[m] = np.maximum(np.linalg.norm(e[:, :3], axis=1), 1e-4)
+        ori[m] = np.maximum(np.linalg.norm(e[:, 3:], axis=1), 1e-4)
+        lead[m] = np.linalg.norm(el[:, :3], axis=1)
+    rec0 = next(iter(results.values())).record
+    c = rec0.t[rec0.phase == COURSE]
+    return ErrorCurves(
+        t,
+        pos,
+        ori,
+        lead,
+        {m: METHODS[m].label for m in results},
+        {m: METHODS[m].color for m in results},
+        (float(c[0]), float(c[-1])) if len(c) else None,
+    )
+
+
+def draw_errors(path: Path, curves: ErrorCurves) -> None:
+    """Write errors.png: relative position and orientation error norms, and the leader's."""
+    import matplotlib  # here, not at the top: matplotlib costs half a second to import
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for m, t in curves.t.items():
+        style = {"label": curves.labels[m], "color": curves.colors[m], "lw": 1}
+        axes[0].semilogy(t, curves.position_mm[m], **style)
+        axes[1].semilogy(t, curves.orientation_deg[m], **style)
+        axes[2].plot(t, curves.leader_mm[m], **style)
+    for ax in axes:
+        if curves.course_s is not None:
+            ax.axvspan(*curves.course_s, color="0.93", zorder=0)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("relative position error |e| [mm]")
+    axes[1].set_ylabel("relative orientation error |e| [deg]")
+    axes[2].set_ylabel("leader position error |e| [mm]")
+    axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
+    axes[0].legend(loc="upper right", ncol=4)
+    # Fixed margins for this fixed figure: tight_layout would measure every label again (a third
+    # of the plot's time) to arrive at about the same.
+    fig.subplots_adjust(left=0.085, right=0.985, top=0.985, bottom=0.06, hspace=0.08)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _helper(conn: Connection) -> None:
+    """The helper process: import matplotlib while the run goes on, then draw what arrives
+    (or nothing, on None) and answer None or the error's text."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # A small figure of the same kinds (log axis, labels, legend, PNG) while the run goes on:
+    # it loads the fonts and fills matplotlib's caches, a third of the first real plot's time.
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.semilogy([0.0, 1.0], [1e-3, 1.0], label="warm-up [mm]")
+    ax.set_ylabel("warm-up [mm]")
+    ax.legend()
+    ax.grid(True, which="both")
+    fig.savefig(io.BytesIO(), format="png", dpi=90)
+    plt.close(fig)
+    job = conn.recv()
+    if job is None:
+        return
+    try:
+        draw_errors(*job)
+    except Exception as e:  # noqa: BLE001 (reported to the run, which raises it)
+        conn.send(f"{type(e).__name__}: {e}")
+    else:
+        conn.send(None)
+
+
+class ErrorPlotter:
+    """Draws errors.png, in a helper process when a core is free for it (``processes_busy``
+    is how many processes the run itself keeps busy). Use as a context manager: leaving it
+    waits for the plot (and raises what the helper raised); leaving on an error stops it."""
+
+    def __init__(self, processes_busy: int) -> None:
+        self._proc: BaseProcess | None = None
+        self._conn: Connection | None = None
+        self._sent = False
+        if (os.cpu_count() or 1) > processes_busy:
+            ctx = mp.get_context("spawn")
+            ours, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_helper, args=(theirs,), daemon=True, name="errors.png")
+            try:
+                proc.start()
+            except OSError:  # no process to spare on this machine: draw here
+                return
+            theirs.close()
+            self._proc, self._conn = proc, ours
+
+    def draw(self, path: Path, results: dict[str, MethodRun]) -> None:
+        """Start (or, without a helper, do) the drawing of errors.png at path."""
+        curves = error_curves(results)
+        if self._conn is not None:
+            try:
+                self._conn.send((path, curves))
+                self._sent = True
+                return
+            except OSError:  # the helper is gone: draw here
+                self._stop()
+        draw_errors(path, curves)
+
+    def _stop(self) -> None:
+        """Close the pipe and end the helper."""
+        proc, conn = self._proc, self._conn
+        self._proc = self._conn = None
+        if conn is not None:
+            conn.close()
+        if proc is not None:
+            proc.terminate()
+            proc.join()
+
+    def __enter__(self) -> ErrorPlotter:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        conn, proc = self._conn, self._proc
+        if kind is not None or conn is None or proc is None or not self._sent:
+            self._stop()
+            return
+        try:
+            answer = conn.recv()
+        except EOFError:
+            answer = f"the helper process ended (exit code {proc.exitcode})"
+        self._stop()  # the answer comes after the file is closed: nothing is left to wait for
+        if answer is not None:
+            raise RuntimeError(f"drawing errors.png failed: {answer}")
