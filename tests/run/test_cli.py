@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
 from pathlib import Path
 
 import pytest
 
-from tests.cli import assert_one_error_line, run_app
+from tests.cli import ROOT, assert_one_error_line, run_app
 
 
 def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
@@ -102,3 +108,59 @@ def test_runs_leave_nothing_in_the_temp_folder(tmp_path: Path) -> None:
     r = run_app("--headless", "--out", str(out), "--trajectory", "nope.csv", env=env)
     assert r.returncode == 2
     assert sorted(p.name for p in tmp.iterdir()) == []
+
+
+def _processes_with(marker: str) -> list[int]:
+    """Live processes whose environment holds marker."""
+    found = []
+    for pid in (p for p in os.listdir("/proc") if p.isdigit()):
+        try:
+            if marker.encode() in Path(f"/proc/{pid}/environ").read_bytes():
+                found.append(int(pid))
+        except OSError:
+            continue
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads processes from /proc")
+def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(tmp_path: Path) -> None:
+    """Ctrl-C during a run: exit 130, one 'interrupted:' line, no traceback, and the errors.png
+    helper (and every other child) gone."""
+    marker = f"AFP_TEST_RUN={uuid.uuid4().hex}"
+    key, value = marker.split("=")
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(ROOT / "app.py"),
+            "--headless",
+            "--out",
+            str(tmp_path),
+            "--methods",
+            "pblf",
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env={**os.environ, key: value},
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    assert proc.stderr is not None
+    seen = []
+    try:
+        for line in proc.stderr:  # the loop is running once a progress line shows
+            seen.append(line)
+            if "pblf: " in line and "samples" in line:
+                break
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole group gets it
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = "".join(seen) + rest
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted: " in err, err
+    deadline = time.monotonic() + 10
+    while _processes_with(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _processes_with(marker) == []

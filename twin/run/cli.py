@@ -487,4 +487,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
     except OSError as e:
         print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("interrupted: the report is written only at the end of a run", file=sys.stderr)
+        return 130
     return 2

@@ -1,17 +1,22 @@
 """errors.png of a headless run: the error norms over time, drawn here or by a helper process.
 
-Drawing needs matplotlib, whose import (about 0.6 s) and drawing (about 0.5 s) were a sixth of a
+Drawing needs matplotlib, whose import (about 0.6 s) and drawing (about 0.65 s) were a sixth of a
 single headless run's wall time on the 2-core test machine. While one method runs on one core,
 the other is idle: ``ErrorPlotter`` starts a helper process at the start of the run that imports
 matplotlib there, and at the end hands it the curves (plain arrays, computed here) to draw while
 this process writes the CSVs and the summary. With no core to spare (several methods in parallel
 processes, or one core), the plot is drawn in this process, as it always was.
+
+The helper ignores Ctrl-C (it is started with SIGINT ignored, which it keeps): the run's own
+process takes the interrupt and ends the helper, so an interrupted run prints no helper traceback.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
+import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
@@ -105,8 +110,8 @@ def draw_errors(path: Path, curves: ErrorCurves) -> None:
 
 
 def _helper(conn: Connection) -> None:
-    """The helper process: import matplotlib while the run goes on, then draw what arrives
-    (or nothing, on None) and answer None or the error's text."""
+    """The helper process: import matplotlib while the run goes on, then draw what arrives and
+    answer None or the error's text (nothing if the run ends without a plot)."""
     import io
 
     import matplotlib
@@ -123,8 +128,9 @@ def _helper(conn: Connection) -> None:
     ax.grid(True, which="both")
     fig.savefig(io.BytesIO(), format="png", dpi=90)
     plt.close(fig)
-    job = conn.recv()
-    if job is None:
+    try:
+        job = conn.recv()
+    except EOFError:  # the run ended without a plot (an error, Ctrl-C)
         return
     try:
         draw_errors(*job)
@@ -147,10 +153,17 @@ class ErrorPlotter:
             ctx = mp.get_context("spawn")
             ours, theirs = ctx.Pipe()
             proc = ctx.Process(target=_helper, args=(theirs,), daemon=True, name="errors.png")
+            main = threading.current_thread() is threading.main_thread()
+            saved = signal.getsignal(signal.SIGINT) if main else None
+            if saved is not None:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the helper
             try:
                 proc.start()
             except OSError:  # no process to spare on this machine: draw here
                 return
+            finally:
+                if saved is not None:
+                    signal.signal(signal.SIGINT, saved)
             theirs.close()
             self._proc, self._conn = proc, ours
 
@@ -170,11 +183,11 @@ class ErrorPlotter:
         """Close the pipe and end the helper."""
         proc, conn = self._proc, self._conn
         self._proc = self._conn = None
-        if conn is not None:
-            conn.close()
         if proc is not None:
             proc.terminate()
             proc.join()
+        if conn is not None:
+            conn.close()
 
     def __enter__(self) -> ErrorPlotter:
         return self
