@@ -144,6 +144,9 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(tmp_path: Path)
         text=True,
         env={**os.environ, key: value},
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        # As a terminal starts it: Ctrl-C not ignored (a background job's shell ignores it, and
+        # the child would inherit that).
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     seen = []

@@ -731,14 +731,15 @@ class Panel:
                 return
             s.post("settings", "course length applied")
             ld = s.latest.planned
-            whole = f" of {ld.trajectory.duration:.1f} s" if ld is not None else ""
-            self._notify(
-                event.client,
-                "Course length applied",
-                f"the first {v:g} s{whole} of the course run (settle and hold still run)"
-                if v
-                else "the whole course runs",
-            )
+            whole = ld.trajectory.duration if ld is not None else None
+            if not v:
+                what = "the whole course runs"
+            elif whole is not None and v >= whole:
+                what = f"the course is {whole:.1f} s long: the whole course runs"
+            else:
+                of = f" of the {whole:.1f} s course" if whole is not None else " of each course"
+                what = f"the first {v:g} s{of} run (settle and hold still run)"
+            self._notify(event.client, "Course length applied", what)
 
         @self.apply.on_click
         def _(event: Any) -> None:

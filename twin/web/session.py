@@ -490,7 +490,7 @@ class Session:
             self.status = f"ready: {self.planned.description}{self._cut_note()}{ply}"
 
     def _cut_note(self) -> str:
-        """' (cut after T s of the course's D s)' when the scenario's course length cuts it."""
+        """' (cut after T s of its D s)' when the scenario's course length cuts the course."""
         if self.prep is None or self.planned is None:
             return ""
         n, whole = self.prep.course_samples, self.planned.trajectory.duration
