@@ -3,8 +3,8 @@
 Run: ``python -m tests.bench.bench_loop_floor`` (part of ``make bench``). Two parts of every run
 are not ours to make faster: the time inside pybullet (three physics substeps, the ray tests of
 the sensor, joint reads and drive commands, placing the leader's bodies) and the import of the
-three compiled libraries a run needs at all (numpy, pybullet, scipy's LAPACK bindings). This
-measures both and prints one JSON line:
+three compiled libraries a run needs at all (numpy, pybullet, scipy's LAPACK bindings). The
+``loop_floor`` line measures both:
 
 * ``pybullet_ms_per_sample``: wall time spent inside pybullet's functions per 30 ms sample of a
   whole PBLF run of the default scenario (every pybullet function the plant calls is wrapped by
