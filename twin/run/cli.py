@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import replace
@@ -46,6 +45,7 @@ from twin.model.timing import (
 from twin.model.tow import TowSpec, tow_range
 from twin.run.course import load_course, plan_course
 from twin.run.error_plot import ErrorPlotter
+from twin.run.experiment import processes_for
 from twin.run.loop_stability import scenario_stability, stability_warning
 from twin.run.ply import prepare_ply, run_ply
 from twin.run.report import plan_document, results_table, write_report
@@ -431,9 +431,7 @@ def print_progress(method: str, done: int, total: int) -> None:
 def _run(sc: Scenario, out: Path) -> int:
     """The headless run: prepare, run every method, write the report, print the table."""
     t0 = time.perf_counter()
-    # One method runs here; several run in parallel processes, one per core (run_methods).
-    busy = 1 if len(sc.methods) == 1 else min(len(sc.methods), os.cpu_count() or 1)
-    with ErrorPlotter(processes_busy=busy) as plotter:
+    with ErrorPlotter(processes_busy=processes_for(len(sc.methods))) as plotter:
         summary, n_csv = _run_and_report(sc, out, plotter)
     print(results_table(summary))
     print(

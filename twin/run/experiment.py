@@ -18,7 +18,7 @@ from typing import NamedTuple
 from twin.run.build import Prepared, build_loop
 from twin.run.loop import Record
 
-__all__ = ["MethodRun", "Progress", "run_method", "run_methods"]
+__all__ = ["MethodRun", "Progress", "processes_for", "run_method", "run_methods"]
 
 Progress = Callable[[str, int, int], None]
 """progress(method, samples done, samples in all), called about every 2 s of wall time."""
@@ -56,6 +56,12 @@ def _worker(args: tuple[Prepared, str, Progress | None]) -> tuple[str, MethodRun
     return method, run_method(prep, method, progress)
 
 
+def processes_for(n_methods: int) -> int:
+    """How many processes ``run_methods`` keeps busy for n methods run in parallel: one per
+    method, at most one per core (one method, or one core: this process alone)."""
+    return max(1, min(n_methods, os.cpu_count() or 1))
+
+
 def run_methods(
     prep: Prepared,
     methods: tuple[str, ...] | None = None,
@@ -69,10 +75,10 @@ def run_methods(
     module-level function (it is sent to the workers).
     """
     keys = prep.scenario.methods if methods is None else methods
-    cores = os.cpu_count() or 1
-    if parallel and len(keys) > 1 and cores > 1:
+    n = processes_for(len(keys)) if parallel else 1
+    if n > 1:
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(len(keys), cores), mp_context=ctx) as ex:
+        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as ex:
             out = dict(ex.map(_worker, [(prep, m, progress) for m in keys]))
     else:
         out = {m: run_method(prep, m, progress) for m in keys}
