@@ -64,6 +64,17 @@ def _field(page: Any, label_start: str) -> Any:
     return page.get_by_label(re.compile("^" + re.escape(label_start))).first
 
 
+def _refused(page: Any, field: str, value: str, button: str, notice: str, message: str) -> None:
+    """Type value into the field starting with ``field``, click ``button`` and wait for the
+    red ``notice`` with a message matching ``message``."""
+    box = _field(page, field)
+    box.fill(value)
+    box.press("Tab")
+    page.get_by_role("button", name=button).click()
+    page.get_by_text(notice).wait_for(timeout=10_000)
+    page.get_by_text(re.compile(message)).wait_for(timeout=10_000)
+
+
 def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
     """After a few seconds of a run, a new method resets it: plots empty, and the status says why."""
     url, browser = twin
@@ -87,26 +98,26 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Injected errors")
-    arm = _field(page, "Arm kinematic error [mm]")
-    arm.fill("10")
-    arm.press("Tab")
-    page.get_by_role("button", name="Apply errors (resets the run)").click()
-    page.get_by_text("Errors refused").wait_for(timeout=10_000)
-    page.get_by_text(re.compile(r"Arm kinematic error must be in \[0, 5\] mm, got 10\.0")).wait_for(
-        timeout=10_000
+    _refused(
+        page,
+        "Arm kinematic error [mm]",
+        "10",
+        "Apply errors (resets the run)",
+        "Errors refused",
+        r"Arm kinematic error must be in \[0, 5\] mm, got 10\.0",
     )
     page.wait_for_function(
         "() => [...document.querySelectorAll('input')].some(i => i.value === '0')", timeout=10_000
     )
     _open(page, "Timing")
-    lat = _field(page, "Measurement latency [ms]")
-    lat.fill("25")
-    lat.press("Tab")
-    page.get_by_role("button", name="Apply timing (resets the run)").click()
-    page.get_by_text("Timing refused").wait_for(timeout=10_000)
-    page.get_by_text(
-        re.compile(r"Measurement latency must be a multiple of the 10 ms physics step, got 25")
-    ).wait_for(timeout=10_000)
+    _refused(
+        page,
+        "Measurement latency [ms]",
+        "25",
+        "Apply timing (resets the run)",
+        "Timing refused",
+        r"Measurement latency must be a multiple of the 10 ms physics step, got 25",
+    )
     page.wait_for_function(
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '25')",
         timeout=10_000,
@@ -167,13 +178,13 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Course and mandrel")
-    length = _field(page, "Course length [s]")
-    length.fill("-1")
-    length.press("Tab")
-    page.get_by_role("button", name="Apply course length (resets the run)").click()
-    page.get_by_text("Course length refused").wait_for(timeout=10_000)
-    page.get_by_text(re.compile(r"Course length must be in \[0, 3600\] s, got -1\.0")).wait_for(
-        timeout=10_000
+    _refused(
+        page,
+        "Course length [s]",
+        "-1",
+        "Apply course length (resets the run)",
+        "Course length refused",
+        r"Course length must be in \[0, 3600\] s, got -1\.0",
     )
     page.wait_for_function(
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '-1')",

@@ -661,13 +661,7 @@ class Panel:
                     s.settings.scenario = new
             except ScenarioError as e:
                 self._show_tow(old)
-                self._notify(
-                    event.client,
-                    "Tow refused",
-                    f"{self._field_message(e)}; nothing was applied and the fields show the "
-                    "values in use again",
-                    error=True,
-                )
+                self._refuse(event.client, "Tow", self._field_message(e))
                 return
             ld = s.latest.planned
             replan = (new.ply, new.tow.tow_width_mm) != (old.ply, old.tow.tow_width_mm)
@@ -721,12 +715,11 @@ class Panel:
                     s.settings.scenario = replace(s.settings.scenario, duration_s=v or None)
             except ScenarioError as e:
                 self._show_settings(s.settings.scenario)
-                self._notify(
+                self._refuse(
                     event.client,
-                    "Course length refused",
-                    f"{self._field_message(e)}; nothing was applied and the field shows the "
-                    "length in use again",
-                    error=True,
+                    "Course length",
+                    self._field_message(e),
+                    "the field shows the length",
                 )
                 return
             s.post("settings", "course length applied")
@@ -755,13 +748,7 @@ class Panel:
                     )
             except ScenarioError as e:
                 self._show_settings(s.settings.scenario)
-                self._notify(
-                    event.client,
-                    "Errors refused",
-                    f"{self._field_message(e)}; nothing was applied and the fields show the "
-                    "values in use again",
-                    error=True,
-                )
+                self._refuse(event.client, "Errors", self._field_message(e))
                 return
             s.post("settings", "errors applied")
             self._notify(event.client, "Errors applied", self._errors_text(sc))
@@ -792,12 +779,7 @@ class Panel:
             except TwinError as e:
                 self._show_settings(s.settings.scenario)
                 why = self._field_message(e) if isinstance(e, ScenarioError) else str(e)
-                self._notify(
-                    event.client,
-                    "Timing refused",
-                    f"{why}; nothing was applied and the fields show the timing in use again",
-                    error=True,
-                )
+                self._refuse(event.client, "Timing", why, "the fields show the timing")
                 return
             self._update_stability()
             s.post("settings", "timing applied")
@@ -827,12 +809,7 @@ class Panel:
                 g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
             except TwinError as e:
                 self._show_settings(s.settings.scenario)
-                self._notify(
-                    event.client,
-                    "Gains refused",
-                    f"{e}; nothing was applied and the fields show the gains in use again",
-                    error=True,
-                )
+                self._refuse(event.client, "Gains", str(e), "the fields show the gains")
                 return
             with s.lock:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
@@ -983,6 +960,22 @@ class Panel:
         finally:
             self._syncing = False
         self._update_stability()
+
+    def _refuse(
+        self,
+        client: viser.ClientHandle | None,
+        topic: str,
+        why: str,
+        shown: str = "the fields show the values",
+    ) -> None:
+        """The red '<topic> refused' notice of a value not applied: why, and that the fields
+        went back (``shown``: what they show) to what is in use."""
+        self._notify(
+            client,
+            f"{topic} refused",
+            f"{why}; nothing was applied and {shown} in use again",
+            error=True,
+        )
 
     def _notify(
         self, client: viser.ClientHandle | None, title: str, body: str, error: bool = False
