@@ -1,17 +1,20 @@
 """Tuning: unstable or low-margin gains are rejected before they run, the best gains land in
-gains.json with their verdict, a tuning resumes from its storage, and the sequence of trials does
-not depend on the number of workers."""
+gains.json with their verdict, a tuning resumes from its storage to the trials an uninterrupted one
+asks, and the sequence of trials does not depend on the number of workers."""
 
 from __future__ import annotations
 
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from twin.control.gains_file import load_gains_file
+from twin.study import tune as tune_mod
 from twin.study.spec import StudyError
+from twin.study.store import ResultStore
 from twin.study.tune import load_tune, run_tune, tune_from_text
 
 TUNE = """\
@@ -62,21 +65,61 @@ def test_rejected_trials_never_run_and_the_best_is_written(tuned: Path) -> None:
     assert (out / "objective.png").is_file()
 
 
+def _no_wall(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """Trials as compared between tunings: every column but the wall time."""
+    return [{k: v for k, v in t.items() if k != "wall_s"} for t in rows]
+
+
 def test_a_tuning_resumes_and_one_worker_asks_the_same_trials(tuned: Path, tmp_path: Path) -> None:
-    """The same command again runs nothing; two more trials run only those; a fresh tuning on one
-    worker draws the same first six trials with the same values."""
+    """The same command again runs nothing; two more trials run only those; a fresh tuning of
+    eight trials on one worker draws the same eight trials with the same values as the six on two
+    workers resumed to eight (the sampler's random state is carried over, not drawn again)."""
     spec = load_tune(tuned / "t.toml")
     assert run_tune(spec, tuned / "out", workers=1, progress=False).new_trials == 0
     more = tuned / "more.toml"
     more.write_text(TUNE.replace("trials = 6", "trials = 8"))
-    assert run_tune(load_tune(more), tuned / "out", workers=1, progress=False).new_trials == 2
-    one = run_tune(spec, tmp_path, workers=1, progress=False)
-    assert one.new_trials == 6
+    resumed = run_tune(load_tune(more), tuned / "out", workers=1, progress=False)
+    assert resumed.new_trials == 2 and resumed.note == ""
+    one = run_tune(load_tune(more), tmp_path, workers=1, progress=False)
+    assert one.new_trials == 8
+    assert _no_wall(_trials(tmp_path)) == _no_wall(_trials(tuned / "out"))
 
-    def no_wall(rows: list[dict[str, str]]) -> list[dict[str, str]]:
-        return [{k: v for k, v in t.items() if k != "wall_s"} for t in rows]
 
-    assert no_wall(_trials(tmp_path)) == no_wall(_trials(tuned / "out"))[:6]
+def test_a_tuning_cut_while_its_runs_are_under_way_resumes_to_the_same_trials(
+    tuned: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C while the second batch's runs are under way keeps the first batch; the same command
+    again marks the cut batch failed and asks it again, and the trials that count are those of
+    the tuning that was never cut; without the saved sampler state, going on says the new trials
+    differ."""
+    whole = [t for t in _trials(tuned / "out") if int(t["trial"]) < 6]
+    first = sum(t["state"] == "complete" for t in whole[:3])
+    assert any(t["state"] == "complete" for t in whole[3:]), "the second batch must run something"
+    put = tune_mod.ResultStore.put
+    calls = [0]
+
+    def cut_in_second_batch(self: ResultStore, key: str, row: dict[str, Any]) -> None:
+        calls[0] += 1
+        if calls[0] > first:
+            raise KeyboardInterrupt
+        put(self, key, row)
+
+    spec = load_tune(tuned / "t.toml")
+    with monkeypatch.context() as m:
+        m.setattr(tune_mod.ResultStore, "put", cut_in_second_batch)
+        cut = run_tune(spec, tmp_path, workers=1, progress=False)
+    assert cut.interrupted and cut.trials == 3
+    again = run_tune(spec, tmp_path, workers=1, progress=False)
+    assert again.new_trials == 3 and again.note == ""
+    rows = _trials(tmp_path)
+    assert [t["state"] for t in rows[3:6]] == ["fail"] * 3
+    counted = [t | {"trial": ""} for t in _no_wall(rows) if t["state"] != "fail"]
+    assert counted == [t | {"trial": ""} for t in _no_wall(whole)]
+    (tmp_path / "sampler.pkl").unlink()
+    more = tmp_path / "more.toml"
+    more.write_text(TUNE.replace("trials = 6", "trials = 7"))
+    lost = run_tune(load_tune(more), tmp_path, workers=1, progress=False)
+    assert lost.new_trials == 1 and "drawn from the seed again" in lost.note
 
 
 @pytest.mark.parametrize(

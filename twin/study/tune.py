@@ -21,18 +21,23 @@ scenario's timing, or whose latency margin is below the scenario's latency plus 
 interval, is rejected before anything is simulated (Optuna is told it was pruned, with the
 spectral radius as its value, so the sampler moves towards stable gains). Trials are
 asked ``batch`` at a time and told in trial order, so the sequence of trials depends on the file
-only, not on the number of workers. The Optuna storage lives in DIR (``optuna.db``): running the
-same command again goes on from where it stopped.
+only, not on the number of workers. The Optuna storage lives in DIR (``optuna.db``) and the
+sampler's state after the last told batch beside it (``sampler.pkl``): running the same command
+again goes on from where it stopped and asks the trials an uninterrupted tuning would have asked.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import pickle
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -231,6 +236,74 @@ class TuneOutcome:
     """Wall time of the call [s]."""
     interrupted: bool
     """Whether Ctrl-C stopped it."""
+    note: str = ""
+    """Something the user should know about this call ('' when nothing), e.g. that the sampler's
+    saved state could not be used."""
+
+
+_SAMPLER_FILE = "sampler.pkl"
+_N_STARTUP = 8
+"""Random trials before TPE models the history."""
+
+
+def _sampler(spec: TuneSpec, out: Path, told: int) -> tuple[Any, str]:
+    """The TPE sampler to ask with, and a note for the user ('' when none).
+
+    A fresh sampler seeded with the tuning's seed when nothing was told yet; else the one saved
+    after the last told batch (``_save_sampler``), so that a resumed tuning draws what an
+    uninterrupted one would have drawn. A saved state from another seed or another number of told
+    trials (a tuning killed while telling, or a folder from before the state was saved) is not
+    used: the rest is drawn from the seed again, and the note says the sequence differs.
+    """
+    import optuna
+
+    path = out / _SAMPLER_FILE
+    saved: Any = None
+    if path.is_file():
+        # The folder is the user's own output, as trusted as optuna.db beside it.
+        with contextlib.suppress(Exception):
+            saved = pickle.loads(path.read_bytes())
+    if (
+        isinstance(saved, dict)
+        and saved.get("seed") == spec.seed
+        and saved.get("told") == told
+        and isinstance(saved.get("sampler"), optuna.samplers.TPESampler)
+    ):
+        return saved["sampler"], ""
+    fresh = optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=_N_STARTUP)
+    if told == 0:
+        return fresh, ""
+    return fresh, (
+        f"{out / _SAMPLER_FILE} does not hold the sampler's state after the {told} trial(s) "
+        "told so far; the new trials are drawn from the seed again, so they differ from what an "
+        "uninterrupted tuning would have asked"
+    )
+
+
+def _save_sampler(sampler: Any, seed: int, told: int, out: Path) -> None:
+    """Keep the sampler's state (its random generators) after ``told`` trials, atomically."""
+    tmp = out / f".{_SAMPLER_FILE}.tmp"
+    tmp.write_bytes(pickle.dumps({"seed": seed, "told": told, "sampler": sampler}))
+    tmp.replace(out / _SAMPLER_FILE)
+
+
+@contextlib.contextmanager
+def _ctrl_c_deferred() -> Iterator[None]:
+    """Ctrl-C inside the block takes effect at its end, so a batch is told and the sampler's state
+    saved together or not at all (only in the main thread, where Python handles signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, _frame: hit.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if hit and old is signal.default_int_handler:
+            raise KeyboardInterrupt
+        if hit and callable(old):
+            old(signal.SIGINT, None)
 
 
 def _gains_of(spec: TuneSpec, base: Gains, params: dict[str, float]) -> Gains:
@@ -268,13 +341,17 @@ def run_tune(
         storage=storage,
         load_if_exists=True,
         direction="minimize" if direction == "minimize" else "maximize",
-        sampler=optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=8),
     )
     for tr in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
-        # Left running by an interrupted call: recorded as failed, not counted.
+        # Left running by an interrupted call: recorded as failed, not counted, asked again.
         study.tell(tr.number, state=TrialState.FAIL)
     finished = (TrialState.COMPLETE, TrialState.PRUNED)
     done = len(study.get_trials(deepcopy=False, states=finished))
+    note = ""
+    if done < spec.trials:
+        study.sampler, note = _sampler(spec, out, done)
+        if note:
+            print(f"note: {note}", file=sys.stderr)
     new, interrupted, client = 0, False, None
     bar = tqdm(
         total=spec.trials,
@@ -313,35 +390,16 @@ def run_tune(
                 assert client is not None
                 for key, row in zip(futures, client.gather(list(futures.values())), strict=True):
                     store.put(key, row)
-            for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
-                if not tasks:
-                    # TPE ranks pruned trials by their last reported value: report the spectral
-                    # radius (closer to stable is better), so the sampler is led towards the
-                    # stable region instead of clustering round rejected gains.
-                    rho = float(trial.user_attrs.get("spectral_radius", 10.0))
-                    trial.report(rho if direction == "minimize" else -rho, step=0)
-                    study.tell(trial, state=TrialState.PRUNED)
-                else:
-                    rows = [store.get(t.key) or {"status": "lost"} for t in tasks]
-                    bad = [r["status"] for r in rows if r.get("status") != "ok"]
-                    if bad:
-                        trial.set_user_attr("reason", f"run failed: {bad[0]}"[:300])
-                        study.tell(trial, state=TrialState.FAIL)
-                    else:
-                        value = float(np.mean([OBJECTIVES[spec.objective][2](r) for r in rows]))
-                        if not math.isfinite(value):
-                            trial.set_user_attr("reason", "objective not finite (a run diverged)")
-                            study.tell(trial, state=TrialState.FAIL)
-                        else:
-                            trial.set_user_attr(
-                                "wall_s", round(sum(float(r["wall_s"]) for r in rows), 3)
-                            )
-                            study.tell(trial, value)
+            with _ctrl_c_deferred():
+                for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
+                    _tell(study, trial, tasks, store, spec.objective)
+                done = len(study.get_trials(deepcopy=False, states=finished))
+                _save_sampler(study.sampler, spec.seed, done, out)
+            for trial, _tasks in asked:
                 new += 1
                 bar.update(1)
                 if on_trial is not None:
                     on_trial(trial.number)
-            done = len(study.get_trials(deepcopy=False, states=finished))
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -356,7 +414,35 @@ def run_tune(
         None if best is None else best[1],
         time.perf_counter() - t0,
         interrupted,
+        note,
     )
+
+
+def _tell(study: Any, trial: Any, tasks: list[RunTask], store: ResultStore, objective: str) -> None:
+    """Tell Optuna one trial's outcome: pruned (rejected before running), failed, or its value."""
+    from optuna.trial import TrialState
+
+    if not tasks:
+        # TPE ranks pruned trials by their last reported value: report the spectral radius
+        # (closer to stable is better), so the sampler is led towards the stable region instead
+        # of clustering round rejected gains.
+        rho = float(trial.user_attrs.get("spectral_radius", 10.0))
+        trial.report(rho if OBJECTIVES[objective][1] == "minimize" else -rho, step=0)
+        study.tell(trial, state=TrialState.PRUNED)
+        return
+    rows = [store.get(t.key) or {"status": "lost"} for t in tasks]
+    bad = [r["status"] for r in rows if r.get("status") != "ok"]
+    if bad:
+        trial.set_user_attr("reason", f"run failed: {bad[0]}"[:300])
+        study.tell(trial, state=TrialState.FAIL)
+        return
+    value = float(np.mean([OBJECTIVES[objective][2](r) for r in rows]))
+    if not math.isfinite(value):
+        trial.set_user_attr("reason", "objective not finite (a run diverged)")
+        study.tell(trial, state=TrialState.FAIL)
+        return
+    trial.set_user_attr("wall_s", round(sum(float(r["wall_s"]) for r in rows), 3))
+    study.tell(trial, value)
 
 
 def _write_outputs(
