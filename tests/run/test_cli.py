@@ -123,9 +123,17 @@ def _processes_with(marker: str) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads processes from /proc")
-def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(tmp_path: Path) -> None:
-    """Ctrl-C during a run: exit 130, one 'interrupted:' line, no traceback, and the errors.png
-    helper (and every other child) gone."""
+@pytest.mark.parametrize(
+    ("methods", "when"),
+    [("pblf", "running"), ("pblf,nonc", "running"), ("pblf,nonc", "starting")],
+)
+def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(
+    tmp_path: Path, methods: str, when: str
+) -> None:
+    """Ctrl-C during a run of one method or of two (in parallel processes on a machine of two
+    cores or more), while the loop runs or while the workers are still starting: exit 130, one
+    'interrupted:' line, no traceback, and the errors.png helper or the workers (and every other
+    child) gone."""
     marker = f"AFP_TEST_RUN={uuid.uuid4().hex}"
     key, value = marker.split("=")
     proc = subprocess.Popen(
@@ -136,7 +144,7 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(tmp_path: Path)
             "--out",
             str(tmp_path),
             "--methods",
-            "pblf",
+            methods,
         ],
         cwd=ROOT,
         stderr=subprocess.PIPE,
@@ -151,10 +159,16 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(tmp_path: Path)
     assert proc.stderr is not None
     seen = []
     try:
-        for line in proc.stderr:  # the loop is running once a progress line shows
-            seen.append(line)
-            if "pblf: " in line and "samples" in line:
-                break
+        if when == "running":
+            for line in proc.stderr:  # the loop is running once a progress line shows
+                seen.append(line)
+                if "pblf: " in line and "samples" in line:
+                    break
+        else:  # the run's process and its two workers exist; soon after, they are importing
+            deadline = time.monotonic() + 60
+            while len(_processes_with(marker)) < 3 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.2)  # past the milliseconds of a start, in which Ctrl-C reaches nobody
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole group gets it
         rest = proc.communicate(timeout=60)[1]
     finally:

@@ -7,7 +7,7 @@ matplotlib there, and at the end hands it the curves (plain arrays, computed her
 this process writes the CSVs and the summary. With no core to spare (several methods in parallel
 processes, or one core), the plot is drawn in this process, as it always was.
 
-The helper ignores Ctrl-C (it is started with SIGINT ignored, which it keeps): the run's own
+The helper ignores Ctrl-C (it is started with SIGINT ignored, ``child_signals``): the run's own
 process takes the interrupt and ends the helper, so an interrupted run prints no helper traceback.
 """
 
@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import signal
-import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
@@ -28,6 +26,7 @@ from numpy.typing import NDArray
 
 from twin.control.registry import METHODS
 from twin.model.pose_error import pose_error_mm_deg
+from twin.run.child_signals import children_start_ignoring_sigint
 from twin.run.experiment import MethodRun
 from twin.run.phases import COURSE
 
@@ -153,19 +152,13 @@ class ErrorPlotter:
             ctx = mp.get_context("spawn")
             ours, theirs = ctx.Pipe()
             proc = ctx.Process(target=_helper, args=(theirs,), daemon=True, name="errors.png")
-            main = threading.current_thread() is threading.main_thread()
-            saved = signal.getsignal(signal.SIGINT) if main else None
-            if saved is not None:
-                signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the helper
-            try:
-                proc.start()
-            except OSError:  # no process to spare on this machine: draw here
-                return
-            finally:
-                if saved is not None:
-                    signal.signal(signal.SIGINT, saved)
-            theirs.close()
-            self._proc, self._conn = proc, ours
+            with children_start_ignoring_sigint():  # the run ends the helper itself
+                try:
+                    proc.start()
+                except OSError:  # no process to spare on this machine: draw here
+                    return
+                theirs.close()
+                self._proc, self._conn = proc, ours
 
     def draw(self, path: Path, results: dict[str, MethodRun]) -> None:
         """Start (or, without a helper, do) the drawing of errors.png at path."""

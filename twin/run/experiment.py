@@ -2,7 +2,7 @@
 
 ``run_method`` runs one method's loop to the end and returns its record and wall time;
 ``run_methods`` runs several, in spawned processes (one per core) when there is more than one
-core and more than one method. Progress goes to a callback the caller gives (the command line
+core and more than one method; Ctrl-C ends those at once and silently (``child_signals``). Progress goes to a callback the caller gives (the command line
 prints it); this module prints nothing.
 """
 
@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import NamedTuple
 
 from twin.run.build import Prepared, build_loop
+from twin.run.child_signals import children_start_ignoring_sigint
 from twin.run.loop import Record
 
 __all__ = ["MethodRun", "Progress", "processes_for", "run_method", "run_methods"]
@@ -78,8 +79,16 @@ def run_methods(
     n = processes_for(len(keys)) if parallel else 1
     if n > 1:
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as ex:
-            out = dict(ex.map(_worker, [(prep, m, progress) for m in keys]))
+        before = set(mp.active_children())
+        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+            try:
+                with children_start_ignoring_sigint():  # the submissions start the workers
+                    results = pool.map(_worker, [(prep, m, progress) for m in keys])
+                out = dict(results)
+            except KeyboardInterrupt:  # the workers ignore it: end them, not wait for them
+                for child in set(mp.active_children()) - before:
+                    child.terminate()
+                raise
     else:
         out = {m: run_method(prep, m, progress) for m in keys}
     return {m: out[m] for m in keys}
