@@ -3,6 +3,9 @@ what a wrongly configured latency costs it."""
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +60,15 @@ def test_uploaded_courses_of_the_same_kind_keep_it_too(
 def test_a_latency_30_ms_off_its_setting_costs_accuracy_but_not_stability() -> None:
     """Configured for 30 ms but meeting 0 or 60 ms (and for 150 ms meeting 120 or 180), PBLF-FF
     stays stable and under 0.6 mm RMSE per axis on the semicircle, worse than when matched."""
+    cases = [(true_ms, off) for true_ms in (30, 150) for off in (0, -30, 30)]
+    # Six whole runs, independent: on every core at once (the suite itself runs one test at a time).
+    with ProcessPoolExecutor(os.cpu_count() or 1, mp_context=mp.get_context("spawn")) as pool:
+        futures = {
+            (t, off): pool.submit(_rmse_mm, "semicircle", "d_prism", t + off, t) for t, off in cases
+        }
+        worst = {case: max(f.result()) for case, f in futures.items()}
     for true_ms in (30, 150):
-        matched = max(_rmse_mm("semicircle", "d_prism", true_ms))
+        matched = worst[(true_ms, 0)]
         for off in (-30, 30):
-            wrong = max(_rmse_mm("semicircle", "d_prism", true_ms + off, assumed_ms=true_ms))
+            wrong = worst[(true_ms, off)]
             assert matched < wrong < 0.6, (true_ms, off, matched, wrong)

@@ -29,12 +29,12 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 4
+    assert s["schema"] == SCHEMA == 5
     sc = s["scenario"]
     assert set(sc) == {
         "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",
         "timing", "controller_latency_ms", "speed_mm_s", "tow", "ply", "dropout", "seed", "gains",
-        "dt_s", "settle_s", "hold_s", "course_samples", "duration_s", "steps",
+        "dt_s", "settle_s", "hold_s", "course_samples", "course_whole_samples", "duration_s", "steps",
     }  # fmt: skip
     assert sc["tow"]["tow_width_mm"] == 6.35 and sc["ply"] == 1
     assert sc["timing"]["profile"] == "ideal" and sc["timing"]["latency_ms"] == 0  # paper-sim's
@@ -44,6 +44,7 @@ def test_summary_json_matches_the_schema(report: Path) -> None:
         assert st["latency_margin_ms"] is None or st["latency_margin_ms"] >= 0
     assert sc["gains"]["preset"] == "sim" and sc["gains"]["values"]["k_s1"] == 0.23
     assert sc["methods"] == list(METHODS) and sc["course_samples"] == 51
+    assert sc["course_whole_samples"] > 51  # the run's --duration cut the course
     assert sc["preset"] == "paper-sim" and sc["dt_s"] == 0.03 and sc["seed"] == 2
     assert set(sc["calib_error"]) == {"x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"}
     assert sc["duration_s"] == pytest.approx(sc["settle_s"] + 1.5 + 0.03 + sc["hold_s"], abs=0.031)

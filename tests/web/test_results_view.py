@@ -1,5 +1,6 @@
-"""twin/web/results_view.py: the results tables name methods as the registry does, keep signs
-apart, explain the reductions and mention the SOTS reconstruction only when SOTS ran."""
+"""twin/web/results_view.py: the results say which course ran and whether it was cut, the tables
+name methods as the registry does, keep signs apart, explain the reductions and mention the SOTS
+reconstruction only when SOTS ran."""
 
 from __future__ import annotations
 
@@ -9,11 +10,26 @@ from twin.model.pose_error import AXES
 from twin.web.results_view import results_markdown
 
 
-def _summary(methods: tuple[str, ...]) -> dict[str, Any]:
+def _summary(
+    methods: tuple[str, ...], course: int = 767, whole: int = 767, ply: int = 1
+) -> dict[str, Any]:
     stats = {
         k: {a: -19.984 if k == "steady" else 1.5 for a in AXES} for k in ("mae", "rmse", "steady")
     }
-    out: dict[str, Any] = {"methods": {m: {"relative": stats} for m in methods}}
+    scenario = {
+        "trajectory": "semicircle",
+        "mandrel": "d_prism",
+        "ply": ply,
+        "dt_s": 0.03,
+        "settle_s": 3.0,
+        "hold_s": 3.0,
+        "course_samples": course,
+        "course_whole_samples": whole,
+    }
+    out: dict[str, Any] = {
+        "scenario": scenario,
+        "methods": {m: {"relative": stats} for m in methods},
+    }
     if "nonc" in methods:
         out["reduction_vs_nonc_pct"] = {
             m: dict.fromkeys(
@@ -38,3 +54,14 @@ def test_a_single_method_run_has_no_sots_note_and_no_reductions() -> None:
     """A PBLF-only run shows its tables and nothing about SOTS or Non-C."""
     text = results_markdown(_summary(("pblf",)))
     assert "| PBLF RMSE |" in text and "SOTS" not in text and "Reduction" not in text
+
+
+def test_the_results_say_which_course_ran_and_where_it_was_cut() -> None:
+    """The first line names the course and its mandrel, and says 'cut after 4.0 s of its 23.0 s'
+    for a cut course, its whole length otherwise, and 'each cut' for a ply."""
+    whole = results_markdown(_summary(("pblf",))).splitlines()[0]
+    assert whole.startswith("**Course**: semicircle on d_prism, the whole course (23.0 s)")
+    cut = results_markdown(_summary(("pblf",), course=134)).splitlines()[0]
+    assert "semicircle on d_prism, cut after 4.0 s of its 23.0 s" in cut
+    ply = results_markdown(_summary(("pblf",), course=134, ply=3)).splitlines()[0]
+    assert "a ply of 3 courses of semicircle on d_prism, each cut after 4.0 s" in ply

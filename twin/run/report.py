@@ -50,10 +50,11 @@ __all__ = [
 
 CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 """Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 4
+SCHEMA = 5
 """Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
 controllers' latency replace latency_samples, speed and per-method stability are added; 4: the
-tow, the ply and per-method placement and ply metrics are added)."""
+tow, the ply and per-method placement and ply metrics are added; 5: the whole course's samples,
+so that a cut course says so)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -166,6 +167,7 @@ def summarize(
             "settle_s": sc.settle_s,
             "hold_s": sc.hold_s,
             "course_samples": prep.course_samples,
+            "course_whole_samples": len(planned.trajectory),
             "duration_s": duration,
             "steps": len(rec0),
         },

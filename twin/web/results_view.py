@@ -1,6 +1,6 @@
 """The results of a finished run as the page shows them: readable tables from summary.json.
 
-Two tables of the relative error (true), positions in mm and orientations in deg, one row per
+What ran first (the course, and how far when the course length cut it), then two tables of the relative error (true), positions in mm and orientations in deg, one row per
 method and statistic, method names from the registry; the reductions against Non-C with what a
 negative number means; the tow as laid and, for a ply, its gaps and overlaps; the SOTS note only
 when SOTS ran. Numbers come from the same summary
@@ -32,9 +32,28 @@ def _table(summary: dict[str, Any], axes: tuple[str, ...], unit: str) -> list[st
     return lines
 
 
+def _what_ran(summary: dict[str, Any]) -> str:
+    """'**Course**: semicircle on d_prism, cut after 4.0 s of its 23.0 s' (or its whole length)."""
+    sc = summary["scenario"]
+    dt = float(sc["dt_s"])
+    n, whole = int(sc["course_samples"]), int(sc.get("course_whole_samples", sc["course_samples"]))
+    on = f" on {sc['mandrel']}" if sc.get("mandrel") else ""
+    ply = int(sc.get("ply", 1))
+    what = f"a ply of {ply} courses of {sc['trajectory']}{on}" if ply > 1 else sc["trajectory"] + on
+    if n < whole:
+        each = "each " if ply > 1 else ""
+        first = "the first course's" if ply > 1 else "its"
+        length = f"{each}cut after {(n - 1) * dt:.1f} s of {first} {(whole - 1) * dt:.1f} s"
+    else:
+        length = f"the whole course ({(n - 1) * dt:.1f} s)"
+    return f"**Course**: {what}, {length}; settle {sc['settle_s']:g} s and hold {sc['hold_s']:g} s."
+
+
 def results_markdown(summary: dict[str, Any]) -> str:
     """The results folder's text for a summary.json document."""
     lines = [
+        _what_ran(summary),
+        "",
         "**Relative error** of the true head in the true F_ref (desired minus true): course MAE "
         "and RMSE, and steady = mean signed error over the last second of the hold.",
         "",
