@@ -36,7 +36,14 @@ from twin.control.gains import Gains
 from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
 from twin.model.timing import TimingProfile
 
-__all__ = ["FilterAxis", "DelayStability", "delay_stability", "MARGIN_LIMIT_MS", "EDGE_RADIUS"]
+__all__ = [
+    "FilterAxis",
+    "DelayStability",
+    "delay_stability",
+    "spectral_radius",
+    "MARGIN_LIMIT_MS",
+    "EDGE_RADIUS",
+]
 
 Vec = NDArray[np.float64]
 MARGIN_LIMIT_MS = 1000
@@ -102,8 +109,34 @@ class _Drive:
 def _loop_map(n_state: int, step: Callable[[Vec], Vec]) -> float:
     """Spectral radius of a linear map given as arithmetic on state rows: run on the identity,
     each column one unit state, it returns the map's matrix."""
-    M = step(np.eye(n_state))
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
+    return spectral_radius(step(np.eye(n_state)))
+
+
+def spectral_radius(M: Vec) -> float:
+    """max |eigenvalue| of a square M, from the blocks of its strongly connected components.
+
+    Ordering the states by the components of the graph "state j feeds state i" (M[i, j] != 0)
+    makes M block-triangular, so its eigenvalues are those of the diagonal blocks; a component of
+    one state contributes its diagonal entry. Most of a loop map's states are delay lines that
+    shift by three physics steps a sample: only a third of each line feeds back into the loop, the
+    rest form one-state components with eigenvalue 0. For the 1 s latency of the margin search
+    (220 states) the largest block has 41, and the eigenvalues cost a fiftieth of those of the
+    whole matrix. The same eigenvalues, up to rounding (5e-15 on the radius, measured).
+    """
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(M)
+    rows, cols = np.nonzero(M)
+    graph = csr_array((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    n_comp, label = connected_components(graph, directed=True, connection="strong")
+    size = np.bincount(label, minlength=n_comp)
+    single = size[label] == 1
+    radius = float(np.max(np.abs(np.diag(M)[single]), initial=0.0))
+    for c in np.flatnonzero(size > 1):
+        idx = np.flatnonzero(label == c)
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)])))))
+    return radius
 
 
 class _Scalar:

@@ -1,0 +1,60 @@
+"""twin/control/delay_stability.py: the spectral radius taken block by block (strongly connected
+components) is that of the whole matrix, for delay-line matrices and for every loop map the
+latency-margin search builds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from twin.control import delay_stability as ds
+from twin.model.timing import TIMING_PROFILES
+from twin.run.loop_stability import method_stability
+from twin.run.scenario import Scenario
+
+
+def _whole(M: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_blocks_give_the_radius_of_the_whole_matrix(seed: int) -> None:
+    """Random sparse maps with a delay line shifted by three (most states in one-state
+    components), a self-loop or two, and a dense one: the same radius as all eigenvalues."""
+    rng = np.random.default_rng(seed)
+    n = 60
+    M = np.zeros((n, n))
+    for i in range(3, n):
+        M[i, i - 3] = 1.0  # the line
+    M[0, rng.integers(n - 3, n)] = rng.normal()  # its far end feeds back to its start
+    for _ in range(20):
+        M[rng.integers(n), rng.integers(n)] = rng.normal()
+    M[rng.integers(n), :][:] = 0.0
+    M[5, 5] = 1.7 if seed % 2 else 0.2  # a one-state component that may set the radius
+    assert ds.spectral_radius(M) == pytest.approx(_whole(M), rel=1e-12, abs=1e-14)
+    D = rng.normal(size=(12, 12))
+    assert ds.spectral_radius(D) == pytest.approx(_whole(D), rel=1e-12)
+    assert ds.spectral_radius(np.zeros((4, 4))) == 0.0
+
+
+def test_every_loop_map_of_the_margin_search_has_the_same_radius(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """PBLF-FF's whole search (latencies 0 to 1 s, six axes, up to 220 states) and PBLF's on the
+    cell's timing: each map's block radius matches the whole matrix's to 1e-12."""
+    diffs: list[float] = []
+    blocks = ds.spectral_radius
+
+    def both(M: np.ndarray) -> float:
+        r = blocks(M)
+        diffs.append(abs(r - _whole(M)))
+        return r
+
+    monkeypatch.setattr(ds, "spectral_radius", both)
+    method_stability.cache_clear()
+    try:
+        for method in ("pblf_ff", "pblf"):
+            method_stability(method, Scenario().gains, TIMING_PROFILES["cell"])
+    finally:
+        method_stability.cache_clear()
+    assert len(diffs) > 600 and max(diffs) < 1e-12
