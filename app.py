@@ -80,7 +80,7 @@ refused."""
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
-    from twin.run.cli import build_parser
+    from twin.run.cli import build_parser, options_set
     from twin.run.cli import main as headless_main
 
     argv = sys.argv[1:] if argv is None else argv
@@ -93,11 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         return tune_main(args) if args.tune else study_main(args)
     if args.headless:
         return headless_main(argv)
-    beside = [
-        f"--{k.replace('_', '-')}"
-        for k, v in vars(args).items()
-        if k not in WEB_OPTIONS and v != parser.get_default(k)
-    ]
+    beside = options_set(args, parser, [k for k in vars(args) if k not in WEB_OPTIONS])
     if beside:
         print(
             f"error: {', '.join(beside)}: the web twin takes only --host, --port and "

@@ -113,8 +113,10 @@ def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> Non
     assert_one_error_line(r, "cannot read the study file")
 
 
-def test_run_options_beside_a_study_are_refused_not_ignored(tmp_path: Path) -> None:
-    """--seed on the command line with --study would be ignored: it is refused instead."""
+@pytest.mark.parametrize("value", ["3", "0"])
+def test_run_options_beside_a_study_are_refused_not_ignored(tmp_path: Path, value: str) -> None:
+    """--seed on the command line with --study would be ignored: it is refused instead, also
+    when its value is 0 (once taken for 'not given')."""
     path = _write(tmp_path, GOOD)
-    r = run_app("--study", str(path), "--out", str(tmp_path / "o"), "--seed", "3")
+    r = run_app("--study", str(path), "--out", str(tmp_path / "o"), "--seed", value)
     assert_one_error_line(r, "--seed: a study's runs take their options from the file's [base]")

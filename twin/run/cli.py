@@ -20,6 +20,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NoReturn
@@ -58,7 +59,7 @@ from twin.run.scenario import (
     field_range,
 )
 
-__all__ = ["build_parser", "scenario_from_args", "option_message", "main"]
+__all__ = ["build_parser", "options_set", "scenario_from_args", "option_message", "main"]
 
 TOW_OPTIONS = (
     "tow_width_mm",
@@ -112,6 +113,18 @@ class _Parser(argparse.ArgumentParser):
 
 def _ranged_help(text: str, field: str) -> str:
     return f"{text}, {field_range(field).text()}"
+
+
+def options_set(
+    args: argparse.Namespace, parser: argparse.ArgumentParser, keys: Iterable[str] | None = None
+) -> list[str]:
+    """The options the command line set (their value is not the parser's default), as
+    ``--long-name``s, among keys (default: all). The one rule for refusing options that a mode
+    would ignore (the web twin's, a study's and a tuning's)."""
+    names = vars(args) if keys is None else keys
+    return [
+        f"--{k.replace('_', '-')}" for k in names if getattr(args, k, None) != parser.get_default(k)
+    ]
 
 
 def build_parser() -> argparse.ArgumentParser:

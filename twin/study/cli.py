@@ -19,15 +19,13 @@ __all__ = ["main", "tune_main"]
 
 def _no_run_options(args: argparse.Namespace, what: str) -> None:
     """Run options on the command line beside --study/--tune would be ignored: refuse them."""
+    from twin.run.cli import options_set
     from twin.study.spec import _quiet_parser, _study_options
 
-    given = [
-        k
-        for k in _study_options(_quiet_parser())
-        if getattr(args, k, None) not in (None, False, [])
-    ]
+    parser = _quiet_parser()
+    given = options_set(args, parser, _study_options(parser))
     if given or args.headless or args.plan_only:
-        names = ", ".join(f"--{k.replace('_', '-')}" for k in given) or "--headless/--plan-only"
+        names = ", ".join(given) or "--headless/--plan-only"
         raise TwinError(
             f"{names}: a {what}'s runs take their options from the file's [base] and [grid]; "
             "move them there"
