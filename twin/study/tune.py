@@ -363,22 +363,36 @@ def run_tune(
     try:
         while done < spec.trials:
             n = min(spec.batch, spec.trials - done)
-            asked = []
+            drawn = []
             for _ in range(n):
                 trial = study.ask()
                 params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in spec.space.items()}
                 gains = _gains_of(spec, base_gains, params)
-                ok, reason, check = trial_verdict(spec, base_tasks, gains)
+                tasks = []
+                for t in base_tasks:
+                    sc = replace(t.scenario, gains=gains)
+                    tasks.append(replace(t, scenario=sc, key=scenario_key(sc)))
+                drawn.append((trial, gains, tasks))
+            # The verdicts (PBLF-FF's margin search takes about a second) run on the workers
+            # side by side, unless every run is stored already (a finished tuning run again).
+            if any(not store.has(t.key) for _, _, tasks in drawn for t in tasks):
+                if client is None:
+                    client, _engine = start_client(workers, scheduler, dashboard)
+                verdicts = client.gather(
+                    [
+                        client.submit(trial_verdict, spec, base_tasks, g, pure=False)
+                        for _, g, _ in drawn
+                    ]
+                )
+            else:
+                verdicts = [trial_verdict(spec, base_tasks, g) for _, g, _ in drawn]
+            asked = []
+            for (trial, _gains, tasks), (ok, reason, check) in zip(drawn, verdicts, strict=True):
                 trial.set_user_attr("reason", reason)
                 if check is not None:
                     trial.set_user_attr("spectral_radius", float(check.spectral_radius))
                     trial.set_user_attr("latency_margin_ms", check.latency_margin_ms)
-                tasks = []
-                if ok:
-                    for t in base_tasks:
-                        sc = replace(t.scenario, gains=gains)
-                        tasks.append(replace(t, scenario=sc, key=scenario_key(sc)))
-                asked.append((trial, tasks))
+                asked.append((trial, tasks if ok else []))
             futures: dict[str, Any] = {}
             for _trial, tasks in asked:
                 for t in tasks:
