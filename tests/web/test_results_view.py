@@ -60,8 +60,18 @@ def test_the_results_say_which_course_ran_and_where_it_was_cut() -> None:
     """The first line names the course and its mandrel, and says 'cut after 4.0 s of its 23.0 s'
     for a cut course, its whole length otherwise, and 'each cut' for a ply."""
     whole = results_markdown(_summary(("pblf",))).splitlines()[0]
-    assert whole.startswith("**Course**: semicircle on d_prism, the whole course (23.0 s)")
+    assert whole.startswith("**Course**: semicircle on d\\_prism, the whole course (23.0 s)")
     cut = results_markdown(_summary(("pblf",), course=134)).splitlines()[0]
-    assert "semicircle on d_prism, cut after 4.0 s of its 23.0 s" in cut
+    assert "semicircle on d\\_prism, cut after 4.0 s of its 23.0 s" in cut
     ply = results_markdown(_summary(("pblf",), course=134, ply=3)).splitlines()[0]
-    assert "a ply of 3 courses of semicircle on d_prism, each cut after 4.0 s" in ply
+    assert "a ply of 3 courses of semicircle on d\\_prism, each cut after 4.0 s" in ply
+
+
+def test_course_and_mandrel_names_are_shown_as_text_not_markup() -> None:
+    """An uploaded file's name in the first line is escaped: no raw HTML, no markdown link."""
+    doc = _summary(("pblf",))
+    doc["scenario"]["trajectory"] = '<img src=x onerror="window.__x=1">[a](javascript:x).csv'
+    doc["scenario"]["mandrel"] = "**bold**.stl"
+    first = results_markdown(doc).splitlines()[0]
+    assert "<img" not in first and "](" not in first and "**bold**" not in first
+    assert first.startswith("**Course**: &lt;img src\\=x")

@@ -2,8 +2,9 @@
 
 ``run_method`` runs one method's loop to the end and returns its record and wall time;
 ``run_methods`` runs several, in spawned processes (one per core) when there is more than one
-core and more than one method; Ctrl-C ends those at once and silently (``child_signals``). Progress goes to a callback the caller gives (the command line
-prints it); this module prints nothing.
+core and more than one method; Ctrl-C ends those at once and silently (``child_signals``).
+Progress goes to a callback the caller gives (the command line prints it); this module prints
+nothing.
 """
 
 from __future__ import annotations

@@ -1,10 +1,11 @@
 """The results of a finished run as the page shows them: readable tables from summary.json.
 
-What ran first (the course, and how far when the course length cut it), then two tables of the relative error (true), positions in mm and orientations in deg, one row per
-method and statistic, method names from the registry; the reductions against Non-C with what a
-negative number means; the tow as laid and, for a ply, its gaps and overlaps; the SOTS note only
-when SOTS ran. Numbers come from the same summary
-document the download offers.
+What ran first (the course and its mandrel, by names that may be uploaded file names and are
+therefore shown as plain text, and how far the course length cut the course), then two tables of
+the relative error (true), positions in mm and orientations in deg, one row per method and
+statistic, method names from the registry; the reductions against Non-C with what a negative
+number means; the tow as laid and, for a ply, its gaps and overlaps; the SOTS note only when SOTS
+ran. Numbers come from the same summary document the download offers.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any
 
 from twin.control.registry import METHODS
 from twin.model.pose_error import AXES
+from twin.web.plain_text import plain
 
 __all__ = ["results_markdown"]
 
@@ -37,9 +39,10 @@ def _what_ran(summary: dict[str, Any]) -> str:
     sc = summary["scenario"]
     dt = float(sc["dt_s"])
     n, whole = int(sc["course_samples"]), int(sc.get("course_whole_samples", sc["course_samples"]))
-    on = f" on {sc['mandrel']}" if sc.get("mandrel") else ""
+    course = plain(str(sc["trajectory"]), 80)  # a file's name when uploaded
+    on = f" on {plain(str(sc['mandrel']), 80)}" if sc.get("mandrel") else ""
     ply = int(sc.get("ply", 1))
-    what = f"a ply of {ply} courses of {sc['trajectory']}{on}" if ply > 1 else sc["trajectory"] + on
+    what = f"a ply of {ply} courses of {course}{on}" if ply > 1 else course + on
     if n < whole:
         each = "each " if ply > 1 else ""
         first = "the first course's" if ply > 1 else "its"
