@@ -15,7 +15,7 @@ from twin.control.gains_file import load_gains_file
 from twin.study import tune as tune_mod
 from twin.study.spec import StudyError
 from twin.study.store import ResultStore
-from twin.study.tune import load_tune, run_tune, tune_from_text
+from twin.study.tune import TuneError, load_tune, run_tune, tune_from_text
 
 TUNE = """\
 seeds = [2]
@@ -119,7 +119,38 @@ def test_a_tuning_cut_while_its_runs_are_under_way_resumes_to_the_same_trials(
     more = tmp_path / "more.toml"
     more.write_text(TUNE.replace("trials = 6", "trials = 7"))
     lost = run_tune(load_tune(more), tmp_path, workers=1, progress=False)
-    assert lost.new_trials == 1 and "drawn from the seed again" in lost.note
+    assert lost.new_trials == 1 and "drawn from a seed made of the tuning's seed" in lost.note
+    first = {(t["k_s1"], t["lam"]) for t in rows[:3]}
+    assert (_trials(tmp_path)[-1]["k_s1"], _trials(tmp_path)[-1]["lam"]) not in first
+
+
+def test_another_tunings_folder_and_a_broken_storage_are_refused(
+    tuned: Path, tmp_path: Path
+) -> None:
+    """A tuning of another objective in a folder that holds one is refused by name before any
+    trial (it would have mixed the two); so is an optuna.db that is not a storage."""
+    other = tmp_path / "other.toml"
+    other.write_text(TUNE.replace("[tune]", '[tune]\nobjective = "rmse_orientation"'))
+    with pytest.raises(TuneError, match="holds the trials of another tuning .*objective"):
+        run_tune(load_tune(other), tuned / "out", workers=1, progress=False)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "optuna.db").write_bytes(b"not a database" * 300)
+    with pytest.raises(TuneError, match="cannot be read as a tuning's storage"):
+        run_tune(load_tune(tuned / "t.toml"), broken, workers=1, progress=False)
+
+
+def test_a_tuning_whose_runs_all_fail_stops_after_a_batch_with_the_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Runs that all fail count as trials and end the tuning after its first batch with their
+    reason, instead of asking new trials for ever."""
+    monkeypatch.setattr(tune_mod.ResultStore, "get", lambda self, key: {"status": "boom"})
+    (tmp_path / "t.toml").write_text(TUNE.replace("k_s1 = [0.05, 1.5]", "k_s1 = [0.05, 0.3]"))
+    with pytest.raises(TuneError, match=r"runs of all \d trial\(s\) so far failed.*boom"):
+        run_tune(load_tune(tmp_path / "t.toml"), tmp_path / "out", workers=1, progress=False)
+    rows = _trials(tmp_path / "out")
+    assert 1 <= len(rows) <= 3 and any(t["state"] == "fail" for t in rows)
 
 
 @pytest.mark.parametrize(
@@ -134,6 +165,13 @@ def test_a_tuning_cut_while_its_runs_are_under_way_resumes_to_the_same_trials(
         (TUNE.replace("trials = 6", "trials = 0"), "key tune.trials: trials must be"),
         (TUNE.replace("duration = 1", 'duration = 1\nmethods = ["pblf"]'), "leave methods out"),
         (TUNE.replace("[tune]", '[tune]\nobjective = "speed"'), "objective must be one of"),
+        (TUNE.replace("[tune]", '[tune]\nobjective = ["a"]'), "objective must be one of"),
+        (
+            TUNE.replace("[tune]", '[tune]\nobjective = "placement"').replace(
+                "[base]", '[base]\nmandrel = "none"'
+            ),
+            "placement objective measures the tow",
+        ),
     ],
 )
 def test_bad_tuning_files_are_refused_with_where_and_fix(text: str, message: str) -> None:

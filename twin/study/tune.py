@@ -47,6 +47,7 @@ import numpy as np
 from twin.control.gains import GAIN_RANGE, Gains, gain_names
 from twin.control.registry import METHOD_KEYS
 from twin.model.control_interval import CONTROL_DT
+from twin.model.errors import TwinError
 from twin.run.loop_stability import method_stability
 from twin.study.spec import (
     RunTask,
@@ -66,6 +67,7 @@ __all__ = [
     "tune_from_text",
     "run_tune",
     "TuneOutcome",
+    "TuneError",
     "trial_verdict",
 ]
 
@@ -113,7 +115,7 @@ class TuneSpec:
     objective: str
     """An ``OBJECTIVES`` key."""
     trials: int
-    """Trials in all (rejected ones included)."""
+    """Trials in all (rejected ones and those whose runs failed included)."""
     space: dict[str, tuple[float, float]]
     """Gain -> [low, high]."""
     seed: int
@@ -149,12 +151,12 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
                 "unknown key; [tune] has method, objective, trials, seed, batch and [tune.space]",
             )
     method = t.get("method")
-    if method not in METHOD_KEYS:
+    if not isinstance(method, str) or method not in METHOD_KEYS:
         w.fail("tune", "method", f"method must be one of {', '.join(METHOD_KEYS)}, got {method!r}")
     if "methods" in spec.base:
         w.fail("base", "methods", "a tuning runs its [tune] method only: leave methods out")
     objective = t.get("objective", "rmse_position")
-    if objective not in OBJECTIVES:
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
         w.fail(
             "tune",
             "objective",
@@ -194,7 +196,14 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
         space[k] = (float(v[0]), float(v[1]))
     base = dict(spec.base) | {"methods": [method]}
     study = replace(spec, base=base)
-    study_tasks(study)  # every point checked now, before anything runs
+    _, tasks = study_tasks(study)  # every point checked now, before anything runs
+    if objective == "placement" and any(t.scenario.mandrel == "none" for t in tasks):
+        w.fail(
+            "tune",
+            "objective",
+            "the placement objective measures the tow laid on the mandrel, and a point has "
+            'mandrel = "none": choose a mandrel or another objective',
+        )
     return TuneSpec(study, method, objective, trials, space, seed, batch)
 
 
@@ -270,13 +279,14 @@ def _sampler(spec: TuneSpec, out: Path, told: int) -> tuple[Any, str]:
         and isinstance(saved.get("sampler"), optuna.samplers.TPESampler)
     ):
         return saved["sampler"], ""
-    fresh = optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=_N_STARTUP)
     if told == 0:
-        return fresh, ""
-    return fresh, (
+        return optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=_N_STARTUP), ""
+    # Seeded from the seed and the trials told, so the new trials do not repeat the first ones.
+    seed = int(np.random.SeedSequence([spec.seed, told]).generate_state(1)[0])
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=_N_STARTUP), (
         f"{out / _SAMPLER_FILE} does not hold the sampler's state after the {told} trial(s) "
-        "told so far; the new trials are drawn from the seed again, so they differ from what an "
-        "uninterrupted tuning would have asked"
+        "told so far; the new trials are drawn from a seed made of the tuning's seed and that "
+        "count, so they differ from what an uninterrupted tuning would have asked"
     )
 
 
@@ -334,19 +344,26 @@ def run_tune(
     _, base_tasks = study_tasks(spec.study)
     base_gains = base_tasks[0].scenario.gains
     store = ResultStore(out / "runs")
-    direction = OBJECTIVES[spec.objective][1]
-    storage = f"sqlite:///{(out / 'optuna.db').resolve()}"
-    study = optuna.create_study(
-        study_name="tune",
-        storage=storage,
-        load_if_exists=True,
-        direction="minimize" if direction == "minimize" else "maximize",
-    )
-    for tr in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
+    study = _open_study(spec, out, base_tasks)
+    left = study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
+    if left:
         # Left running by an interrupted call: recorded as failed, not counted, asked again.
-        study.tell(tr.number, state=TrialState.FAIL)
-    finished = (TrialState.COMPLETE, TrialState.PRUNED)
-    done = len(study.get_trials(deepcopy=False, states=finished))
+        cut = list(study.user_attrs.get("interrupted", [])) + [tr.number for tr in left]
+        study.set_user_attr("interrupted", cut)
+        for tr in left:
+            study.tell(tr.number, state=TrialState.FAIL)
+
+    def finished() -> int:
+        """Trials told (complete, rejected, or failed by their runs; not those cut short)."""
+        cut = set(study.user_attrs.get("interrupted", []))
+        return sum(
+            tr.state in (TrialState.COMPLETE, TrialState.PRUNED)
+            or (tr.state == TrialState.FAIL and tr.number not in cut)
+            for tr in study.get_trials(deepcopy=False)
+        )
+
+    done = finished()
+    failure = ""
     note = ""
     if done < spec.trials:
         study.sampler, note = _sampler(spec, out, done)
@@ -407,13 +424,16 @@ def run_tune(
             with _ctrl_c_deferred():
                 for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
                     _tell(study, trial, tasks, store, spec.objective)
-                done = len(study.get_trials(deepcopy=False, states=finished))
+                done = finished()
                 _save_sampler(study.sampler, spec.seed, done, out)
+            failure = _all_runs_failed(study, spec)
             for trial, _tasks in asked:
                 new += 1
                 bar.update(1)
                 if on_trial is not None:
                     on_trial(trial.number)
+            if failure:
+                break
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -421,6 +441,8 @@ def run_tune(
         if client is not None:
             close_client(client)
     best = _write_outputs(spec, study, base_gains, base_tasks, out)
+    if failure:
+        raise TuneError(f"{failure}; see {out / 'trials.csv'}")
     return TuneOutcome(
         done,
         new,
@@ -430,6 +452,75 @@ def run_tune(
         interrupted,
         note,
     )
+
+
+class TuneError(TwinError):
+    """A tuning cannot go on: its storage is unreadable or another tuning's, or its runs fail."""
+
+
+_IDENTITY = "tuning"
+"""The study attribute that records which tuning a storage holds."""
+
+
+def _identity(spec: TuneSpec, tasks: list[RunTask]) -> dict[str, Any]:
+    """What makes a storage's trials this tuning's: everything but the number of trials and the
+    batch (raising ``trials`` goes on with the same trials)."""
+    return {
+        "method": spec.method,
+        "objective": spec.objective,
+        "space": {k: list(v) for k, v in spec.space.items()},
+        "seed": spec.seed,
+        "runs": sorted(t.key for t in tasks),
+    }
+
+
+def _open_study(spec: TuneSpec, out: Path, tasks: list[RunTask]) -> Any:
+    """The Optuna study in DIR/optuna.db: new, or this tuning's own (another tuning's, or a file
+    that is not a storage, is refused by name)."""
+    import optuna
+
+    db = out / "optuna.db"
+    direction = OBJECTIVES[spec.objective][1]
+    try:
+        study = optuna.create_study(
+            study_name="tune",
+            storage=f"sqlite:///{db.resolve()}",
+            load_if_exists=True,
+            direction="minimize" if direction == "minimize" else "maximize",
+        )
+        held = study.user_attrs.get(_IDENTITY)
+    except Exception as e:  # sqlalchemy and optuna raise many types for a file that is not theirs
+        raise TuneError(
+            f"{db} cannot be read as a tuning's storage ({type(e).__name__}: "
+            f"{str(e).splitlines()[0][:160]}); delete it or give another --out"
+        ) from None
+    ident = _identity(spec, tasks)
+    if held is None:
+        study.set_user_attr(_IDENTITY, ident)
+    elif held != ident:
+        what = [k for k in ident if held.get(k) != ident[k]]
+        named = {"runs": "points, seeds or base options", "space": "[tune.space]"}
+        raise TuneError(
+            f"{out} holds the trials of another tuning (its {', '.join(named.get(k, k) for k in what)} "
+            f"differ from {spec.study.path}'s); give another --out, or delete {out} to start again"
+        )
+    return study
+
+
+def _all_runs_failed(study: Any, spec: TuneSpec) -> str:
+    """'' while the tuning can go on; why not when no trial has completed and the runs of at least
+    a batch of trials have failed (a tuning that can only fail stops instead of asking on)."""
+    from optuna.trial import TrialState
+
+    trials = study.get_trials(deepcopy=False)
+    cut = set(study.user_attrs.get("interrupted", []))
+    if any(tr.state == TrialState.COMPLETE for tr in trials):
+        return ""
+    failed = [tr for tr in trials if tr.state == TrialState.FAIL and tr.number not in cut]
+    if len(failed) < min(spec.batch, spec.trials):
+        return ""
+    reason = failed[0].user_attrs.get("reason", "failed")
+    return f"the runs of all {len(failed)} trial(s) so far failed, none completed ({reason})"
 
 
 def _tell(study: Any, trial: Any, tasks: list[RunTask], store: ResultStore, objective: str) -> None:
@@ -558,7 +649,8 @@ def _plots(spec: TuneSpec, study: Any, trials: list[Any], out: Path) -> list[str
     ax.set_xlabel("trial")
     ax.set_ylabel(label)
     ax.set_title(f"Tuning {spec.method}: {spec.objective}")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # nothing complete or rejected: no legend
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "objective.png", dpi=90)
     plt.close(fig)
