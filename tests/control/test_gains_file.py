@@ -29,6 +29,8 @@ def test_a_file_sets_its_gains_over_its_base_preset() -> None:
         ('{"gains": {"lam": "x"}}', "field gains.lam: 'x' is not a finite number"),
         ('{"gains": {"lam": -1}}', "field gains.lam: -1 is not in [0, 2]"),
         ('{"base": "fast", "gains": {}}', "base 'fast' is not a preset"),
+        ('{"base": ["sim"], "gains": {}}', "base ['sim'] is not a preset"),
+        ('{"gains": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
     ],
 )
 def test_bad_gains_files_are_refused_with_where_and_fix(text: str, message: str) -> None:

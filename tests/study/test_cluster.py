@@ -9,8 +9,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.cli import ROOT, run_app
 from tests.study.test_engine import numbers
+from twin.study.engine import EngineError, start_client
 
 STUDY = """\
 [base]
@@ -109,3 +112,10 @@ def test_an_unreachable_scheduler_is_one_clear_error(tmp_path: Path) -> None:
     )
     assert r.returncode == 2, r.stderr
     assert "cannot reach a Dask scheduler" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_malformed_scheduler_address_is_one_clear_error() -> None:
+    """An address without a port or with another scheme is refused with the form to use."""
+    for address in ("garbage", "http://127.0.0.1:8786"):
+        with pytest.raises(EngineError, match=r"is not a scheduler address .*tcp://HOST:PORT"):
+            start_client(None, address, False)

@@ -92,6 +92,26 @@ def test_a_changed_option_changes_the_key(tmp_path: Path) -> None:
         ("[base\n", "not valid TOML"),
         ("[base]\nspeed = true\n", "key base.speed: value True: true/false is not a value"),
         ('[base]\nout = "x"\n', "key base.out: unknown option"),
+        ("", "the file sets nothing"),
+        ("[grid]\nlatency_ms = " + "[" * 3000 + "0" + "]" * 3000 + "\n", "nested too deeply"),
+        ("[grid]\nlatency_ms = [0, 30, 0]\n", "key grid.latency_ms: a value is listed twice"),
+        (
+            "[random]\nn = 1\narm_error = [0, 50]\n",
+            "line 3, key random.arm_error: [low, high] reaches 50.0: --arm-error must be in",
+        ),
+        (
+            "[random]\nn = 1\nlatency_ms = [-100, 10]\n",
+            "key random.latency_ms: [low, high] reaches -100",
+        ),
+        (
+            "[grid]\n"  # 10^5 points x 4 methods: refused before any point is made
+            + "noise_scale = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n"
+            + "latency_ms = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90]\n"
+            + "arm_tau_ms = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90]\n"
+            + "crank_tau_ms = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90]\n"
+            + "stage_tau_ms = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90]\n",
+            "asks for over 100000 runs",
+        ),
     ],
 )
 def test_bad_study_files_are_refused_with_where_and_fix(

@@ -53,6 +53,8 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
         raise fail(
             f", line {e.lineno}, column {e.colno}", f"not valid JSON ({e.msg}); fix the file"
         ) from None
+    except RecursionError:
+        raise fail("", "nested too deeply to be a gains file; fix the file") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("gains"), dict):
         raise fail(
             "",
@@ -60,7 +62,7 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
             "(python app.py --tune writes one)",
         )
     base = doc.get("base", "sim")
-    if base not in GAIN_PRESETS:
+    if not isinstance(base, str) or base not in GAIN_PRESETS:
         raise fail(
             _line_of_key(text, "base"),
             f"base {shown(base)} is not a preset; use one of {', '.join(GAIN_PRESETS)}",

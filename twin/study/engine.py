@@ -86,6 +86,11 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout=15)
+        except ValueError as e:  # distributed's address parser: no port, unknown scheme, ...
+            raise EngineError(
+                f"--scheduler {scheduler!r} is not a scheduler address ({e}); give it as "
+                "tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786, as `dask scheduler` prints it"
+            ) from None
         except (OSError, TimeoutError) as e:
             raise EngineError(
                 f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "

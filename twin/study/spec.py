@@ -275,6 +275,13 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise StudyError(f"{path}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise StudyError(f"{path}: nested too deeply to be a study file; fix the file") from None
+    if not doc:
+        raise StudyError(
+            f"{path}: the file sets nothing; give at least [base] or [grid] (see the README's "
+            "Studies section)"
+        )
     for k in doc:
         if k not in _TOP_KEYS | tables:
             known = ", ".join(
@@ -310,6 +317,9 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
             w.fail("grid", k, "a grid option maps to a non-empty list of values, e.g. [0, 30, 60]")
         if k in base:
             w.fail("grid", k, "is set in [base] too; keep it in one place")
+        if len({repr(v) for v in values}) != len(values):
+            w.fail("grid", k, "a value is listed twice (it would run the same point twice)")
+    combos = math.prod(len(v) for v in grid.values())
     seeds = doc.get("seeds", [0])
     if (
         not isinstance(seeds, list)
@@ -348,9 +358,14 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
                 w.fail("random", k, "a random option maps to [low, high], two numbers, low <= high")
             if k in _STEPS and math.floor(v[1] / _STEPS[k]) < math.ceil(v[0] / _STEPS[k]):
                 w.fail("random", k, f"takes multiples of {_STEPS[k]:g}; [low, high] holds none")
+            _check_random_range(w, parser, k, float(v[0]), float(v[1]))
             ranges[k] = (float(v[0]), float(v[1]))
         if not ranges:
             w.fail(None, "random", "[random] draws no option: add one, e.g. arm_error = [0, 1]")
+    methods = base.get("methods")
+    n_methods = len(methods) if isinstance(methods, list) and methods else len(Scenario().methods)
+    if combos * max(int(n), 1) * len(seeds) * n_methods > MAX_RUNS:
+        w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
     spec = StudySpec(path, text, dict(base), dict(grid), n, rseed, ranges, tuple(seeds))
     # Check every value of the file now, before anything runs (values first, one by one, so a
     # message can name the key; then the combinations as whole scenarios, in study_tasks).
@@ -369,6 +384,27 @@ def _suggest(key: str, options: dict[str, Any]) -> str:
     return (
         f"{hint}options are the command line's long names with underscores (python app.py --help)"
     )
+
+
+def _check_random_range(
+    w: _Where, parser: argparse.ArgumentParser, key: str, lo: float, hi: float
+) -> None:
+    """Both extreme draws of a [random] option must be values the option takes (its range), so
+    that whether the file is accepted does not depend on the draw."""
+    step = _STEPS.get(key)
+    ends: list[Any] = [lo, hi]
+    if step is not None:
+        ends = [math.ceil(lo / step) * step, math.floor(hi / step) * step]
+        if float(step).is_integer():
+            ends = [int(e) for e in ends]
+    for end in ends:
+        _check_value(w, parser, "random", key, end)
+        try:
+            scenario_from_args(
+                parser.parse_args(["--headless", f"--{key.replace('_', '-')}={_as_text(key, end)}"])
+            )
+        except ScenarioError as e:
+            w.fail("random", key, f"[low, high] reaches {shown(end)}: {option_message(e)}")
 
 
 def _check_value(
