@@ -91,12 +91,79 @@ def write_results(
     return failed
 
 
+_RERUN = "run the study again with --out on this folder to rewrite it"
+_DOC_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
+    "points": (int, "a whole number"),
+    "runs": (int, "a whole number"),
+    "finished": (int, "a whole number"),
+    "failed": (int, "a whole number"),
+    "swept": (list, "a list of option names"),
+    "plots": (list, "a list of PNG file names"),
+    "study_file": (str, "a path"),
+}
+"""study.json fields the reader shows, and what each must be."""
+
+
 def read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
-    """A results folder's study.json and results.csv rows (``OSError``/``ValueError`` if it is
-    not one)."""
-    doc = json.loads((folder / "study.json").read_text())
+    """A results folder's study.json and results.csv rows. ``FileNotFoundError`` when one is
+    missing; ``ValueError`` naming the file (and line, field or column) and the fix when one is
+    not what a study writes; other ``OSError`` as raised."""
+    try:
+        doc = json.loads((folder / "study.json").read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError(f"study.json is not UTF-8 text; {_RERUN}") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(
+            f"study.json, line {e.lineno}, column {e.colno}: not valid JSON ({e.msg}); {_RERUN}"
+        ) from None
+    except RecursionError:
+        raise ValueError(f"study.json is nested too deeply to be a study's; {_RERUN}") from None
     if not isinstance(doc, dict) or doc.get("schema") != STUDY_SCHEMA:
-        raise ValueError("study.json is not a study's (schema 1)")
-    with (folder / "results.csv").open(newline="") as f:
-        rows = list(csv.DictReader(f))
+        raise ValueError(f"study.json is not a study's (schema {STUDY_SCHEMA}); {_RERUN}")
+    for field, (kind, what) in _DOC_FIELDS.items():
+        v = doc.get(field)
+        if not isinstance(v, kind) or isinstance(v, bool):
+            raise ValueError(f"study.json, field {field}: must be {what}; {_RERUN}")
+    if not all(isinstance(x, str) for x in doc["swept"] + doc["plots"]):
+        raise ValueError(f"study.json, fields swept and plots: must hold names (text); {_RERUN}")
+    rows = _read_rows(folder / "results.csv")
     return doc, rows
+
+
+def _read_rows(path: Path) -> list[dict[str, str]]:
+    """results.csv's rows, checked: the columns a study writes, one field per column, numbers
+    where a finished run has metrics."""
+    need = ("point", "method", "status", *(f"rmse_{a}" for a in ("x_mm", "y_mm", "z_mm")))
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            missing = [c for c in need if c not in header]
+            if missing:
+                raise ValueError(
+                    f"results.csv lacks the column(s) {', '.join(missing)} that a study writes; "
+                    f"{_RERUN}"
+                )
+            rows = []
+            for row in reader:
+                line = reader.line_num
+                if None in row or None in row.values():
+                    raise ValueError(
+                        f"results.csv, line {line}: not one field per column of the header; "
+                        f"{_RERUN}"
+                    )
+                if row["status"] == "ok":
+                    for c in need[3:]:
+                        try:
+                            float(row[c])
+                        except ValueError:
+                            raise ValueError(
+                                f"results.csv, line {line}, column {c}: {row[c][:40]!r} is not a "
+                                f"number; {_RERUN}"
+                            ) from None
+                rows.append(row)
+    except UnicodeDecodeError:
+        raise ValueError(f"results.csv is not UTF-8 text; {_RERUN}") from None
+    except csv.Error as e:
+        raise ValueError(f"results.csv cannot be read as CSV ({e}); {_RERUN}") from None
+    return rows

@@ -4,7 +4,9 @@ A study runs from the command line (``python app.py --study FILE.toml --out DIR`
 §15); here the user names DIR, and the folder shows what the study holds (points, runs, failures,
 where it ran), each method's mean and worst course RMSE of the position, and any of its plots.
 Only the files the study itself lists are read: study.json, results.csv and the PNGs named in
-study.json. Nothing here touches the simulation.
+study.json. Nothing here touches the simulation. User text in the folder's markdown goes through
+``plain``; notifications are plain text already (the panel makes them one line), so their text
+is given as it is.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from twin.control.registry import METHODS
 from twin.study.plots import position_rmse
 from twin.study.results import read_results
-from twin.web.plain_text import plain
+from twin.web.plain_text import one_line, plain
 
 __all__ = ["StudiesView", "study_markdown"]
 
@@ -113,14 +115,17 @@ class StudiesView:
             self._notify(
                 client,
                 "Study not opened",
-                f"{plain(str(folder), 120)} has no {name}: give the --out folder of "
+                f"{one_line(str(folder), 120)} has no {name}: give the --out folder of "
                 "`python app.py --study FILE.toml --out DIR`",
                 True,
             )
             return False
-        except (OSError, ValueError, UnicodeDecodeError) as e:
+        except (OSError, ValueError) as e:
             self._notify(
-                client, "Study not opened", f"{plain(str(folder), 120)}: {plain(str(e), 160)}", True
+                client,
+                "Study not opened",
+                f"{one_line(str(folder), 120)}: {one_line(str(e), 240)}",
+                True,
             )
             return False
         plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
@@ -145,10 +150,13 @@ class StudiesView:
         try:
             with Image.open(self._folder / name) as im:
                 arr = np.asarray(im.convert("RGB"))
-        except (OSError, ValueError) as e:
+        except (OSError, ValueError, Image.DecompressionBombError) as e:
             self.image.visible = False
             self._notify(
-                client, "Study plot not shown", f"{plain(name, 80)}: {plain(str(e), 120)}", True
+                client,
+                "Study plot not shown",
+                f"{one_line(name, 80)}: {one_line(str(e), 160)}",
+                True,
             )
             return
         self.image.image = arr
