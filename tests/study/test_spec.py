@@ -124,6 +124,21 @@ def test_bad_study_files_are_refused_with_where_and_fix(
     assert str(e.value).startswith(str(path)) and message in str(e.value), str(e.value)
 
 
+def test_a_course_or_mandrel_file_that_does_not_load_is_refused_before_any_run(
+    tmp_path: Path,
+) -> None:
+    """A CSV course without units, or a mesh file without triangles, named in a study: one error
+    with the study's line and the loader's message, before any run (they would all fail)."""
+    (tmp_path / "c.csv").write_text("x,y,z\n0,0,0\n")
+    (tmp_path / "m.stl").write_text("solid nothing\nendsolid nothing\n")
+    path = _write(tmp_path, '[base]\ntrajectory = "c.csv"\n')
+    with pytest.raises(StudyError, match=r"line 2, key base.trajectory: .*c.csv.*has no unit"):
+        study_tasks(load_study(path))
+    path = _write(tmp_path, '[grid]\nmandrel = ["d_prism", "m.stl"]\n')
+    with pytest.raises(StudyError, match=r"key grid.mandrel: .*m.stl"):
+        study_tasks(load_study(path))
+
+
 def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> None:
     """app.py --study with a bad file exits 2 with one error line and no traceback."""
     path = _write(tmp_path, "[grid]\nlatency_ms = [0, 25]\n")

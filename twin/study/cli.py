@@ -8,6 +8,7 @@ line and key, or the option), 130 interrupted by Ctrl-C (what finished is kept),
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -78,7 +79,8 @@ def main(args: argparse.Namespace) -> int:
         res = run_study(
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )
-        factor = f", {res.sim_s / res.wall_s:.1f}x real time in aggregate" if res.computed else ""
+        fast = res.computed and res.wall_s > 0 and math.isfinite(res.sim_s) and res.sim_s > 0
+        factor = f", {res.sim_s / res.wall_s:.1f}x real time in aggregate" if fast else ""
         print(
             f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} "
             f"failed ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"

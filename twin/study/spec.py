@@ -501,6 +501,11 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
                     k,
                     f"no file {shown(v, 80)} (relative paths start at the study file's folder)",
                 )
+            if isinstance(v, str) and names_file(v):
+                st = Path(v).stat()
+                reason = _file_problem(sc, k, (st.st_mtime_ns, st.st_size))
+                if reason:
+                    w.fail("grid" if k in spec.grid else "base", k, reason)
         for seed in spec.seeds:
             for m in sc.methods:
                 try:
@@ -512,6 +517,23 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
         if len(tasks) > MAX_RUNS:
             w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
     return points, tasks
+
+
+@functools.lru_cache(maxsize=64)
+def _file_problem(sc: Scenario, which: str, stamp: tuple[int, int]) -> str:
+    """'' if the scenario's course or mandrel file loads as a run would load it; else why not
+    (the runs would all fail on it). Read once per file version (stamp: its mtime and size)."""
+    from twin.model.cell import nominal_cell
+    from twin.run.course import scenario_mandrel, scenario_trajectory
+
+    try:
+        if which == "trajectory":
+            scenario_trajectory(sc)
+        else:
+            scenario_mandrel(sc, nominal_cell())
+    except TwinError as e:
+        return str(e)
+    return ""
 
 
 def _culprit(e: ScenarioError, spec: StudySpec, pt: Point) -> str | None:
