@@ -102,3 +102,26 @@ def test_the_local_workers_run_without_the_profiler_unless_the_dashboard_is_aske
     finally:
         close_client(client)
     assert list(seen.values()) == [False]
+
+
+def test_another_study_in_the_same_folder_says_so_and_leaves_only_its_own_plots(
+    study: Path, two_workers: Path, tmp_path: Path
+) -> None:
+    """A study sweeping only latency_ms over the same runs, given a folder of the study above:
+    it reuses the stored runs, says the folder held another study, and the calib_error plots
+    (which it does not draw) are gone."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(two_workers, out)
+    assert list(out.glob("*calib_error*.png"))
+    other = tmp_path / "other.toml"
+    other.write_text(
+        STUDY.replace('calib_error = ["0,0,0", "12,0,0"]', "").replace(
+            "[base]", '[base]\ncalib_error = "12,0,0"'
+        )
+    )
+    res = run_study(load_study(other), out, workers=1, progress=False)
+    assert res.computed == 0 and res.reused == 4
+    assert "held the results of another study" in res.note and str(study) in res.note
+    assert not list(out.glob("*calib_error*.png")) and list(out.glob("*.png"))

@@ -20,8 +20,8 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from twin.model.errors import TwinError
-from twin.study.results import write_results
+from twin.model.errors import TwinError, shown
+from twin.study.results import previous_study, write_results
 from twin.study.spec import RunTask, StudySpec, study_tasks
 from twin.study.store import ResultStore
 
@@ -62,6 +62,8 @@ class StudyOutcome:
     """Simulated time of the runs computed by this call [s]."""
     engine: str
     """Where the runs ran."""
+    note: str = ""
+    """Something the user should know ('' when nothing): e.g. that DIR held another study."""
 
 
 def _versions() -> dict[str, str]:
@@ -182,12 +184,22 @@ def run_study(
             bar.close()
             close_client(client)
     wall = time.perf_counter() - t0
+    previous = previous_study(out)
+    note = ""
+    if previous is not None and previous.get("study_text") != spec.text:
+        note = (
+            f"{out} held the results of another study ({shown(str(previous.get('study_file')), 120)}); "
+            f"results.csv, study.json and the plots now describe {spec.path} (the runs stored "
+            "there are reused where their scenarios match)"
+        )
+        print(f"note: {note}", file=sys.stderr)
     outcome = write_results(
         spec,
         points,
         tasks,
         store,
         out,
+        previous=previous,
         meta={
             "engine": engine,
             "versions": _versions(),
@@ -199,4 +211,6 @@ def run_study(
             "aggregate_realtime_factor": round(sim_s / wall, 2) if computed and wall > 0 else None,
         },
     )
-    return StudyOutcome(len(tasks), computed, reused, outcome, interrupted, wall, sim_s, engine)
+    return StudyOutcome(
+        len(tasks), computed, reused, outcome, interrupted, wall, sim_s, engine, note
+    )

@@ -12,13 +12,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
 
-__all__ = ["write_results", "read_results", "STUDY_SCHEMA", "result_columns"]
+__all__ = ["write_results", "read_results", "previous_study", "STUDY_SCHEMA", "result_columns"]
 
 STUDY_SCHEMA = 1
 """Version of study.json's layout."""
@@ -42,6 +43,15 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
+def previous_study(out: Path) -> dict[str, Any] | None:
+    """The study.json already in ``out`` (None if there is none or it cannot be read)."""
+    try:
+        doc = json.loads((out / "study.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
 def write_results(
     spec: StudySpec,
     points: list[Point],
@@ -49,8 +59,11 @@ def write_results(
     store: ResultStore,
     out: Path,
     meta: dict[str, Any],
+    previous: dict[str, Any] | None = None,
 ) -> int:
-    """Write results.csv, study.json and the plots; the number of failed runs."""
+    """Write results.csv, study.json and the plots; the number of failed runs. previous: the
+    study.json that was there (``previous_study``): its plots that this study does not draw are
+    removed, so the folder shows one study only."""
     by_id = {p.id: p for p in points}
     rows = []
     for t in tasks:
@@ -74,6 +87,10 @@ def write_results(
     from twin.study.plots import write_plots
 
     plots = write_plots(spec, rows, out)
+    old_plots = (previous or {}).get("plots")
+    for name in old_plots if isinstance(old_plots, list) else []:
+        if isinstance(name, str) and name not in plots and re.fullmatch(r"[\w.\-]+\.png", name):
+            (out / name).unlink(missing_ok=True)
     doc = {
         "schema": STUDY_SCHEMA,
         "study_file": str(spec.path),
