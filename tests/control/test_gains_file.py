@@ -20,6 +20,12 @@ def test_a_file_sets_its_gains_over_its_base_preset() -> None:
     assert g.k_s1 == 0.5 and g.k_p1 == GAIN_PRESETS["exp"].k_p1
 
 
+def test_a_byte_order_mark_is_not_an_error() -> None:
+    """A gains file saved with a UTF-8 byte-order mark reads like the same file without it."""
+    text = '{"gains": {"k_s1": 0.5}}'
+    assert gains_from_text("\ufeff" + text, "g.json").gains == gains_from_text(text, "g.json").gains
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

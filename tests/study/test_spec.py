@@ -139,6 +139,12 @@ def test_a_course_or_mandrel_file_that_does_not_load_is_refused_before_any_run(
         study_tasks(load_study(path))
 
 
+def test_a_byte_order_mark_is_not_an_error(tmp_path: Path) -> None:
+    """A study file saved with a UTF-8 byte-order mark reads as the same study."""
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
+    assert load_study(tmp_path / "bom.toml").grid == load_study(_write(tmp_path, GOOD)).grid
+
+
 def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> None:
     """app.py --study with a bad file exits 2 with one error line and no traceback."""
     path = _write(tmp_path, "[grid]\nlatency_ms = [0, 25]\n")
@@ -146,6 +152,9 @@ def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> Non
     assert_one_error_line(r, "line 2, key grid.latency_ms")
     r = run_app("--study", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
     assert_one_error_line(r, "cannot read the study file")
+    (tmp_path / "a_file").write_text("x")
+    r = run_app("--study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "a_file"))
+    assert_one_error_line(r, "a_file: is a file; give a folder")
 
 
 @pytest.mark.parametrize("value", ["3", "0"])

@@ -48,7 +48,7 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
         return ScenarioError("gains", f"{source}{where}: {message}")
 
     try:
-        doc = json.loads(text)
+        doc = json.loads(text.removeprefix("\ufeff"))  # a byte-order mark some editors write
     except json.JSONDecodeError as e:
         raise fail(
             f", line {e.lineno}, column {e.colno}", f"not valid JSON ({e.msg}); fix the file"

@@ -40,6 +40,10 @@ def _front(args: argparse.Namespace, what: str, out_holds: str) -> Path:
     flag = "--study" if what == "study" else "--tune"
     if not args.out:
         raise TwinError(f"{flag} needs --out DIR (the folder for {out_holds})")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise TwinError(
+            f"--out {args.out}: is a file; give a folder (it is made if it does not exist)"
+        )
     if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
         raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
     if args.workers is not None and args.scheduler is not None:

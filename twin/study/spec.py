@@ -256,7 +256,7 @@ def read_text(path: str | Path) -> str:
     if len(raw) > 1_000_000:
         raise StudyError(f"{p}: a study file over 1 MB is not a study file")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # a byte-order mark, as some editors write, is dropped
     except UnicodeDecodeError as e:
         raise StudyError(f"{p}: not UTF-8 text (byte {e.start}); save it as UTF-8") from None
     return text
