@@ -344,7 +344,7 @@ def run_tune(
     _, base_tasks = study_tasks(spec.study)
     base_gains = base_tasks[0].scenario.gains
     store = ResultStore(out / "runs")
-    study = _open_study(spec, out, base_tasks)
+    study = _open_study(spec, out)
     left = study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING))
     if left:
         # Left running by an interrupted call: recorded as failed, not counted, asked again.
@@ -462,19 +462,20 @@ _IDENTITY = "tuning"
 """The study attribute that records which tuning a storage holds."""
 
 
-def _identity(spec: TuneSpec, tasks: list[RunTask]) -> dict[str, Any]:
-    """What makes a storage's trials this tuning's: everything but the number of trials and the
-    batch (raising ``trials`` goes on with the same trials)."""
+def _identity(spec: TuneSpec) -> dict[str, Any]:
+    """What makes a storage's trials this tuning's: everything in the file but the number of
+    trials and the batch (raising ``trials`` goes on with the same trials), as written."""
     return {
         "method": spec.method,
         "objective": spec.objective,
         "space": {k: list(v) for k, v in spec.space.items()},
         "seed": spec.seed,
-        "runs": sorted(t.key for t in tasks),
+        "points": {"base": spec.study.base, "grid": spec.study.grid},
+        "seeds": list(spec.study.seeds),
     }
 
 
-def _open_study(spec: TuneSpec, out: Path, tasks: list[RunTask]) -> Any:
+def _open_study(spec: TuneSpec, out: Path) -> Any:
     """The Optuna study in DIR/optuna.db: new, or this tuning's own (another tuning's, or a file
     that is not a storage, is refused by name)."""
     import optuna
@@ -494,12 +495,12 @@ def _open_study(spec: TuneSpec, out: Path, tasks: list[RunTask]) -> Any:
             f"{db} cannot be read as a tuning's storage ({type(e).__name__}: "
             f"{str(e).splitlines()[0][:160]}); delete it or give another --out"
         ) from None
-    ident = _identity(spec, tasks)
+    ident = json.loads(json.dumps(_identity(spec)))  # as the storage gives it back
     if held is None:
         study.set_user_attr(_IDENTITY, ident)
     elif held != ident:
         what = [k for k in ident if held.get(k) != ident[k]]
-        named = {"runs": "points, seeds or base options", "space": "[tune.space]"}
+        named = {"points": "[base] or [grid]", "space": "[tune.space]"}
         raise TuneError(
             f"{out} holds the trials of another tuning (its {', '.join(named.get(k, k) for k in what)} "
             f"differ from {spec.study.path}'s); give another --out, or delete {out} to start again"
