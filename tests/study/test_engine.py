@@ -123,5 +123,5 @@ def test_another_study_in_the_same_folder_says_so_and_leaves_only_its_own_plots(
     )
     res = run_study(load_study(other), out, workers=1, progress=False)
     assert res.computed == 0 and res.reused == 4
-    assert "held the results of another study" in res.note and str(study) in res.note
+    assert "held the results of a study with other contents" in res.note and str(study) in res.note
     assert not list(out.glob("*calib_error*.png")) and list(out.glob("*.png"))

@@ -188,7 +188,8 @@ def run_study(
     note = ""
     if previous is not None and previous.get("study_text") != spec.text:
         note = (
-            f"{out} held the results of another study ({shown(str(previous.get('study_file')), 120)}); "
+            f"{out} held the results of a study with other contents (from "
+            f"{shown(str(previous.get('study_file')), 120)}); "
             f"results.csv, study.json and the plots now describe {spec.path} (the runs stored "
             "there are reused where their scenarios match)"
         )
