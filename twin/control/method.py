@@ -104,3 +104,6 @@ class MethodInfo:
     build: Callable[[Cell, Gains, LoopTiming], Method]
     """Constructor from the nominal cell, a gain set and the loop timing the controller is
     configured for (a method that compensates no delay ignores it)."""
+    gains: tuple[str, ...] = ()
+    """The ``Gains`` fields its laws read (the leader's PD included); the others do nothing to it
+    (a tuning of another gain is refused)."""

@@ -27,6 +27,7 @@ METHODS: dict[str, MethodInfo] = {
             "#1f77b4",
             "the published law: leader PD, follower tracks the measured relative pose (Eq. 26-37)",
             Pblf,
+            ("k_p1", "k_p2", "k_s1", "k_s2", "lam"),
         ),
         MethodInfo(
             "pblf_ff",
@@ -34,6 +35,7 @@ METHODS: dict[str, MethodInfo] = {
             "#ff7f0e",
             "ours: PBLF plus a calibration-free feedforward of the mandrel frame's own motion",
             PblfFF,
+            ("k_p1", "k_p2", "k_s1", "k_s2", "lam"),
         ),
         MethodInfo(
             "nonc",
@@ -41,6 +43,7 @@ METHODS: dict[str, MethodInfo] = {
             "#2ca02c",
             "no coordination: offline follower plan through the nominal calibration (Eq. 52)",
             NonC,
+            ("k_p1", "k_p2", "k_s3", "k_s4"),
         ),
         MethodInfo(
             "sots",
@@ -48,6 +51,7 @@ METHODS: dict[str, MethodInfo] = {
             "#d62728",
             "our reconstruction of semi-offline synchronisation: Non-C plus a split sensor correction",
             Sots,
+            ("k_p1", "k_p2", "k_s3", "k_s4", "sots_w_f", "sots_w_l"),
         ),
     )
 }

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from twin.control.gains import GAIN_RANGE, Gains, gain_names
-from twin.control.registry import METHOD_KEYS
+from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.run.loop_stability import method_stability
@@ -183,6 +183,14 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
     for k, v in space_doc.items():
         if k not in names:
             w.fail("tune.space", k, f"unknown gain; the gains are {' '.join(names)}")
+        used = METHODS[method].gains
+        if k not in used:
+            w.fail(
+                "tune.space",
+                k,
+                f"{METHODS[method].label} does not use {k} (every trial would give the same "
+                f"value); it uses {' '.join(used)}",
+            )
         if (
             not isinstance(v, list)
             or len(v) != 2
