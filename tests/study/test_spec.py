@@ -93,6 +93,7 @@ def test_a_changed_option_changes_the_key(tmp_path: Path) -> None:
         ("[base]\nspeed = true\n", "key base.speed: value True: true/false is not a value"),
         ('[base]\nout = "x"\n', "key base.out: unknown option"),
         ("", "the file sets nothing"),
+        ("[base]\nduration = 1\n[base.timing]\nlatency_ms = 30\n", "line 3, key base.timing"),
         ("[grid]\nlatency_ms = " + "[" * 3000 + "0" + "]" * 3000 + "\n", "nested too deeply"),
         ("[grid]\nlatency_ms = [0, 30, 0]\n", "key grid.latency_ms: a value is listed twice"),
         (

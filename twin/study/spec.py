@@ -165,6 +165,12 @@ def _line_of(text: str, table: str | None, key: str) -> int | None:
             continue
         if current == table and pattern.match(line):
             return i
+    # A key written as a table of its own: [table.key]
+    full = key if table is None else f"{table}.{key}"
+    for i, line in enumerate(text.splitlines(), start=1):
+        head = re.match(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
+        if head and head.group(1).replace(" ", "") == full:
+            return i
     return None
 
 
