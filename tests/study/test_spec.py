@@ -94,7 +94,6 @@ def test_a_changed_option_changes_the_key(tmp_path: Path) -> None:
         ('[base]\nout = "x"\n', "key base.out: unknown option"),
         ("", "the file sets nothing"),
         ("[base]\nduration = 1\n[base.timing]\nlatency_ms = 30\n", "line 3, key base.timing"),
-        ("[grid]\nlatency_ms = " + "[" * 3000 + "0" + "]" * 3000 + "\n", "nested too deeply"),
         ("[grid]\nlatency_ms = [0, 30, 0]\n", "key grid.latency_ms: a value is listed twice"),
         (
             "[random]\nn = 1\narm_error = [0, 50]\n",
@@ -137,6 +136,15 @@ def test_a_course_or_mandrel_file_that_does_not_load_is_refused_before_any_run(
         study_tasks(load_study(path))
     path = _write(tmp_path, '[grid]\nmandrel = ["d_prism", "m.stl"]\n')
     with pytest.raises(StudyError, match=r"key grid.mandrel: .*m.stl"):
+        study_tasks(load_study(path))
+
+
+def test_deep_nesting_is_one_study_error(tmp_path: Path) -> None:
+    """A value nested thousands of lists deep is one StudyError: the TOML reader's recursion
+    stops it ('nested too deeply'), or, where the interpreter's recursion limit lets the reader
+    through, the value check does."""
+    path = _write(tmp_path, "[grid]\nlatency_ms = " + "[" * 3000 + "0" + "]" * 3000 + "\n")
+    with pytest.raises(StudyError, match="nested too deeply|a list must hold numbers or names"):
         study_tasks(load_study(path))
 
 
