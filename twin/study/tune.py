@@ -361,16 +361,7 @@ def run_tune(
         for tr in left:
             study.tell(tr.number, state=TrialState.FAIL)
 
-    def finished() -> int:
-        """Trials told (complete, rejected, or failed by their runs; not those cut short)."""
-        cut = set(study.user_attrs.get("interrupted", []))
-        return sum(
-            tr.state in (TrialState.COMPLETE, TrialState.PRUNED)
-            or (tr.state == TrialState.FAIL and tr.number not in cut)
-            for tr in study.get_trials(deepcopy=False)
-        )
-
-    done = finished()
+    done = len(_counted(study))
     failure = ""
     note = ""
     if done < spec.trials:
@@ -432,7 +423,7 @@ def run_tune(
             with _ctrl_c_deferred():
                 for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
                     _tell(study, trial, tasks, store, spec.objective)
-                done = finished()
+                done = len(_counted(study))
                 _save_sampler(study.sampler, spec.seed, done, out)
             failure = _all_runs_failed(study, spec)
             for trial, _tasks in asked:
@@ -516,16 +507,29 @@ def _open_study(spec: TuneSpec, out: Path) -> Any:
     return study
 
 
+def _counted(study: Any) -> list[Any]:
+    """The trials that count towards ``trials``: told complete, rejected, or failed by their runs
+    (not those an interruption cut short, which are asked again)."""
+    from optuna.trial import TrialState
+
+    cut = set(study.user_attrs.get("interrupted", []))
+    return [
+        tr
+        for tr in study.get_trials(deepcopy=False)
+        if tr.state in (TrialState.COMPLETE, TrialState.PRUNED)
+        or (tr.state == TrialState.FAIL and tr.number not in cut)
+    ]
+
+
 def _all_runs_failed(study: Any, spec: TuneSpec) -> str:
     """'' while the tuning can go on; why not when no trial has completed and the runs of at least
     a batch of trials have failed (a tuning that can only fail stops instead of asking on)."""
     from optuna.trial import TrialState
 
-    trials = study.get_trials(deepcopy=False)
-    cut = set(study.user_attrs.get("interrupted", []))
-    if any(tr.state == TrialState.COMPLETE for tr in trials):
+    counted = _counted(study)
+    if any(tr.state == TrialState.COMPLETE for tr in counted):
         return ""
-    failed = [tr for tr in trials if tr.state == TrialState.FAIL and tr.number not in cut]
+    failed = [tr for tr in counted if tr.state == TrialState.FAIL]
     if len(failed) < min(spec.batch, spec.trials):
         return ""
     reason = failed[0].user_attrs.get("reason", "failed")
