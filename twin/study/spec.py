@@ -158,20 +158,18 @@ def _line_of(text: str, table: str | None, key: str) -> int | None:
     """The line (from 1) where ``key`` is set inside ``[table]`` (None: the top level)."""
     current: str | None = None
     pattern = re.compile(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=")
+    full = key if table is None else f"{table}.{key}"
+    as_table = None  # the line of a [table.key] header: the key written as a table of its own
     for i, line in enumerate(text.splitlines(), start=1):
         head = re.match(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
         if head:
             current = head.group(1).strip()
+            if as_table is None and current.replace(" ", "") == full:
+                as_table = i
             continue
         if current == table and pattern.match(line):
             return i
-    # A key written as a table of its own: [table.key]
-    full = key if table is None else f"{table}.{key}"
-    for i, line in enumerate(text.splitlines(), start=1):
-        head = re.match(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
-        if head and head.group(1).replace(" ", "") == full:
-            return i
-    return None
+    return as_table
 
 
 class _Where:

@@ -16,7 +16,7 @@ from twin.control.registry import METHODS
 from twin.model.pose_error import AXES
 from twin.web.plain_text import plain
 
-__all__ = ["results_markdown"]
+__all__ = ["cut_phrase", "results_markdown"]
 
 _STATS = (("mae", "MAE"), ("rmse", "RMSE"), ("steady", "steady"))
 
@@ -34,6 +34,12 @@ def _table(summary: dict[str, Any], axes: tuple[str, ...], unit: str) -> list[st
     return lines
 
 
+def cut_phrase(cut_s: float, whole_s: float, whose: str = "its") -> str:
+    """'cut after 4.0 s of its 23.0 s': how the page says that the course length cut a course
+    (in the status line and in the results)."""
+    return f"cut after {cut_s:.1f} s of {whose} {whole_s:.1f} s"
+
+
 def _what_ran(summary: dict[str, Any]) -> str:
     """'**Course**: semicircle on d_prism, cut after 4.0 s of its 23.0 s' (or its whole length)."""
     sc = summary["scenario"]
@@ -45,8 +51,8 @@ def _what_ran(summary: dict[str, Any]) -> str:
     what = f"a ply of {ply} courses of {course}{on}" if ply > 1 else course + on
     if n < whole:
         each = "each " if ply > 1 else ""
-        first = "the first course's" if ply > 1 else "its"
-        length = f"{each}cut after {(n - 1) * dt:.1f} s of {first} {(whole - 1) * dt:.1f} s"
+        whose = "the first course's" if ply > 1 else "its"
+        length = each + cut_phrase((n - 1) * dt, (whole - 1) * dt, whose)
     else:
         length = f"the whole course ({(n - 1) * dt:.1f} s)"
     return f"**Course**: {what}, {length}; settle {sc['settle_s']:g} s and hold {sc['hold_s']:g} s."

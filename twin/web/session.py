@@ -49,6 +49,7 @@ from twin.run.placement import QUANTITIES, CourseFrame, Deviations, gaps_between
 from twin.run.report import method_placements, runs_zip, summarize
 from twin.run.scenario import DEFAULT_TIMING, Scenario
 from twin.sensing.sensor import OBJECTS
+from twin.web.results_view import cut_phrase
 from twin.web.snapshot import (
     GapMarks,
     LaidPath,
@@ -496,7 +497,7 @@ class Session:
         n, whole = self.prep.course_samples, self.planned.trajectory.duration
         if n >= len(self.planned.trajectory):
             return ""
-        return f" (cut after {(n - 1) * CONTROL_DT:.1f} s of its {whole:.1f} s)"
+        return f" ({cut_phrase((n - 1) * CONTROL_DT, whole)})"
 
     def _build_course(self, i: int) -> bool:
         """Fresh loops for course i of the ply; False (and the reason in the status) if the
