@@ -4,12 +4,15 @@ recomputing, keeps what finished when interrupted, and gives the same numbers wi
 from __future__ import annotations
 
 import csv
+import json
+import shutil
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from twin.study.engine import run_study
+from twin.study.machine import computed_on
 from twin.study.spec import RunTask, load_study
 
 STUDY = """\
@@ -69,6 +72,27 @@ def test_running_it_again_computes_nothing_and_rewrites_the_same_results(
     res = run_study(load_study(study), two_workers, progress=False)
     assert res.computed == 0 and res.reused == 8
     assert (two_workers / "results.csv").read_text() == before
+
+
+def test_study_json_names_the_machine_of_its_runs_and_a_mix_of_machines_is_noted(
+    study: Path, two_workers: Path, tmp_path: Path
+) -> None:
+    """study.json counts the runs per machine they were computed on (this one here); a folder
+    whose stored runs came from two kinds of machine says so, in study.json and in a note."""
+    doc = json.loads((two_workers / "study.json").read_text())
+    assert doc["computed_on"] == {computed_on(): 8}
+    out = tmp_path / "mixed"
+    shutil.copytree(two_workers, out)
+    first = sorted((out / "runs").glob("*.json"))[0]
+    row = json.loads(first.read_text())
+    row["computed_on"] = "aarch64 another machine; OpenBLAS ARMV8; numpy 2.4.6"
+    first.write_text(json.dumps(row))
+    res = run_study(load_study(study), out, progress=False)
+    assert res.computed == 0
+    assert "computed on 2 kinds of machine" in res.note
+    doc = json.loads((out / "study.json").read_text())
+    assert doc["computed_on"] == {computed_on(): 7, row["computed_on"]: 1}
+    assert numbers(out) == numbers(two_workers)  # the note changes nothing in the numbers
 
 
 def test_an_interrupted_study_keeps_what_finished_and_one_worker_agrees(

@@ -194,7 +194,7 @@ def run_study(
             "there are reused where their scenarios match)"
         )
         print(f"note: {note}", file=sys.stderr)
-    outcome = write_results(
+    written = write_results(
         spec,
         points,
         tasks,
@@ -212,6 +212,14 @@ def run_study(
             "aggregate_realtime_factor": round(sim_s / wall, 2) if computed and wall > 0 else None,
         },
     )
+    if len(written.computed_on) > 1:
+        mixed = (
+            f"the runs were computed on {len(written.computed_on)} kinds of machine or library "
+            "set (study.json, computed_on): each run is exact where it ran, but the same run "
+            "on another kind can differ in its last digits (about 1e-12 relative)"
+        )
+        print(f"note: {mixed}", file=sys.stderr)
+        note = f"{note}; {mixed}" if note else mixed
     return StudyOutcome(
-        len(tasks), computed, reused, outcome, interrupted, wall, sim_s, engine, note
+        len(tasks), computed, reused, written.failed, interrupted, wall, sim_s, engine, note
     )

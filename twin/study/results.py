@@ -13,13 +13,21 @@ import csv
 import json
 import math
 import re
+from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
 
-__all__ = ["write_results", "read_results", "previous_study", "STUDY_SCHEMA", "result_columns"]
+__all__ = [
+    "write_results",
+    "Written",
+    "read_results",
+    "previous_study",
+    "STUDY_SCHEMA",
+    "result_columns",
+]
 
 STUDY_SCHEMA = 1
 """Version of study.json's layout."""
@@ -35,6 +43,16 @@ def result_columns(spec: StudySpec, placement: bool, ply: bool) -> list[str]:
     if ply:
         cols += PLY_COLUMNS
     return [*cols, "sim_s", "wall_s", "status"]
+
+
+class Written(NamedTuple):
+    """What ``write_results`` wrote."""
+
+    failed: int
+    """Runs whose status is not ``ok``."""
+    computed_on: dict[str, int]
+    """Finished runs per machine and library set they were computed on
+    (``twin.study.machine.computed_on``; runs stored by an older version have none)."""
 
 
 def _cell(v: Any) -> str:
@@ -60,10 +78,10 @@ def write_results(
     out: Path,
     meta: dict[str, Any],
     previous: dict[str, Any] | None = None,
-) -> int:
-    """Write results.csv, study.json and the plots; the number of failed runs. previous: the
-    study.json that was there (``previous_study``): its plots that this study does not draw are
-    removed, so the folder shows one study only."""
+) -> Written:
+    """Write results.csv, study.json and the plots; the failed runs and where the runs were
+    computed. previous: the study.json that was there (``previous_study``): its plots that this
+    study does not draw are removed, so the folder shows one study only."""
     by_id = {p.id: p for p in points}
     rows = []
     for t in tasks:
@@ -84,6 +102,8 @@ def write_results(
             w.writerow([_cell(r.get(c, math.nan)) for c in cols])
     tmp.replace(out / "results.csv")
     failed = sum(1 for r in rows if r.get("status") != "ok")
+    machines = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
+    computed_on = dict(sorted(machines.items()))
     from twin.study.plots import write_plots
 
     plots = write_plots(spec, rows, out)
@@ -102,10 +122,11 @@ def write_results(
         "swept": spec.swept,
         "seeds": list(spec.seeds),
         "plots": plots,
+        "computed_on": computed_on,
         **meta,
     }
     (out / "study.json").write_text(json.dumps(doc, indent=1))
-    return failed
+    return Written(failed, computed_on)
 
 
 _RERUN = "run the study again with --out on this folder to rewrite it"

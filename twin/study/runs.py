@@ -25,6 +25,7 @@ from twin.run.placement import ply_gaps
 from twin.run.ply import prepare_ply
 from twin.run.report import method_metrics, method_placements
 from twin.run.scenario import Scenario
+from twin.study.machine import computed_on
 from twin.study.spec import RunTask, file_digest
 
 __all__ = ["run_task", "METRIC_COLUMNS", "PLACEMENT_COLUMNS", "PLY_COLUMNS", "failed_row"]
@@ -71,16 +72,17 @@ def _courses(sc: Scenario, cell: Cell) -> list[PlannedCourse]:
 
 
 def failed_row(message: str) -> dict[str, Any]:
-    """A row for a run that did not finish: NaN metrics and the reason."""
+    """A row for a run that did not finish: NaN metrics and the reason, and where it ran."""
     nan = math.nan
     row: dict[str, Any] = dict.fromkeys(METRIC_COLUMNS, nan)
     row |= dict.fromkeys(PLACEMENT_COLUMNS + PLY_COLUMNS, nan)
-    row |= {"sim_s": nan, "wall_s": nan, "status": message}
+    row |= {"sim_s": nan, "wall_s": nan, "status": message, "computed_on": computed_on()}
     return row
 
 
 def run_task(task: RunTask) -> dict[str, Any]:
-    """Run one task; its metrics, wall time and status (``ok`` or the error's message)."""
+    """Run one task; its metrics, wall time, status (``ok`` or the error's message) and the
+    machine it ran on (``computed_on``, stored with the run, not a results.csv column)."""
     t0 = time.perf_counter()
     try:
         if not _cell:
