@@ -36,6 +36,8 @@ def test_a_byte_order_mark_is_not_an_error() -> None:
         ('{"gains": {"lam": -1}}', "field gains.lam: -1 is not in [0, 2]"),
         ('{"base": "fast", "gains": {}}', "base 'fast' is not a preset"),
         ('{"base": ["sim"], "gains": {}}', "base ['sim'] is not a preset"),
+        ('{"method": "nonsense", "gains": {}}', "method 'nonsense' is not a method; use one of"),
+        ('{"method": 3, "gains": {}}', "method 3 is not a method"),
         ('{"gains": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
     ],
 )

@@ -18,13 +18,17 @@ TUNED = {"k_p1": 0.2456, "k_p2": 0.1634, "k_s1": 0.6096, "k_s2": 0.1778, "lam": 
 
 
 def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) -> None:
-    """Upload gains.json: notification with the values, the k_s1 field shows 0.6096, the scenario
-    line says edited gains, and a PBLF run finishes; then k_s1 = 5: refused, k_s1 stays."""
+    """Upload gains.json: a notification names the file, its method and the verdicts on the
+    page's timing, the k_s1 field shows 0.6096, the scenario line names the file; a file tuned for
+    PBLF-FF says the method in use differs; a PBLF run finishes; then k_s1 = 5: refused, k_s1
+    stays."""
     require_chromium()
     from playwright.sync_api import sync_playwright
 
     good = tmp_path / "gains.json"
     good.write_text(json.dumps({"schema": 1, "method": "pblf", "gains": TUNED}, indent=1))
+    other = tmp_path / "ff_gains.json"
+    other.write_text(json.dumps({"method": "pblf_ff", "gains": {**TUNED, "k_s1": 0.5}}))
     bad = tmp_path / "bad_gains.json"
     bad.write_text('{\n "gains": {\n  "k_s1": 5\n }\n}\n')
     with app_server() as (url, _proc), sync_playwright() as p:
@@ -36,13 +40,29 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page.get_by_text("Gains", exact=True).first.click()
             uploads = page.locator("input[type=file]")
             uploads.nth(2).set_input_files(str(good))
-            page.get_by_text("Gains loaded").first.wait_for(timeout=20_000)
-            page.get_by_text(re.compile(r"tuned for pblf; k_p1 0\.2456")).first.wait_for(
-                timeout=5_000
-            )
+            page.get_by_text(re.compile("^Gains loaded")).first.wait_for(timeout=20_000)
+            # The file, its method, and the delay check on the page's timing, in plain words.
+            page.get_by_text(
+                re.compile(
+                    r"^gains\.json: tuned for PBLF\. With the cell timing \(30 ms latency.*: "
+                    r"PBLF (stable|UNSTABLE) \(latency margin [^)]+\); PBLF-FF "
+                )
+            ).first.wait_for(timeout=5_000)
             k_s1 = page.get_by_label(re.compile(r"^k_s1")).first
             assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
-            page.get_by_text(re.compile(r"gains edited; ")).first.wait_for(
+            page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(
+                state="attached", timeout=10_000
+            )
+            # Gains tuned for another method than the one in use: the notification says so.
+            uploads.nth(2).set_input_files(str(other))
+            page.get_by_text(
+                re.compile(r"^ff_gains\.json: tuned for PBLF-FF, but the method in use is PBLF")
+            ).first.wait_for(timeout=20_000)
+            page.get_by_text(re.compile(r"gains from ff_gains\.json; ")).first.wait_for(
+                state="attached", timeout=10_000
+            )
+            uploads.nth(2).set_input_files(str(good))
+            page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(
                 state="attached", timeout=10_000
             )
             page.locator("input[value='real time']").first.click()

@@ -1,9 +1,9 @@
 """Gains files: a tuning's ``gains.json`` (or one written by hand), read into a ``Gains``.
 
 The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields) to numbers; the
-gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none). Anything
-else in it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored
-here. Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and
+gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none); its
+``method``, when given, must name a method (the one the gains were tuned for). Anything else in
+it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here. Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and
 column (or the field) and the fix; a file over 1 MiB is refused before it is parsed.
 """
 
@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names
+from twin.control.registry import METHOD_KEYS
 from twin.model.errors import ScenarioError, shown
 
 __all__ = ["LoadedGains", "gains_from_text", "load_gains_file", "gains_option", "MAX_GAINS_BYTES"]
@@ -66,6 +67,13 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
         raise fail(
             _line_of_key(text, "base"),
             f"base {shown(base)} is not a preset; use one of {', '.join(GAIN_PRESETS)}",
+        )
+    method = doc.get("method")
+    if method is not None and (not isinstance(method, str) or method not in METHOD_KEYS):
+        raise fail(
+            _line_of_key(text, "method"),
+            f"method {shown(method)} is not a method; use one of {', '.join(METHOD_KEYS)} "
+            "(the method the gains were tuned for) or leave it out",
         )
     names = gain_names()
     values: dict[str, float] = {}

@@ -28,7 +28,7 @@ from planner.mandrels import BUILTIN_MANDRELS
 from planner.section_course import course_from_section
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names, preset_name
-from twin.control.gains_file import MAX_GAINS_BYTES, gains_from_text
+from twin.control.gains_file import MAX_GAINS_BYTES, LoadedGains, gains_from_text
 from twin.control.registry import METHODS
 from twin.control.stability import StabilityReport, stability_at_home
 from twin.model.cell import Cell
@@ -437,6 +437,9 @@ class Panel:
         self.uploads = UploadGuard(server)
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
         self._notes_lock = threading.Lock()
+        self._gains_file: tuple[str, Gains] | None = None
+        """The last gains file loaded and its gains (the scenario line names it while they are
+        the gains in use)."""
         self._armed_until = 0.0
         self._shown_results: object = None
         self._shown_plan: object = None
@@ -548,6 +551,7 @@ class Panel:
         @self.gains_upload.on_upload
         def _(event: Any) -> None:
             f = UploadGuard.take(self.gains_upload)
+            name = f.name
             try:
                 text = f.content.decode("utf-8")
                 loaded = gains_from_text(text, f.name)
@@ -572,18 +576,13 @@ class Panel:
             g = loaded.gains
             with s.lock:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
+                in_use = s.settings.method
+            self._gains_file = (name, g)
             self._show_settings(s.settings.scenario)
             self._update_stability()
             s.post("settings", "gains loaded")
-            tuned = loaded.document.get("method")
-            verdict = stability_words(stability_at_home(self.cell, g)).split(".")[0]
-            self._notify(
-                event.client,
-                "Gains loaded",
-                (f"tuned for {tuned}; " if isinstance(tuned, str) else "")
-                + ", ".join(f"{k} {v:.4g}" for k, v in g.as_dict().items())
-                + f". {verdict}; each method's verdict is under the gains",
-            )
+            self._close_note(event.client, "Run")  # a warning about the gains replaced
+            self._notify(event.client, *self._gains_loaded_words(name, loaded, in_use))
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:
@@ -1000,32 +999,82 @@ class Panel:
                 with contextlib.suppress(Exception):  # the page may have closed it already
                     old.remove()
 
+    def _gains_loaded_words(
+        self, name: str, loaded: LoadedGains, in_use: str
+    ) -> tuple[str, str, bool]:
+        """The notification for a loaded gains file (title, plain-text body, whether red): the
+        file, the method it was tuned for against the one in use, the delay check on the
+        scenario's timing (the method in use first), the gains its base preset filled in."""
+        g = loaded.gains
+        tuned = loaded.document.get("method")
+        label = LABELS[in_use]
+        parts = [f"{name}:"]
+        one = in_use in METHODS  # else every method runs (Compare)
+        if isinstance(tuned, str):
+            same = tuned == in_use or not one
+            parts.append(
+                f"tuned for {LABELS[tuned]}"
+                + ("." if same else f", but the method in use is {label} (Run folder).")
+            )
+        unstable = False
+        checked = self._timing_verdicts(g)
+        if checked is not None:
+            words, verdicts = checked
+            verdicts.sort(key=lambda v: v[0] != label)  # the method in use first
+            unstable = verdicts[0][2] if one else any(v[2] for v in verdicts)
+            parts.append(
+                f"With {words}: " + "; ".join(f"{lab} {v}" for lab, v, _ in verdicts) + "."
+            )
+        filled = [k for k in gain_names() if k not in loaded.document["gains"]]
+        if filled:
+            base = loaded.document.get("base", "sim")
+            parts.append(f"{', '.join(filled)} from the {base} preset.")
+        parts.append("Gains: " + ", ".join(f"{k} {v:.4g}" for k, v in g.as_dict().items()))
+        which = label if one else "a method"
+        title = f"Gains loaded: {which} UNSTABLE on this timing" if unstable else "Gains loaded"
+        return title, " ".join(parts), unstable
+
+    def _timing_verdicts(self, g: Gains) -> tuple[str, list[tuple[str, str, bool]]] | None:
+        """The delay check of every method with gains g on the scenario's timing: the timing in
+        words and, per method, (label, 'stable (latency margin M)' or the like, unstable)."""
+        sc = self.session.settings.scenario if self.session is not None else None
+        if sc is None:
+            return None
+        t = sc.timing
+        out = []
+        for m, info in METHODS.items():
+            r = method_stability(m, g, t, sc.noise_scale, sc.assumed_latency_ms)
+            margin = "beyond 1 s" if r.latency_margin_ms is None else f"{r.latency_margin_ms} ms"
+            verdict = (
+                "at the edge of stability" if r.at_edge else ("stable" if r.stable else "UNSTABLE")
+            )
+            out.append((info.label, f"{verdict} (latency margin {margin})", not r.stable))
+        words = (
+            f"the {t.name} timing ({t.latency_ms} ms latency, {t.transport_ms} ms transport, "
+            "drive lags)"
+        )
+        return words, out
+
+    def _close_note(self, client: viser.ClientHandle, topic: str) -> None:
+        """Close the page's notification on this subject, if one is open."""
+        with self._notes_lock:
+            old = self._notes.pop((client.client_id, topic), None)
+        if old is not None:
+            with contextlib.suppress(Exception):  # the page may have closed it already
+                old.remove()
+
     def _update_stability(self) -> None:
         try:
             g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
         except TwinError as e:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return
-        sc = self.session.settings.scenario if self.session is not None else None
         text = stability_words(stability_at_home(self.cell, g))
-        if sc is not None:
-            t = sc.timing
-            parts = []
-            for m, info in METHODS.items():
-                r = method_stability(m, g, t, sc.noise_scale, sc.assumed_latency_ms)
-                margin = (
-                    "beyond 1 s" if r.latency_margin_ms is None else f"{r.latency_margin_ms} ms"
-                )
-                verdict = (
-                    "at the edge of stability"
-                    if r.at_edge
-                    else ("stable" if r.stable else "**UNSTABLE**")
-                )
-                parts.append(f"{info.label} {verdict} (latency margin {margin})")
-            text += (
-                f"\n\nWith the {t.name} timing ({t.latency_ms} ms latency, {t.transport_ms} ms "
-                f"transport, drive lags): " + "; ".join(parts) + "."
-            )
+        checked = self._timing_verdicts(g)
+        if checked is not None:
+            words, verdicts = checked
+            parts = [f"{label} {v.replace('UNSTABLE', '**UNSTABLE**')}" for label, v, _ in verdicts]
+            text += f"\n\nWith {words}: " + "; ".join(parts) + "."
         self.stability.content = text
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
@@ -1121,8 +1170,7 @@ class Panel:
         finally:
             self._syncing = False
 
-    @staticmethod
-    def _scenario_markdown(snap: PanelSnapshot) -> str:
+    def _scenario_markdown(self, snap: PanelSnapshot) -> str:
         sc = snap.scenario
         c = sc.calib_error_mm_deg
         if any(c):
@@ -1149,7 +1197,12 @@ class Panel:
             extra.append(f"a ply of {sc.ply} courses")
         if sc.duration_s is not None:
             extra.append(f"each course cut after {sc.duration_s:g} s")
-        gains = preset_name(sc.gains) or "edited"
+        loaded = self._gains_file
+        gains = preset_name(sc.gains) or (
+            f"from {plain(loaded[0], 60)}"
+            if loaded is not None and loaded[1] == sc.gains
+            else "edited"
+        )
         course = plain(snap.planned.description, 80) if snap.planned else "loading"
         preset = f"{sc.preset}: " if sc.preset else ""
         return (
