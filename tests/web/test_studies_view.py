@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -13,7 +14,7 @@ from twin.study.results import read_results, write_results
 from twin.study.runs import METRIC_COLUMNS, failed_row
 from twin.study.spec import load_study, study_tasks
 from twin.study.store import ResultStore
-from twin.web.studies_view import study_markdown
+from twin.web.studies_view import StudiesView, study_markdown
 
 
 def _results(tmp_path: Path) -> Path:
@@ -44,7 +45,88 @@ def test_the_summary_gives_each_methods_mean_and_worst(tmp_path: Path) -> None:
     assert "4 point(s), 8 run(s), 8 finished, 0 failed" in text
     assert "| PBLF | 4 |" in text and "| PBLF-FF | 4 |" in text
     pblf = next(ln for ln in text.splitlines() if ln.startswith("| PBLF |"))
-    assert "| 6.5 | 8 | 3 |" in pblf  # 5 x (1.0, 1.2, 1.4, 1.6): mean 6.5, worst 8 at point 3
+    # 5 x (1.0, 1.2, 1.4, 1.6): mean 6.5, worst 8 at point 3, named by its swept values.
+    assert "| 6.5 | 8 | 3 (latency\\_ms 30\\, calib\\_error 12\\,0\\,0) |" in pblf
+    assert "results.csv holds" not in text
+
+
+def test_fewer_rows_than_study_json_counts_are_pointed_out(tmp_path: Path) -> None:
+    """A results.csv cut short (or edited) against its study.json: the summary says so."""
+    out = _results(tmp_path)
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(lines[:4]))
+    doc, rows = read_results(out)
+    assert "results.csv holds 3 row(s), study.json counts 8 finished run(s)" in study_markdown(
+        doc, rows
+    )
+
+
+class _Handle:
+    """A stand-in for a viser widget: the attributes the view sets, and its callbacks."""
+
+    def __init__(self, value: Any = None) -> None:
+        self.value, self.content, self.options, self.visible, self.image = value, "", (), True, None
+
+    def on_click(self, fn: Any) -> Any:
+        return fn
+
+    on_update = on_click
+
+
+class _Gui:
+    def add_text(self, *a: Any, **k: Any) -> _Handle:
+        return _Handle("")
+
+    def add_dropdown(self, _label: str, options: Any, initial_value: Any) -> _Handle:
+        return _Handle(initial_value)
+
+    def add_button(self, *a: Any, **k: Any) -> _Handle:
+        return _Handle()
+
+    add_markdown = add_image = add_button
+
+
+def _view() -> tuple[StudiesView, list[tuple[str, str, bool]]]:
+    said: list[tuple[str, str, bool]] = []
+    view = StudiesView(_Gui(), lambda _c, title, body, red: said.append((title, body, red)))
+    return view, said
+
+
+def test_a_blank_path_a_file_and_a_missing_folder_each_get_their_own_message(
+    tmp_path: Path,
+) -> None:
+    """Blank: give a folder; a file: the folder that holds it; missing: does not exist; and the
+    study opened before stays."""
+    out = _results(tmp_path)
+    view, said = _view()
+    assert view.open_folder(str(out))
+    summary = view.summary.content
+    assert not view.open_folder("   ")
+    assert not view.open_folder(str(out / "results.csv"))
+    assert not view.open_folder(str(tmp_path / "nowhere"))
+    assert [t for t, _, red in said] == ["Study opened"] + ["Study not opened"] * 3
+    assert said[1][1] == "give a results folder (a study's --out DIR)"
+    assert said[2][1] == f"{out / 'results.csv'} is a file; give the folder that holds it ({out})"
+    assert said[3][1].endswith("nowhere does not exist on the machine serving this page")
+    assert view.summary.content == summary and "Folder: " in summary
+
+
+def test_a_first_plot_that_cannot_be_shown_is_said_in_the_opening_notification(
+    tmp_path: Path,
+) -> None:
+    """A missing or corrupt first plot: 'Study opened, its plot not shown' (red) with the file
+    and the reason, instead of a blank image under a green 'Study opened'."""
+    out = _results(tmp_path)
+    first = read_results(out)[0]["plots"][0]
+    view, said = _view()
+    (out / first).write_bytes(b"not a png")
+    assert view.open_folder(str(out))
+    (out / first).unlink()
+    assert view.open_folder(str(out))
+    assert [(t, red) for t, _, red in said] == [("Study opened, its plot not shown", True)] * 2
+    assert f"{first} cannot be read as an image" in said[0][1]
+    assert f"{first} is not in the folder" in said[1][1]
+    assert view.image.visible is False
 
 
 @pytest.mark.browser

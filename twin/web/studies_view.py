@@ -59,10 +59,32 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
             if doc.get("interrupted")
             else "."
         ),
+    ]
+    finished = doc.get("finished")
+    if isinstance(finished, int) and finished != len(rows):
+        lines.append(
+            f"**results.csv holds {len(rows)} row(s), study.json counts {finished} finished "
+            "run(s)**: the folder is incomplete or was edited; run the study again with --out on "
+            "this folder to rewrite it."
+        )
+    lines += [
         "",
         "| method | runs ok | RMSE position, mean [mm] | worst [mm] | at point |",
         "| --- | --- | --- | --- | --- |",
     ]
+    swept_names = [str(k) for k in doc.get("swept", [])]
+    seeds = doc.get("seeds")
+    several_seeds = isinstance(seeds, list) and len(seeds) > 1
+
+    def where(r: dict[str, str]) -> str:
+        """The point's id with its swept values (and the seed when there are several)."""
+        vals = [f"{k} {r[k]}" for k in swept_names if k in r]
+        if several_seeds and "seed" in r:
+            vals.append(f"seed {r['seed']}")
+        return plain(str(r.get("point", "?")), 12) + (
+            f" ({plain(', '.join(vals), 120)})" if vals else ""
+        )
+
     methods = list(dict.fromkeys(r.get("method", "") for r in rows))
     for m in methods:
         ok = [r for r in rows if r.get("method") == m and r.get("status") == "ok"]
@@ -70,14 +92,12 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
         for r in ok:
             v = position_rmse({k: _float(x) for k, x in r.items() if k.startswith("rmse_")})
             if math.isfinite(v):
-                vals.append((v, r.get("point", "?")))
+                vals.append((v, where(r)))
         label = METHODS[m].label if m in METHODS else plain(m, 40)
         if vals:
             worst = max(vals)
             mean = float(np.mean([v for v, _ in vals]))
-            lines.append(
-                f"| {label} | {len(ok)} | {mean:.3g} | {worst[0]:.3g} | {plain(worst[1], 12)} |"
-            )
+            lines.append(f"| {label} | {len(ok)} | {mean:.3g} | {worst[0]:.3g} | {worst[1]} |")
         else:
             lines.append(f"| {label} | 0 | - | - | - |")
     return "\n".join(lines)
@@ -107,7 +127,24 @@ class StudiesView:
 
     def open_folder(self, text: str, client: Any = None) -> bool:
         """Open a results folder; a clear notification if it is not one (what was open stays)."""
-        folder = Path(text.strip()).expanduser()
+        if not text.strip():
+            self._notify(
+                client, "Study not opened", "give a results folder (a study's --out DIR)", True
+            )
+            return False
+        folder = Path(text.strip()).expanduser().absolute()
+        problem = ""
+        if folder.is_file():
+            problem = (
+                f"is a file; give the folder that holds it ({one_line(str(folder.parent), 120)})"
+            )
+        elif not folder.exists():
+            problem = "does not exist on the machine serving this page"
+        if problem:
+            self._notify(
+                client, "Study not opened", f"{one_line(str(folder), 120)} {problem}", True
+            )
+            return False
         try:
             doc, rows = read_results(folder)
         except FileNotFoundError as e:
@@ -130,34 +167,42 @@ class StudiesView:
             return False
         plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
         self._folder = folder
-        self.summary.content = study_markdown(doc, rows)
+        self.summary.content = f"Folder: {plain(str(folder), 160)}\n\n" + study_markdown(doc, rows)
         self.plot.options = tuple(plots) or (_NO_PLOT,)
         first = plots[0] if plots else _NO_PLOT
         self.plot.value = first
-        self.show_plot(first, client)
-        self._notify(
-            client, "Study opened", f"{len(rows)} result row(s), {len(plots)} plot(s)", False
-        )
+        trouble = self._show(first)
+        opened = f"{len(rows)} result row(s), {len(plots)} plot(s)"
+        if trouble:  # one notification: a second on the same subject would replace it
+            self._notify(client, "Study opened, its plot not shown", f"{opened}; {trouble}", True)
+        else:
+            self._notify(client, "Study opened", opened, False)
         return True
 
     def show_plot(self, name: str, client: Any = None) -> None:
-        """Show one of the open study's plots (hide the image for none)."""
+        """Show one of the open study's plots (hide the image for none); a notification if it
+        cannot be shown."""
+        trouble = self._show(name)
+        if trouble:
+            self._notify(client, "Study plot not shown", trouble, True)
+
+    def _show(self, name: str) -> str:
+        """Show the plot; '' when shown (or none asked), else why not."""
         if self._folder is None or name == _NO_PLOT or not _PLOT_NAME.match(name):
             self.image.visible = False
-            return
+            return ""
         from PIL import Image
 
+        path = self._folder / name
         try:
-            with Image.open(self._folder / name) as im:
+            with Image.open(path) as im:
                 arr = np.asarray(im.convert("RGB"))
+        except FileNotFoundError:
+            self.image.visible = False
+            return f"{one_line(name, 80)} is not in the folder (deleted or not written)"
         except (OSError, ValueError, Image.DecompressionBombError) as e:
             self.image.visible = False
-            self._notify(
-                client,
-                "Study plot not shown",
-                f"{one_line(name, 80)}: {one_line(str(e), 160)}",
-                True,
-            )
-            return
+            return f"{one_line(name, 80)} cannot be read as an image: {one_line(str(e), 160)}"
         self.image.image = arr
         self.image.visible = True
+        return ""
