@@ -5,7 +5,8 @@ last digit in any process of it (design.md §15). Across kinds of machine they c
 rounding. OpenBLAS picks its matrix kernels by CPU at start-up, and a different kernel sums in
 another order: forcing the Sandybridge kernel instead of the Haswell one on the same AMD EPYC
 moved a 3 s PBLF run's course RMSEs by 2e-13 to 2e-11 (relative). numpy's SIMD level and the
-library versions play the same part. ``computed_on`` names all of them in one line, which a study
+library versions can play the same part (turning numpy's AVX2 loops off changed nothing in that
+run; other versions were not tried). ``computed_on`` names all of them in one line, which a study
 stores with each run so study.json can say where its numbers came from.
 """
 

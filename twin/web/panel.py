@@ -1055,8 +1055,10 @@ class Panel:
         )
         return words, out
 
-    def _close_note(self, client: viser.ClientHandle, topic: str) -> None:
+    def _close_note(self, client: viser.ClientHandle | None, topic: str) -> None:
         """Close the page's notification on this subject, if one is open."""
+        if client is None:
+            return
         with self._notes_lock:
             old = self._notes.pop((client.client_id, topic), None)
         if old is not None:
