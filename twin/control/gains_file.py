@@ -3,8 +3,9 @@
 The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields) to numbers; the
 gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none); its
 ``method``, when given, must name a method (the one the gains were tuned for). Anything else in
-it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here. Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and
-column (or the field) and the fix; a file over 1 MiB is refused before it is parsed.
+it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here.
+Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and column (or
+the field) and the fix; a file over 1 MiB is refused before it is parsed.
 """
 
 from __future__ import annotations

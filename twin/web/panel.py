@@ -64,6 +64,9 @@ from twin.web.upload_guard import Refusal, UploadGuard
 
 __all__ = ["Panel", "results_markdown", "LABELS"]
 
+Verdicts = tuple[str, list[tuple[str, str, bool]]]
+"""The delay check on a timing: the timing in words and, per method, (label, verdict with its
+latency margin, unstable)."""
 LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
 """Dropdown label of every method setting."""
 MAX_SHOWN = 300
@@ -213,6 +216,13 @@ def stability_words(r: StabilityReport) -> str:
         f"PBLF's follower law with these gains is {verdict}. {paper} Without PBLF-FF's "
         f"feedforward the head lags {r.lag_per_speed_s * 20:.1f} mm behind at 20 mm/s."
     )
+
+
+def _take_down(note: viser.NotificationHandle | None) -> None:
+    """Remove a notification from its page, if there is one to remove."""
+    if note is not None:
+        with contextlib.suppress(Exception):  # the page may have closed it already
+            note.remove()
 
 
 class Panel:
@@ -554,12 +564,12 @@ class Panel:
             name = f.name
             try:
                 text = f.content.decode("utf-8")
-                loaded = gains_from_text(text, f.name)
+                loaded = gains_from_text(text, name)
             except UnicodeDecodeError as e:
                 self._notify(
                     event.client,
                     "Gains refused",
-                    f"{f.name}: not UTF-8 text (byte {e.start})",
+                    f"{name}: not UTF-8 text (byte {e.start})",
                     True,
                 )
                 return
@@ -579,10 +589,10 @@ class Panel:
                 in_use = s.settings.method
             self._gains_file = (name, g)
             self._show_settings(s.settings.scenario)
-            self._update_stability()
+            checked = self._update_stability()
             s.post("settings", "gains loaded")
             self._close_note(event.client, "Run")  # a warning about the gains replaced
-            self._notify(event.client, *self._gains_loaded_words(name, loaded, in_use))
+            self._notify(event.client, *self._gains_loaded_words(name, loaded, in_use, checked))
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:
@@ -995,16 +1005,15 @@ class Panel:
             with self._notes_lock:
                 old = self._notes.pop((c.client_id, topic), None)
                 self._notes[(c.client_id, topic)] = handle
-            if old is not None:
-                with contextlib.suppress(Exception):  # the page may have closed it already
-                    old.remove()
+            _take_down(old)
 
     def _gains_loaded_words(
-        self, name: str, loaded: LoadedGains, in_use: str
+        self, name: str, loaded: LoadedGains, in_use: str, checked: Verdicts | None
     ) -> tuple[str, str, bool]:
         """The notification for a loaded gains file (title, plain-text body, whether red): the
         file, the method it was tuned for against the one in use, the delay check on the
-        scenario's timing (the method in use first), the gains its base preset filled in."""
+        scenario's timing (``checked``, the method in use first), the gains its base preset
+        filled in."""
         g = loaded.gains
         tuned = loaded.document.get("method")
         label = LABELS[in_use]
@@ -1017,7 +1026,6 @@ class Panel:
                 + ("." if same else f", but the method in use is {label} (Run folder).")
             )
         unstable = False
-        checked = self._timing_verdicts(g)
         if checked is not None:
             words, verdicts = checked
             verdicts.sort(key=lambda v: v[0] != label)  # the method in use first
@@ -1034,7 +1042,7 @@ class Panel:
         title = f"Gains loaded: {which} UNSTABLE on this timing" if unstable else "Gains loaded"
         return title, " ".join(parts), unstable
 
-    def _timing_verdicts(self, g: Gains) -> tuple[str, list[tuple[str, str, bool]]] | None:
+    def _timing_verdicts(self, g: Gains) -> Verdicts | None:
         """The delay check of every method with gains g on the scenario's timing: the timing in
         words and, per method, (label, 'stable (latency margin M)' or the like, unstable)."""
         sc = self.session.settings.scenario if self.session is not None else None
@@ -1061,16 +1069,16 @@ class Panel:
             return
         with self._notes_lock:
             old = self._notes.pop((client.client_id, topic), None)
-        if old is not None:
-            with contextlib.suppress(Exception):  # the page may have closed it already
-                old.remove()
+        _take_down(old)
 
-    def _update_stability(self) -> None:
+    def _update_stability(self) -> Verdicts | None:
+        """Show the gains fields' stability checks; the delay check's verdicts (None when the
+        fields are not valid gains or there is no scenario yet)."""
         try:
             g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
         except TwinError as e:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
-            return
+            return None
         text = stability_words(stability_at_home(self.cell, g))
         checked = self._timing_verdicts(g)
         if checked is not None:
@@ -1078,6 +1086,7 @@ class Panel:
             parts = [f"{label} {v.replace('UNSTABLE', '**UNSTABLE**')}" for label, v, _ in verdicts]
             text += f"\n\nWith {words}: " + "; ".join(parts) + "."
         self.stability.content = text
+        return checked
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
     def on_scene(self, snap: SceneSnapshot) -> None:

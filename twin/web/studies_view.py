@@ -193,9 +193,8 @@ class StudiesView:
             return ""
         from PIL import Image
 
-        path = self._folder / name
         try:
-            with Image.open(path) as im:
+            with Image.open(self._folder / name) as im:
                 arr = np.asarray(im.convert("RGB"))
         except FileNotFoundError:
             self.image.visible = False
