@@ -191,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--calib-error",
-        help="serial base error DX,DY,DZ[,RX,RY,RZ]: mm in [-500, 500], deg in [-30, 30]",
+        help="serial base error DX,DY,DZ[,RX,RY,RZ] [mm, deg]: mm in [-500, 500], deg in [-30, 30]",
     )
     p.add_argument(
         "--arm-error",
@@ -220,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--latency",
         type=int,
-        help="photogrammetry latency in samples of 30 ms (--latency N is --latency-ms 30N)",
+        help="photogrammetry latency [samples of 30 ms] (--latency N is --latency-ms 30N)",
     )
     p.add_argument(
         "--transport-ms",
@@ -238,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--accel-scale",
         type=float,
-        help="multiplies every drive's acceleration cap of the timing profile, in (0, 100]",
+        help="multiplies every drive's acceleration cap of the timing profile [-], in (0, 100]",
     )
     p.add_argument(
         "--controller-latency-ms",
@@ -253,7 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--dropout",
         type=float,
-        help=_ranged_help("probability of losing an object's measurement per sample", "dropout"),
+        help=_ranged_help(
+            "probability of losing an object's measurement per sample [-]", "dropout"
+        ),
     )
     p.add_argument("--seed", type=int, help=_ranged_help("seed of every random draw", "seed"))
     p.add_argument(
@@ -266,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration",
         type=float,
         help=_ranged_help(
-            "cut the course after S seconds (settle and hold still run)", "duration_s"
+            "cut the course after this long [s] (settle and hold still run)", "duration_s"
         ),
     )
     p.add_argument(

@@ -17,17 +17,27 @@ from typing import Any
 
 import numpy as np
 
-from twin.study.spec import StudySpec, written
+from twin.control.registry import METHODS
+from twin.study.spec import StudySpec, option_label, written
 
-__all__ = ["write_plots", "position_rmse"]
-
-_UNITS = {"mm": "mm", "deg": "deg"}
-_COLOURS = {"pblf": "#d62728", "pblf_ff": "#2ca02c", "nonc": "#7f7f7f", "sots": "#1f77b4"}
+__all__ = ["write_plots", "position_rmse", "axis_label"]
 
 
 def position_rmse(row: dict[str, Any]) -> float:
     """The course RMSE of the position, the mean over x, y and z [mm]."""
     return float(np.mean([float(row[f"rmse_{a}_mm"]) for a in "xyz"]))
+
+
+def axis_label(option: str) -> str:
+    """An option's axis label: its name in the study file and its unit (``latency_ms [ms]``)."""
+    unit = option_label(option)[1]
+    return f"{option} [{unit}]" if unit else option
+
+
+def _method(key: str) -> tuple[str, str | None]:
+    """A method's legend label and colour, as on the web page (the key for an unknown one)."""
+    m = METHODS.get(key)
+    return (m.label, m.color) if m is not None else (key, None)
 
 
 def _number(text: str) -> float | None:
@@ -94,17 +104,18 @@ def write_plots(spec: StudySpec, rows: list[dict[str, Any]], out: Path) -> list[
                     for v in values:
                         sel = [float(r[col]) for r in mine if r[option] == v]
                         ys.append(float(np.mean(sel)) if sel else math.nan)
-                    ax.plot(xs, ys, "o-", color=_COLOURS.get(m), label=m, ms=3)
+                    ax.plot(xs, ys, "o-", color=_method(m)[1], label=_method(m)[0], ms=3)
                 else:
                     ax.plot(
                         [float(r[option]) for r in mine],
                         [float(r[col]) for r in mine],
                         "o",
-                        color=_COLOURS.get(m),
-                        label=m,
+                        color=_method(m)[1],
+                        label=_method(m)[0],
                         ms=3,
                     )
             ax.set_title(title, fontsize=9)
+            ax.set_xlabel(axis_label(option), fontsize=7, labelpad=1)
             ax.tick_params(labelsize=7)
             ax.locator_params(axis="y", nbins=4)  # fewer tick labels: text is most of the cost
             if not numeric and option in spec.grid:
@@ -113,7 +124,8 @@ def write_plots(spec: StudySpec, rows: list[dict[str, Any]], out: Path) -> list[
                 ax.locator_params(axis="x", nbins=5)
         axes.flat[0].legend(fontsize=7)
         fig.suptitle(
-            f"Every metric against {option} (x axes; mean over seeds and the other options)"
+            f"Every metric against {option}: {option_label(option)[0]} "
+            "(mean over seeds and the other options)"
         )
         # Fixed margins: tight_layout would draw every one of the panels' ticks twice more.
         fig.subplots_adjust(left=0.04, right=0.99, bottom=0.07, top=0.92, wspace=0.3, hspace=0.6)
@@ -180,11 +192,12 @@ def _heat_map(
                 )
         ax.set_xticks(range(len(va)), va, rotation=30, fontsize=7)
         ax.set_yticks(range(len(vb)), vb, fontsize=7)
-        ax.set_xlabel(a)
-        ax.set_ylabel(b)
-        ax.set_title(m)
-    fig.subplots_adjust(left=0.08, right=0.88, bottom=0.22, top=0.85, wspace=0.35)
-    cax = fig.add_axes((0.9, 0.22, 0.015, 0.63))
+        ax.set_xlabel(axis_label(a))
+        ax.set_ylabel(axis_label(b))
+        ax.set_title(_method(m)[0])
+    # Room on the right for the colour bar and its two-line label (fixed margins, as above).
+    fig.subplots_adjust(left=0.08, right=0.82, bottom=0.22, top=0.85, wspace=0.35)
+    cax = fig.add_axes((0.84, 0.22, 0.015, 0.63))
     fig.colorbar(im, cax=cax, label="course RMSE of position,\nmean of x, y, z [mm]")
     fig.suptitle(f"Robustness map: {a} x {b}", x=0.45)
     name = f"map_{a}__{b}.png"

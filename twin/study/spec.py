@@ -61,6 +61,7 @@ __all__ = [
     "read_text",
     "names_file",
     "file_digest",
+    "option_label",
 ]
 
 MAX_RUNS = 100_000
@@ -222,6 +223,23 @@ def _study_options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action
             continue
         out[key] = action
     return out
+
+
+_LABEL_ENDS = (", in [", ", in (", ", [", " (", ", an integer", ": ", ", a multiple")
+"""Where an option's help stops naming the quantity and starts giving its range or notes."""
+
+
+@functools.cache
+def option_label(key: str) -> tuple[str, str]:
+    """A study option's (description, unit) for plot axes, from the command line's help: the
+    help up to its range or notes (``photogrammetry latency, exposure to controller [ms]``) and
+    the unit in its last brackets (``ms``; '' when the help names none)."""
+    action = _study_options(build_parser()).get(key)
+    text = (action.help or key) if action is not None else key
+    cut = min((i for i in (text.find(e) for e in _LABEL_ENDS) if i > 0), default=len(text))
+    text = text[:cut]
+    units = re.findall(r" \[([^\]]*)\]$", text)
+    return text, units[0] if units else ""
 
 
 def _as_text(key: str, value: Any) -> str:
