@@ -81,3 +81,16 @@ def apply_course_length(page: Any, seconds: float) -> None:
     field.press("Tab")
     page.get_by_role("button", name="Apply course length (resets the run)").click()
     page.get_by_text("Course length applied").first.wait_for(timeout=10_000)
+
+
+READY = r"ready(?: \([^)]*\))?: "
+"""The status's 'ready: ', with or without the news of why the last run went ('ready (method
+changed to PBLF-FF: the run was stopped, its plots and results cleared): ')."""
+
+
+def wait_status(page: Any, pattern: str, timeout: float = 120_000) -> None:
+    """Wait for the status line to start with pattern (a regex; a leading 'ready: ' also matches
+    the status with news, ``READY``)."""
+    if pattern.startswith("ready: "):
+        pattern = READY + pattern[len("ready: ") :]
+    page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)

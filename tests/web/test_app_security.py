@@ -16,7 +16,7 @@ import websockets.sync.client
 import websockets.typing
 
 from planner.courses import semicircle
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, READY, app_server, require_chromium
 from tests.web.test_origin_guard import SUBPROTOCOL
 
 pytestmark = pytest.mark.browser
@@ -181,7 +181,7 @@ def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[
         timeout=60_000,
     )
     page.get_by_role("button", name="Reset", exact=True).click()
-    page.get_by_text(re.compile(r"^status: ready: ")).wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"^status: " + READY)).wait_for(timeout=10_000)
     page.wait_for_timeout(1500)
     assert "long.csv" not in _status(page)
     assert page.get_by_text(re.compile(r"course: long\.csv")).count() == 0

@@ -20,8 +20,9 @@ TUNED = {"k_p1": 0.2456, "k_p2": 0.1634, "k_s1": 0.6096, "k_s2": 0.1778, "lam": 
 def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) -> None:
     """Upload gains.json: a notification names the file, its method and the verdicts on the
     page's timing, the k_s1 field shows 0.6096, the scenario line names the file; a file tuned for
-    PBLF-FF says the method in use differs; a PBLF run finishes; then k_s1 = 5: refused, k_s1
-    stays."""
+    PBLF-FF says the method in use differs; a PBLF run finishes; then k_s1 = 5: refused, and a
+    k_s1 typed but not applied gives way to the one in use; gains loaded during a run say the run
+    was stopped."""
     require_chromium()
     from playwright.sync_api import sync_playwright
 
@@ -69,11 +70,32 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page.get_by_role("option", name="as fast as possible", exact=True).click()
             page.get_by_role("button", name="Run", exact=True).click()
             page.get_by_text(re.compile(r"^status: finished")).first.wait_for(timeout=120_000)
+            # A gain typed but not applied, then a bad file: the fields show the gains in use.
+            k_s1.fill("0.9")
             uploads.nth(2).set_input_files(str(bad))
             page.get_by_text("Gains refused").first.wait_for(timeout=20_000)
             page.get_by_text(
-                re.compile(r"bad_gains.json, line 3, field gains.k_s1: 5 is not in \[0, 2\]")
+                re.compile(
+                    r"bad_gains.json, line 3, field gains.k_s1: 5 is not in \[0, 2\].*"
+                    r"the gains in use stay as they were, and the fields show them"
+                )
             ).first.wait_for(timeout=5_000)
             assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
+            # Gains loaded mid-run: the notification and the status say the run was stopped.
+            page.locator("input[value='as fast as possible']").first.click()
+            page.get_by_role("option", name="real time", exact=True).click()
+            page.get_by_role("button", name="Run", exact=True).click()
+            page.get_by_text(re.compile(r"^status: running")).first.wait_for(timeout=30_000)
+            uploads.nth(2).set_input_files(str(other))
+            page.get_by_text(
+                re.compile(
+                    r"^ff_gains\.json: the run in progress was stopped \(Run starts it again"
+                )
+            ).first.wait_for(timeout=20_000)
+            page.get_by_text(
+                re.compile(
+                    r"^status: ready \(gains loaded: the run was stopped, its plots and results cleared\): "
+                )
+            ).first.wait_for(timeout=10_000)
         finally:
             browser.close()

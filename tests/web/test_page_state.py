@@ -15,6 +15,7 @@ from tests.browser import (
     app_server,
     apply_course_length,
     require_chromium,
+    wait_status,
 )
 
 pytestmark = pytest.mark.browser
@@ -48,7 +49,7 @@ def _status(page: Any) -> str:
 
 
 def _wait_status(page: Any, pattern: str, timeout: float = 120_000) -> None:
-    page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)
+    wait_status(page, pattern, timeout)
 
 
 def _choose(page: Any, label: str, option: str) -> None:
@@ -76,7 +77,8 @@ def _refused(page: Any, field: str, value: str, button: str, notice: str, messag
 
 
 def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
-    """After a few seconds of a run, a new method resets it: plots empty, and the status says why."""
+    """After a few seconds of a run, a new method stops and resets it: plots empty, and the status
+    says why."""
     url, browser = twin
     page = _page(browser, url)
     page.get_by_role("button", name="Run", exact=True).click()
@@ -85,7 +87,8 @@ def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
     )
     _choose(page, "Method", "PBLF-FF")
     _wait_status(
-        page, r"ready: .*method changed to PBLF-FF: the last run's plots and results were cleared"
+        page,
+        r"ready \(method changed to PBLF-FF: the run was stopped, its plots and results cleared\): ",
     )
     assert "plotted samples: 0" in _status(page)
     _choose(page, "Method", "PBLF")

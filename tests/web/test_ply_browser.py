@@ -15,6 +15,7 @@ from tests.browser import (
     app_server,
     apply_course_length,
     require_chromium,
+    wait_status,
 )
 
 pytestmark = pytest.mark.browser
@@ -38,7 +39,7 @@ def page() -> Iterator[Any]:
 
 
 def _wait_status(page: Any, pattern: str, timeout: float = 180_000) -> None:
-    page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)
+    wait_status(page, pattern, timeout)
 
 
 def _choose(page: Any, label: str, option: str) -> None:

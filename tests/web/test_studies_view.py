@@ -14,7 +14,7 @@ from twin.study.results import read_results, write_results
 from twin.study.runs import METRIC_COLUMNS, failed_row
 from twin.study.spec import load_study, study_tasks
 from twin.study.store import ResultStore
-from twin.web.studies_view import StudiesView, study_markdown
+from twin.web.studies_view import StudiesView, plot_label, study_markdown
 
 
 def _results(tmp_path: Path) -> Path:
@@ -66,8 +66,10 @@ class _Handle:
 
     def __init__(self, value: Any = None) -> None:
         self.value, self.content, self.options, self.visible, self.image = value, "", (), True, None
+        self.callbacks: list[Any] = []
 
     def on_click(self, fn: Any) -> Any:
+        self.callbacks.append(fn)
         return fn
 
     on_update = on_click
@@ -90,6 +92,53 @@ def _view() -> tuple[StudiesView, list[tuple[str, str, bool]]]:
     said: list[tuple[str, str, bool]] = []
     view = StudiesView(_Gui(), lambda _c, title, body, red: said.append((title, body, red)))
     return view, said
+
+
+class _Event:
+    client = "page A"
+
+
+def test_the_plot_dropdown_says_what_each_plot_shows_and_shows_the_one_picked(
+    tmp_path: Path,
+) -> None:
+    """The dropdown lists each plot by what it shows (its file in brackets); picking one shows
+    that file."""
+    out = _results(tmp_path)
+    view, said = _view()
+    assert view.open_folder(str(out))
+    assert view.plot.options == (
+        "every metric against latency_ms (metrics_latency_ms.png)",
+        "every metric against calib_error (metrics_calib_error.png)",
+        "robustness map, latency_ms x calib_error (map_latency_ms__calib_error.png)",
+    )
+    assert view.plot.value == view.plot.options[0] and view.image.visible
+    first = view.image.image
+    view.plot.value = view.plot.options[2]
+    view.plot.callbacks[0](_Event())
+    assert view.image.visible and view.image.image.shape != first.shape
+    assert plot_label("other.png") == "other.png"
+    assert [t for t, _, _ in said] == ["Study opened"]
+
+
+def test_opening_a_study_tells_the_other_pages(tmp_path: Path) -> None:
+    """The Studies folder is shared: the other pages are told which folder it now shows."""
+    out = _results(tmp_path)
+    others: list[tuple[Any, str, str]] = []
+    view = StudiesView(
+        _Gui(),
+        lambda *_: None,
+        lambda client, title, body, _red: others.append((client, title, body)),
+    )
+    view.path.value = str(out)
+    view.open.callbacks[0](_Event())
+    assert others == [
+        (
+            "page A",
+            "Study opened on another page",
+            f"the Studies folder (shared by every page) now shows {out}",
+        )
+    ]
+    assert not view.open_folder(str(tmp_path / "nowhere"), "page A") and len(others) == 1
 
 
 def test_a_blank_path_a_file_and_a_missing_folder_each_get_their_own_message(

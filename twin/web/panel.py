@@ -71,8 +71,9 @@ LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all meth
 """Dropdown label of every method setting."""
 MAX_SHOWN = 300
 """Most characters of user-supplied text (names, messages quoting files) shown in the page."""
-STATUS_CHARS = 110
-"""The status line is cut to this many characters, so it stays one line at the panel's width."""
+STATUS_CHARS = 160
+"""The status line is cut to this many characters (at most four lines at the panel's width):
+room for 'ready', the reason of the last change and most of the course's description."""
 EDITED = "edited"
 """Gain preset dropdown entry for gains that match no preset."""
 CONFIRM_S = 15.0
@@ -438,7 +439,7 @@ class Panel:
             self.stop_plan = gui.add_button("Stop playing")
             self.findings = gui.add_markdown("")
         with gui.add_folder("Studies", expand_by_default=False):
-            self.studies = StudiesView(gui, self._notify)
+            self.studies = StudiesView(gui, self._notify, self._notify_others)
         with gui.add_folder("View", expand_by_default=False):
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True
@@ -565,34 +566,36 @@ class Panel:
             try:
                 text = f.content.decode("utf-8")
                 loaded = gains_from_text(text, name)
-            except UnicodeDecodeError as e:
-                self._notify(
-                    event.client,
-                    "Gains refused",
-                    f"{name}: not UTF-8 text (byte {e.start})",
-                    True,
+            except (UnicodeDecodeError, TwinError) as e:
+                why = (
+                    f"{name}: not UTF-8 text (byte {e.start})"
+                    if isinstance(e, UnicodeDecodeError)
+                    else str(e)
                 )
-                return
-            except TwinError as e:
+                with s.lock:
+                    g_in_use = s.settings.scenario.gains
+                self._show_gains(g_in_use)  # a gain typed but not applied is not in use either
                 self._notify(
                     event.client,
                     "Gains refused",
-                    f"{e}; the gains in use stay as they were",
+                    f"{why}; the gains in use stay as they were, and the fields show them",
                     error=True,
                 )
                 return
             finally:
                 del f
             g = loaded.gains
+            stopped = s.running  # the new gains stop a run in progress
             with s.lock:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
                 in_use = s.settings.method
             self._gains_file = (name, g)
-            self._show_settings(s.settings.scenario)
-            checked = self._update_stability()
+            checked = self._show_settings(s.settings.scenario)
             s.post("settings", "gains loaded")
             self._close_note(event.client, "Run")  # a warning about the gains replaced
-            self._notify(event.client, *self._gains_loaded_words(name, loaded, in_use, checked))
+            self._notify(
+                event.client, *self._gains_loaded_words(name, loaded, in_use, checked, stopped)
+            )
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:
@@ -945,8 +948,9 @@ class Panel:
             f"arm error {sc.arm_error_mm:g} mm; noise x{sc.noise_scale:g}; dropout {sc.dropout:g}"
         )
 
-    def _show_settings(self, sc: Scenario) -> None:
-        """Put the scenario's values back into the error, tow and gain fields."""
+    def _show_settings(self, sc: Scenario) -> Verdicts | None:
+        """Put the scenario's values back into the error, tow and gain fields; the gains' delay
+        check (``_update_stability``)."""
         self._show_tow(sc)
         self._syncing = True
         try:
@@ -963,12 +967,21 @@ class Panel:
                 h.value = getattr(t, field).tau_s * 1e3
             self.dropout.value = sc.dropout
             self.course_length.value = sc.duration_s or 0.0
-            for name, h in self.gain_fields.items():
-                h.value = getattr(sc.gains, name)
-            _set(self.gain_preset, preset_name(sc.gains) or EDITED)
         finally:
             self._syncing = False
-        self._update_stability()
+        return self._show_gains(sc.gains)
+
+    def _show_gains(self, g: Gains) -> Verdicts | None:
+        """Put gains g into the gain fields and the preset dropdown (a typed, unapplied gain
+        goes); their delay check (``_update_stability``)."""
+        self._syncing = True
+        try:
+            for name, h in self.gain_fields.items():
+                h.value = getattr(g, name)
+            _set(self.gain_preset, preset_name(g) or EDITED)
+        finally:
+            self._syncing = False
+        return self._update_stability()
 
     def _refuse(
         self,
@@ -1007,17 +1020,32 @@ class Panel:
                 self._notes[(c.client_id, topic)] = handle
             _take_down(old)
 
+    def _notify_others(
+        self, client: viser.ClientHandle, title: str, body: str, error: bool = False
+    ) -> None:
+        """``_notify`` on every page but client's (news of a change that one page made)."""
+        for c in self.server.get_clients().values():
+            if c.client_id != client.client_id:
+                self._notify(c, title, body, error)
+
     def _gains_loaded_words(
-        self, name: str, loaded: LoadedGains, in_use: str, checked: Verdicts | None
+        self,
+        name: str,
+        loaded: LoadedGains,
+        in_use: str,
+        checked: Verdicts | None,
+        stopped: bool = False,
     ) -> tuple[str, str, bool]:
         """The notification for a loaded gains file (title, plain-text body, whether red): the
-        file, the method it was tuned for against the one in use, the delay check on the
-        scenario's timing (``checked``, the method in use first), the gains its base preset
-        filled in."""
+        file, whether a run in progress was stopped, the method it was tuned for against the one
+        in use, the delay check on the scenario's timing (``checked``, the method in use first),
+        the gains its base preset filled in."""
         g = loaded.gains
         tuned = loaded.document.get("method")
         label = LABELS[in_use]
         parts = [f"{name}:"]
+        if stopped:
+            parts.append("the run in progress was stopped (Run starts it again with these gains);")
         one = in_use in METHODS  # else every method runs (Compare)
         if isinstance(tuned, str):
             same = tuned == in_use or not one

@@ -386,14 +386,20 @@ class Session:
             # A new scenario, method or gains: stop, rebuild the loops (the course stays).
             # Reset also cancels a course being planned: the loaded course stays.
             had_run = bool(self.samples) and any(self.samples.values())
+            was_running = self.running
             self.running = False
             if cmd == "reset":
                 self._cancel_planning()
             if self.planning is None:
-                self._reset()
-                if had_run and self.loops:
-                    why = arg or "reset"
-                    self.status += f" ({why}: the last run's plots and results were cleared)"
+                news = ""
+                if had_run:
+                    cleared = (
+                        "the run was stopped, its plots and results cleared"
+                        if was_running
+                        else "the last run's plots and results were cleared"
+                    )
+                    news = f"{arg or 'reset'}: {cleared}"
+                self._reset(news)
         elif cmd == "trajectory":
             self.running = False
             self._load(arg, self.planned.mandrel if self.planned else None)
@@ -469,7 +475,9 @@ class Session:
         """Courses of the ply that runs (1: a single course)."""
         return 1 + len(self.ply_planned)
 
-    def _reset(self) -> None:
+    def _reset(self, news: str = "") -> None:
+        """Fresh loops on the loaded course; the status says 'ready', with ``news`` (why the
+        last run went) right after it: the line is cut at the panel's ``STATUS_CHARS``."""
         self._close_loops()
         self.samples = {}
         self.finished = False
@@ -488,7 +496,8 @@ class Session:
             self._built = (st.scenario, st.method)
         if self._build_course(0):
             ply = f" (a ply of {self.n_courses} courses)" if self.n_courses > 1 else ""
-            self.status = f"ready: {self.planned.description}{self._cut_note()}{ply}"
+            ready = f"ready ({news})" if news else "ready"
+            self.status = f"{ready}: {self.planned.description}{self._cut_note()}{ply}"
 
     def _cut_note(self) -> str:
         """' (cut after T s of its D s)' when the scenario's course length cuts the course."""

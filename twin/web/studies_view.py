@@ -24,7 +24,7 @@ from twin.study.plots import position_rmse
 from twin.study.results import read_results
 from twin.web.plain_text import one_line, plain
 
-__all__ = ["StudiesView", "study_markdown"]
+__all__ = ["StudiesView", "study_markdown", "plot_label"]
 
 _EMPTY = (
     "No study open. Run one from a terminal, e.g. "
@@ -36,6 +36,17 @@ _PLOT_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
 
 Notify = Callable[[Any, str, str, bool], None]
 """notify(client, title, body, error)."""
+
+
+def plot_label(name: str) -> str:
+    """What a study's plot shows, for the Plot dropdown (its file name in brackets)."""
+    m = re.fullmatch(r"metrics_(.+)\.png", name)
+    if m:
+        return f"every metric against {m[1]} ({name})"
+    m = re.fullmatch(r"map_(.+?)__(.+)\.png", name)
+    if m:
+        return f"robustness map, {m[1]} x {m[2]} ({name})"
+    return name
 
 
 def _float(text: str) -> float:
@@ -106,11 +117,17 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
 class StudiesView:
     """The folder's widgets and what they do (built inside the panel's Studies folder)."""
 
-    def __init__(self, gui: Any, notify: Notify) -> None:
+    def __init__(self, gui: Any, notify: Notify, notify_others: Notify | None = None) -> None:
+        """notify_others(client, ...): tell every page but that client (the view is shared)."""
         self._notify = notify
+        self._notify_others = notify_others
         self._folder: Path | None = None
+        self._plot_files: dict[str, str] = {}  # dropdown label -> file name
         self.path = gui.add_text(
-            "Results folder", "", hint="a study's --out folder, on the machine serving this page"
+            "Results folder",
+            "",
+            hint="a study's --out folder, on the machine serving this page; then click Open "
+            "the study (Enter does not open it)",
         )
         self.open = gui.add_button("Open the study")
         self.summary = gui.add_markdown(_EMPTY)
@@ -123,7 +140,8 @@ class StudiesView:
 
         @self.plot.on_update
         def _(event: Any) -> None:
-            self.show_plot(str(self.plot.value), getattr(event, "client", None))
+            label = str(self.plot.value)
+            self.show_plot(self._plot_files.get(label, label), getattr(event, "client", None))
 
     def open_folder(self, text: str, client: Any = None) -> bool:
         """Open a results folder; a clear notification if it is not one (what was open stays)."""
@@ -168,15 +186,23 @@ class StudiesView:
         plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
         self._folder = folder
         self.summary.content = f"Folder: {plain(str(folder), 160)}\n\n" + study_markdown(doc, rows)
-        self.plot.options = tuple(plots) or (_NO_PLOT,)
+        self._plot_files = {plot_label(p): p for p in plots}
+        self.plot.options = tuple(self._plot_files) or (_NO_PLOT,)
         first = plots[0] if plots else _NO_PLOT
-        self.plot.value = first
+        self.plot.value = plot_label(first) if plots else _NO_PLOT
         trouble = self._show(first)
         opened = f"{len(rows)} result row(s), {len(plots)} plot(s)"
         if trouble:  # one notification: a second on the same subject would replace it
             self._notify(client, "Study opened, its plot not shown", f"{opened}; {trouble}", True)
         else:
             self._notify(client, "Study opened", opened, False)
+        if self._notify_others is not None and client is not None:
+            self._notify_others(
+                client,
+                "Study opened on another page",
+                f"the Studies folder (shared by every page) now shows {one_line(str(folder), 120)}",
+                False,
+            )
         return True
 
     def show_plot(self, name: str, client: Any = None) -> None:
