@@ -134,18 +134,22 @@ def _leg_failure(robot: ParallelRobot, p_p: ArrayLike, P: Vec, ratio: Vec) -> No
 
 def _residual_and_jacobian(robot: ParallelRobot, C: Vec, T_pb_pe: Vec) -> tuple[Vec, Vec]:
     """Loop residuals f (6,) [m^2] and their Jacobian (6, 6) w.r.t. the platform twist [v; w]."""
-    Rd = robot.platform_points_pe @ T_pb_pe[:3, :3].T
-    P = Rd + T_pb_pe[:3, 3]
-    r = P - C
-    f = 0.5 * (np.einsum("ij,ij->i", r, r) - robot.rod_m**2)
-    # [r_i, (R d_i) x r_i] written into J directly: np.cross and np.hstack cost more than the
+    J = np.empty((6, 6))
+    return _residual_into(robot, C, T_pb_pe[:3, :3], T_pb_pe[:3, 3], J), J
+
+
+def _residual_into(robot: ParallelRobot, C: Vec, R: Vec, t: Vec, J: Vec) -> Vec:
+    """The loop residuals f (6,) [m^2] at the platform pose (R, t); their Jacobian w.r.t. the
+    platform twist [v; w] is written into J (6, 6): rows [r_i, (R d_i) x r_i]."""
+    Rd = robot.platform_points_pe @ R.T
+    r = Rd + t - C
+    # The cross products written into J directly: np.cross and np.hstack cost more than the
     # arithmetic in this hot loop.
-    J = np.empty((len(r), 6))
     J[:, :3] = r
     J[:, 3] = Rd[:, 1] * r[:, 2] - Rd[:, 2] * r[:, 1]
     J[:, 4] = Rd[:, 2] * r[:, 0] - Rd[:, 0] * r[:, 2]
     J[:, 5] = Rd[:, 0] * r[:, 1] - Rd[:, 1] * r[:, 0]
-    return f, J
+    return 0.5 * (np.einsum("ij,ij->i", r, r) - robot.rod_m**2)
 
 
 def rss_fk(
@@ -166,13 +170,16 @@ def rss_fk(
     T = (
         T_from_pose([0.0, 0.0, robot.home_height_m, 0.0, 0.0, 0.0])
         if T_guess_pb_pe is None
-        else np.array(T_guess_pb_pe, dtype=float)
+        else np.asarray(T_guess_pb_pe, dtype=float)
     )
+    R, t = T[:3, :3], T[:3, 3]
+    J = np.empty((6, 6))
+    rod = robot.rod_m
     for _ in range(max_iter):
-        f, J = _residual_and_jacobian(robot, Cq, T)
+        f = _residual_into(robot, Cq, R, t, J)
         # f_i = (|r|^2 - l^2)/2 ~ l * (|r| - l): divide by rod length to compare with tol in metres.
-        if float(np.max(np.abs(f))) / robot.rod_m < tol_m:
-            return T
+        if float(abs(f).max()) / rod < tol_m:
+            return se3(R, t)
         try:
             dx = solve(J, -f)
         except np.linalg.LinAlgError:
@@ -180,16 +187,18 @@ def rss_fk(
                 f"6-RSS forward kinematics: loop Jacobian singular at crank angles "
                 f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg"
             ) from None
-        if not np.isfinite(dx).all():
+        d = dx.tolist()
+        step = math.sqrt(sum(v * v for v in d))  # |dx|
+        if not math.isfinite(step):
             raise SingularityError("6-RSS forward kinematics: non-finite Newton step (singular)")
-        step = math.sqrt(float(dx @ dx))  # |dx|, the same dot np.linalg.norm takes
         if step > 0.05:  # keep Newton in its basin: at most 5 cm / 0.05 rad per iteration
-            dx *= 0.05 / step
-        T = se3(rotvec_to_R(dx[3:]) @ T[:3, :3], T[:3, 3] + dx[:3])
+            d = [v * (0.05 / step) for v in d]
+        R = rotvec_to_R(d[3:]) @ R
+        t = t + d[:3]
         # Newton converges quadratically: after a step below 1e-7 the residual is ~1e-14 m, far
         # below tol_m, so the check of one more iteration can be skipped.
         if step < 1e-7 and tol_m >= 1e-12:
-            return T
+            return se3(R, t)
     raise WorkspaceError(
         "6-RSS forward kinematics did not converge for crank angles "
         f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg (no assembly near the "

@@ -93,16 +93,20 @@ def zyx_from_rot(R: ArrayLike) -> tuple[float, float, float]:
     At the gimbal lock (|beta| = pi/2) alpha is set to 0 and gamma carries the whole rotation
     about the vertical, so the returned angles still rebuild R.
     """
-    m = np.asarray(R, dtype=float)
-    s_beta = -m[2, 0]
+    return _zyx_from_rows(np.asarray(R, dtype=float).tolist())
+
+
+def _zyx_from_rows(m: list[list[float]]) -> tuple[float, float, float]:
+    """``zyx_from_rot`` of a rotation's rows as Python floats (the first three entries of each)."""
+    s_beta = -m[2][0]
     s_beta = 1.0 if s_beta > 1.0 else (-1.0 if s_beta < -1.0 else s_beta)
     beta = math.asin(s_beta)
     if abs(s_beta) < 1.0 - 1e-12:
-        gamma = math.atan2(m[1, 0], m[0, 0])
-        alpha = math.atan2(m[2, 1], m[2, 2])
+        gamma = math.atan2(m[1][0], m[0][0])
+        alpha = math.atan2(m[2][1], m[2][2])
     else:
         alpha = 0.0
-        gamma = math.atan2(-m[0, 1], m[1, 1])
+        gamma = math.atan2(-m[0][1], m[1][1])
     return gamma, beta, alpha
 
 
@@ -126,15 +130,15 @@ def se3_inv(T: ArrayLike) -> Mat:
 
 def T_from_pose(pose: ArrayLike) -> Mat:
     """(4, 4) from a pose vector [x, y, z, gamma, beta, alpha] in [m, rad]."""
-    v = np.asarray(pose, dtype=float)
-    return se3(rot_zyx(v[3], v[4], v[5]), v[:3])
+    x, y, z, g, b, a = np.asarray(pose, dtype=float).reshape(6).tolist()
+    return se3(rot_zyx(g, b, a), (x, y, z))
 
 
 def pose_from_T(T: ArrayLike) -> Mat:
     """Pose vector [x, y, z, gamma, beta, alpha] in [m, rad] of a (4, 4) transform: (6,)."""
-    m = np.asarray(T, dtype=float)
-    g, b, a = zyx_from_rot(m[:3, :3])
-    return np.array([m[0, 3], m[1, 3], m[2, 3], g, b, a])
+    m = np.asarray(T, dtype=float).tolist()
+    g, b, a = _zyx_from_rows(m)
+    return np.array([m[0][3], m[1][3], m[2][3], g, b, a])
 
 
 def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> Mat:
@@ -156,14 +160,26 @@ def skew(w: ArrayLike) -> Mat:
 
 
 def rotvec_to_R(w: ArrayLike) -> Mat:
-    """Rodrigues: rotation (3, 3) of the rotation vector w [rad] (axis times angle)."""
-    v = np.asarray(w, dtype=float).reshape(3)
-    th = math.sqrt(float(v @ v))
-    K = skew(v)
+    """Rodrigues: rotation (3, 3) of the rotation vector w [rad] (axis times angle).
+
+    I + a K + b K^2 with K = [w]x and K^2 = w w^T - |w|^2 I, entry by entry in scalar arithmetic
+    (the matrix expression costs ten numpy calls; the control path turns a rotation vector into
+    a matrix some ten times per sample)."""
+    x, y, z = np.asarray(w, dtype=float).reshape(3).tolist()
+    th = math.sqrt(x * x + y * y + z * z)
     if th < 1e-9:
         # Second-order series keeps the result orthonormal to rounding for tiny angles.
-        return _I3 + K + 0.5 * K @ K
-    return _I3 + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * K @ K
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th**2
+    xy, xz, yz = b * (x * y), b * (x * z), b * (y * z)
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), xy - a * z, xz + a * y],
+            [xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x],
+            [xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
 
 
 def R_to_rotvec(R: ArrayLike) -> Mat:
