@@ -13,6 +13,7 @@ import pytest
 
 from twin.control.gains_file import load_gains_file
 from twin.study import tune as tune_mod
+from twin.study.machine import computed_on
 from twin.study.spec import StudyError
 from twin.study.store import ResultStore
 from twin.study.tune import TuneError, load_tune, run_tune, tune_from_text
@@ -49,7 +50,8 @@ def tuned(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_rejected_trials_never_run_and_the_best_is_written(tuned: Path) -> None:
     """Every rejected trial has a reason and no run stored; gains.json holds the best complete
-    trial's gains, which the stability check accepts, and loads as a gains file."""
+    trial's gains, which the stability check accepts, names the machine its runs were computed on,
+    and loads as a gains file."""
     out = tuned / "out"
     trials = _trials(out)
     done = [t for t in trials if t["state"] == "complete"]
@@ -60,6 +62,8 @@ def test_rejected_trials_never_run_and_the_best_is_written(tuned: Path) -> None:
     best = min(done, key=lambda t: float(t["value"]))
     assert doc["objective"]["value"] == float(best["value"])
     assert doc["stability"]["stable"] and doc["seeds"] == [2]
+    # The machine that computed the best trial's runs, counted as study.json counts a study's.
+    assert doc["computed_on"] == {computed_on(): doc["points"] * len(doc["seeds"])}
     g = load_gains_file(out / "gains.json").gains
     assert g.k_s1 == float(best["k_s1"]) and g.lam == float(best["lam"])
     assert (out / "objective.png").is_file()

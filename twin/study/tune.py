@@ -37,6 +37,7 @@ import signal
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -604,6 +605,10 @@ def _write_outputs(
     gains = _gains_of(spec, base_gains, best.params)
     ok, reason, check = trial_verdict(spec, tasks, gains)
     label, direction, _ = OBJECTIVES[spec.objective]
+    # Which machines computed the best trial's runs (as a study's study.json says of its runs).
+    store = ResultStore(out / "runs")
+    rows = [store.get(scenario_key(replace(t.scenario, gains=gains))) or {} for t in tasks]
+    machines = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
     doc = {
         "schema": 1,
         "kind": "afp-twin gains",
@@ -633,6 +638,7 @@ def _write_outputs(
         "tune_file": str(spec.study.path),
         "tune_text": spec.study.text,
         "plots": plots,
+        "computed_on": dict(sorted(machines.items())),
     }
     (out / "gains.json").write_text(json.dumps(doc, indent=1))
     return float(best.value), gains
