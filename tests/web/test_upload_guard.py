@@ -82,6 +82,26 @@ def test_an_upload_under_the_cap_arrives_and_is_let_go(page: tuple[_Page, Any]) 
     assert p.button.value.content == b"" and p.server.gui._current_file_upload_states == {}
 
 
+def test_a_page_opened_after_an_upload_does_not_replay_its_progress(
+    page: tuple[_Page, Any],
+) -> None:
+    """viser keeps every upload's acknowledgements for pages that connect later, which showed
+    'Uploading undefined ... File uploaded successfully': a new page now gets none of them."""
+    p, tab = page
+    _upload(p, tab, "again.bin", 1000)
+    time.sleep(0.5)  # the uploading page has received the last acknowledgement
+    later = tab.context.browser.new_page()
+    try:
+        later.goto(f"http://127.0.0.1:{p.server.get_port()}")
+        later.get_by_text("Upload here").wait_for(timeout=60_000)
+        later.wait_for_timeout(2000)
+        assert later.get_by_text("Uploading").count() == 0
+        buffered = p.guard._buffer.message_from_id.values()
+        assert not [m for m in buffered if type(m).__name__ == "FileTransferPartAck"]
+    finally:
+        later.close()
+
+
 def test_a_changed_viser_fails_loudly() -> None:
     """Without the internals it relies on, the guard refuses to start instead of doing nothing."""
 
