@@ -47,12 +47,10 @@ __all__ = [
 ]
 
 Mat = NDArray[np.float64]
-_I3 = np.eye(3)
-_I3.flags.writeable = False
-"""The 3 x 3 identity, made once: np.eye costs more than the arithmetic of the small helpers."""
 _I4 = np.eye(4)
 _I4.flags.writeable = False
-"""The 4 x 4 identity; ``_I4.copy()`` starts a transform."""
+"""The 4 x 4 identity, made once (np.eye costs more than the arithmetic of the small helpers);
+``_I4.copy()`` starts a transform."""
 
 
 def rot_x(a: float) -> Mat:
