@@ -96,6 +96,50 @@ def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
     page.close()
 
 
+def _red_pixels(page: Any) -> int:
+    """Pixels of the relative position plot drawn in its x curve's red (uPlot draws on a canvas)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    canvas = page.locator("xpath=//*[text()='relative position error [mm]']/following::canvas[1]")
+    img = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 150) & (g < 90) & (b < 90)).sum())
+
+
+def _reset(page: Any) -> None:
+    page.get_by_role("button", name="Reset", exact=True).click()
+    _wait_status(page, "ready: ")
+
+
+def _run_until_plotted(page: Any) -> None:
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.wait_for_function(
+        "() => /plotted samples: ([6-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
+    )
+    page.wait_for_timeout(500)  # the page draws the data it has
+
+
+def test_the_plots_draw_again_after_a_reset(twin: tuple[str, Any]) -> None:
+    """A reset empties the plots, and the next run draws its curves again (they stayed blank on
+    every page after the first reset, while the status counted the plotted samples)."""
+    url, browser = twin
+    page = _page(browser, url)
+    _reset(page)
+    _run_until_plotted(page)
+    first = _red_pixels(page)
+    _reset(page)
+    page.wait_for_timeout(1000)
+    cleared = _red_pixels(page)
+    _run_until_plotted(page)
+    again = _red_pixels(page)
+    _reset(page)
+    assert first > 4 * cleared and again > 4 * cleared, (first, cleared, again)
+    page.close()
+
+
 def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str, Any]) -> None:
     """10 mm of arm error and 25 ms of latency (not a 10 ms step) are refused by name, not clamped."""
     url, browser = twin

@@ -1143,9 +1143,11 @@ class Panel:
             self.plot_cmp.data = (t, *cols)
         elif self._had_plots:  # a reset, a new course or new settings: no stale curves
             self._had_plots = False
+            # Back to the one-sample data the plots start with: uPlot given zero-length data
+            # never draws again (its scales stay empty), so every later run showed blank plots.
             for plot in (self.plot_pos, self.plot_drop, self.plot_ang, self.plot_leader):
-                plot.data = tuple(np.zeros(0) for _ in plot.data)
-            self.plot_cmp.data = tuple(np.zeros(0) for _ in self.plot_cmp.data)
+                plot.data = tuple(np.zeros(1) for _ in plot.data)
+            self.plot_cmp.data = tuple(np.zeros(1) for _ in self.plot_cmp.data)
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
