@@ -82,24 +82,31 @@ def test_an_upload_under_the_cap_arrives_and_is_let_go(page: tuple[_Page, Any]) 
     assert p.button.value.content == b"" and p.server.gui._current_file_upload_states == {}
 
 
-def test_a_page_opened_after_an_upload_does_not_replay_its_progress(
-    page: tuple[_Page, Any],
-) -> None:
-    """viser keeps every upload's acknowledgements for pages that connect later, which showed
-    'Uploading undefined ... File uploaded successfully': a new page now gets none of them."""
+def test_only_the_uploading_page_sees_the_upload_s_progress(page: tuple[_Page, Any]) -> None:
+    """viser broadcast every upload's acknowledgements and kept them for later pages, which all
+    showed 'Uploading undefined ... File uploaded successfully': now the uploading page alone
+    sees its progress; a page open meanwhile and a page opened after it see nothing of it."""
     p, tab = page
-    _upload(p, tab, "again.bin", 1000)
-    time.sleep(0.5)  # the uploading page has received the last acknowledgement
-    later = tab.context.browser.new_page()
+    url = f"http://127.0.0.1:{p.server.get_port()}"
+    other = tab.context.browser.new_page()
+    later = None
     try:
-        later.goto(f"http://127.0.0.1:{p.server.get_port()}")
+        other.goto(url)
+        other.get_by_text("Upload here").wait_for(timeout=60_000)
+        _upload(p, tab, "again.bin", 1000)
+        tab.get_by_text("File uploaded successfully").first.wait_for(timeout=10_000)
+        later = tab.context.browser.new_page()
+        later.goto(url)
         later.get_by_text("Upload here").wait_for(timeout=60_000)
         later.wait_for_timeout(2000)
+        assert other.get_by_text("Uploading").count() == 0
         assert later.get_by_text("Uploading").count() == 0
-        buffered = p.guard._buffer.message_from_id.values()
+        buffered = p.server._websock_server.get_message_buffer().message_from_id.values()
         assert not [m for m in buffered if type(m).__name__ == "FileTransferPartAck"]
     finally:
-        later.close()
+        other.close()
+        if later is not None:
+            later.close()
 
 
 def test_a_changed_viser_fails_loudly() -> None:

@@ -16,12 +16,13 @@ part is ever held; the client's progress notification is closed with a final ack
 and the refusal callback tells the user. ``take(button)`` hands over an accepted file and resets
 the button's stored value, so the bytes live only as long as the caller keeps them.
 
-viser also broadcasts each upload's acknowledgements (``FileTransferPartAck``) to every page and
-keeps them in the server's message buffer, so every page opened later replays them and shows
-"Uploading undefined (...) File uploaded successfully" for an upload it never made. Before a new
-page's messages start (the websocket interface's ``on_client_connect`` runs first), the guard
-drops the acknowledgements of finished uploads that every connected page has already received
-(the buffer's consumption cursors say which).
+viser also broadcasts each upload's progress acknowledgements (``FileTransferPartAck``) to every
+page and keeps them in the server's message buffer, so every other page, and every page opened
+later, showed "Uploading undefined (...) File uploaded successfully" for an upload it never made.
+The guard sends them to the uploading page only: it wraps the websocket interface's
+``queue_message`` (viser's part handler looks it up at each call) and hands an acknowledgement to
+the connection of the transfer's owner (``client_id`` in viser's transfer state), or drops it when
+that page is gone.
 
 All of it touches viser internals; the constructor checks that they are there and raises
 ``UploadGuardError`` otherwise, so a changed viser fails at start-up instead of leaving uploads
@@ -68,22 +69,16 @@ class UploadGuard:
     def __init__(self, server: viser.ViserServer) -> None:
         states = getattr(server.gui, "_current_file_upload_states", None)
         ws = getattr(server, "_websock_server", None)
-        get_buffer = getattr(ws, "get_message_buffer", None)
-        buffer = get_buffer() if callable(get_buffer) else None
         if (
             not isinstance(states, dict)
             or not callable(getattr(ws, "register_handler", None))
-            or not callable(getattr(ws, "on_client_connect", None))
-            or not isinstance(getattr(buffer, "generator_cursors", None), dict)
-            or not isinstance(getattr(buffer, "message_from_id", None), dict)
-            or not callable(getattr(buffer, "pop_message_locked", None))
+            or not callable(getattr(ws, "queue_message", None))
         ):
             raise UploadGuardError(
                 "viser's upload internals changed (GuiApi._current_file_upload_states, "
-                "ViserServer._websock_server.register_handler or its message buffer's cursors "
-                "are missing); update twin/web/upload_guard.py for this viser version"
+                "ViserServer._websock_server.register_handler or queue_message is missing); "
+                "update twin/web/upload_guard.py for this viser version"
             )
-        self._buffer: Any = buffer
         self._server = server
         self._states: dict[str, Any] = states
         self._caps: dict[str, _Cap] = {}
@@ -91,30 +86,20 @@ class UploadGuard:
         self.refused = 0
         """Uploads refused so far."""
         ws.register_handler(FileTransferStartUpload, self._on_start)  # type: ignore[union-attr]
-        # The websocket interface's own connect callbacks run before the new connection's
-        # messages start (viser's on_client_connect fires only after its first camera message).
-        ws.on_client_connect(self._on_connect)  # type: ignore[union-attr]
+        self._broadcast = ws.queue_message  # type: ignore[union-attr]
+        ws.queue_message = self._queue_message  # type: ignore[union-attr]
 
-    def _on_connect(self, _connection: Any) -> None:
-        self._forget_finished_acks()
-
-    def _forget_finished_acks(self) -> int:
-        """Drop the buffered acknowledgements of finished uploads that every connected page has
-        received (a page connecting now would replay them as a stray 'Uploading undefined'
-        notification); the number dropped."""
-        buf = self._buffer
-        with buf.buffer_lock:
-            floor = min(buf.generator_cursors.values(), default=None)
-            done = [
-                i
-                for i, m in buf.message_from_id.items()
-                if isinstance(m, FileTransferPartAck)
-                and m.transfer_uuid not in self._states
-                and (floor is None or i <= floor)
-            ]
-            for i in done:
-                buf.pop_message_locked(i)
-        return len(done)
+    def _queue_message(self, message: Any) -> None:
+        """The websocket interface's queue_message, with upload acknowledgements sent only to
+        the page that uploads (or dropped when it is gone) instead of to every page."""
+        if not isinstance(message, FileTransferPartAck):
+            self._broadcast(message)
+            return
+        state = self._states.get(message.transfer_uuid)
+        owner = state.get("client_id") if isinstance(state, dict) else None
+        client = None if owner is None else self._server.get_clients().get(owner)
+        if client is not None:
+            client._websock_connection.queue_message(message)
 
     def cap(
         self,
