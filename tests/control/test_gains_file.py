@@ -38,6 +38,7 @@ def test_a_byte_order_mark_is_not_an_error() -> None:
         ('{"base": ["sim"], "gains": {}}', "base ['sim'] is not a preset"),
         ('{"method": "nonsense", "gains": {}}', "method 'nonsense' is not a method; use one of"),
         ('{"method": 3, "gains": {}}', "method 3 is not a method"),
+        ('{"kind": "afp-twin study", "gains": {}}', "kind 'afp-twin study' is not a gains file's"),
         ('{"gains": ' + "[" * 100_000 + "]" * 100_000 + "}", "nested too deeply"),
     ],
 )

@@ -72,6 +72,11 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page.get_by_text(re.compile(r"^status: finished")).first.wait_for(timeout=120_000)
             # A gain typed but not applied, then a bad file: the fields show the gains in use.
             k_s1.fill("0.9")
+            k_s1.press("Tab")
+            # The stability text judges the typed gains and says they are not in use yet.
+            page.get_by_text(re.compile(r"^The gains typed, not applied yet")).first.wait_for(
+                timeout=10_000
+            )
             uploads.nth(2).set_input_files(str(bad))
             page.get_by_text("Gains refused").first.wait_for(timeout=20_000)
             page.get_by_text(

@@ -101,15 +101,14 @@ class _Event:
 def test_the_plot_dropdown_says_what_each_plot_shows_and_shows_the_one_picked(
     tmp_path: Path,
 ) -> None:
-    """The dropdown lists each plot by what it shows (its file in brackets); picking one shows
-    that file."""
+    """The dropdown lists each plot by what it shows; picking one shows that file."""
     out = _results(tmp_path)
     view, said = _view()
     assert view.open_folder(str(out))
     assert view.plot.options == (
-        "every metric against latency_ms (metrics_latency_ms.png)",
-        "every metric against calib_error (metrics_calib_error.png)",
-        "robustness map, latency_ms x calib_error (map_latency_ms__calib_error.png)",
+        "all metrics vs latency_ms",
+        "all metrics vs calib_error",
+        "map latency_ms x calib_error",
     )
     assert view.plot.value == view.plot.options[0] and view.image.visible
     first = view.image.image

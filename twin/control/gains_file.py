@@ -2,7 +2,8 @@
 
 The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields) to numbers; the
 gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none); its
-``method``, when given, must name a method (the one the gains were tuned for). Anything else in
+``method``, when given, must name a method (the one the gains were tuned for), and its ``kind``,
+when given, must be ``afp-twin gains`` (another kind of JSON file is refused). Anything else in
 it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here.
 Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and column (or
 the field) and the fix; a file over 1 MiB is refused before it is parsed.
@@ -21,10 +22,19 @@ from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names
 from twin.control.registry import METHOD_KEYS
 from twin.model.errors import ScenarioError, shown
 
-__all__ = ["LoadedGains", "gains_from_text", "load_gains_file", "gains_option", "MAX_GAINS_BYTES"]
+__all__ = [
+    "LoadedGains",
+    "gains_from_text",
+    "load_gains_file",
+    "gains_option",
+    "MAX_GAINS_BYTES",
+    "GAINS_KIND",
+]
 
 MAX_GAINS_BYTES = 1 << 20
 """Largest gains file accepted [bytes]."""
+GAINS_KIND = "afp-twin gains"
+"""A gains file's ``kind`` when it has one (a tuning writes it)."""
 
 
 class LoadedGains(NamedTuple):
@@ -62,6 +72,13 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
             "",
             'a gains file is a JSON object with "gains": {"k_s1": 0.3, ...} '
             "(python app.py --tune writes one)",
+        )
+    kind = doc.get("kind", GAINS_KIND)
+    if kind != GAINS_KIND:
+        raise fail(
+            _line_of_key(text, "kind"),
+            f"kind {shown(kind)} is not a gains file's; a gains file has kind "
+            f'"{GAINS_KIND}" or none',
         )
     base = doc.get("base", "sim")
     if not isinstance(base, str) or base not in GAIN_PRESETS:

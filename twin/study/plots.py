@@ -190,8 +190,8 @@ def _heat_map(
                     fontsize=7,
                     color="k" if bright else "w",
                 )
-        ax.set_xticks(range(len(va)), va, rotation=30, fontsize=7)
-        ax.set_yticks(range(len(vb)), vb, fontsize=7)
+        ax.set_xticks(range(len(va)), va, rotation=30, fontsize=8)
+        ax.set_yticks(range(len(vb)), vb, fontsize=8)
         ax.set_xlabel(axis_label(a))
         ax.set_ylabel(axis_label(b))
         ax.set_title(_method(m)[0])

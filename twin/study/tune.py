@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from twin.control.gains import GAIN_RANGE, Gains, gain_names
+from twin.control.gains_file import GAINS_KIND
 from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
@@ -611,7 +612,7 @@ def _write_outputs(
     machines = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
     doc = {
         "schema": 1,
-        "kind": "afp-twin gains",
+        "kind": GAINS_KIND,
         "method": spec.method,
         "gains": gains.as_dict(),
         "objective": {

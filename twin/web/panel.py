@@ -71,6 +71,9 @@ LABELS = {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all meth
 """Dropdown label of every method setting."""
 MAX_SHOWN = 300
 """Most characters of user-supplied text (names, messages quoting files) shown in the page."""
+GAINS_NOTE_CHARS = 700
+"""A loaded gains file's notification is cut here (its file name at 80 characters): room for the
+four methods' verdicts, the gains filled from a preset and the nine values."""
 STATUS_CHARS = 160
 """The status line is cut to this many characters (at most four lines at the panel's width):
 room for 'ready', the reason of the last change and most of the course's description."""
@@ -593,9 +596,8 @@ class Panel:
             checked = self._show_settings(s.settings.scenario)
             s.post("settings", "gains loaded")
             self._close_note(event.client, "Run")  # a warning about the gains replaced
-            self._notify(
-                event.client, *self._gains_loaded_words(name, loaded, in_use, checked, stopped)
-            )
+            title, body, red = self._gains_loaded_words(name, loaded, in_use, checked, stopped)
+            self._notify(event.client, title, body, red, max_len=GAINS_NOTE_CHARS)
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:
@@ -793,6 +795,11 @@ class Panel:
                 why = self._field_message(e) if isinstance(e, ScenarioError) else str(e)
                 self._refuse(event.client, "Timing", why, "the fields show the timing")
                 return
+            self._syncing = True
+            try:
+                _set(self.timing_profile, t.name)  # 'custom' once a figure differs
+            finally:
+                self._syncing = False
             self._update_stability()
             s.post("settings", "timing applied")
             self._notify(
@@ -1000,7 +1007,12 @@ class Panel:
         )
 
     def _notify(
-        self, client: viser.ClientHandle | None, title: str, body: str, error: bool = False
+        self,
+        client: viser.ClientHandle | None,
+        title: str,
+        body: str,
+        error: bool = False,
+        max_len: int = MAX_SHOWN,
     ) -> None:
         """Show a notification on one page (all pages if None). It replaces the page's previous
         notification on the same subject (the title's first word: Trajectory, Mandrel, Course,
@@ -1011,7 +1023,7 @@ class Panel:
         for c in targets:
             handle = c.add_notification(
                 one_line(title, MAX_SHOWN),
-                one_line(body, MAX_SHOWN),
+                one_line(body, max_len),
                 color="red" if error else "green",
                 auto_close_seconds=30.0 if error else 6.0,
             )
@@ -1043,7 +1055,7 @@ class Panel:
         g = loaded.gains
         tuned = loaded.document.get("method")
         label = LABELS[in_use]
-        parts = [f"{name}:"]
+        parts = [f"{one_line(name, 80)}:"]
         if stopped:
             parts.append("the run in progress was stopped (Run starts it again with these gains);")
         one = in_use in METHODS  # else every method runs (Compare)
@@ -1108,6 +1120,9 @@ class Panel:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return None
         text = stability_words(stability_at_home(self.cell, g))
+        sc = self.session.settings.scenario if self.session is not None else None
+        if sc is not None and g != sc.gains:
+            text = "**The gains typed, not applied yet** (Apply gains uses them): " + text
         checked = self._timing_verdicts(g)
         if checked is not None:
             words, verdicts = checked

@@ -375,13 +375,16 @@ class Session:
                 self.status = f"paused at t = {self.sim_time:.2f} s"
         elif cmd == "step":
             self.running = False
+            cleared = ""
             if self.finished or not self.loops or self._previewed:
+                if self.finished:
+                    cleared = " (a new run: the finished run's plots and results were cleared)"
                 self._reset()
             if self.loops:
                 self._step_all()
                 if self.finished:
                     self._finish()
-                self.status = f"stepped to t = {self.sim_time:.2f} s"
+                self.status = f"stepped to t = {self.sim_time:.2f} s{cleared}"
         elif cmd in ("reset", "settings"):
             # A new scenario, method or gains: stop, rebuild the loops (the course stays).
             # Reset also cancels a course being planned: the loaded course stays.

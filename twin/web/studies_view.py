@@ -39,13 +39,13 @@ Notify = Callable[[Any, str, str, bool], None]
 
 
 def plot_label(name: str) -> str:
-    """What a study's plot shows, for the Plot dropdown (its file name in brackets)."""
+    """What a study's plot shows, short enough for the Plot dropdown."""
     m = re.fullmatch(r"metrics_(.+)\.png", name)
     if m:
-        return f"every metric against {m[1]} ({name})"
+        return f"all metrics vs {m[1]}"
     m = re.fullmatch(r"map_(.+?)__(.+)\.png", name)
     if m:
-        return f"robustness map, {m[1]} x {m[2]} ({name})"
+        return f"map {m[1]} x {m[2]}"
     return name
 
 
