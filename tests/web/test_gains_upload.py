@@ -38,10 +38,20 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page = browser.new_page(viewport={"width": 1200, "height": 900})
             page.goto(url)
             page.get_by_text(re.compile(r"^status: ready")).first.wait_for(timeout=120_000)
+            second = browser.new_page(viewport={"width": 1200, "height": 900})
+            second.goto(url)
+            second.get_by_text(re.compile(r"^status: ready")).first.wait_for(timeout=120_000)
             page.get_by_text("Gains", exact=True).first.click()
             uploads = page.locator("input[type=file]")
             uploads.nth(2).set_input_files(str(good))
             page.get_by_text(re.compile("^Gains loaded")).first.wait_for(timeout=20_000)
+            # The other page is told (the gain fields are shared) and shows no upload progress.
+            second.get_by_text("Gains loaded on another page").first.wait_for(timeout=20_000)
+            second.get_by_text("gains.json: the gain fields show its gains").first.wait_for(
+                timeout=5_000
+            )
+            assert second.get_by_text("Uploading").count() == 0
+            second.close()
             # The file, its method, and the delay check on the page's timing, in plain words.
             page.get_by_text(
                 re.compile(

@@ -153,9 +153,12 @@ def test_a_blank_path_a_file_and_a_missing_folder_each_get_their_own_message(
     assert not view.open_folder(str(out / "results.csv"))
     assert not view.open_folder(str(tmp_path / "nowhere"))
     assert [t for t, _, red in said] == ["Study opened"] + ["Study not opened"] * 3
-    assert said[1][1] == "give a results folder (a study's --out DIR)"
-    assert said[2][1] == f"{out / 'results.csv'} is a file; give the folder that holds it ({out})"
-    assert said[3][1].endswith("nowhere does not exist on the machine serving this page")
+    kept = f"; {out} stays open"
+    assert said[1][1] == "give a results folder (a study's --out DIR)" + kept
+    assert said[2][1] == (
+        f"{out / 'results.csv'} is a file; give the folder that holds it ({out})" + kept
+    )
+    assert said[3][1].endswith("nowhere does not exist on the machine serving this page" + kept)
     assert view.summary.content == summary and "Folder: " in summary
 
 

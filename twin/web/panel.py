@@ -142,8 +142,9 @@ def _key(label: str) -> str:
 
 
 def _range_label(rng: NumberRange) -> str:
-    lo, hi = rng.text().split("[", 1)[-1].split("]")[0].split(", ")
-    return f"{lo}-{hi}"
+    """The range as a field's label shows it, '[0, 0.95]' or '(0, 100]' (the label has the unit)."""
+    body = rng.text().split("in ", 1)[1]
+    return body[: body.rindex("]") + 1]
 
 
 def _number(gui: Any, label: str, value: float, rng: NumberRange, step: float) -> Any:
@@ -351,10 +352,10 @@ class Panel:
         with gui.add_folder("Injected errors", expand_by_default=False):
             c = np.asarray(defaults.calib_error_mm_deg, dtype=float)
             self.calib_t = gui.add_vector3(
-                "Base error dx, dy, dz [mm], each -500-500", c[:3], step=0.5
+                "Base error dx, dy, dz [mm], each in [-500, 500]", c[:3], step=0.5
             )
             self.calib_r = gui.add_vector3(
-                "Base error rx, ry, rz [deg], each -30-30", c[3:], step=0.05
+                "Base error rx, ry, rz [deg], each in [-30, 30]", c[3:], step=0.05
             )
             self.arm_err = _number(
                 gui,
@@ -598,6 +599,9 @@ class Panel:
             self._close_note(event.client, "Run")  # a warning about the gains replaced
             title, body, red = self._gains_loaded_words(name, loaded, in_use, checked, stopped)
             self._notify(event.client, title, body, red, max_len=GAINS_NOTE_CHARS)
+            self._tell_others(
+                event.client, "Gains", f"{one_line(name, 80)}: the gain fields show its gains"
+            )
 
         @self.traj_upload.on_upload
         def _(event: Any) -> None:
@@ -610,6 +614,7 @@ class Panel:
             finally:
                 del f  # the upload's bytes go now, whatever happens
             s.post("trajectory", traj)
+            self._tell_others(event.client, "Trajectory", f"{traj.name}: planning it")
             self._notify(
                 event.client,
                 "Trajectory loaded",
@@ -630,6 +635,7 @@ class Panel:
             finally:
                 del f
             s.post("mandrel", lm.mandrel)
+            self._tell_others(event.client, "Mandrel", f"{lm.mandrel.name}: mounting it")
             ld = s.latest.planned
             kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
             self._notify(
@@ -659,6 +665,7 @@ class Panel:
                 self._notify(event.client, "Course not cut", str(e), error=True)
                 return
             s.post("trajectory", traj)
+            self._tell_others(event.client, "Trajectory", f"{traj.name}: planning it")
             self._notify(
                 event.client, "Course cut", f"{traj.name}: {traj.duration:.1f} s; planning..."
             )
@@ -1039,6 +1046,11 @@ class Panel:
         for c in self.server.get_clients().values():
             if c.client_id != client.client_id:
                 self._notify(c, title, body, error)
+
+    def _tell_others(self, client: viser.ClientHandle | None, what: str, body: str) -> None:
+        """Tell the other pages that client's page loaded a file (the panel is shared)."""
+        if client is not None:
+            self._notify_others(client, f"{what} loaded on another page", body)
 
     def _gains_loaded_words(
         self,

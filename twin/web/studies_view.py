@@ -143,12 +143,15 @@ class StudiesView:
             label = str(self.plot.value)
             self.show_plot(self._plot_files.get(label, label), getattr(event, "client", None))
 
+    def _not_opened(self, client: Any, why: str) -> None:
+        """The refusal's notification; the study open before stays and is named."""
+        kept = f"; {one_line(str(self._folder), 120)} stays open" if self._folder else ""
+        self._notify(client, "Study not opened", why + kept, True)
+
     def open_folder(self, text: str, client: Any = None) -> bool:
         """Open a results folder; a clear notification if it is not one (what was open stays)."""
         if not text.strip():
-            self._notify(
-                client, "Study not opened", "give a results folder (a study's --out DIR)", True
-            )
+            self._not_opened(client, "give a results folder (a study's --out DIR)")
             return False
         folder = Path(text.strip()).expanduser().absolute()
         problem = ""
@@ -159,29 +162,20 @@ class StudiesView:
         elif not folder.exists():
             problem = "does not exist on the machine serving this page"
         if problem:
-            self._notify(
-                client, "Study not opened", f"{one_line(str(folder), 120)} {problem}", True
-            )
+            self._not_opened(client, f"{one_line(str(folder), 120)} {problem}")
             return False
         try:
             doc, rows = read_results(folder)
         except FileNotFoundError as e:
             name = Path(str(e.filename)).name if e.filename else "study.json"
-            self._notify(
+            self._not_opened(
                 client,
-                "Study not opened",
                 f"{one_line(str(folder), 120)} has no {name}: give the --out folder of "
                 "`python app.py --study FILE.toml --out DIR`",
-                True,
             )
             return False
         except (OSError, ValueError) as e:
-            self._notify(
-                client,
-                "Study not opened",
-                f"{one_line(str(folder), 120)}: {one_line(str(e), 240)}",
-                True,
-            )
+            self._not_opened(client, f"{one_line(str(folder), 120)}: {one_line(str(e), 240)}")
             return False
         plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
         self._folder = folder
