@@ -46,7 +46,7 @@ def test_the_summary_gives_each_methods_mean_and_worst(tmp_path: Path) -> None:
     assert "| PBLF | 4 |" in text and "| PBLF-FF | 4 |" in text
     pblf = next(ln for ln in text.splitlines() if ln.startswith("| PBLF |"))
     # 5 x (1.0, 1.2, 1.4, 1.6): mean 6.5, worst 8 at point 3, named by its swept values.
-    assert "| 6.5 | 8 | 3 (latency\\_ms 30\\, calib\\_error 12\\,0\\,0) |" in pblf
+    assert "| 6.50 | 8.00 | 3 (latency\\_ms 30\\, calib\\_error 12\\,0\\,0) |" in pblf
     assert "results.csv holds" not in text
 
 

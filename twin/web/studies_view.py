@@ -108,7 +108,7 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
         if vals:
             worst = max(vals)
             mean = float(np.mean([v for v, _ in vals]))
-            lines.append(f"| {label} | {len(ok)} | {mean:.3g} | {worst[0]:.3g} | {worst[1]} |")
+            lines.append(f"| {label} | {len(ok)} | {mean:#.3g} | {worst[0]:#.3g} | {worst[1]} |")
         else:
             lines.append(f"| {label} | 0 | - | - | - |")
     return "\n".join(lines)
