@@ -169,10 +169,12 @@ def _time_plot(
     aspect: float = 1.6,
     y_range: tuple[float, float] | None = None,
     cursor: bool = False,
+    y_ticks: tuple[float, ...] | None = None,
 ) -> viser.GuiUplotHandle:
     """A uPlot of series (label, colour) against simulated time [s] (not clock time); with
     cursor, one more series that repeats the first and marks one sample of it with a dot
-    (``_cursor``). No series may hold NaN: uPlot then draws nothing at all."""
+    (``_cursor``); y_ticks: the y axis' tick values when uPlot's own would not do. No series may
+    hold NaN: uPlot then draws nothing at all."""
     n = len(series) + (1 if cursor else 0)
     empty = tuple(np.zeros(1) for _ in range(n + 1))
     extra = (_cursor(0),) if cursor else ()
@@ -188,6 +190,7 @@ def _time_plot(
         ),
         title=title,
         scales=scales,
+        axes=None if y_ticks is None else (uplot.Axis(), uplot.Axis(splits=y_ticks)),
         aspect=aspect,
         padding=(18, 14, 6, 6),
     )
@@ -277,6 +280,7 @@ class Panel:
                 [("platform", "#000000"), ("head", "#9467bd")],
                 aspect=4.0,
                 y_range=(-0.05, 1.05),
+                y_ticks=(0.0, 1.0),  # too short a plot for uPlot's own ticks to reach 1
             )
             self.plot_ang = _time_plot(
                 gui,
