@@ -1279,8 +1279,8 @@ class Panel:
         preset = f"{sc.preset}: " if sc.preset else ""
         return (
             f"Scenario: {preset}{err}{'; ' + ', '.join(extra) if extra else ''}; gains {gains}; "
-            f"{LABELS[snap.method]}; course {course} (Injected errors, Gains and Course and "
-            "mandrel change it)."
+            f"{LABELS[snap.method]}; course {course}. To change it, use the folders Injected "
+            "errors, Timing, Gains, and Course and mandrel."
         )
 
     def _show_cursor(self, snap: PanelSnapshot) -> None:
