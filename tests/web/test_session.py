@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 from twin.model.cell import nominal_cell
 from twin.run import Scenario, prepare_scenario, run_methods, summarize
@@ -46,39 +47,38 @@ def test_run_pause_step_play_and_reset() -> None:
         s.stop()
 
 
-def test_a_step_after_the_end_says_the_finished_run_was_cleared() -> None:
-    """Step on a finished run starts a new one, and the status says the old results went."""
-    sc = Scenario.from_preset("paper-sim", duration_s=0.3, settle_s=0.0, hold_s=1.0)
-    settings = Settings(scenario=sc, method="pblf", speed="as fast as possible")
+@contextmanager
+def _finished(sc: Scenario, method: str) -> Iterator[Session]:
+    """A session that has run sc with method to the end, as fast as possible; stopped after."""
+    settings = Settings(scenario=sc, method=method, speed="as fast as possible")
     s = Session(nominal_cell(), lambda snap: None, lambda snap: None, settings)
     s.start()
     try:
         assert _wait(lambda: s.status.startswith("ready"), 120)
         s.post("run")
         assert _wait(lambda: s.summary is not None, 120)
+        yield s
+    finally:
+        s.stop()
+
+
+def test_a_step_after_the_end_says_the_finished_run_was_cleared() -> None:
+    """Step on a finished run starts a new one, and the status says the old results went."""
+    sc = Scenario.from_preset("paper-sim", duration_s=0.3, settle_s=0.0, hold_s=1.0)
+    with _finished(sc, "pblf") as s:
         s.post("step")
         assert _wait(lambda: s.status.startswith("stepped"))
         assert s.status.endswith(
             " s (a new run: the finished run's plots and results were cleared)"
         ), s.status
         assert s.summary is None and len(s.samples["pblf"]) == 1
-    finally:
-        s.stop()
 
 
 def test_the_page_and_the_command_line_give_the_same_numbers() -> None:
     """A run through the web session and the same scenario headless report identical metrics."""
     sc = Scenario.from_preset("paper-sim", duration_s=1.5, settle_s=0.5, hold_s=1.0, seed=4)
-    settings = Settings(scenario=sc, method="pblf_ff", speed="as fast as possible")
-    s = Session(nominal_cell(), lambda snap: None, lambda snap: None, settings)
-    s.start()
-    try:
-        assert _wait(lambda: s.status.startswith("ready"), 120)
-        s.post("run")
-        assert _wait(lambda: s.summary is not None, 120)
+    with _finished(sc, "pblf_ff") as s:
         web = s.summary
-    finally:
-        s.stop()
     assert web is not None
     prep = prepare_scenario(sc)
     cli = summarize(prep, run_methods(prep, ("pblf_ff",), parallel=False))

@@ -15,10 +15,13 @@ from __future__ import annotations
 import ctypes
 import functools
 import platform
+from collections import Counter
+from collections.abc import Iterable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import Any
 
-__all__ = ["computed_on", "blas_core"]
+__all__ = ["computed_on", "blas_core", "machine_counts"]
 
 _PACKAGES = ("afp-twin", "numpy", "scipy", "pybullet", "filterpy")
 """The packages whose versions enter a run's numbers."""
@@ -88,3 +91,10 @@ def computed_on() -> str:
         f"{platform.machine()} {_cpu_model()}; OpenBLAS {blas_core()}; numpy SIMD {_simd()}; "
         f"Python {platform.python_version()}, {_versions()}"
     )
+
+
+def machine_counts(rows: Iterable[dict[str, Any]]) -> dict[str, int]:
+    """Stored runs per ``computed_on`` line, sorted by line (rows stored without one, by an older
+    version, are not counted): what study.json and a tuning's gains.json record."""
+    counts = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
+    return dict(sorted(counts.items()))

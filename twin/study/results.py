@@ -13,10 +13,10 @@ import csv
 import json
 import math
 import re
-from collections import Counter
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from twin.study.machine import machine_counts
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
 
@@ -102,8 +102,7 @@ def write_results(
             w.writerow([_cell(r.get(c, math.nan)) for c in cols])
     tmp.replace(out / "results.csv")
     failed = sum(1 for r in rows if r.get("status") != "ok")
-    machines = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
-    computed_on = dict(sorted(machines.items()))
+    computed_on = machine_counts(rows)
     from twin.study.plots import write_plots
 
     plots = write_plots(spec, rows, out)

@@ -37,7 +37,6 @@ import signal
 import sys
 import threading
 import time
-from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -51,6 +50,7 @@ from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.run.loop_stability import method_stability
+from twin.study.machine import machine_counts
 from twin.study.spec import (
     RunTask,
     StudySpec,
@@ -609,7 +609,6 @@ def _write_outputs(
     # Which machines computed the best trial's runs (as a study's study.json says of its runs).
     store = ResultStore(out / "runs")
     rows = [store.get(scenario_key(replace(t.scenario, gains=gains))) or {} for t in tasks]
-    machines = Counter(m for r in rows if isinstance(m := r.get("computed_on"), str))
     doc = {
         "schema": 1,
         "kind": GAINS_KIND,
@@ -639,7 +638,7 @@ def _write_outputs(
         "tune_file": str(spec.study.path),
         "tune_text": spec.study.text,
         "plots": plots,
-        "computed_on": dict(sorted(machines.items())),
+        "computed_on": machine_counts(rows),
     }
     (out / "gains.json").write_text(json.dumps(doc, indent=1))
     return float(best.value), gains
