@@ -10,15 +10,19 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from twin.model.errors import TwinError
 
 
-def build_twin(host: str, port: int, allow_origin: Sequence[str] = ()) -> tuple[Any, Any]:
+def build_twin(
+    host: str, port: int, allow_origin: Sequence[str] = (), studies_root: Path | None = None
+) -> tuple[Any, Any]:
     """The viser server, scene, panel and simulation session of the web twin (started).
 
-    allow_origin: host names or origins accepted besides the bound address (design.md §14).
+    allow_origin: host names or origins accepted besides the bound address (design.md §14);
+    studies_root: the folder the page opens study results from (default: the working folder).
     """
     # Imported here, not at the top: --help and bad options answer without loading viser.
     import viser
@@ -43,7 +47,7 @@ def build_twin(host: str, port: int, allow_origin: Sequence[str] = ()) -> tuple[
     server.initial_camera.up = (0.0, 0.0, 1.0)
     settings = Settings()
     scene = CellScene(server, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)
-    panel = Panel(server, cell, scene, settings.scenario)
+    panel = Panel(server, cell, scene, settings.scenario, studies_root)
     session = Session(cell, panel.on_scene, panel.on_panel, settings)
     panel.bind(session)
     session.start()
@@ -51,7 +55,11 @@ def build_twin(host: str, port: int, allow_origin: Sequence[str] = ()) -> tuple[
 
 
 def serve(
-    host: str, port: int, allow_origin: Sequence[str] = (), stop: threading.Event | None = None
+    host: str,
+    port: int,
+    allow_origin: Sequence[str] = (),
+    stop: threading.Event | None = None,
+    studies_root: Path | None = None,
 ) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set)."""
     log = logging.getLogger("twin")
@@ -60,7 +68,7 @@ def serve(
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
-    server, session = build_twin(host, port, allow_origin)
+    server, session = build_twin(host, port, allow_origin, studies_root)
     print(f"AFP twin serving at http://{host}:{server.get_port()}", flush=True)
     stop = stop or threading.Event()
     try:
@@ -73,7 +81,7 @@ def serve(
         server.stop()
 
 
-WEB_OPTIONS = frozenset({"host", "port", "allow_origin"})
+WEB_OPTIONS = frozenset({"host", "port", "allow_origin", "studies_root"})
 """The options of the web twin itself; any other on its command line would be ignored, so it is
 refused."""
 
@@ -86,6 +94,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.study or args.tune or args.headless:
+        web = options_set(args, parser, sorted(WEB_OPTIONS))
+        if web:
+            mode = "--study" if args.study else "--tune" if args.tune else "--headless"
+            print(
+                f"error: {', '.join(web)}: options of the web twin, with nothing to do in a "
+                f"{mode} run; leave them out (or leave out {mode} to serve the page)",
+                file=sys.stderr,
+            )
+            return 2
     if args.study or args.tune:
         from twin.study.cli import main as study_main
         from twin.study.cli import tune_main
@@ -96,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     beside = options_set(args, parser, [k for k in vars(args) if k not in WEB_OPTIONS])
     if beside:
         print(
-            f"error: {', '.join(beside)}: the web twin takes only --host, --port and "
-            "--allow-origin; the page sets its scenario in its own folders (these options are "
+            f"error: {', '.join(beside)}: the web twin takes only --host, --port, "
+            "--allow-origin and --studies-root; the page sets its scenario in its own folders (these options are "
             "for a headless run, with --headless --out DIR, or a study file's [base])",
             file=sys.stderr,
         )
@@ -109,8 +127,18 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"error: --allow-origin: {e}", file=sys.stderr)
         return 2
+    root = None
+    if args.studies_root is not None:
+        root = Path(args.studies_root).expanduser()
+        if not root.is_dir():
+            print(
+                f"error: --studies-root: {args.studies_root} is not a folder on this machine; "
+                "give the folder that holds the studies' results folders",
+                file=sys.stderr,
+            )
+            return 2
     try:
-        serve(args.host, args.port, args.allow_origin)
+        serve(args.host, args.port, args.allow_origin, studies_root=root)
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -14,3 +14,15 @@ def test_run_options_without_headless_are_refused_not_ignored() -> None:
 def test_an_output_folder_without_headless_is_refused() -> None:
     r = run_app("--out", "somewhere")
     assert_one_error_line(r, "--out: the web twin takes only")
+
+
+def test_web_options_in_a_headless_run_are_refused_not_ignored() -> None:
+    r = run_app("--headless", "--out", "somewhere", "--host", "0.0.0.0")
+    assert_one_error_line(
+        r, "--host: options of the web twin, with nothing to do in a --headless run"
+    )
+
+
+def test_a_studies_root_that_is_not_a_folder_is_refused() -> None:
+    r = run_app("--studies-root", "/no/such/folder", "--port", "0")
+    assert_one_error_line(r, "--studies-root: /no/such/folder is not a folder on this machine")

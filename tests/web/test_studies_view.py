@@ -88,9 +88,11 @@ class _Gui:
     add_markdown = add_image = add_button
 
 
-def _view() -> tuple[StudiesView, list[tuple[str, str, bool]]]:
+def _view(root: Path) -> tuple[StudiesView, list[tuple[str, str, bool]]]:
     said: list[tuple[str, str, bool]] = []
-    view = StudiesView(_Gui(), lambda _c, title, body, red: said.append((title, body, red)))
+    view = StudiesView(
+        _Gui(), lambda _c, title, body, red: said.append((title, body, red)), root=root
+    )
     return view, said
 
 
@@ -103,7 +105,7 @@ def test_the_plot_dropdown_says_what_each_plot_shows_and_shows_the_one_picked(
 ) -> None:
     """The dropdown lists each plot by what it shows; picking one shows that file."""
     out = _results(tmp_path)
-    view, said = _view()
+    view, said = _view(tmp_path)
     assert view.open_folder(str(out))
     assert view.plot.options == (
         "all metrics vs latency_ms",
@@ -127,6 +129,7 @@ def test_opening_a_study_tells_the_other_pages(tmp_path: Path) -> None:
         _Gui(),
         lambda *_: None,
         lambda client, title, body, _red: others.append((client, title, body)),
+        root=tmp_path,
     )
     view.path.value = str(out)
     view.open.callbacks[0](_Event())
@@ -146,7 +149,7 @@ def test_a_blank_path_a_file_and_a_missing_folder_each_get_their_own_message(
     """Blank: give a folder; a file: the folder that holds it; missing: does not exist; and the
     study opened before stays."""
     out = _results(tmp_path)
-    view, said = _view()
+    view, said = _view(tmp_path)
     assert view.open_folder(str(out))
     summary = view.summary.content
     assert not view.open_folder("   ")
@@ -169,7 +172,7 @@ def test_a_first_plot_that_cannot_be_shown_is_said_in_the_opening_notification(
     and the reason, instead of a blank image under a green 'Study opened'."""
     out = _results(tmp_path)
     first = read_results(out)[0]["plots"][0]
-    view, said = _view()
+    view, said = _view(tmp_path)
     (out / first).write_bytes(b"not a png")
     assert view.open_folder(str(out))
     (out / first).unlink()
@@ -180,6 +183,35 @@ def test_a_first_plot_that_cannot_be_shown_is_said_in_the_opening_notification(
     assert view.image.visible is False
 
 
+def test_nothing_outside_the_studies_root_is_opened_or_looked_at(tmp_path: Path) -> None:
+    """Outside the root (absolute, through '..' or a link), a folder that exists and one that
+    does not get the same refusal, which names the root and --studies-root; a relative path
+    starts at the root."""
+    root, elsewhere = tmp_path / "root", tmp_path / "elsewhere"
+    root.mkdir()
+    elsewhere.mkdir()
+    out, outside = _results(root), _results(elsewhere)
+    (root / "link").symlink_to(outside)
+    view, said = _view(root)
+    assert view.open_folder(out.name)  # relative: under the root
+    for text in (
+        str(outside),
+        str(tmp_path / "nowhere"),
+        "../elsewhere/out",
+        "link",
+        "/etc/passwd",
+    ):
+        assert not view.open_folder(text)
+        assert said[-1] == (
+            "Study not opened",
+            f"{text} is outside {root}, the folder this twin opens studies from; move the "
+            f"results there, or start the twin with --studies-root DIR; {out} stays open",
+            True,
+        )
+    assert [t for t, _, _ in said].count("Study opened") == 1
+    assert "root\\/out" in view.summary.content.split("\n")[0]  # the open study stays shown
+
+
 @pytest.mark.browser
 def test_a_study_opens_on_the_page_and_a_wrong_folder_is_refused(tmp_path: Path) -> None:
     """Give the folder, Open: the summary and the first plot appear; then a folder without a
@@ -188,7 +220,7 @@ def test_a_study_opens_on_the_page_and_a_wrong_folder_is_refused(tmp_path: Path)
     from playwright.sync_api import sync_playwright
 
     out = _results(tmp_path)
-    with app_server() as (url, _proc), sync_playwright() as p:
+    with app_server("--studies-root", str(tmp_path)) as (url, _proc), sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
             page = browser.new_page(viewport={"width": 1200, "height": 900})

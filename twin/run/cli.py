@@ -145,6 +145,12 @@ def build_parser() -> argparse.ArgumentParser:
         "by default only the bound address is served (repeatable)",
     )
     p.add_argument(
+        "--studies-root",
+        metavar="DIR",
+        help="the page's Studies folder opens results folders only under this folder, and says "
+        "nothing about paths outside it (default: the folder the twin is started in)",
+    )
+    p.add_argument(
         "--headless", action="store_true", help="run without the UI, write a report to --out, exit"
     )
     p.add_argument("--out", help="output folder of a headless run, a study or a tuning")

@@ -77,6 +77,7 @@ _NOT_STUDY_OPTIONS = frozenset(
         "host",
         "port",
         "allow_origin",
+        "studies_root",
         "workers",
         "scheduler",
         "dashboard",

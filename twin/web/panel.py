@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -237,9 +238,16 @@ class Panel:
     """All GUI elements of the twin, and the two publish hooks the session calls."""
 
     def __init__(
-        self, server: viser.ViserServer, cell: Cell, scene: CellScene, defaults: Scenario
+        self,
+        server: viser.ViserServer,
+        cell: Cell,
+        scene: CellScene,
+        defaults: Scenario,
+        studies_root: Path | None = None,
     ) -> None:
-        """defaults: the scenario the session starts with (the widgets show its values)."""
+        """defaults: the scenario the session starts with (the widgets show its values);
+        studies_root: the folder the Studies folder opens results from (default: the working
+        folder)."""
         self.server = server
         self.cell = cell
         self.scene = scene
@@ -447,7 +455,7 @@ class Panel:
             self.stop_plan = gui.add_button("Stop playing")
             self.findings = gui.add_markdown("")
         with gui.add_folder("Studies", expand_by_default=False):
-            self.studies = StudiesView(gui, self._notify, self._notify_others)
+            self.studies = StudiesView(gui, self._notify, self._notify_others, studies_root)
         with gui.add_folder("View", expand_by_default=False):
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True

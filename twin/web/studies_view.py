@@ -29,7 +29,7 @@ __all__ = ["StudiesView", "study_markdown", "plot_label"]
 _EMPTY = (
     "No study open. Run one from a terminal, e.g. "
     "`python app.py --study examples/robustness_study.toml --out study_out`, then give its "
-    "folder here (a path on the machine that serves this page)."
+    "folder here ({root})."
 )
 _NO_PLOT = "(no plot)"
 _PLOT_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
@@ -117,20 +117,30 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
 class StudiesView:
     """The folder's widgets and what they do (built inside the panel's Studies folder)."""
 
-    def __init__(self, gui: Any, notify: Notify, notify_others: Notify | None = None) -> None:
-        """notify_others(client, ...): tell every page but that client (the view is shared)."""
+    def __init__(
+        self,
+        gui: Any,
+        notify: Notify,
+        notify_others: Notify | None = None,
+        root: Path | None = None,
+    ) -> None:
+        """notify_others(client, ...): tell every page but that client (the view is shared);
+        root: the folder whose results folders may be opened (app.py's ``--studies-root``; by
+        default the working folder). Nothing outside it is opened, or even looked at."""
         self._notify = notify
         self._notify_others = notify_others
+        self.root = (root or Path.cwd()).expanduser().resolve()
         self._folder: Path | None = None
         self._plot_files: dict[str, str] = {}  # dropdown label -> file name
+        where = f"under {one_line(str(self.root), 120)} on the machine serving this page"
         self.path = gui.add_text(
             "Results folder",
             "",
-            hint="a study's --out folder, on the machine serving this page; then click Open "
-            "the study (Enter does not open it)",
+            hint=f"a study's --out folder, {where} (a relative path starts there); then click "
+            "Open the study (Enter does not open it)",
         )
         self.open = gui.add_button("Open the study")
-        self.summary = gui.add_markdown(_EMPTY)
+        self.summary = gui.add_markdown(_EMPTY.format(root=plain(where, 200)))
         self.plot = gui.add_dropdown("Plot", (_NO_PLOT,), initial_value=_NO_PLOT)
         self.image = gui.add_image(np.zeros((2, 2, 3), np.uint8), format="png", visible=False)
 
@@ -153,7 +163,17 @@ class StudiesView:
         if not text.strip():
             self._not_opened(client, "give a results folder (a study's --out DIR)")
             return False
-        folder = Path(text.strip()).expanduser().absolute()
+        folder = (self.root / Path(text.strip()).expanduser()).resolve()
+        if not folder.is_relative_to(self.root):
+            # Refused before any look at the path: the page learns nothing about what lies
+            # outside the root (whether it exists, is a file, holds a study).
+            self._not_opened(
+                client,
+                f"{one_line(text.strip(), 120)} is outside {one_line(str(self.root), 120)}, the "
+                "folder this twin opens studies from; move the results there, or start the twin "
+                "with --studies-root DIR",
+            )
+            return False
         problem = ""
         if folder.is_file():
             problem = (
