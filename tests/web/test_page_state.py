@@ -141,29 +141,39 @@ def test_the_plots_draw_again_after_a_reset(twin: tuple[str, Any]) -> None:
 
 
 def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str, Any]) -> None:
-    """10 mm of arm error and 25 ms of latency (not a 10 ms step) are refused by name, not clamped."""
+    """10 mm of arm error with a dropout of 2, and 25 ms of latency (not a 10 ms step) with -10 ms
+    of transport, and two gains out of range, are refused by name, every bad field named, not
+    clamped."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Injected errors")
+    box = _field(page, "Dropout probability [-]")
+    box.fill("2")
+    box.press("Tab")
     _refused(
         page,
         "Arm kinematic error [mm]",
         "10",
         "Apply errors (resets the run)",
         "Errors refused",
-        r"Arm kinematic error must be in \[0, 5\] mm, got 10\.0",
+        r"Arm kinematic error must be in \[0, 5\] mm, got 10\.0; Dropout probability must be "
+        r"in \[0, 0\.95\], got 2\.0; nothing was applied",
     )
     page.wait_for_function(
         "() => [...document.querySelectorAll('input')].some(i => i.value === '0')", timeout=10_000
     )
     _open(page, "Timing")
+    box = _field(page, "Transport delay [ms]")
+    box.fill("-10")
+    box.press("Tab")
     _refused(
         page,
         "Measurement latency [ms]",
         "25",
         "Apply timing (resets the run)",
         "Timing refused",
-        r"Measurement latency must be a multiple of the 10 ms physics step, got 25",
+        r"Measurement latency must be a multiple of the 10 ms physics step, got 25; Transport "
+        r"delay must be ",
     )
     page.wait_for_function(
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '25')",
@@ -180,6 +190,18 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
     _choose(page, "Profile", "cell")
     page.get_by_role("button", name="Apply timing (resets the run)").click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)
+    _open(page, "Gains")
+    box = _field(page, "k_s1 [-]")
+    box.fill("5")
+    box.press("Tab")
+    _refused(
+        page,
+        "k_s2 [-]",
+        "-1",
+        "Apply gains (resets the run)",
+        "Gains refused",
+        r"k_s1 must be in \[0, 2\], got 5\.0; k_s2 must be in \[0, 2\], got -1\.0; nothing",
+    )
     page.close()
 
 

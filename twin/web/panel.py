@@ -12,10 +12,11 @@ fields go back to the values in use: the page never shows a setting that is not 
 from __future__ import annotations
 
 import contextlib
+import functools
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -232,6 +233,20 @@ def _take_down(note: viser.NotificationHandle | None) -> None:
     if note is not None:
         with contextlib.suppress(Exception):  # the page may have closed it already
             note.remove()
+
+
+class FieldsRefusedError(ScenarioError):
+    """Several fields refused at once; the message names each (in the page's words)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__("fields", message)
+
+
+def _one_changed(in_use: tuple[float, ...], typed: list[float]) -> list[tuple[float, ...]]:
+    """The tuples in use with one component at a time set to its typed value."""
+    return [
+        tuple(typed[i] if j == i else v for j, v in enumerate(in_use)) for i in range(len(typed))
+    ]
 
 
 class Panel:
@@ -693,8 +708,14 @@ class Panel:
                     new = replace(old, tow=tow, ply=int(ply))
                     s.settings.scenario = new
             except ScenarioError as e:
+                typed = {n: float(h.value) for n, h in self.tow_fields.items()}
+                in_use = asdict(old.tow)
+                probes: list[Callable[[], object]] = [
+                    functools.partial(TowSpec, **{**in_use, n: v}) for n, v in typed.items()
+                ]
+                probes.append(functools.partial(PLY_RANGE.check, "ply", float(self.ply.value)))
                 self._show_tow(old)
-                self._refuse(event.client, "Tow", self._field_message(e))
+                self._refuse(event.client, "Tow", self._every_refusal(e, probes))
                 return
             ld = s.latest.planned
             replan = (new.ply, new.tow.tow_width_mm) != (old.ply, old.tow.tow_width_mm)
@@ -780,8 +801,18 @@ class Panel:
                         dropout=float(self.dropout.value),
                     )
             except ScenarioError as e:
-                self._show_settings(s.settings.scenario)
-                self._refuse(event.client, "Errors", self._field_message(e))
+                old = s.settings.scenario
+                one = {
+                    "arm_error_mm": float(self.arm_err.value),
+                    "noise_scale": float(self.noise.value),
+                    "dropout": float(self.dropout.value),
+                }
+                probes = [
+                    functools.partial(replace, old, calib_error_mm_deg=c)
+                    for c in _one_changed(old.calib_error_mm_deg, [float(v) for v in cal])
+                ] + [functools.partial(replace, old, **{k: v}) for k, v in one.items()]
+                self._show_settings(old)
+                self._refuse(event.client, "Errors", self._every_refusal(e, probes))
                 return
             s.post("settings", "errors applied")
             self._notify(event.client, "Errors applied", self._errors_text(sc))
@@ -811,7 +842,11 @@ class Panel:
                     s.settings.scenario = replace(s.settings.scenario, timing=t)
             except TwinError as e:
                 self._show_settings(s.settings.scenario)
-                why = self._field_message(e) if isinstance(e, ScenarioError) else str(e)
+                why = (
+                    self._field_message(e)
+                    if isinstance(e, ScenarioError) and not isinstance(e, FieldsRefusedError)
+                    else str(e)
+                )
                 self._refuse(event.client, "Timing", why, "the fields show the timing")
                 return
             self._syncing = True
@@ -843,11 +878,15 @@ class Panel:
 
         @self.apply_gains.on_click
         def _(event: Any) -> None:
+            typed = {name: float(h.value) for name, h in self.gain_fields.items()}
             try:
-                g = Gains(**{name: float(h.value) for name, h in self.gain_fields.items()})
+                g = Gains(**typed)
             except TwinError as e:
+                in_use = s.settings.scenario.gains.as_dict()
+                probes = [functools.partial(Gains, **{**in_use, n: v}) for n, v in typed.items()]
                 self._show_settings(s.settings.scenario)
-                self._refuse(event.client, "Gains", str(e), "the fields show the gains")
+                why = self._every_refusal(e, probes, plain_words=True)
+                self._refuse(event.client, "Gains", why, "the fields show the gains")
                 return
             with s.lock:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
@@ -942,18 +981,42 @@ class Panel:
 
     def _timing_from_fields(self, base: TimingProfile) -> TimingProfile:
         """The timing the Timing fields describe, over a profile; refused by name and range."""
+        # Each field on its own (its range, then the profile with it alone): every bad field is
+        # named, not only the first.
         changes: dict[str, Any] = {}
-        for name, h, rng in (
-            ("latency_ms", self.latency, LATENCY_MS_RANGE),
-            ("transport_ms", self.transport, TRANSPORT_MS_RANGE),
-        ):
-            v = float(h.value)
-            rng.check(name, v)
-            changes[name] = int(v) if v.is_integer() else v
+        failed: list[str] = []
+
+        def take(name: str, check: Callable[[], Any]) -> None:
+            try:
+                value = check()
+                base.with_changes(**{name: value})
+            except ScenarioError as e:
+                failed.append(self._field_message(e))
+            else:
+                changes[name] = value
+
+        def delay(name: str, h: Any, rng: NumberRange) -> Callable[[], Any]:
+            def value() -> float:
+                v = float(h.value)
+                rng.check(name, v)
+                return int(v) if v.is_integer() else v
+
+            return value
+
+        def lag(field: str, h: Any) -> Callable[[], Any]:
+            def value() -> DriveResponse:
+                tau = float(h.value)
+                NumberRange(0, TAU_RANGE_S.hi * 1e3, "ms").check(f"{field} tau_ms", tau)
+                return DriveResponse(tau * 1e-3, getattr(base, field).accel_max)
+
+            return value
+
+        take("latency_ms", delay("latency_ms", self.latency, LATENCY_MS_RANGE))
+        take("transport_ms", delay("transport_ms", self.transport, TRANSPORT_MS_RANGE))
         for field, h in self.taus.items():
-            tau = float(h.value)
-            NumberRange(0, TAU_RANGE_S.hi * 1e3, "ms").check(f"{field} tau_ms", tau)
-            changes[field] = DriveResponse(tau * 1e-3, getattr(base, field).accel_max)
+            take(field, lag(field, h))
+        if failed:
+            raise FieldsRefusedError("; ".join(failed))
         return base.with_changes(**changes)
 
     @staticmethod
@@ -965,6 +1028,27 @@ class Panel:
         if label is not None and str(e).startswith(f"{e.field} "):
             return label + str(e)[len(e.field) :]
         return str(e)
+
+    def _every_refusal(
+        self, first: TwinError, probes: Sequence[Callable[[], object]], plain_words: bool = False
+    ) -> str:
+        """Every refused field, not only the first: each probe builds the thing with one typed
+        value and the others as in use; the message of each that fails (``first``'s when none
+        fails alone, i.e. only the combination is refused). plain_words: the errors' own text,
+        not the field labels'."""
+
+        def say(e: TwinError) -> str:
+            if plain_words or not isinstance(e, ScenarioError):
+                return str(e)
+            return self._field_message(e)
+
+        said = []
+        for probe in probes:
+            try:
+                probe()
+            except TwinError as e:
+                said.append(say(e))
+        return "; ".join(dict.fromkeys(said)) or say(first)
 
     @staticmethod
     def _errors_text(sc: Scenario) -> str:
