@@ -28,6 +28,11 @@ from twin.web.snapshot import LaidPath, LaidTow, SceneSnapshot
 __all__ = ["CellScene", "FINDING_COLORS", "part_paths"]
 
 Vec = NDArray[np.float64]
+_ORDER = {m: i for i, m in enumerate(METHODS)}
+"""Registry order: the Compare labels' stacking order."""
+_LABEL_Z0, _LABEL_DZ = 0.10, 0.12
+"""Height of the lowest Compare label above its head's tip, and between labels [m] (a text line
+apart at the default view's distance, about 4 m)."""
 
 FINDING_COLORS: dict[FindingKind, tuple[str, tuple[int, int, int]]] = {
     FindingKind.UNREACHABLE: ("red", (230, 30, 30)),
@@ -174,6 +179,7 @@ class CellScene:
             point_shape="circle",
         )
         self._ghosts: dict[str, viser.MeshHandle] = {}
+        self._ghost_labels: dict[str, viser.LabelHandle] = {}
         self._head_mesh = parts["head"].mesh
         self._laid_version = -1
 
@@ -337,7 +343,8 @@ class CellScene:
         for m in list(self._ghosts):
             if m not in heads:
                 self._ghosts.pop(m).remove()
-        for m, T_pb_se in heads.items():
+                self._ghost_labels.pop(m).remove()
+        for rank, (m, T_pb_se) in enumerate(sorted(heads.items(), key=lambda kv: _ORDER[kv[0]])):
             h = self._ghosts.get(m)
             if h is None:
                 info = METHODS[m]
@@ -349,12 +356,18 @@ class CellScene:
                     color=(int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)),
                     opacity=0.45,
                 )
-                # Labels stacked by registry order: the heads nearly coincide when all track well.
-                rank = list(METHODS).index(m)
-                self.server.scene.add_label(
-                    f"/cell/ghost/{m}/label", info.label, position=(0.0, 0.0, 0.10 + 0.06 * rank)
-                )
                 self._ghosts[m] = h
+                self._ghost_labels[m] = self.server.scene.add_label(
+                    f"/cell/ghost_label/{m}", info.label
+                )
+            # Labels stacked straight up above the tip, in registry order, a line apart at the
+            # default view's distance: the heads nearly coincide when all track well, and a
+            # label in the head's own frame would stack along whatever way the head points.
+            self._ghost_labels[m].position = T_pb_se[:3, 3] + (
+                0.0,
+                0.0,
+                _LABEL_Z0 + _LABEL_DZ * rank,
+            )
             # The head mesh is in link-6 coordinates: place it from the tip pose.
             T = T_pb_se @ self._T_se_l6
             h.wxyz = quat_wxyz_from_R(T[:3, :3])
