@@ -50,6 +50,19 @@ def test_labels_signs_and_notes() -> None:
     assert "SOTS is our reconstruction" in text
 
 
+def test_a_pblf_worse_than_nonc_is_explained_and_a_better_one_is_not() -> None:
+    """PBLF's negative reduction gets the note on its missing feedforward and what turns it; a
+    positive one, or a run without PBLF, gets none."""
+    worse = results_markdown(_summary(("pblf", "nonc")))
+    assert "*Why PBLF can lose to Non-C:*" in worse and "lower course speed" in worse
+    better = _summary(("pblf", "nonc"))
+    better["reduction_vs_nonc_pct"]["pblf"] = dict.fromkeys(
+        ("mae_position", "mae_orientation", "rmse_position", "rmse_orientation"), 12.0
+    )
+    assert "Why PBLF" not in results_markdown(better)
+    assert "Why PBLF" not in results_markdown(_summary(("pblf_ff", "nonc")))
+
+
 def test_a_single_method_run_has_no_sots_note_and_no_reductions() -> None:
     """A PBLF-only run shows its tables and nothing about SOTS or Non-C."""
     text = results_markdown(_summary(("pblf",)))

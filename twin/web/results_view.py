@@ -58,6 +58,17 @@ def _what_ran(summary: dict[str, Any]) -> str:
     return f"**Course**: {what}, {length}; settle {sc['settle_s']:g} s and hold {sc['hold_s']:g} s."
 
 
+_PBLF_BEHIND = (
+    "*Why PBLF can lose to Non-C:* the published PBLF law steers the head from the measured "
+    "relative error alone, with no feedforward of the mandrel's own motion, so on a moving course "
+    "it trails the mandrel; its error grows with the course speed and the latency. Non-C's error "
+    "comes from the calibration error instead. A lower course speed (Course and mandrel) shrinks "
+    "PBLF's lag, a larger base error (Injected errors) grows Non-C's error; PBLF-FF adds the "
+    "missing feedforward."
+)
+"""Said under the reductions when PBLF's is negative (the default scenario's case)."""
+
+
 def results_markdown(summary: dict[str, Any]) -> str:
     """The results folder's text for a summary.json document."""
     lines = [
@@ -86,6 +97,9 @@ def results_markdown(summary: dict[str, Any]) -> str:
                 for k in ("mae_position", "mae_orientation", "rmse_position", "rmse_orientation")
             )
             lines.append(f"| {METHODS[m].label} | {cells} |")
+        pblf = red.get("pblf") or {}
+        if min(pblf.get("mae_position", 0.0), pblf.get("mae_orientation", 0.0)) < 0.0:
+            lines += ["", _PBLF_BEHIND]
     placed = {m: d.get("placement") for m, d in summary["methods"].items() if d.get("placement")}
     if placed:
         tow = summary["scenario"].get("tow", {})
