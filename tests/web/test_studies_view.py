@@ -113,6 +113,7 @@ def test_the_plot_dropdown_says_what_each_plot_shows_and_shows_the_one_picked(
         "map latency_ms x calib_error",
     )
     assert view.plot.value == view.plot.options[0] and view.image.visible
+    assert view.enlarge.visible  # how to see it full size, shown with the plot
     first = view.image.image
     view.plot.value = view.plot.options[2]
     view.plot.callbacks[0](_Event())
@@ -180,7 +181,7 @@ def test_a_first_plot_that_cannot_be_shown_is_said_in_the_opening_notification(
     assert [(t, red) for t, _, red in said] == [("Study opened, its plot not shown", True)] * 2
     assert f"{first} cannot be read as an image" in said[0][1]
     assert f"{first} is not in the folder" in said[1][1]
-    assert view.image.visible is False
+    assert view.image.visible is False and view.enlarge.visible is False
 
 
 def test_nothing_outside_the_studies_root_is_opened_or_looked_at(tmp_path: Path) -> None:

@@ -143,6 +143,11 @@ class StudiesView:
         self.summary = gui.add_markdown(_EMPTY.format(root=plain(where, 200)))
         self.plot = gui.add_dropdown("Plot", (_NO_PLOT,), initial_value=_NO_PLOT)
         self.image = gui.add_image(np.zeros((2, 2, 3), np.uint8), format="png", visible=False)
+        self.enlarge = gui.add_markdown(
+            "The plot is drawn to the panel's width: hover it and click the expand icon at its "
+            "lower right to see it full size (the PNG itself is in the results folder).",
+            visible=False,
+        )
 
         @self.open.on_click
         def _(event: Any) -> None:
@@ -152,6 +157,11 @@ class StudiesView:
         def _(event: Any) -> None:
             label = str(self.plot.value)
             self.show_plot(self._plot_files.get(label, label), getattr(event, "client", None))
+
+    def _image_shown(self, shown: bool) -> None:
+        """Show or hide the plot with its hint on enlarging it."""
+        self.image.visible = shown
+        self.enlarge.visible = shown
 
     def _not_opened(self, client: Any, why: str) -> None:
         """The refusal's notification; the study open before stays and is named."""
@@ -229,7 +239,7 @@ class StudiesView:
     def _show(self, name: str) -> str:
         """Show the plot; '' when shown (or none asked), else why not."""
         if self._folder is None or name == _NO_PLOT or not _PLOT_NAME.match(name):
-            self.image.visible = False
+            self._image_shown(False)
             return ""
         from PIL import Image
 
@@ -237,11 +247,11 @@ class StudiesView:
             with Image.open(self._folder / name) as im:
                 arr = np.asarray(im.convert("RGB"))
         except FileNotFoundError:
-            self.image.visible = False
+            self._image_shown(False)
             return f"{one_line(name, 80)} is not in the folder (deleted or not written)"
         except (OSError, ValueError, Image.DecompressionBombError) as e:
-            self.image.visible = False
+            self._image_shown(False)
             return f"{one_line(name, 80)} cannot be read as an image: {one_line(str(e), 160)}"
         self.image.image = arr
-        self.image.visible = True
+        self._image_shown(True)
         return ""
