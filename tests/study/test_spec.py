@@ -3,12 +3,14 @@ key and the fix, before anything runs."""
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from tests.cli import assert_one_error_line, run_app
-from twin.study.spec import StudyError, load_study, study_tasks
+from twin.study.spec import StudyError, file_digest, load_study, study_tasks
 
 GOOD = """\
 seeds = [0, 3]
@@ -59,6 +61,27 @@ def test_a_changed_option_changes_the_key(tmp_path: Path) -> None:
         )
     )[1]
     assert {t.key for t in one}.isdisjoint({t.key for t in two})
+
+
+def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: Any) -> None:
+    """The same file asked for again is not read again; rewritten (another size or time), its
+    new contents decide the digest."""
+    course = tmp_path / "c.csv"
+    course.write_text("one\n")
+    reads: list[Path] = []
+    real = Path.read_bytes
+
+    def counted(self: Path) -> bytes:
+        reads.append(self)
+        return real(self)
+
+    monkeypatch.setattr(Path, "read_bytes", counted)
+    first = file_digest(str(course))
+    assert file_digest(str(course)) == first and len(reads) == 1
+    course.write_text("two, longer\n")
+    second = file_digest(str(course))
+    assert second != first and second == hashlib.sha256(b"two, longer\n").hexdigest()
+    assert len(reads) == 2 and file_digest("semicircle") == "" and file_digest("no/such.csv") == ""
 
 
 @pytest.mark.parametrize(

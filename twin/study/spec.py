@@ -584,12 +584,35 @@ def names_file(value: str) -> bool:
     return "/" in value or "." in value
 
 
+_DIGESTS: dict[tuple[str, int, int, int], str] = {}
+"""file_digest's memory: (resolved path, device and inode, size, mtime in ns) -> SHA-256."""
+_MAX_DIGESTS = 64
+
+
 def file_digest(name: str) -> str:
-    """SHA-256 of the file a value names ('' for a built-in name or a missing file)."""
+    """SHA-256 of the file a value names ('' for a built-in name or a missing file).
+
+    Read once per version of the file: a study of thousands of runs on one 20 MiB course asks
+    for it once per run (its key, and the worker's planned-course key), and a changed file
+    (another size or modification time) is read again.
+    """
+    if not names_file(name):
+        return ""
     p = Path(name)
-    if names_file(name) and p.is_file():
-        return hashlib.sha256(p.read_bytes()).hexdigest()
-    return ""
+    try:
+        st = p.stat()
+    except OSError:
+        return ""
+    if not p.is_file():
+        return ""
+    key = (str(p.resolve()), st.st_dev * 2**64 + st.st_ino, st.st_size, st.st_mtime_ns)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+        if len(_DIGESTS) >= _MAX_DIGESTS:
+            _DIGESTS.pop(next(iter(_DIGESTS)))
+        _DIGESTS[key] = digest
+    return digest
 
 
 def scenario_key(sc: Scenario) -> str:
