@@ -115,8 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     if beside:
         print(
             f"error: {', '.join(beside)}: the web twin takes only --host, --port, "
-            "--allow-origin and --studies-root; the page sets its scenario in its own folders (these options are "
-            "for a headless run, with --headless --out DIR, or a study file's [base])",
+            "--allow-origin and --studies-root; the page sets its scenario in its own folders "
+            "(these options are for a headless run, with --headless --out DIR, or a study "
+            "file's [base])",
             file=sys.stderr,
         )
         return 2
