@@ -21,19 +21,34 @@ __all__ = [
     "ScenarioError",
     "CourseError",
     "shown",
+    "shown_path",
 ]
+
+
+def _escaped(text: str) -> str:
+    """Backslashes and line breaks written out, so a message stays one line."""
+    return text.replace("\\", "\\\\").replace("\n", "\\n").replace("\r", "\\r")
 
 
 def shown(value: object, max_len: int = 40) -> str:
     """A value for a message: numbers as Python writes them, text in quotes with its line breaks
     escaped; at most max_len characters in all (cut with '...')."""
     if isinstance(value, str):
-        body = value.replace("\\", "\\\\").replace("\n", "\\n").replace("\r", "\\r")
+        body = _escaped(value)
         if len(body) > max_len - 2:
             body = body[: max_len - 5] + "..."
         return f"'{body}'"
     text = repr(value).replace("\n", "\\n")
     return text if len(text) <= max_len else text[: max_len - 3] + "..."
+
+
+def shown_path(path: object, max_len: int = 80) -> str:
+    """A file path for a message, in quotes as ``shown`` writes text; a long one loses its start
+    ('...' first), never its file name."""
+    body = _escaped(str(path))
+    if len(body) > max_len - 2:
+        body = "..." + body[-(max_len - 5) :]
+    return f"'{body}'"
 
 
 class TwinError(Exception):

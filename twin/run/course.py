@@ -30,7 +30,7 @@ from planner.otp import OtpParams, Plan, plan_otp
 from planner.trajectory import RelativeTrajectory
 from planner.trajectory_io import load_trajectory
 from twin.model.cell import Cell
-from twin.model.errors import CourseError, ScenarioError, shown
+from twin.model.errors import CourseError, ScenarioError, shown_path
 from twin.run.scenario import Scenario
 
 __all__ = [
@@ -122,7 +122,7 @@ def scenario_trajectory(sc: Scenario) -> RelativeTrajectory:
     if Path(name).suffix.lower() not in (".csv", ".json"):
         raise ScenarioError(
             "trajectory",
-            f"trajectory {shown(name)} is neither a built-in ({', '.join(BUILTIN_TRAJECTORIES)}) "
+            f"trajectory {shown_path(name)} is neither a built-in ({', '.join(BUILTIN_TRAJECTORIES)}) "
             "nor a .csv/.json file",
         )
     if sc.speed_mm_s is not None:

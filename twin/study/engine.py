@@ -20,7 +20,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from twin.model.errors import TwinError, shown
+from twin.model.errors import TwinError, shown_path
 from twin.study.results import previous_study, write_results
 from twin.study.spec import RunTask, StudySpec, study_tasks
 from twin.study.store import ResultStore
@@ -189,7 +189,7 @@ def run_study(
     if previous is not None and previous.get("study_text") != spec.text:
         note = (
             f"{out} held the results of a study with other contents (from "
-            f"{shown(str(previous.get('study_file')), 120)}); "
+            f"{shown_path(previous.get('study_file'), 120)}); "
             f"results.csv, study.json and the plots now describe {spec.path} (the runs stored "
             "there are reused where their scenarios match)"
         )

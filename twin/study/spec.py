@@ -42,7 +42,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from twin.model.errors import ScenarioError, TwinError, shown
+from twin.model.errors import ScenarioError, TwinError, shown, shown_path
 from twin.model.timing import PHYSICS_STEP_MS
 from twin.run.cli import build_parser, option_message, scenario_from_args
 from twin.run.scenario import Scenario
@@ -522,7 +522,7 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
                 w.fail(
                     table,
                     k,
-                    f"no file {shown(v, 80)} (relative paths start at the study file's folder)",
+                    f"no file {shown_path(v)} (relative paths start at the study file's folder)",
                 )
             if isinstance(v, str) and names_file(v):
                 st = Path(v).stat()
