@@ -326,10 +326,7 @@ def check_feasibility(
             except KinematicsError as e:  # pragma: no cover - IK above already passed
                 add(FindingKind.LEADER_WORKSPACE, str(e))
                 continue
-            closest: dict[tuple[str, str], float] = {}
-            for ct in plant.contacts(cfg.link_clearance_m):
-                key = (ct.body_a, ct.body_b)
-                closest[key] = min(ct.distance, closest.get(key, math.inf))
+            closest = plant.closest_distances(cfg.link_clearance_m)
             for (a, b), d in sorted(closest.items()):
                 if a == "follower/head" and b == "mandrel":
                     if d < -cfg.head_penetration_m:

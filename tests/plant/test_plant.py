@@ -156,6 +156,16 @@ def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
     assert not [c for c in plant.contacts(0.0) if c.distance < 0]
 
 
+def test_closest_distances_are_the_least_distance_of_each_contact_pair(plant: Plant) -> None:
+    """Near the mandrel and the leader (home pose, 0.3 m), the per-pair least distances are the
+    minima of the contact points, pair for pair."""
+    plant.reset(plant.cell.arm.home_q, plant.cell.leader.home_pose, 0.4)
+    least: dict[tuple[str, str], float] = {}
+    for c in plant.contacts(0.3):
+        least[(c.body_a, c.body_b)] = min(c.distance, least.get((c.body_a, c.body_b), np.inf))
+    assert len(least) >= 2 and plant.closest_distances(0.3) == least
+
+
 def test_bad_commands_raise_plant_error(plant: Plant) -> None:
     """Wrong shapes and non-finite commands raise PlantError; the plant keeps its command."""
     with pytest.raises(PlantError, match=r"\(6,\)"):

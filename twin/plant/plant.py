@@ -137,6 +137,10 @@ class RayHits:
         return [self._names.get(i, str(i)) if i >= 0 else "" for i in self._ids]
 
 
+_ARM_LINKS = ("base", *(f"link{i}" for i in range(1, 7)), "head")
+"""The arm's link names by pybullet link index + 1 (the base is -1)."""
+
+
 class Contact(NamedTuple):
     """A closest-point pair between two bodies (negative distance = penetration)."""
 
@@ -796,25 +800,52 @@ class Plant:
         the leader base. Negative distance = penetration; the head's roller touching the mandrel
         shows as a distance near 0.
         """
-        self._ensure_placed()
-        c = self._cid
         out = []
-        others = [self.platform, self.rss_base, *self.rods]
-        if self.mandrel is not None:
-            others.append(self.mandrel)
-        link_names = ["base"] + [f"link{i}" for i in range(1, 7)] + ["head"]
-        for other in others:
-            for pt in pybullet.getClosestPoints(self.arm, other, distance_m, physicsClientId=c):
-                la = int(pt[3])
+        for other, points in self._closest_points(distance_m):
+            for pt in points:
                 out.append(
                     Contact(
-                        f"follower/{link_names[la + 1] if la + 1 < len(link_names) else la}",
+                        self._follower_link(int(pt[3])),
                         self._names[other],
                         float(pt[8]),
                         np.asarray(pt[5], dtype=float),
                     )
                 )
         return out
+
+    def closest_distances(self, distance_m: float = 0.0) -> dict[tuple[str, str], float]:
+        """The least signed distance [m] of each (arm link, other body) pair closer than
+        distance_m, the pairs of ``contacts`` (negative = penetration).
+
+        What the feasibility sweep needs, without a ``Contact`` per point: a link digging into a
+        mandrel gives some thousand points per query.
+        """
+        out: dict[tuple[str, str], float] = {}
+        for other, points in self._closest_points(distance_m):
+            least: dict[int, float] = {}
+            for pt in points:
+                la, d = pt[3], pt[8]
+                if d < least.get(la, math.inf):
+                    least[la] = d
+            for la, d in least.items():
+                out[(self._follower_link(int(la)), self._names[other])] = float(d)
+        return out
+
+    def _closest_points(self, distance_m: float) -> list[tuple[int, tuple[Any, ...]]]:
+        """pybullet's closest points between the arm and each other body, per body."""
+        self._ensure_placed()
+        others = [self.platform, self.rss_base, *self.rods]
+        if self.mandrel is not None:
+            others.append(self.mandrel)
+        return [
+            (o, pybullet.getClosestPoints(self.arm, o, distance_m, physicsClientId=self._cid))
+            for o in others
+        ]
+
+    @staticmethod
+    def _follower_link(link: int) -> str:
+        """The arm's link name of a pybullet link index (-1 = the base)."""
+        return f"follower/{_ARM_LINKS[link + 1] if link + 1 < len(_ARM_LINKS) else link}"
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
