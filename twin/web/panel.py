@@ -34,6 +34,7 @@ from twin.control.gains_file import MAX_GAINS_BYTES, LoadedGains, gains_from_tex
 from twin.control.registry import METHODS
 from twin.control.stability import StabilityReport, stability_at_home
 from twin.model.cell import Cell
+from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import RangeError, ScenarioError, TwinError
 from twin.model.ranges import NumberRange
 from twin.model.timing import (
@@ -59,7 +60,7 @@ from twin.run.scenario import (
 from twin.web.plain_text import one_line, plain
 from twin.web.results_view import results_markdown
 from twin.web.scene import FINDING_COLORS, CellScene
-from twin.web.session import COMPARE, SPEEDS, Session
+from twin.web.session import BUFFER, COMPARE, SPEEDS, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
 from twin.web.studies_view import StudiesView
 from twin.web.upload_guard import Refusal, UploadGuard
@@ -180,22 +181,54 @@ def _time_plot(
     n = len(series) + (1 if cursor else 0)
     empty = tuple(np.zeros(1) for _ in range(n + 1))
     extra = (_cursor(0),) if cursor else ()
-    scales: dict[str, uplot.Scale] = {"x": uplot.Scale(time=False)}
-    if y_range is not None:
-        scales["y"] = uplot.Scale(auto=False, range=y_range)
     return gui.add_uplot(
         empty,
         (
             uplot.Series(label="t [s]"),
-            *(uplot.Series(label=lb, stroke=c, width=1.5) for lb, c in series),
+            # No point markers: uPlot draws them on sparse data, so the one sample of an empty
+            # plot would show as a measured zero.
+            *(
+                uplot.Series(label=lb, stroke=c, width=1.5, points={"show": False})
+                for lb, c in series
+            ),
             *extra,
         ),
         title=title,
-        scales=scales,
+        scales=_plot_scales(y_range, empty=True),
         axes=None if y_ticks is None else (uplot.Axis(), uplot.Axis(splits=y_ticks)),
         aspect=aspect,
         padding=(18, 14, 6, 6),
     )
+
+
+DROPOUT_RANGE = (-0.05, 1.05)
+"""The dropout plot's y axis: 0 = measured, 1 = lost."""
+EMPTY_PLOT_S = BUFFER * CONTROL_DT
+"""The time axis of a plot with nothing in it yet [s]: the span the live plots keep (60 s)."""
+
+
+PLACEMENT_EMPTY_MM = 100.0
+"""The arc-length axis of the placement plot before a course is laid [mm]."""
+
+
+def _plot_scales(
+    y_range: tuple[float, float] | None, empty: bool, x_span: float = EMPTY_PLOT_S
+) -> dict[str, uplot.Scale]:
+    """A plot's scales: fixed for an empty plot (x over [0, x_span], y over [-1, 1] or the plot's
+    own range), not uPlot's 0-100 for its one sample; fitted to the data once there is some."""
+    x = (
+        uplot.Scale(time=False, auto=False, range=(0.0, x_span))
+        if empty
+        else uplot.Scale(time=False)
+    )
+    if y_range is not None:
+        return {"x": x, "y": uplot.Scale(auto=False, range=y_range)}
+    return {"x": x, "y": uplot.Scale(auto=False, range=(-1.0, 1.0)) if empty else uplot.Scale()}
+
+
+def _placement_series(label: str) -> uplot.Series:
+    """The placement plot's deviation series (no point markers, as ``_time_plot``'s)."""
+    return uplot.Series(label=label, stroke="#1f77b4", width=1.5, points={"show": False})
 
 
 def _cursor(k: int) -> uplot.Series:
@@ -302,7 +335,7 @@ class Panel:
                 "measurement lost [1 = lost, 0 = measured]",
                 [("platform", "#000000"), ("head", "#9467bd")],
                 aspect=4.0,
-                y_range=(-0.05, 1.05),
+                y_range=DROPOUT_RANGE,
                 y_ticks=(0.0, 1.0),  # too short a plot for uPlot's own ticks to reach 1
             )
             self.plot_ang = _time_plot(
@@ -321,16 +354,32 @@ class Panel:
                 [(m.label, m.color) for m in METHODS.values()],
             )
             self.plot_cmp.visible = False
+            self._live_plots: list[tuple[viser.GuiUplotHandle, tuple[float, float] | None]] = [
+                (self.plot_pos, None),
+                (self.plot_drop, DROPOUT_RANGE),
+                (self.plot_ang, None),
+                (self.plot_leader, None),
+                (self.plot_cmp, None),
+            ]
+            """The live plots and their fixed y ranges (None: fitted to the data)."""
             self.plot_place = gui.add_uplot(
                 tuple(np.zeros(1) for _ in range(4)),
                 (
                     uplot.Series(label="arc length [mm]"),
-                    uplot.Series(label="lateral [mm]", stroke="#1f77b4", width=1.5),
-                    uplot.Series(label="+tolerance", stroke="#2ca02c", width=1, dash=(4.0, 4.0)),
-                    uplot.Series(label="-tolerance", stroke="#2ca02c", width=1, dash=(4.0, 4.0)),
+                    _placement_series("lateral [mm]"),
+                    *(
+                        uplot.Series(
+                            label=f"{sign}tolerance",
+                            stroke="#2ca02c",
+                            width=1,
+                            dash=(4.0, 4.0),
+                            points={"show": False},
+                        )
+                        for sign in "+-"
+                    ),
                 ),
                 title="placement: lateral deviation along the course",
-                scales={"x": uplot.Scale(time=False)},
+                scales=_plot_scales(None, empty=True, x_span=PLACEMENT_EMPTY_MM),
                 aspect=1.6,
                 padding=(18, 14, 6, 6),
             )
@@ -487,6 +536,7 @@ class Panel:
         self._shown_plan: object = None
         self._shown_ply: object = None
         self._placement_shown: object = None
+        self._place_live = False  # the placement plot holds a course (its scales fit it)
         self._shown_settings: object = None
         self._had_plots = False
         self._plan_y: tuple[np.ndarray, ...] = ()
@@ -1252,6 +1302,9 @@ class Panel:
             f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
         if a is not None:
+            if not self._had_plots:  # the first data since a clear: the scales fit the data
+                for plot, y_range in self._live_plots:
+                    plot.scales = _plot_scales(y_range, empty=False)
             self._had_plots = True
             t, e, el = a.t, a.relative_mm_deg, a.leader_mm_deg
             self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
@@ -1268,9 +1321,9 @@ class Panel:
             self._had_plots = False
             # Back to the one-sample data the plots start with: uPlot given zero-length data
             # never draws again (its scales stay empty), so every later run showed blank plots.
-            for plot in (self.plot_pos, self.plot_drop, self.plot_ang, self.plot_leader):
+            for plot, y_range in self._live_plots:
                 plot.data = tuple(np.zeros(1) for _ in plot.data)
-            self.plot_cmp.data = tuple(np.zeros(1) for _ in self.plot_cmp.data)
+                plot.scales = _plot_scales(y_range, empty=True)
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
@@ -1311,6 +1364,9 @@ class Panel:
         unit = q.rsplit("_", 1)[1]
         if pp is None or len(pp.arc_mm) < 2:
             self.plot_place.data = tuple(np.zeros(1) for _ in range(4))
+            if self._place_live:
+                self._place_live = False
+                self.plot_place.scales = _plot_scales(None, empty=True, x_span=PLACEMENT_EMPTY_MM)
             return
         v = np.nan_to_num(pp.values[q])
         tol = pp.tolerances.get(q)
@@ -1319,9 +1375,12 @@ class Panel:
         self.plot_place.title = f"placement: {label} [{unit}] along the course{course}"
         self.plot_place.series = (
             uplot.Series(label="arc length [mm]"),
-            uplot.Series(label=f"{label} [{unit}]", stroke="#1f77b4", width=1.5),
+            _placement_series(f"{label} [{unit}]"),
             *self.plot_place.series[2:],
         )
+        if not self._place_live:
+            self._place_live = True
+            self.plot_place.scales = _plot_scales(None, empty=False)
         self.plot_place.data = (pp.arc_mm, v, band, -band)
 
     def _show_tow(self, sc: Scenario) -> None:
@@ -1403,6 +1462,8 @@ class Panel:
             np.degrees(plan.p_dp[:, 4]),
         )
         self._cursor_k = -1
+        for plot in (self.plot_theta, self.plot_zp, self.plot_beta):
+            plot.scales = _plot_scales(None, empty=False)  # a plan has data from now on
         self._syncing = True
         try:
             n = len(plan.t)
