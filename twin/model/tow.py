@@ -17,7 +17,7 @@ Defaults: a 1/4 in (6.35 mm) tow, the commonest AFP tow width; a 12.7 mm roller;
 +-2 mm of normal deviation is absorbed); lateral tolerance +-0.76 mm (0.03 in), fiber angle +-2 deg
 and gap and overlap tolerances of 0.76 mm each, figures of the kind aerospace ply specifications
 use; roller tilt +-3 deg (a 12.7 mm roller then presses one edge 0.33 mm harder). Every one is
-settable (design.md §12).
+settable (design.md §12); a tow wider than the roller is refused (the roller must press all of it).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from twin.model.errors import ScenarioError
 from twin.model.ranges import NumberRange
 
 __all__ = ["TowSpec", "tow_range"]
@@ -59,6 +60,13 @@ class TowSpec:
     def __post_init__(self) -> None:
         for f in fields(self):
             f.metadata["range"].check(f.name, getattr(self, f.name))
+        if self.tow_width_mm > self.roller_width_mm:
+            raise ScenarioError(
+                "tow_width_mm",
+                f"tow_width_mm {self.tow_width_mm:g} mm is wider than the "
+                f"{self.roller_width_mm:g} mm roller, which must press the whole tow; narrow the "
+                "tow or widen the roller",
+            )
 
     @property
     def normal_tol_mm(self) -> float:
