@@ -225,12 +225,15 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[s
 
 
 def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> None:
-    """The semicircle on the Y tube is NOT feasible: Run warns first, a second click runs it."""
+    """The semicircle on the Y tube is NOT feasible: the status says so, Run warns first, a second
+    click runs it."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Course and mandrel")
     _choose(page, "Mandrel", "y_shape")
-    _wait_status(page, r"ready: semicircle on y_shape")
+    _wait_status(
+        page, r"ready: semicircle on y_shape.*; plan NOT feasible: collision at t = 0\.00 s"
+    )
     page.get_by_role("button", name="Run", exact=True).click()
     page.get_by_text("Run warning").wait_for(timeout=10_000)
     page.get_by_text(re.compile(r"The plan is NOT feasible .*Click Run again")).wait_for(

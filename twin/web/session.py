@@ -500,7 +500,18 @@ class Session:
         if self._build_course(0):
             ply = f" (a ply of {self.n_courses} courses)" if self.n_courses > 1 else ""
             ready = f"ready ({news})" if news else "ready"
-            self.status = f"{ready}: {self.planned.description}{self._cut_note()}{ply}"
+            self.status = (
+                f"{ready}: {self.planned.description}{self._cut_note()}{ply}"
+                f"{self._infeasible_note()}"
+            )
+
+    def _infeasible_note(self) -> str:
+        """'; plan NOT feasible: ...' when the course's feasibility preview found a failure."""
+        rep = self.planned.report if self.planned is not None else None
+        if rep is None or rep.feasible or rep.first_failure is None:
+            return ""
+        ff = rep.first_failure
+        return f"; plan NOT feasible: {ff.kind.value} at t = {ff.t:.2f} s (see Plan preview)"
 
     def _cut_note(self) -> str:
         """' (cut after T s of its D s)' when the scenario's course length cuts the course."""
