@@ -57,8 +57,9 @@ def _float(text: str) -> float:
 
 
 def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
-    """What the study holds, and each method's course RMSE of the position (mean over the
-    finished runs and the worst point), as markdown with every user text made plain."""
+    """What the study holds, and each method's course RMSE of the position (the mean of its x, y
+    and z RMSEs; mean over the finished runs and the worst point), as markdown with every user
+    text made plain."""
     swept = ", ".join(plain(str(s), 60) for s in doc.get("swept", [])) or "nothing"
     lines = [
         f"**{plain(Path(str(doc.get('study_file', '?'))).name, 80)}**: {doc.get('points')} "
@@ -80,7 +81,10 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
         )
     lines += [
         "",
-        "| method | runs ok | RMSE position, mean [mm] | worst [mm] | at point |",
+        "Course RMSE of the position, the mean of its x, y and z RMSEs (as the study's plots "
+        "draw it; not the RMSE of the 3D distance), per run:",
+        "",
+        "| method | runs ok | mean over runs [mm] | worst run [mm] | at point |",
         "| --- | --- | --- | --- | --- |",
     ]
     swept_names = [str(k) for k in doc.get("swept", [])]
