@@ -168,9 +168,16 @@ class RelativeTrajectory:
         bad = np.flatnonzero(sp > limits.max_speed * (1 + 1e-9))
         if len(bad):
             i = int(bad[0])
+            fix = "slow the course down (stretch its times)"
+            if sp[i] > 100 * limits.max_speed:  # hundreds of times too fast: a unit, not a pace
+                fix = (
+                    f"{sp[i] / limits.max_speed:.0f} times the limit is more likely millimetres "
+                    "read as metres: name the columns x_mm, y_mm, z_mm (CSV) or give "
+                    '"length": "mm" (JSON); else ' + fix
+                )
             raise TrajectoryError(
                 f"{self.name}: speed {sp[i] * 1e3:.1f} mm/s at t = {grid.t[i]:.3f} s exceeds the limit of "
-                f"{limits.max_speed * 1e3:.0f} mm/s; slow the course down (stretch its times)"
+                f"{limits.max_speed * 1e3:.0f} mm/s; {fix}"
             )
         acc = np.linalg.norm(grid.acceleration(), axis=1)
         bad = np.flatnonzero(acc > limits.max_accel * (1 + 1e-9))

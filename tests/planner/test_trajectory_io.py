@@ -175,6 +175,20 @@ def test_limits_are_checked_on_load(tmp_path: Path) -> None:
         load_trajectory(p, TrajectoryLimits(max_accel=1.0))
 
 
+def test_millimetres_given_as_metres_are_suspected_by_name(tmp_path: Path) -> None:
+    """A course in mm under x_m headers runs 1000 times too fast: the message names the unit fix
+    besides the slowing; a course merely too fast is told only to slow down."""
+    p = tmp_path / "mm_as_m.csv"
+    header = "t_s,x_m,y_m,z_m,gamma_deg,beta_deg,alpha_deg"
+    p.write_bytes(_csv("0,0,0,250,0,0,0", "10,200,0,250,0,0,0", header=header))
+    with pytest.raises(TrajectoryError, match=r"200 times the limit is more likely millimetres"):
+        load_trajectory(p)
+    p.write_bytes(_csv("0,0,0,250,0,0,0", "1,500,0,250,0,0,0"))
+    with pytest.raises(TrajectoryError, match=r"100 mm/s; slow the course down") as e:
+        load_trajectory(p)
+    assert "more likely millimetres" not in str(e.value)
+
+
 def test_oversize_file_is_refused_before_parsing(tmp_path: Path) -> None:
     """A file over the size cap is refused with the cap in the message."""
     p = tmp_path / "big.csv"
