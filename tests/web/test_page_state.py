@@ -255,9 +255,9 @@ def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> 
 def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     twin: tuple[str, Any],
 ) -> None:
-    """-1 s is refused by name and the field shows the length in use; 4 s cuts the semicircle,
-    the status and the scenario line say so and a run ends after settle + 4 s + hold; 0 runs the
-    whole course again."""
+    """-1 s (and a speed of -5 mm/s) is refused by name and the field shows the length in use; 4 s
+    cuts the semicircle, the status and the scenario line say so (with the speed that runs) and a
+    run ends after settle + 4 s + hold; 0 runs the whole course again."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Course and mandrel")
@@ -273,9 +273,21 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '-1')",
         timeout=10_000,
     )
+    _refused(
+        page,
+        "Course speed [mm/s]",
+        "-5",
+        "Apply speed (re-plans a built-in course)",
+        "Course speed refused",
+        r"Course speed must be in .* mm/s, got -5\.0; nothing was applied and the field shows",
+    )
     apply_course_length(page, 4)
     _wait_status(page, r"ready: semicircle on d_prism \(cut after 4\.0 s of its 23\.\d s\)")
     page.get_by_text(re.compile(r"each course cut after 4 s")).first.wait_for(
+        state="attached", timeout=10_000
+    )
+    # The scenario line gives the speed that runs (the field may hold one not applied).
+    page.get_by_text(re.compile(r"course semicircle on d_prism \(up to 20 mm/s\)")).first.wait_for(
         state="attached", timeout=10_000
     )
     _choose(page, "Speed", "as fast as possible")

@@ -114,6 +114,7 @@ ERROR_FIELDS = {
         for k, v in (("arm", "Arm"), ("cranks", "Cranks'"), ("stage", "Stage"))
     },
     "dropout": "Dropout probability",
+    "speed_mm_s": "Course speed",
     **{a: f"Base error {a}" for a in CALIB_AXES},
     "duration_s": "Course length",
 }
@@ -224,6 +225,13 @@ def _plot_scales(
     if y_range is not None:
         return {"x": x, "y": uplot.Scale(auto=False, range=y_range)}
     return {"x": x, "y": uplot.Scale(auto=False, range=(-1.0, 1.0)) if empty else uplot.Scale()}
+
+
+def _top_speed_mm_s(planned: PlannedCourse) -> float:
+    """The course's top speed [mm/s] (a built-in's or a cut's cruise speed): what runs, whatever
+    the speed field says (a file's times set its own; a cut keeps the speed it was cut at)."""
+    traj = planned.trajectory
+    return float(np.max(traj.speed())) * 1e3 if len(traj) > 1 else 0.0
 
 
 def _placement_series(label: str) -> uplot.Series:
@@ -794,10 +802,15 @@ class Panel:
                 with s.lock:
                     s.settings.scenario = replace(s.settings.scenario, speed_mm_s=v)
             except ScenarioError as e:
-                self._notify(event.client, "Course speed refused", str(e), error=True)
                 with s.lock:
                     old = s.settings.scenario.speed_mm_s
                 self.speed_mm_s.value = old or 20.0
+                self._refuse(
+                    event.client,
+                    "Course speed",
+                    self._field_message(e),
+                    "the field shows the speed",
+                )
                 return
             ld = s.latest.planned
             if ld is not None and ld.trajectory.name in BUILTIN_TRAJECTORIES:
@@ -1426,7 +1439,12 @@ class Panel:
             if loaded is not None and loaded[1] == sc.gains
             else "edited"
         )
-        course = plain(snap.planned.description, 80) if snap.planned else "loading"
+        course = (
+            f"{plain(snap.planned.description, 80)} (up to {_top_speed_mm_s(snap.planned):.3g} "
+            "mm/s)"
+            if snap.planned
+            else "loading"
+        )
         preset = f"{sc.preset}: " if sc.preset else ""
         return (
             f"Scenario: {preset}{err}{'; ' + ', '.join(extra) if extra else ''}; gains {gains}; "
