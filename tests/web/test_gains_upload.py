@@ -56,7 +56,7 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page.get_by_text(
                 re.compile(
                     r"^gains\.json: tuned for PBLF\. With the cell timing \(30 ms latency.*: "
-                    r"PBLF (stable|UNSTABLE) \(latency margin [^)]+\); PBLF-FF "
+                    r"PBLF (stable|UNSTABLE) \((stable only )?up to \d+ ms of latency\); PBLF-FF "
                 )
             ).first.wait_for(timeout=5_000)
             k_s1 = page.get_by_label(re.compile(r"^k_s1")).first

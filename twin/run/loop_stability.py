@@ -90,12 +90,13 @@ def stability_warning(label: str, check: DelayStability, latency_ms: int) -> str
     if check.at_edge:
         return (
             f"{label}'s loop is at the EDGE of stability with {latency_ms} ms of latency "
-            f"(spectral radius {check.spectral_radius:.4f}, margin {check.latency_margin_ms} ms): "
+            f"(spectral radius {check.spectral_radius:.4f}; stable up to "
+            f"{check.latency_margin_ms} ms): "
             "an oscillation may grow slowly."
         )
     if not check.stable:
         return (
-            f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency (its margin is "
+            f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency (stable only up to "
             f"{check.latency_margin_ms} ms): it will oscillate."
         )
     return None

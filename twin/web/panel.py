@@ -29,6 +29,7 @@ from planner.mandrel_io import MAX_MESH_BYTES, MandrelPlacement, load_mandrel
 from planner.mandrels import BUILTIN_MANDRELS
 from planner.section_course import course_from_section
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
+from twin.control.delay_stability import DelayStability
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names, preset_name
 from twin.control.gains_file import MAX_GAINS_BYTES, LoadedGains, gains_from_text
 from twin.control.registry import METHODS
@@ -232,6 +233,17 @@ def _top_speed_mm_s(planned: PlannedCourse) -> float:
     the speed field says (a file's times set its own; a cut keeps the speed it was cut at)."""
     traj = planned.trajectory
     return float(np.max(traj.speed())) * 1e3 if len(traj) > 1 else 0.0
+
+
+def _margin_words(r: DelayStability) -> str:
+    """A latency margin as a reader takes it: the latency up to which the loop stays stable (not
+    headroom left over the latency set)."""
+    m = r.latency_margin_ms
+    if m is None:
+        return "stable at any latency up to 1 s"
+    if m == 0 and not r.stable:
+        return "unstable even without latency"
+    return f"{'' if r.stable else 'stable only '}up to {m} ms of latency"
 
 
 def _placement_series(label: str) -> uplot.Series:
@@ -1255,7 +1267,7 @@ class Panel:
 
     def _timing_verdicts(self, g: Gains) -> Verdicts | None:
         """The delay check of every method with gains g on the scenario's timing: the timing in
-        words and, per method, (label, 'stable (latency margin M)' or the like, unstable)."""
+        words and, per method, (label, 'stable (up to M ms of latency)' or the like, unstable)."""
         sc = self.session.settings.scenario if self.session is not None else None
         if sc is None:
             return None
@@ -1263,11 +1275,10 @@ class Panel:
         out = []
         for m, info in METHODS.items():
             r = method_stability(m, g, t, sc.noise_scale, sc.assumed_latency_ms)
-            margin = "beyond 1 s" if r.latency_margin_ms is None else f"{r.latency_margin_ms} ms"
             verdict = (
                 "at the edge of stability" if r.at_edge else ("stable" if r.stable else "UNSTABLE")
             )
-            out.append((info.label, f"{verdict} (latency margin {margin})", not r.stable))
+            out.append((info.label, f"{verdict} ({_margin_words(r)})", not r.stable))
         words = (
             f"the {t.name} timing ({t.latency_ms} ms latency, {t.transport_ms} ms transport, "
             "drive lags)"
