@@ -1491,8 +1491,15 @@ class Panel:
             np.degrees(plan.p_dp[:, 4]),
         )
         self._cursor_k = -1
-        for plot in (self.plot_theta, self.plot_zp, self.plot_beta):
-            plot.scales = _plot_scales(None, empty=False)  # a plan has data from now on
+        for plot, y in zip(
+            (self.plot_theta, self.plot_zp, self.plot_beta), self._plan_y, strict=True
+        ):
+            # A plan has data from now on; a nearly flat one gets a unit-wide y axis (uPlot's own
+            # would label a span of 1e-6 with ticks that all read 0).
+            lo, hi = float(np.min(y)), float(np.max(y))
+            flat = hi - lo < 1.0
+            mid = 0.5 * (lo + hi)
+            plot.scales = _plot_scales((mid - 0.5, mid + 0.5) if flat else None, empty=False)
         self._syncing = True
         try:
             n = len(plan.t)
