@@ -80,6 +80,12 @@ def test_the_results_say_which_course_ran_and_where_it_was_cut() -> None:
     assert "a ply of 3 courses of semicircle on d\\_prism, each cut after 4.0 s" in ply
 
 
+def test_a_ply_s_tables_say_they_are_its_first_course_s() -> None:
+    """The error tables of a ply are its first course's, and say so; one course says nothing."""
+    assert "**Of the ply's first course** (of 3;" in results_markdown(_summary(("pblf",), ply=3))
+    assert "first course" not in results_markdown(_summary(("pblf",)))
+
+
 def test_course_and_mandrel_names_are_shown_as_text_not_markup() -> None:
     """An uploaded file's name in the first line is escaped: no raw HTML, no markdown link."""
     doc = _summary(("pblf",))

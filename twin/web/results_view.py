@@ -71,11 +71,18 @@ _PBLF_BEHIND = (
 
 def results_markdown(summary: dict[str, Any]) -> str:
     """The results folder's text for a summary.json document."""
+    ply = int(summary["scenario"].get("ply", 1))
+    first = (
+        f" **Of the ply's first course** (of {ply}; every course's MAE is in summary.json, "
+        "ply.relative_mae, and each course's samples in runs.zip)."
+        if ply > 1
+        else ""
+    )
     lines = [
         _what_ran(summary),
         "",
         "**Relative error** of the true head in the true F_ref (desired minus true): course MAE "
-        "and RMSE, and steady = mean signed error over the last second of the hold.",
+        "and RMSE, and steady = mean signed error over the last second of the hold." + first,
         "",
         *_table(summary, AXES[:3], "mm"),
         "",
@@ -109,7 +116,7 @@ def results_markdown(summary: dict[str, Any]) -> str:
             f"lateral within +-{tow.get('lateral_tol_mm', 0):g} mm, normal within the "
             f"+-{tow.get('compaction_stroke_mm', 0) / 2:g} mm the stroke absorbs, fiber angle "
             f"+-{tow.get('fiber_angle_tol_deg', 0):g} deg, tilt +-{tow.get('tilt_tol_deg', 0):g} "
-            "deg; share of the course length):",
+            "deg; share of the course length" + ("; the first course" if ply > 1 else "") + "):",
             "",
             "| method | within tol. | lateral max [mm] | normal max [mm] | fiber max [deg] "
             "| tilt max [deg] | lift-off / into part |",
