@@ -40,9 +40,11 @@ def section_curves(
         mesh, n / np.linalg.norm(n), np.asarray(origin, float), return_faces=True
     )
     if len(segs) == 0:
+        lo, hi = np.round(np.asarray(mesh.bounds, float) * 1e3, 1)
         raise TrajectoryError(
-            f"section: the plane through {np.round(np.asarray(origin, float), 4).tolist()} m with normal "
-            f"{np.round(n, 3).tolist()} does not cut the mandrel; move it into the part"
+            f"section: the plane through {np.round(np.asarray(origin, float) * 1e3, 1).tolist()} mm "
+            f"with normal {np.round(n, 3).tolist()} does not cut the mandrel, which spans "
+            f"{lo.tolist()} to {hi.tolist()} mm in F_ref; move the plane into the part"
         )
     fn = mesh.face_normals[faces]
     tol = 1e-7 * max(1.0, float(mesh.scale))

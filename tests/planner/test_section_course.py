@@ -40,9 +40,14 @@ def test_section_course_lies_on_the_mesh_with_the_head_normal_to_it(cell: Cell) 
 
 
 def test_a_plane_that_misses_the_part_is_a_clear_error(cell: Cell) -> None:
-    """A plane above the mandrel raises TrajectoryError saying so."""
+    """A plane above the mandrel raises TrajectoryError saying so, in mm as the page's fields
+    are, with where the part is."""
     mesh = builtin_mandrel("d_prism", cell).mesh
-    with pytest.raises(TrajectoryError, match="does not cut the mandrel"):
+    with pytest.raises(
+        TrajectoryError,
+        match=r"plane through \[0\.0, 0\.0, 1000\.0\] mm .* does not cut the mandrel, which "
+        r"spans \[.*\] to \[.*\] mm in F_ref",
+    ):
         course_from_section(mesh, [0, 0, 1.0], [0, 0, 1])
 
 
