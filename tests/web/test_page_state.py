@@ -179,11 +179,12 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '25')",
         timeout=10_000,
     )
-    # A figure of the profile changed and applied: the Profile dropdown says custom, as the
-    # notification does; choosing cell again puts the cell's figures back.
+    # A figure of the profile typed: the Profile dropdown says custom at once, and after Apply, as
+    # the notification does; choosing cell again puts the cell's figures back.
     box = _field(page, "Measurement latency [ms]")
     box.fill("80")
     box.press("Tab")
+    page.locator("input[value='custom']").first.wait_for(timeout=10_000)  # typed, not applied
     page.get_by_role("button", name="Apply timing (resets the run)").click()
     page.get_by_text(re.compile(r"^custom: latency 80")).first.wait_for(timeout=10_000)
     page.locator("input[value='custom']").first.wait_for(timeout=10_000)

@@ -500,6 +500,9 @@ class Panel:
                 )
                 for field, label in (("arm", "Arm"), ("cranks", "Cranks'"), ("stage", "Stage"))
             }
+            self._timing_base: str | None = tm.name if tm.name in TIMING_PROFILES else None
+            """The profile the Timing fields were filled from (Apply changes it by the typed
+            figures); None: the timing in use."""
             self.timing_note = gui.add_markdown(TIMING_NOTE)
             self.apply_timing = gui.add_button("Apply timing (resets the run)")
         with gui.add_folder("Gains", expand_by_default=False):
@@ -897,6 +900,7 @@ class Panel:
             if self._syncing or self.timing_profile.value not in TIMING_PROFILES:
                 return
             t = TIMING_PROFILES[self.timing_profile.value]
+            self._timing_base = t.name
             self._syncing = True
             try:
                 self.latency.value = float(t.latency_ms)
@@ -910,9 +914,7 @@ class Panel:
         def _(event: Any) -> None:
             try:
                 with s.lock:
-                    base = s.settings.scenario.timing
-                    if self.timing_profile.value in TIMING_PROFILES:
-                        base = TIMING_PROFILES[self.timing_profile.value]
+                    base = TIMING_PROFILES.get(self._timing_base or "", s.settings.scenario.timing)
                     t = self._timing_from_fields(base)
                     s.settings.scenario = replace(s.settings.scenario, timing=t)
             except TwinError as e:
@@ -927,6 +929,7 @@ class Panel:
             self._syncing = True
             try:
                 _set(self.timing_profile, t.name)  # 'custom' once a figure differs
+                self._timing_base = t.name if t.name in TIMING_PROFILES else None
             finally:
                 self._syncing = False
             self._update_stability()
@@ -991,6 +994,35 @@ class Panel:
 
         for h in self.gain_fields.values():
             h.on_update(gains_edited)
+
+        def timing_edited(_: Any) -> None:
+            """The Profile shows 'custom' as soon as a typed figure leaves it (as the gain
+            preset shows 'edited'), and the profile again when the figures are its own."""
+            if self._syncing:
+                return
+            with s.lock:
+                base = TIMING_PROFILES.get(self._timing_base or "", s.settings.scenario.timing)
+            typed = (
+                float(self.latency.value),
+                float(self.transport.value),
+                *(float(h.value) * 1e-3 for h in self.taus.values()),
+            )
+            own = (
+                float(base.latency_ms),
+                float(base.transport_ms),
+                *(getattr(base, f).tau_s for f in self.taus),
+            )
+            same = all(
+                abs(a - b) <= 1e-9 * max(1.0, abs(b)) for a, b in zip(typed, own, strict=True)
+            )
+            self._syncing = True
+            try:
+                _set(self.timing_profile, base.name if same else "custom")
+            finally:
+                self._syncing = False
+
+        for h in (self.latency, self.transport, *self.taus.values()):
+            h.on_update(timing_edited)
 
         @self.scrub.on_update
         def _(_: Any) -> None:
@@ -1146,6 +1178,7 @@ class Panel:
             self.noise.value = sc.noise_scale
             t = sc.timing
             _set(self.timing_profile, t.name)
+            self._timing_base = t.name if t.name in TIMING_PROFILES else None
             self.latency.value = float(t.latency_ms)
             self.transport.value = float(t.transport_ms)
             for field, h in self.taus.items():
