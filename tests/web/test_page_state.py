@@ -294,7 +294,9 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     _choose(page, "Speed", "as fast as possible")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, r"finished: t = ")
-    t_end = re.search(r"finished: t = ([\d.]+) s", _status(page))
+    t_end = re.search(
+        r"finished: t = ([\d.]+) s \(cut after 4\.0 s of its 23\.\d s\)", _status(page)
+    )
     assert t_end is not None and abs(float(t_end.group(1)) - 10.0) < 0.05, _status(page)
     page.get_by_text(re.compile(r"cut after 4\.0 s of its 23\.0 s; settle")).wait_for(
         state="attached", timeout=10_000

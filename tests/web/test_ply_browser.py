@@ -73,7 +73,7 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
     _wait_status(page, "ready")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, r"running: course 2 of 3", timeout=120_000)
-    _wait_status(page, r"finished: 3 courses, the last to t = ", timeout=180_000)
+    _wait_status(page, r"finished: 3 courses.*, the last to t = ", timeout=180_000)
     text = page.inner_text("body")
     assert "The tow as laid" in text and "The ply" in text
     assert re.search(r"PBLF-FF\s+3\s+\d+\.\d{3}\s+\d+\.\d{3}\s+\d+\.\d %", text), text[-2000:]

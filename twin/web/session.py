@@ -592,13 +592,14 @@ class Session:
             "summary.json": json.dumps(self.summary, indent=1).encode(),
             "runs.zip": runs_zip([r for _, r in courses], placements),
         }
+        cut = self._cut_note()
         if self.n_courses > 1:  # sim_time counts the last course only
             self.status = (
-                f"finished: {self.n_courses} courses, the last to t = {self.sim_time:.2f} s; "
+                f"finished: {self.n_courses} courses{cut}, the last to t = {self.sim_time:.2f} s; "
                 "results below"
             )
         else:
-            self.status = f"finished: t = {self.sim_time:.2f} s; results below"
+            self.status = f"finished: t = {self.sim_time:.2f} s{cut}; results below"
 
     def _play_plan_step(self) -> None:
         """Advance the plan preview by one sample (paced at real time)."""
