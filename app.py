@@ -30,7 +30,7 @@ def build_twin(
     from planner.mandrels import builtin_mandrel
     from twin.model.cell import nominal_cell
     from twin.web.origin_guard import install_origin_guard
-    from twin.web.panel import Panel
+    from twin.web.panel import CELL_VIEW, Panel
     from twin.web.scene import CellScene
     from twin.web.session import Session, Settings
 
@@ -40,10 +40,8 @@ def build_twin(
     install_origin_guard(server, allowed=allow_origin)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
-    # From the sensor bar's side, high enough to see over it: mandrel, head, both robots and the
-    # bar in view, left of the panel.
-    server.initial_camera.position = (-0.3, -4.0, 2.1)
-    server.initial_camera.look_at = (1.2, -0.85, 0.5)
+    # The whole cell from the sensor bar's side, left of the panel (View has a button back to it).
+    server.initial_camera.position, server.initial_camera.look_at = CELL_VIEW
     server.initial_camera.up = (0.0, 0.0, 1.0)
     settings = Settings()
     scene = CellScene(server, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)

@@ -109,6 +109,48 @@ def _red_pixels(page: Any) -> int:
     return int(((r > 150) & (g < 90) & (b < 90)).sum())
 
 
+def _view_pixels(page: Any) -> Any:
+    """The 3D view left of the panel, as an (H, W, 3) int array (the scene is drawn on a
+    canvas, its labels too: what shows is only in the pixels)."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)[:, :780]
+
+
+def _mandrel_pixels(page: Any) -> int:
+    """Pixels of the 3D view in the mandrel's beige."""
+    img = _view_pixels(page)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 150) & (r - b > 25) & (r - b < 80) & (abs(r - g) < 20)).sum())
+
+
+def test_the_view_folder_names_the_parts_and_goes_to_the_mandrel(twin: tuple[str, Any]) -> None:
+    """The main parts carry names a checkbox hides; 'Look at the mandrel' brings this page's
+    camera close (the mandrel fills several times more of the view), 'whole cell' goes back."""
+    url, browser = twin
+    page = _page(browser, url)
+    page.wait_for_timeout(2000)  # the scene drawn
+    far = _mandrel_pixels(page)
+    _open(page, "View")
+    page.get_by_role("button", name="Look at the mandrel (this page)").click()
+    page.wait_for_timeout(2500)
+    near = _mandrel_pixels(page)
+    page.get_by_role("button", name="Look at the whole cell (this page)").click()
+    page.wait_for_timeout(2500)
+    back = _mandrel_pixels(page)
+    assert near > 4 * far and back < 2 * far, (far, near, back)
+    named = _view_pixels(page)
+    page.get_by_label("Show part names").first.uncheck()
+    page.wait_for_timeout(1500)
+    changed = int((abs(_view_pixels(page) - named).sum(axis=2) > 60).sum())
+    assert changed > 300, changed  # the three names' text went
+    page.get_by_label("Show part names").first.check()
+    page.close()
+
+
 def _reset(page: Any) -> None:
     page.get_by_role("button", name="Reset", exact=True).click()
     _wait_status(page, "ready: ")

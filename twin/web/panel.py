@@ -127,6 +127,10 @@ TIMING_NOTE = (
     "drives with a velocity lag and acceleration caps (design.md §5); ideal: none of it. "
     "Delays are multiples of the 10 ms physics step."
 )
+CELL_VIEW = ((-0.3, -4.0, 2.1), (1.2, -0.85, 0.5))
+"""The camera a page starts with (position, look-at point in F_pb) [m]: from the sensor bar's
+side, high enough to see over it; mandrel, head, both robots and the bar in view."""
+
 LEGEND = (
     "**Scene.** Reflectors: green = seen by both cameras in the last measurement, red = hidden, "
     "grey = not measured yet. Course (moves with the stage): blue = desired, or the colour of a "
@@ -544,6 +548,9 @@ class Panel:
         with gui.add_folder("Studies", expand_by_default=False):
             self.studies = StudiesView(gui, self._notify, self._notify_others, studies_root)
         with gui.add_folder("View", expand_by_default=False):
+            self.look_mandrel = gui.add_button("Look at the mandrel (this page)")
+            self.look_cell = gui.add_button("Look at the whole cell (this page)")
+            self.show_names = gui.add_checkbox("Show part names", True)
             self.show_frames = gui.add_checkbox(
                 "Show frames F_ps, F_pb, F_sb (nominal and true), F_ref, F_se", True
             )
@@ -1053,6 +1060,32 @@ class Panel:
         def _(_: Any) -> None:
             for h in self.scene.frames.values():
                 h.visible = self.show_frames.value
+
+        @self.show_names.on_update
+        def _(_: Any) -> None:
+            for h in self.scene.part_labels:
+                h.visible = self.show_names.value
+
+        def look(event: Any, position: tuple[float, ...], look_at: tuple[float, ...]) -> None:
+            if event.client is None:
+                return
+            cam = event.client.camera
+            with event.client.atomic():
+                cam.up_direction = (0.0, 0.0, 1.0)
+                cam.position = position
+                cam.look_at = look_at
+
+        @self.look_mandrel.on_click
+        def _(event: Any) -> None:
+            # From the sensor bar's side as the whole-cell view, 1.4 m from the mandrel's middle.
+            target = np.array([0.0, 0.0, self.cell.leader.home_height_m + 0.25])
+            back = np.subtract(CELL_VIEW[0], CELL_VIEW[1])
+            eye = target + 1.4 * back / np.linalg.norm(back)
+            look(event, tuple(eye.tolist()), tuple(target.tolist()))
+
+        @self.look_cell.on_click
+        def _(event: Any) -> None:
+            look(event, *CELL_VIEW)
 
         self._update_stability()
 

@@ -139,6 +139,25 @@ class CellScene:
                 wxyz=tuple(quat_wxyz_from_R(T[:3, :3])),
                 position=tuple(T[:3, 3]),
             )
+        # Names of the main parts, for a first look (the View folder hides them).
+        T_pb_sb = cell.T_pb_sb
+        self.part_labels = [
+            scene.add_label(
+                "/labels/sensor",
+                "C-Track sensor bar (2 cameras)",
+                position=tuple(T_pb_ps[:3, 3] + (0.0, 0.0, 0.15)),
+            ),
+            scene.add_label(
+                "/labels/leader",
+                "leader: 6-RSS robot, rotary stage, mandrel",
+                position=(0.0, 0.0, cell.leader.home_height_m + 0.55),
+            ),
+            scene.add_label(
+                "/labels/follower",
+                "follower: Fanuc M-20iA arm, placement head",
+                position=tuple(T_pb_sb[:3, 3] + (0.0, 0.0, 1.35)),
+            ),
+        ]
         self.frames = {
             "F_pb": scene.add_frame("/frames/F_pb", axes_length=0.15, axes_radius=0.006),
             "F_ps": scene.add_frame(
