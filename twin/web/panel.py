@@ -78,6 +78,9 @@ MAX_SHOWN = 300
 GAINS_NOTE_CHARS = 700
 """A loaded gains file's notification is cut here (its file name at 80 characters): room for the
 four methods' verdicts, the gains filled from a preset and the nine values."""
+REFUSAL_CHARS = 700
+"""A refusal's notification is cut here: room for every refused field of a folder (the tow's
+nine), each with its range and value."""
 STATUS_CHARS = 160
 """The status line is cut to this many characters (at most four lines at the panel's width):
 room for 'ready', the reason of the last change and most of the course's description."""
@@ -790,10 +793,11 @@ class Panel:
             except ScenarioError as e:
                 typed = {n: float(h.value) for n, h in self.tow_fields.items()}
                 in_use = asdict(old.tow)
+                # In the folder's order: the ply's courses first.
                 probes: list[Callable[[], object]] = [
-                    functools.partial(TowSpec, **{**in_use, n: v}) for n, v in typed.items()
+                    functools.partial(PLY_RANGE.check, "ply", float(self.ply.value))
                 ]
-                probes.append(functools.partial(PLY_RANGE.check, "ply", float(self.ply.value)))
+                probes += [functools.partial(TowSpec, **{**in_use, n: v}) for n, v in typed.items()]
                 self._show_tow(old)
                 self._refuse(event.client, "Tow", self._every_refusal(e, probes))
                 return
@@ -1248,6 +1252,7 @@ class Panel:
             f"{topic} refused",
             f"{why}; nothing was applied and {shown} in use again",
             error=True,
+            max_len=REFUSAL_CHARS,
         )
 
     def _notify(
