@@ -249,7 +249,8 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
 
 
 def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[str, Any]) -> None:
-    """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course."""
+    """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course; the
+    'planning...' notification goes when the plan is shown."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Course and mandrel")
@@ -263,7 +264,10 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[s
     page.get_by_role("button", name="Pause", exact=True).click()
     _wait_status(page, "paused", timeout=30_000)
     _choose(page, "Trajectory", "semicircle")
+    note = page.get_by_text(re.compile(r"semicircle on its mandrel d_prism: planning\.\.\.")).first
+    note.wait_for(timeout=5_000)
     _wait_status(page, r"ready: semicircle on d_prism")
+    note.wait_for(state="hidden", timeout=1_000)  # closed with the plan, not 6 s after it began
     page.close()
 
 

@@ -560,6 +560,8 @@ class Panel:
             gui.add_markdown(LEGEND)
         self.uploads = UploadGuard(server)
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
+        self._planning_notes: set[tuple[int, str]] = set()
+        """The notes above that say 'planning...' (closed once the plan is shown)."""
         self._notes_lock = threading.Lock()
         self._gains_file: tuple[str, Gains] | None = None
         """The last gains file loaded and its gains (the scenario line names it while they are
@@ -1279,7 +1281,19 @@ class Panel:
             with self._notes_lock:
                 old = self._notes.pop((c.client_id, topic), None)
                 self._notes[(c.client_id, topic)] = handle
+                if not error and body.rstrip().endswith("planning..."):
+                    self._planning_notes.add((c.client_id, topic))
+                else:
+                    self._planning_notes.discard((c.client_id, topic))
             _take_down(old)
+
+    def _close_planning_notes(self) -> None:
+        """Take down the 'planning...' notifications: the course they announce is planned."""
+        with self._notes_lock:
+            handles = [self._notes.pop(key, None) for key in self._planning_notes]
+            self._planning_notes.clear()
+        for h in handles:
+            _take_down(h)
 
     def _notify_others(
         self, client: viser.ClientHandle, title: str, body: str, error: bool = False
@@ -1422,6 +1436,7 @@ class Panel:
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
+            self._close_planning_notes()
         ply_key = (id(snap.planned), *(id(p) for p in snap.ply_planned))
         if ply_key != self._shown_ply:
             self._shown_ply = ply_key
