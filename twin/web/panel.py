@@ -331,7 +331,9 @@ class Panel:
         gui = server.gui
         gui.add_markdown(
             "**AFP cell digital twin**: PBLF coordination (Zhang et al. 2023) in a simulated "
-            "two-robot cell. The simulation runs on the server; every page shows the same one."
+            "two-robot cell. The simulation runs on the server; every page shows the same one "
+            "and shares this panel: a value typed on one page shows on the others, and Apply on "
+            "any page applies what the fields hold."
         )
         with gui.add_folder("Run"):
             self.method = gui.add_dropdown(
