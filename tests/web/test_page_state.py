@@ -299,6 +299,25 @@ def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> 
     page.close()
 
 
+def test_a_section_cut_is_named_by_its_plane_and_planned(twin: tuple[str, Any]) -> None:
+    """Cut a course from the D-prism at the default plane: the notification, the status and the
+    Trajectory dropdown name it by the plane's point in mm; the built-in course comes back."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Course and mandrel")
+    page.get_by_role("button", name="Cut a course from the mandrel").click()
+    page.get_by_text(
+        re.compile(r"^section cut through \(0, 0, 255\) mm: [\d.]+ s; planning")
+    ).first.wait_for(timeout=20_000)
+    _wait_status(page, r"ready: section cut through \(0, 0, 255\) mm on d_prism")
+    page.locator("input[value='loaded: section cut through (0, 0, 255) mm']").first.wait_for(
+        timeout=10_000
+    )
+    _choose(page, "Trajectory", "semicircle")
+    _wait_status(page, r"ready: semicircle on d_prism")
+    page.close()
+
+
 def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     twin: tuple[str, Any],
 ) -> None:

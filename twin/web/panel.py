@@ -768,12 +768,15 @@ class Panel:
             try:
                 with s.lock:
                     v = s.settings.scenario.speed_mm_s
+                origin_mm = np.asarray(self.cut_origin.value, dtype=float)
+                through = ", ".join(f"{c:g}" for c in np.round(origin_mm, 1))
                 traj = course_from_section(
                     ld.mandrel.mesh,
-                    np.asarray(self.cut_origin.value, dtype=float) / 1e3,
+                    origin_mm / 1e3,
                     self.cut_normal.value,
                     speed=(v or 20.0) * 1e-3,
-                    name=f"section of {ld.mandrel.name}",
+                    # Where the plane went; the course line adds "on <mandrel>".
+                    name=f"section cut through ({through}) mm",
                 )
             except TwinError as e:
                 self._notify(event.client, "Course not cut", str(e), error=True)
@@ -1635,6 +1638,7 @@ class Panel:
             (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name),
             (self.mandrel, list(BUILTIN_MANDRELS), ld.mandrel.name if ld.mandrel else "none"),
         ):
-            shown = name if name in builtins else f"loaded: {one_line(name, 60)}"
+            # Short: a longer option pushes viser's dropdown chevron out (it looks like a text box).
+            shown = name if name in builtins else f"loaded: {one_line(name, 36)}"
             dropdown.options = builtins if name in builtins else [*builtins, shown]
             _set(dropdown, shown)
