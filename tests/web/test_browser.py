@@ -10,6 +10,7 @@ from typing import Any
 import pytest
 
 from planner.courses import semicircle
+from planner.mandrels import builtin_mandrel
 from planner.trajectory_io import save_csv
 from tests.browser import (
     CHROMIUM,
@@ -151,6 +152,38 @@ def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any
         page.get_by_text(f"{m.label} MAE", exact=True).first.wait_for(timeout=10_000)
     page.get_by_text("Reduction against Non-C", exact=False).first.wait_for(timeout=10_000)
     page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
+    page.close()
+
+
+def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
+    twin: tuple[str, Any], tmp_path: Path
+) -> None:
+    """Upload a mandrel (the D-prism's own mesh, in mm): the course is kept on it; choose the
+    built-in d_prism, then the upload again from the Mandrel dropdown: it is mounted again, with
+    no second upload."""
+    from twin.model.cell import nominal_cell
+
+    mesh = builtin_mandrel("d_prism", nominal_cell()).mesh.copy()
+    mesh.apply_scale(1e3)  # metres -> the dropdown's default mm
+    part = tmp_path / "my_part.stl"
+    mesh.export(part)
+    url, browser = twin
+    page = _page(browser, url)
+    page.get_by_text("Course and mandrel", exact=True).first.click()
+    page.locator("input[type=file]").nth(1).set_input_files(str(part))
+    page.get_by_text(re.compile(r"^my_part\.stl: \d+ triangles; the course .* is kept")).wait_for(
+        timeout=30_000
+    )
+    page.get_by_text(re.compile(r"status: ready.*: .* on my_part\.stl")).wait_for(timeout=120_000)
+    _choose(page, "loaded: my_part.stl", "d_prism")
+    page.get_by_text(re.compile(r"status: ready.*: .* on d_prism")).wait_for(timeout=120_000)
+    _choose(page, "d_prism", "loaded: my_part.stl")
+    page.get_by_text(re.compile(r"^my_part\.stl \(uploaded earlier\): the course")).wait_for(
+        timeout=20_000
+    )
+    page.get_by_text(re.compile(r"status: ready.*: .* on my_part\.stl")).wait_for(timeout=120_000)
+    _choose(page, "loaded: my_part.stl", "d_prism")
+    page.get_by_text(re.compile(r"status: ready.*: .* on d_prism")).wait_for(timeout=120_000)
     page.close()
 
 

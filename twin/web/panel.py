@@ -26,7 +26,7 @@ from viser import uplot
 
 from planner.courses import BUILTIN_TRAJECTORIES
 from planner.mandrel_io import MAX_MESH_BYTES, MandrelPlacement, load_mandrel
-from planner.mandrels import BUILTIN_MANDRELS
+from planner.mandrels import BUILTIN_MANDRELS, Mandrel
 from planner.section_course import course_from_section
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
 from twin.control.delay_stability import DelayStability
@@ -78,6 +78,8 @@ MAX_SHOWN = 300
 GAINS_NOTE_CHARS = 700
 """A loaded gains file's notification is cut here (its file name at 80 characters): room for the
 four methods' verdicts, the gains filled from a preset and the nine values."""
+KEPT_UPLOADS = 3
+"""Uploaded mandrels the Mandrel dropdown keeps (the oldest goes first)."""
 REFUSAL_CHARS = 700
 """A refusal's notification is cut here: room for every refused field of a folder (the tow's
 nine), each with its range and value."""
@@ -251,6 +253,12 @@ def _margin_words(r: DelayStability) -> str:
     if m == 0 and not r.stable:
         return "unstable even without latency"
     return f"{'' if r.stable else 'stable only '}up to {m} ms of latency"
+
+
+def _loaded_label(name: str) -> str:
+    """A dropdown entry for an uploaded or cut file, short: a longer option pushes viser's
+    dropdown chevron out (it then looks like a text box)."""
+    return f"loaded: {one_line(name, 36)}"
 
 
 def _placement_series(label: str) -> uplot.Series:
@@ -563,6 +571,8 @@ class Panel:
         self.uploads = UploadGuard(server)
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
         self._planning_notes: set[tuple[int, str]] = set()
+        self._uploaded: dict[str, Mandrel] = {}
+        """Mandrels uploaded in this session by their dropdown entry, oldest first."""
         """The notes above that say 'planning...' (closed once the plan is shown)."""
         self._notes_lock = threading.Lock()
         self._gains_file: tuple[str, Gains] | None = None
@@ -646,10 +656,28 @@ class Panel:
 
         @self.mandrel.on_update
         def _(event: Any) -> None:
-            if self._syncing or self.mandrel.value not in BUILTIN_MANDRELS:
+            if self._syncing:
                 return
+            earlier = self._uploaded.get(str(self.mandrel.value))
+            if earlier is not None:  # an upload of this session, mounted again as uploaded
+                ld = s.latest.planned
+                if ld is not None and ld.mandrel is earlier:
+                    return
+                s.post("mandrel", earlier)
+                kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
+                self._notify(
+                    event.client,
+                    "Mandrel chosen",
+                    f"{earlier.name} (uploaded earlier): {kept}; planning...",
+                )
+                return
+            if self.mandrel.value not in BUILTIN_MANDRELS:
+                return
+            ld = s.latest.planned
+            mounted = ld.mandrel.name if ld is not None and ld.mandrel is not None else None
             with s.lock:
-                if s.settings.scenario.mandrel == self.mandrel.value:
+                # An upload leaves the scenario's built-in name as it was: compare what is mounted.
+                if s.settings.scenario.mandrel == self.mandrel.value == mounted:
                     return
                 s.settings.scenario = replace(s.settings.scenario, mandrel=self.mandrel.value)
                 traj = s.settings.scenario.trajectory
@@ -749,6 +777,7 @@ class Panel:
             finally:
                 del f
             s.post("mandrel", lm.mandrel)
+            self._keep_upload(lm.mandrel)
             self._tell_others(event.client, "Mandrel", f"{lm.mandrel.name}: mounting it")
             ld = s.latest.planned
             kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
@@ -1632,13 +1661,29 @@ class Panel:
         if ld.mandrel is not None:
             self.scene.set_mandrel(ld.mandrel.mesh)
 
+    def _keep_upload(self, mandrel: Mandrel) -> None:
+        """Keep an uploaded mandrel for the Mandrel dropdown (the last few), so that choosing
+        another one does not lose it."""
+        kept = dict(self._uploaded)  # a new dict: the simulation thread reads the old one
+        kept.pop(_loaded_label(mandrel.name), None)
+        kept[_loaded_label(mandrel.name)] = mandrel
+        while len(kept) > KEPT_UPLOADS:
+            kept.pop(next(iter(kept)))
+        self._uploaded = kept
+
     def _sync_course_dropdowns(self, ld: PlannedCourse) -> None:
-        """Make the Trajectory and Mandrel dropdowns name what is loaded (uploads and cuts too)."""
-        for dropdown, builtins, name in (
-            (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name),
-            (self.mandrel, list(BUILTIN_MANDRELS), ld.mandrel.name if ld.mandrel else "none"),
+        """Make the Trajectory and Mandrel dropdowns name what is loaded (uploads and cuts too);
+        the Mandrel dropdown also lists the mandrels uploaded earlier."""
+        for dropdown, builtins, name, kept in (
+            (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name, []),
+            (
+                self.mandrel,
+                list(BUILTIN_MANDRELS),
+                ld.mandrel.name if ld.mandrel else "none",
+                list(self._uploaded),
+            ),
         ):
-            # Short: a longer option pushes viser's dropdown chevron out (it looks like a text box).
-            shown = name if name in builtins else f"loaded: {one_line(name, 36)}"
-            dropdown.options = builtins if name in builtins else [*builtins, shown]
+            shown = name if name in builtins else _loaded_label(name)
+            extra = [*kept, shown] if name not in builtins and shown not in kept else kept
+            dropdown.options = [*builtins, *extra]
             _set(dropdown, shown)
