@@ -571,9 +571,9 @@ class Panel:
         self.uploads = UploadGuard(server)
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
         self._planning_notes: set[tuple[int, str]] = set()
+        """The notes above that say 'planning...' (closed once the plan is shown)."""
         self._uploaded: dict[str, Mandrel] = {}
         """Mandrels uploaded in this session by their dropdown entry, oldest first."""
-        """The notes above that say 'planning...' (closed once the plan is shown)."""
         self._notes_lock = threading.Lock()
         self._gains_file: tuple[str, Gains] | None = None
         """The last gains file loaded and its gains (the scenario line names it while they are
