@@ -255,6 +255,11 @@ def _margin_words(r: DelayStability) -> str:
     return f"{'' if r.stable else 'stable only '}up to {m} ms of latency"
 
 
+def _kept_words(ld: PlannedCourse | None) -> str:
+    """What a newly mounted mandrel does with the course loaded before it."""
+    return f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
+
+
 def _loaded_label(name: str) -> str:
     """A dropdown entry for an uploaded or cut file, short: a longer option pushes viser's
     dropdown chevron out (it then looks like a text box)."""
@@ -664,7 +669,7 @@ class Panel:
                 if ld is not None and ld.mandrel is earlier:
                     return
                 s.post("mandrel", earlier)
-                kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
+                kept = _kept_words(ld)
                 self._notify(
                     event.client,
                     "Mandrel chosen",
@@ -780,7 +785,7 @@ class Panel:
             self._keep_upload(lm.mandrel)
             self._tell_others(event.client, "Mandrel", f"{lm.mandrel.name}: mounting it")
             ld = s.latest.planned
-            kept = f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
+            kept = _kept_words(ld)
             self._notify(
                 event.client,
                 "Mandrel loaded",
@@ -961,7 +966,7 @@ class Panel:
         def _(event: Any) -> None:
             try:
                 with s.lock:
-                    base = TIMING_PROFILES.get(self._timing_base or "", s.settings.scenario.timing)
+                    base = self._timing_base_profile(s.settings.scenario.timing)
                     t = self._timing_from_fields(base)
                     s.settings.scenario = replace(s.settings.scenario, timing=t)
             except TwinError as e:
@@ -1048,7 +1053,7 @@ class Panel:
             if self._syncing:
                 return
             with s.lock:
-                base = TIMING_PROFILES.get(self._timing_base or "", s.settings.scenario.timing)
+                base = self._timing_base_profile(s.settings.scenario.timing)
             typed = (
                 float(self.latency.value),
                 float(self.transport.value),
@@ -1660,6 +1665,11 @@ class Panel:
         self.scene.set_desired_path(ld.trajectory.positions, kind_at)
         if ld.mandrel is not None:
             self.scene.set_mandrel(ld.mandrel.mesh)
+
+    def _timing_base_profile(self, in_use: TimingProfile) -> TimingProfile:
+        """The profile the Timing fields came from (what Apply changes by the typed figures),
+        or the timing in use when they came from none."""
+        return TIMING_PROFILES.get(self._timing_base or "", in_use)
 
     def _keep_upload(self, mandrel: Mandrel) -> None:
         """Keep an uploaded mandrel for the Mandrel dropdown (the last few), so that choosing
