@@ -94,3 +94,31 @@ def test_course_and_mandrel_names_are_shown_as_text_not_markup() -> None:
     first = results_markdown(doc).splitlines()[0]
     assert "<img" not in first and "](" not in first and "**bold**" not in first
     assert first.startswith("**Course**: &lt;img src\\=x")
+
+
+def test_the_tow_and_ply_tables_have_a_column_per_method_and_a_row_per_quantity() -> None:
+    """The narrow panel gets tables as tall as the quantities and as wide as the methods: the
+    header names the methods, each row one quantity with one cell per method."""
+    s = _summary(("pblf_ff", "nonc"), ply=3)
+    dev = {"max_abs": 0.25}
+    for i, d in enumerate(s["methods"].values()):
+        d["placement"] = {
+            "within_tolerance_pct": 90.0 + i,
+            "lateral_mm": dev,
+            "normal_mm": dev,
+            "fiber_angle_deg": dev,
+            "tilt_deg": dev,
+            "lift_off_pct": 1.5,
+            "into_part_pct": 0.5,
+        }
+        d["ply"] = {
+            "courses": 3,
+            "max_gap_mm": 0.4,
+            "max_overlap_mm": 0.2 + i,
+            "within_gap_overlap_pct": 99.0,
+        }
+    lines = results_markdown(s).splitlines()
+    assert lines.count("| | PBLF-FF | Non-C |") == 2
+    assert "| within tolerance | 90.0 % | 91.0 % |" in lines
+    assert "| lift-off | 1.5 % | 1.5 % |" in lines and "| into the part | 0.5 % | 0.5 % |" in lines
+    assert "| max overlap [mm] | 0.200 | 1.200 |" in lines

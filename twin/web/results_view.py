@@ -10,6 +10,7 @@ ran. Numbers come from the same summary document the download offers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from twin.control.registry import METHODS
@@ -31,6 +32,20 @@ def _table(summary: dict[str, Any], axes: tuple[str, ...], unit: str) -> list[st
                 f"{rel[key][a]:+.3f}" if key == "steady" else f"{rel[key][a]:.3f}" for a in axes
             )
             lines.append(f"| {METHODS[m].label} {label} | {vals} |")
+    return lines
+
+
+def _by_method(
+    per_method: dict[str, dict[str, Any]], rows: tuple[tuple[str, Callable[[Any], str]], ...]
+) -> list[str]:
+    """A table with one column per method and one row per quantity: the page's panel is narrow,
+    and a row per method with a column per quantity wrapped every cell."""
+    lines = [
+        f"| | {' | '.join(METHODS[m].label for m in per_method)} |",
+        "|---|" + "---:|" * len(per_method),
+    ]
+    for label, cell in rows:
+        lines.append(f"| {label} | {' | '.join(cell(p) for p in per_method.values())} |")
     return lines
 
 
@@ -118,31 +133,35 @@ def results_markdown(summary: dict[str, Any]) -> str:
             f"+-{tow.get('fiber_angle_tol_deg', 0):g} deg, tilt +-{tow.get('tilt_tol_deg', 0):g} "
             "deg; share of the course length" + ("; the first course" if ply > 1 else "") + "):",
             "",
-            "| method | within tol. | lateral max [mm] | normal max [mm] | fiber max [deg] "
-            "| tilt max [deg] | lift-off / into part |",
-            "|---|---:|---:|---:|---:|---:|---:|",
+            *_by_method(
+                placed,
+                (
+                    ("within tolerance", lambda p: f"{p['within_tolerance_pct']:.1f} %"),
+                    ("lateral max [mm]", lambda p: f"{p['lateral_mm']['max_abs']:.3f}"),
+                    ("normal max [mm]", lambda p: f"{p['normal_mm']['max_abs']:.3f}"),
+                    ("fiber angle max [deg]", lambda p: f"{p['fiber_angle_deg']['max_abs']:.3f}"),
+                    ("tilt max [deg]", lambda p: f"{p['tilt_deg']['max_abs']:.3f}"),
+                    ("lift-off", lambda p: f"{p['lift_off_pct']:.1f} %"),
+                    ("into the part", lambda p: f"{p['into_part_pct']:.1f} %"),
+                ),
+            ),
         ]
-        for m, p in placed.items():
-            lines.append(
-                f"| {METHODS[m].label} | {p['within_tolerance_pct']:.1f} % "
-                f"| {p['lateral_mm']['max_abs']:.3f} | {p['normal_mm']['max_abs']:.3f} "
-                f"| {p['fiber_angle_deg']['max_abs']:.3f} | {p['tilt_deg']['max_abs']:.3f} "
-                f"| {p['lift_off_pct']:.1f} % / {p['into_part_pct']:.1f} % |"
-            )
     plies = {m: d.get("ply") for m, d in summary["methods"].items() if d.get("ply")}
     if plies:
         lines += [
             "",
             "**The ply** (neighbouring tows as laid; a gap is bare part, an overlap doubled tow):",
             "",
-            "| method | courses | max gap [mm] | max overlap [mm] | within gap/overlap tol. |",
-            "|---|---:|---:|---:|---:|",
+            *_by_method(
+                plies,
+                (
+                    ("courses", lambda p: f"{p['courses']}"),
+                    ("max gap [mm]", lambda p: f"{p['max_gap_mm']:.3f}"),
+                    ("max overlap [mm]", lambda p: f"{p['max_overlap_mm']:.3f}"),
+                    ("within gap/overlap tol.", lambda p: f"{p['within_gap_overlap_pct']:.1f} %"),
+                ),
+            ),
         ]
-        for m, p in plies.items():
-            lines.append(
-                f"| {METHODS[m].label} | {p['courses']} | {p['max_gap_mm']:.3f} "
-                f"| {p['max_overlap_mm']:.3f} | {p['within_gap_overlap_pct']:.1f} % |"
-            )
     if "sots" in summary["methods"]:
         lines += [
             "",
