@@ -149,3 +149,34 @@ def test_another_study_in_the_same_folder_says_so_and_leaves_only_its_own_plots(
     assert res.computed == 0 and res.reused == 4
     assert "held the results of a study with other contents" in res.note and str(study) in res.note
     assert not list(out.glob("*calib_error*.png")) and list(out.glob("*.png"))
+
+
+def test_a_local_cluster_that_fails_to_start_is_tried_again_then_refused_in_words(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """distributed's IO-loop start assert (a loaded machine) is retried; after the last try the
+    study stops with one EngineError that says what to do, not with distributed's assert."""
+    import distributed
+
+    from twin.study import engine
+
+    tries: list[int] = []
+
+    def flaky(ok_after: int) -> Any:
+        def make(**_: Any) -> object:
+            tries.append(1)
+            if len(tries) <= ok_after:
+                raise AssertionError("loop is not None")
+            return "cluster"
+
+        return make
+
+    monkeypatch.setattr(distributed, "Client", lambda cluster: ("client", cluster))
+    monkeypatch.setattr(distributed, "LocalCluster", flaky(1))
+    client, words = engine.start_client(2, None, False)
+    assert client == ("client", "cluster") and len(tries) == 2 and "2 single-threaded" in words
+    tries.clear()
+    monkeypatch.setattr(distributed, "LocalCluster", flaky(99))
+    with pytest.raises(engine.EngineError, match="did not start .* run the same command again"):
+        engine.start_client(2, None, False)
+    assert len(tries) == engine.LOCAL_START_ATTEMPTS

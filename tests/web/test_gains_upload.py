@@ -20,7 +20,8 @@ TUNED = {"k_p1": 0.2456, "k_p2": 0.1634, "k_s1": 0.6096, "k_s2": 0.1778, "lam": 
 def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) -> None:
     """Upload gains.json: a notification names the file, its method and the verdicts on the
     page's timing, the k_s1 field shows 0.6096, the scenario line names the file; a file tuned for
-    PBLF-FF says the method in use differs; a PBLF run finishes; then k_s1 = 5: refused, and a
+    PBLF-FF says the method in use differs; the other page is told of gains applied and a method
+    chosen; a PBLF run finishes; then k_s1 = 5: refused, and a
     k_s1 typed but not applied gives way to the one in use; gains loaded during a run say the run
     was stopped."""
     require_chromium()
@@ -51,7 +52,6 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
                 timeout=5_000
             )
             assert second.get_by_text("Uploading").count() == 0
-            second.close()
             # The file, its method, and the delay check on the page's timing, in plain words.
             page.get_by_text(
                 re.compile(
@@ -64,6 +64,16 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(tmp_path: Path) ->
             page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(
                 state="attached", timeout=10_000
             )
+            # Gains applied on one page are news on the other, and so is the method chosen.
+            page.get_by_role("button", name="Apply gains (resets the run)").click()
+            second.get_by_text("Gains applied on another page").first.wait_for(timeout=20_000)
+            page.locator("input[value='PBLF']").first.click()
+            page.get_by_role("option", name="Non-C", exact=True).click()
+            second.get_by_text("Non-C runs next").first.wait_for(timeout=20_000)
+            page.locator("input[value='Non-C']").first.click()
+            page.get_by_role("option", name="PBLF", exact=True).click()
+            second.get_by_text("PBLF runs next").first.wait_for(timeout=20_000)
+            second.close()
             # Gains tuned for another method than the one in use: the notification says so.
             uploads.nth(2).set_input_files(str(other))
             page.get_by_text(

@@ -81,6 +81,10 @@ WORKER_PROFILER = "distributed.worker.profile.enabled"
 ``--dashboard``; a remote worker takes it from its environment, design.md §15)."""
 
 
+LOCAL_START_ATTEMPTS = 3
+"""Tries at starting the local cluster before the study gives up with a message."""
+
+
 def start_client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
     """A Dask client: on the given scheduler, or on a new local cluster."""
     from distributed import Client, LocalCluster
@@ -109,14 +113,26 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     # a run 19 % of its time here (the same runs in a worker with and without it, and in the
     # client's process). It feeds only the dashboard's profile page, so it runs only with it.
     with dask.config.set({WORKER_PROFILER: dashboard}):
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address="127.0.0.1:8787" if dashboard else None,
-            host="127.0.0.1",
-            silence_logs=logging.ERROR,
-        )
+        for attempt in range(LOCAL_START_ATTEMPTS):
+            try:
+                cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address="127.0.0.1:8787" if dashboard else None,
+                    host="127.0.0.1",
+                    silence_logs=logging.ERROR,
+                )
+                break
+            except (AssertionError, TimeoutError) as e:
+                # distributed gives its IO loop thread 10 s to start and then fails an assert;
+                # a loaded machine can miss that once.
+                if attempt + 1 == LOCAL_START_ATTEMPTS:
+                    raise EngineError(
+                        f"the local Dask cluster did not start ({type(e).__name__}: {e}; tried "
+                        f"{LOCAL_START_ATTEMPTS} times): the machine may be overloaded; run the "
+                        "same command again (finished runs are kept), or give --workers 1"
+                    ) from None
     client = Client(cluster)
     if dashboard:
         print(f"Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)

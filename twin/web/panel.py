@@ -623,7 +623,7 @@ class Panel:
             s.post("run")
 
         @self.method.on_update
-        def _(_: Any) -> None:
+        def _(event: Any) -> None:
             if self._syncing:
                 return
             key = _key(self.method.value)
@@ -632,6 +632,10 @@ class Panel:
             self.compare_shown.visible = key == COMPARE
             self.plot_cmp.visible = key == COMPARE
             s.post("settings", f"method changed to {LABELS[key]}")
+            if event.client is not None:
+                self._notify_others(
+                    event.client, "Method chosen on another page", f"{LABELS[key]} runs next"
+                )
 
         @self.compare_shown.on_update
         def _(_: Any) -> None:
@@ -850,7 +854,7 @@ class Panel:
             else:
                 s.post("settings", "tow applied")
                 what = "the next run is judged with these figures"
-            self._notify(
+            self._applied(
                 event.client,
                 "Tow applied",
                 f"{tow.tow_width_mm:g} mm tow, lateral +-{tow.lateral_tol_mm:g} mm, normal "
@@ -882,9 +886,9 @@ class Panel:
             ld = s.latest.planned
             if ld is not None and ld.trajectory.name in BUILTIN_TRAJECTORIES:
                 s.post("builtin")
-                self._notify(event.client, "Course speed applied", f"{v:g} mm/s: re-planning...")
+                self._applied(event.client, "Course speed applied", f"{v:g} mm/s: re-planning...")
             else:
-                self._notify(
+                self._applied(
                     event.client,
                     "Course speed applied",
                     f"{v:g} mm/s for the next built-in course or cut (a file's times set its own)",
@@ -916,7 +920,7 @@ class Panel:
             else:
                 of = f" of the {whole:.1f} s course" if whole is not None else " of each course"
                 what = f"the first {v:g} s{of} run (settle and hold still run)"
-            self._notify(event.client, "Course length applied", what)
+            self._applied(event.client, "Course length applied", what)
 
         @self.apply.on_click
         def _(event: Any) -> None:
@@ -945,7 +949,7 @@ class Panel:
                 self._refuse(event.client, "Errors", self._every_refusal(e, probes))
                 return
             s.post("settings", "errors applied")
-            self._notify(event.client, "Errors applied", self._errors_text(sc))
+            self._applied(event.client, "Errors applied", self._errors_text(sc))
 
         @self.timing_profile.on_update
         def _(_: Any) -> None:
@@ -986,7 +990,7 @@ class Panel:
                 self._syncing = False
             self._update_stability()
             s.post("settings", "timing applied")
-            self._notify(
+            self._applied(
                 event.client,
                 "Timing applied",
                 f"{t.name}: latency {t.latency_ms} ms, transport {t.transport_ms} ms, drive lags "
@@ -1022,7 +1026,7 @@ class Panel:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
             self._update_stability()
             s.post("settings", "gains applied")
-            self._notify(
+            self._applied(
                 event.client,
                 "Gains applied",
                 f"{preset_name(g) or 'edited'}: "
@@ -1341,6 +1345,13 @@ class Panel:
         for c in self.server.get_clients().values():
             if c.client_id != client.client_id:
                 self._notify(c, title, body, error)
+
+    def _applied(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
+        """``_notify`` client's page of what it applied, and the other pages that it was
+        applied there: the panel is shared, so their fields and their next run changed too."""
+        self._notify(client, title, body)
+        if client is not None:
+            self._notify_others(client, f"{title} on another page", body)
 
     def _tell_others(self, client: viser.ClientHandle | None, what: str, body: str) -> None:
         """Tell the other pages that client's page loaded a file (the panel is shared)."""
