@@ -71,6 +71,10 @@ def app_server(*args: str, timeout_s: float = 60.0) -> Iterator[tuple[str, subpr
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
+    # Reached only when the test passed: a scene or panel update that failed on the way (the
+    # page went on without it) fails the test all the same.
+    rest = proc.stdout.read() if proc.stdout is not None else ""
+    assert "update failed" not in rest, "the twin logged a failed update:\n" + rest[-4000:]
 
 
 def apply_course_length(page: Any, seconds: float) -> None:

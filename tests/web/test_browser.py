@@ -108,7 +108,8 @@ def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, An
 
 
 def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) -> None:
-    """A bad CSV gives a notification with line and column and keeps the course; a good one loads."""
+    """A bad CSV gives a notification with line and column and keeps the course; a good one loads;
+    a long name is cut in the scenario line without losing the mandrel's name."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
@@ -132,6 +133,13 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
         state="attached", timeout=60_000
     )
     page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=90_000)
+    # A long file name is cut in the scenario line, and the mandrel's name still shows after it.
+    long = tmp_path / f"course_{'0123456789' * 8}.csv"
+    save_csv(semicircle(height=0.25), long)
+    page.locator("input[type=file]").first.set_input_files(str(long))
+    page.get_by_text(
+        re.compile(r"^Scenario: .*; course course_0123456789\S*… on d_prism \(up to 20 mm/s\)")
+    ).wait_for(state="attached", timeout=60_000)
     page.close()
 
 

@@ -589,7 +589,7 @@ class Panel:
         self._shown_ply: object = None
         self._placement_shown: object = None
         self._place_live = False  # the placement plot holds a course (its scales fit it)
-        self._shown_settings: object = None
+        self._shown_settings: tuple[Scenario, str, PlannedCourse | None] | None = None
         self._had_plots = False
         self._plan_y: tuple[np.ndarray, ...] = ()
         self._cursor_k = -1
@@ -1498,7 +1498,13 @@ class Panel:
         self._show_placement(snap)
         if snap.planned is not None:
             self._show_cursor(snap)
-        if (snap.scenario, snap.method, snap.planned) != self._shown_settings:
+        # The planned course by identity: its trajectories' arrays have no truth value.
+        shown = self._shown_settings
+        if (
+            shown is None
+            or (snap.scenario, snap.method) != shown[:2]
+            or snap.planned is not shown[2]
+        ):
             self._shown_settings = (snap.scenario, snap.method, snap.planned)
             self.scenario_line.content = self._scenario_markdown(snap)
         if snap.summary is not None and self._shown_results is not snap.summary:
@@ -1586,10 +1592,13 @@ class Panel:
             if loaded is not None and loaded[1] == sc.gains
             else "edited"
         )
+        ld = snap.planned
+        # Each name cut on its own: a long course name must not push out the mandrel's.
         course = (
-            f"{plain(snap.planned.description, 80)} (up to {_top_speed_mm_s(snap.planned):.3g} "
-            "mm/s)"
-            if snap.planned
+            f"{plain(ld.trajectory.name, 60)} on "
+            f"{plain(ld.mandrel.name if ld.mandrel else 'no mandrel', 40)} "
+            f"(up to {_top_speed_mm_s(ld):.3g} mm/s)"
+            if ld
             else "loading"
         )
         preset = f"{sc.preset}: " if sc.preset else ""

@@ -15,8 +15,10 @@ from __future__ import annotations
 import json
 import math
 import queue
+import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -320,7 +322,18 @@ class Session:
             self._on_scene(snap)
             self.scene_ticks += 1
         except Exception as e:  # a scene glitch must not stop the simulation
-            self.errors.append(f"scene: {e}")
+            self._glitch("scene", e)
+
+    def _glitch(self, where: str, e: Exception) -> None:
+        """Keep a failed scene or panel update (a bug of ours, not the user's), and write it to
+        the server's log with its traceback the first time it happens: the page goes on, but
+        the failure must not hide (the browser tests fail on such a line)."""
+        what = f"{where}: {type(e).__name__}: {e}"
+        if what in self.errors:
+            return
+        self.errors.append(what)
+        trace = "".join(traceback.format_exception(e))
+        print(f"twin: {where} update failed (a bug; please report it):\n{trace}", file=sys.stderr)
 
     def _panel_snapshot(self) -> PanelSnapshot:
         return PanelSnapshot(
@@ -343,7 +356,7 @@ class Session:
         try:
             self._on_panel(snap)
         except Exception as e:  # a panel glitch must not stop the simulation
-            self.errors.append(f"panel: {e}")
+            self._glitch("panel", e)
 
     def _handle_commands(self, block: bool) -> None:
         try:
