@@ -15,6 +15,8 @@ from typing import Any
 
 import pytest
 
+from twin.web.session import BUG_LOG_MARK
+
 ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOTS = ROOT / "tests" / "screenshots"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -71,10 +73,10 @@ def app_server(*args: str, timeout_s: float = 60.0) -> Iterator[tuple[str, subpr
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
-    # Reached only when the test passed: a scene or panel update that failed on the way (the
-    # page went on without it) fails the test all the same.
+    # Reached only when the test passed: a failure of the twin's own on the way (a scene or panel
+    # update, a planning job; the page went on without it) fails the test all the same.
     rest = proc.stdout.read() if proc.stdout is not None else ""
-    assert "update failed" not in rest, "the twin logged a failed update:\n" + rest[-4000:]
+    assert BUG_LOG_MARK not in rest, "the twin logged a failure of its own:\n" + rest[-4000:]
 
 
 def apply_course_length(page: Any, seconds: float) -> None:

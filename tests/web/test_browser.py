@@ -109,7 +109,8 @@ def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, An
 
 def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) -> None:
     """A bad CSV gives a notification with line and column and keeps the course; a good one loads;
-    a long name is cut in the scenario line without losing the mandrel's name."""
+    a long name is cut in the scenario line without losing the mandrel's name, and the uploaded
+    course runs to its results."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
@@ -140,6 +141,19 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
     page.get_by_text(
         re.compile(r"^Scenario: .*; course course_0123456789\S*… on d_prism \(up to 20 mm/s\)")
     ).wait_for(state="attached", timeout=60_000)
+    # The uploaded course runs to the end and its results name it.
+    page.get_by_text("Course and mandrel", exact=True).first.click()
+    apply_course_length(page, 2)
+    _choose(page, "real time", "as fast as possible")
+    page.get_by_text(re.compile(r"status: ready")).wait_for(timeout=60_000)
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.get_by_text(re.compile(r"status: finished")).wait_for(timeout=120_000)
+    page.get_by_text(
+        re.compile(r"^Course: course_0123456789\S* on d_prism, cut after 2\.0 s")
+    ).wait_for(state="attached", timeout=20_000)
+    page.get_by_text("PBLF MAE", exact=True).first.wait_for(state="attached", timeout=10_000)
+    apply_course_length(page, 0)
+    _choose(page, "as fast as possible", "real time")
     page.close()
 
 

@@ -96,6 +96,18 @@ def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
     page.close()
 
 
+def _shot(canvas: Any) -> bytes:
+    """A plot canvas's screenshot; a plot whose axes outgrew its data is rebuilt on a new canvas,
+    so one taken mid-rebuild is taken again."""
+    for _ in range(4):
+        try:
+            return bytes(canvas.screenshot(timeout=10_000))
+        except Exception as e:  # noqa: BLE001 (Playwright's: not attached, detached mid-shot)
+            if "attached" not in str(e):
+                raise
+    return bytes(canvas.screenshot(timeout=10_000))
+
+
 def _red_pixels(page: Any) -> int:
     """Pixels of the relative position plot drawn in its x curve's red (uPlot draws on a canvas)."""
     import io
@@ -104,7 +116,7 @@ def _red_pixels(page: Any) -> int:
     from PIL import Image
 
     canvas = page.locator("xpath=//*[text()='relative position error [mm]']/following::canvas[1]")
-    img = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB")).astype(int)
+    img = np.asarray(Image.open(io.BytesIO(_shot(canvas))).convert("RGB")).astype(int)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     return int(((r > 150) & (g < 90) & (b < 90)).sum())
 
@@ -161,6 +173,9 @@ def _run_until_plotted(page: Any) -> None:
     page.wait_for_function(
         "() => /plotted samples: ([6-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
     )
+    # Paused, so that the plots stop growing (a plot whose data outgrow its axes is rebuilt).
+    page.get_by_role("button", name="Pause", exact=True).click()
+    _wait_status(page, "paused")
     page.wait_for_timeout(500)  # the page draws the data it has
 
 
@@ -371,3 +386,45 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     assert "cut after" not in _status(page)
     _choose(page, "Speed", "real time")
     page.close()
+
+
+def _placement_curve(page: Any) -> Any:
+    """The placement plot's canvas pixels in its deviation curve's blue, as a boolean mask."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    canvas = page.locator("xpath=//*[starts-with(text(), 'placement: ')]/following::canvas[1]")
+    canvas.scroll_into_view_if_needed()
+    img = np.asarray(Image.open(io.BytesIO(_shot(canvas))).convert("RGB")).astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (b > 140) & (r < 90) & (g > 80) & (g < 160)
+
+
+def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does(
+    twin: tuple[str, Any],
+) -> None:
+    """The placement plot of the page that watched a run grow is the one a page opened after the
+    run draws (it froze on the course's first millimetre while the tow went out of tolerance)."""
+    url, browser = twin
+    page = _page(browser, url)
+    _reset(page)
+    _open(page, "Course and mandrel")
+    apply_course_length(page, 8)
+    _choose(page, "Speed", "as fast as possible")
+    page.get_by_role("button", name="Run", exact=True).click()
+    _wait_status(page, "finished", timeout=180_000)
+    page.wait_for_timeout(1500)  # the last update drawn
+    watched = _placement_curve(page)
+    fresh = _page(browser, url)
+    fresh.wait_for_timeout(1500)
+    opened = _placement_curve(fresh)
+    fresh.close()
+    apply_course_length(page, 0)
+    _choose(page, "Speed", "real time")
+    _reset(page)
+    page.close()
+    assert opened.sum() > 200, opened.sum()  # a curve is drawn at all
+    overlap = (watched & opened).sum() / max(1, (watched | opened).sum())
+    assert watched.shape == opened.shape and overlap > 0.6, overlap

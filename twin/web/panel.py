@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import viser
+from numpy.typing import NDArray
 from viser import uplot
 
 from planner.courses import BUILTIN_TRAJECTORIES
@@ -67,6 +69,8 @@ from twin.web.studies_view import StudiesView
 from twin.web.upload_guard import Refusal, UploadGuard
 
 __all__ = ["Panel", "results_markdown", "LABELS"]
+
+Vec = NDArray[np.float64]
 
 Verdicts = tuple[str, list[tuple[str, str, bool]]]
 """The delay check on a timing: the timing in words and, per method, (label, verdict with its
@@ -235,6 +239,48 @@ def _plot_scales(
     if y_range is not None:
         return {"x": x, "y": uplot.Scale(auto=False, range=y_range)}
     return {"x": x, "y": uplot.Scale(auto=False, range=(-1.0, 1.0)) if empty else uplot.Scale()}
+
+
+def _stepped_span(lo: float, hi: float, pad: float = 0.0) -> tuple[float, float]:
+    """[lo, hi] (widened by ``pad`` of its width) rounded outward to a fifth of the 1-2-5 width
+    just above its own: a growing curve moves its axis in a few steps (a run's 30 s of time
+    plots in some twenty), not at every update."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return (-1.0, 1.0)
+    if hi - lo < 1e-9:
+        return (lo - 1.0, hi + 1.0)
+    w = hi - lo
+    lo, hi = lo - pad * w, hi + pad * w
+    decade = 10.0 ** math.floor(math.log10(hi - lo))
+    nice = next(m * decade for m in (1.0, 2.0, 5.0, 10.0) if m * decade >= hi - lo)
+    step = nice / 5.0
+    return (
+        float(f"{math.floor(lo / step) * step:.12g}"),
+        float(f"{math.ceil(hi / step) * step:.12g}"),
+    )
+
+
+def _fitted_scales(
+    data: tuple[Vec, ...], y_range: tuple[float, float] | None
+) -> dict[str, uplot.Scale]:
+    """A plot's scales for its data: x over the data's extent and y over its values (or its own
+    fixed range), both as fixed ranges in steps (``_stepped_span``).
+
+    Fixed, because the page's own fitting of a plot whose data grows is not to be trusted: viser
+    keeps an auto x axis at the share of the data it showed before, and that share drifted at
+    every rebuild of the plot, so a page that watched a run ended with its placement plot on the
+    course's first millimetres and its time plots twice as wide as their data, while a page
+    opened afterwards drew them right."""
+    x = data[0]
+    x_span = _stepped_span(float(x[0]), float(x[-1])) if len(x) else (0.0, 1.0)
+    if y_range is None:
+        ys = np.concatenate([np.asarray(y, float) for y in data[1:]])
+        ys = ys[np.isfinite(ys)]
+        y_range = _stepped_span(float(ys.min()), float(ys.max()), 0.01) if len(ys) else None
+    return {
+        "x": uplot.Scale(time=False, auto=False, range=x_span),
+        "y": uplot.Scale(auto=False, range=y_range or (-1.0, 1.0)),
+    }
 
 
 def _top_speed_mm_s(planned: PlannedCourse) -> float:
@@ -590,6 +636,9 @@ class Panel:
         self._placement_shown: object = None
         self._place_live = False  # the placement plot holds a course (its scales fit it)
         self._shown_settings: tuple[Scenario, str, PlannedCourse | None] | None = None
+        self._place_title = ""
+        self._plot_fit: dict[int, object] = {}
+        """Per live plot (by id): the axis ranges last sent to the page."""
         self._had_plots = False
         self._plan_y: tuple[np.ndarray, ...] = ()
         self._cursor_k = -1
@@ -1461,21 +1510,22 @@ class Panel:
             f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
         if a is not None:
-            if not self._had_plots:  # the first data since a clear: the scales fit the data
-                for plot, y_range in self._live_plots:
-                    plot.scales = _plot_scales(y_range, empty=False)
             self._had_plots = True
             t, e, el = a.t, a.relative_mm_deg, a.leader_mm_deg
-            self.plot_pos.data = (t, e[:, 0], e[:, 1], e[:, 2])
             d = a.dropout.astype(float)
-            self.plot_drop.data = (t, d[:, 0], d[:, 1])
-            self.plot_ang.data = (t, e[:, 3], e[:, 4], e[:, 5])
-            self.plot_leader.data = (t, el[:, 0], el[:, 1], el[:, 2])
             cols = []
             for m in METHODS:  # zeros for a method not run (the plot shows only in Compare)
                 v = a.norm_mm.get(m)
                 cols.append(v if v is not None and len(v) == len(t) else np.zeros(len(t)))
-            self.plot_cmp.data = (t, *cols)
+            data = (
+                (t, e[:, 0], e[:, 1], e[:, 2]),
+                (t, d[:, 0], d[:, 1]),
+                (t, e[:, 3], e[:, 4], e[:, 5]),
+                (t, el[:, 0], el[:, 1], el[:, 2]),
+                (t, *cols),
+            )
+            for (plot, y_range), values in zip(self._live_plots, data, strict=True):
+                self._show_data(plot, values, y_range)
         elif self._had_plots:  # a reset, a new course or new settings: no stale curves
             self._had_plots = False
             # Back to the one-sample data the plots start with: uPlot given zero-length data
@@ -1483,6 +1533,7 @@ class Panel:
             for plot, y_range in self._live_plots:
                 plot.data = tuple(np.zeros(1) for _ in plot.data)
                 plot.scales = _plot_scales(y_range, empty=True)
+                self._plot_fit.pop(id(plot), None)
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
@@ -1518,6 +1569,18 @@ class Panel:
             self.dl_summary.disabled = True
             self.dl_csv.disabled = True
 
+    def _show_data(
+        self, plot: viser.GuiUplotHandle, data: tuple[Vec, ...], y_range: tuple[float, float] | None
+    ) -> None:
+        """New data for a plot, and new scales when the data have outgrown its axes (a change of
+        scales rebuilds the plot on the page, so only then)."""
+        plot.data = data
+        scales = _fitted_scales(data, y_range)
+        key = (scales["x"].get("range"), scales["y"].get("range"))
+        if self._plot_fit.get(id(plot)) != key:
+            self._plot_fit[id(plot)] = key
+            plot.scales = scales
+
     def _show_placement(self, snap: PanelSnapshot) -> None:
         """The placement plot: the chosen deviation of the shown method along the course being
         laid, with its tolerance band (cleared when nothing is placed)."""
@@ -1533,21 +1596,26 @@ class Panel:
             if self._place_live:
                 self._place_live = False
                 self.plot_place.scales = _plot_scales(None, empty=True, x_span=PLACEMENT_EMPTY_MM)
+                self._plot_fit.pop(id(self.plot_place), None)
             return
         v = np.nan_to_num(pp.values[q])
         tol = pp.tolerances.get(q)
         band = np.full(len(v), tol if tol is not None else 0.0)
         course = f" (course {pp.course})" if pp.course > 1 or snap.ply_planned else ""
-        self.plot_place.title = f"placement: {label} [{unit}] along the course{course}"
-        self.plot_place.series = (
-            uplot.Series(label="arc length [mm]"),
-            _placement_series(f"{label} [{unit}]"),
-            *self.plot_place.series[2:],
-        )
-        if not self._place_live:
-            self._place_live = True
-            self.plot_place.scales = _plot_scales(None, empty=False)
-        self.plot_place.data = (pp.arc_mm, v, band, -band)
+        whose = f", {LABELS[pp.method]}" if snap.method == COMPARE and pp.method in LABELS else ""
+        title = f"placement: {label} [{unit}] along the course{course}{whose}"
+        # Only on a change: a new title or series makes the page build the plot anew, and a
+        # plot rebuilt at every update lost its x range (it stayed on the first mm of the course).
+        if title != self._place_title:
+            self._place_title = title
+            self.plot_place.title = title
+            self.plot_place.series = (
+                uplot.Series(label="arc length [mm]"),
+                _placement_series(f"{label} [{unit}]"),
+                *self.plot_place.series[2:],
+            )
+        self._place_live = True
+        self._show_data(self.plot_place, (pp.arc_mm, v, band, -band), None)
 
     def _show_tow(self, sc: Scenario) -> None:
         """Put the scenario's tow and ply back into their fields."""

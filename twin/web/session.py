@@ -165,8 +165,20 @@ class PlanJob:
             self.error = str(e)
         except Exception as e:  # a bug: say so on the page rather than leave it planning
             self.error = f"internal error while planning ({type(e).__name__}: {e})"
+            log_bug("planning", e)
         finally:
             self.done.set()
+
+
+BUG_LOG_MARK = "failed (a bug; please report it)"
+"""In the server's log line of a failure that is ours, not the user's (the browser tests look
+for it)."""
+
+
+def log_bug(what: str, e: Exception) -> None:
+    """Write a failure of ours to the server's log (stderr) with its traceback."""
+    trace = "".join(traceback.format_exception(e))
+    print(f"twin: {what} {BUG_LOG_MARK}:\n{trace}", file=sys.stderr, flush=True)
 
 
 def page_scenario() -> Scenario:
@@ -238,6 +250,8 @@ class Session:
         self.playing_plan = False  # the plan preview is playing, one sample per control interval
         self._laid: LaidPath | None = None
         self._laid_n = -1
+        self._laid_for: str | None = None
+        """The method whose samples the laid path and tow were made from."""
         self._laid_version = 0
         self.errors: list[str] = []
         self._built = (self.settings.scenario, self.settings.method)
@@ -325,15 +339,13 @@ class Session:
             self._glitch("scene", e)
 
     def _glitch(self, where: str, e: Exception) -> None:
-        """Keep a failed scene or panel update (a bug of ours, not the user's), and write it to
-        the server's log with its traceback the first time it happens: the page goes on, but
-        the failure must not hide (the browser tests fail on such a line)."""
+        """Keep a failed scene or panel update (a bug of ours, not the user's) and log it the first
+        time it happens: the page goes on, but the failure must not hide."""
         what = f"{where}: {type(e).__name__}: {e}"
         if what in self.errors:
             return
         self.errors.append(what)
-        trace = "".join(traceback.format_exception(e))
-        print(f"twin: {where} update failed (a bug; please report it):\n{trace}", file=sys.stderr)
+        log_bug(f"{where} update", e)
 
     def _panel_snapshot(self) -> PanelSnapshot:
         return PanelSnapshot(
@@ -735,14 +747,19 @@ class Session:
             return None
         arc = np.concatenate([d.arc_mm for d in self._devs])
         values = {q: np.concatenate([d.values[q] for d in self._devs]) for q in QUANTITIES}
-        return PlacementPlot(arc, values, tolerances(self._built[0].tow), self.course_i + 1)
+        return PlacementPlot(
+            arc, values, tolerances(self._built[0].tow), self.course_i + 1, self._tow_method or ""
+        )
 
     def _update_laid(self, force: bool = False) -> None:
         samples = self.samples.get(self.shown, [])
         n = len(samples)
+        # Another method shown (Compare's choice): its own tow, whatever its sample count.
+        force = force or self._laid_for != self.shown
         if not force and (n == self._laid_n or (self.running and n % LAID_EVERY)):
             return
         self._laid_n = n
+        self._laid_for = self.shown
         course = [x for x in samples if x.phase >= COURSE]
         self._update_tow([x for x in course if x.phase == COURSE])
         if len(course) < 2:

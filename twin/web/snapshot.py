@@ -87,6 +87,8 @@ class PlacementPlot(NamedTuple):
     """Deviation -> tolerance [mm or deg]."""
     course: int
     """Which course of the ply (1-based)."""
+    method: str
+    """The method whose tow this is (a registry key)."""
 
 
 class SceneSnapshot(NamedTuple):
