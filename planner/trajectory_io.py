@@ -20,7 +20,7 @@ import numpy as np
 
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
 from twin.model.control_interval import CONTROL_DT
-from twin.model.errors import shown
+from twin.model.errors import overlong_number, shown
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -166,6 +166,8 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
         ) from None
     except RecursionError:
         raise TrajectoryError(f"{name}: JSON nested too deeply") from None
+    except ValueError:  # an integer too long to convert (not a JSONDecodeError)
+        raise TrajectoryError(f"{name}, {overlong_number(text)}; fix the file") from None
     if not isinstance(doc, dict):
         raise TrajectoryError(
             f"{name}: the top level must be an object with fields units, t_s and pose"

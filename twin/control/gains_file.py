@@ -12,7 +12,6 @@ the field) and the fix; a file over 1 MiB is refused before it is parsed.
 from __future__ import annotations
 
 import json
-import math
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -20,7 +19,8 @@ from typing import Any, NamedTuple
 
 from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names
 from twin.control.registry import METHOD_KEYS
-from twin.model.errors import ScenarioError, shown
+from twin.model.errors import ScenarioError, overlong_number, shown
+from twin.model.ranges import finite_number
 
 __all__ = [
     "LoadedGains",
@@ -67,6 +67,8 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
         ) from None
     except RecursionError:
         raise fail("", "nested too deeply to be a gains file; fix the file") from None
+    except ValueError:  # an integer too long to convert (not a JSONDecodeError)
+        raise fail(f", {overlong_number(text)}", "fix the file") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("gains"), dict):
         raise fail(
             "",
@@ -99,7 +101,7 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
         where = _line_of_key(text, k) + f", field gains.{k}"
         if k not in names:
             raise fail(where, f"unknown gain; the gains are {' '.join(names)}")
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        if not finite_number(v):
             raise fail(where, f"{shown(v)} is not a finite number")
         if not GAIN_RANGE.contains(float(v)):
             raise fail(where, f"{shown(v)} is not {GAIN_RANGE.text()}; choose a gain there")

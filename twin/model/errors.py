@@ -8,6 +8,9 @@ so a file cell of a million digits cannot become a million-character message.
 
 from __future__ import annotations
 
+import re
+import sys
+
 __all__ = [
     "TwinError",
     "CellConfigError",
@@ -22,6 +25,7 @@ __all__ = [
     "CourseError",
     "shown",
     "shown_path",
+    "overlong_number",
 ]
 
 
@@ -49,6 +53,20 @@ def shown_path(path: object, max_len: int = 80) -> str:
     if len(body) > max_len - 2:
         body = "..." + body[-(max_len - 5) :]
     return f"'{body}'"
+
+
+def overlong_number(text: str) -> str:
+    """Where the first integer too long for Python to read is in a text file (the JSON and TOML
+    readers raise a bare ValueError on one, with no position): 'line L, column C: a number of N
+    digits, ...'. No accepted value comes near such a number."""
+    limit = sys.get_int_max_str_digits() or 4300
+    m = re.search(rf"\d{{{limit + 1},}}", text)
+    where = ""
+    if m is not None:
+        line = text.count("\n", 0, m.start()) + 1
+        where = f"line {line}, column {m.start() - text.rfind(chr(10), 0, m.start())}: "
+    digits = f"{len(m.group())} digits" if m is not None else f"over {limit} digits"
+    return f"{where}a number of {digits}, more than can be read and far outside any range"
 
 
 class TwinError(Exception):

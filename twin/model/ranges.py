@@ -13,7 +13,18 @@ from dataclasses import dataclass
 
 from twin.model.errors import RangeError, shown
 
-__all__ = ["NumberRange"]
+__all__ = ["NumberRange", "finite_number"]
+
+
+def finite_number(v: object) -> bool:
+    """v is a number (not a bool) with a finite float value: an integer too large for a float
+    (10**309, which JSON and TOML read) is not, where ``math.isfinite`` would raise."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _num(v: float) -> str:

@@ -42,7 +42,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from twin.model.errors import ScenarioError, TwinError, shown, shown_path
+from twin.model.errors import ScenarioError, TwinError, overlong_number, shown, shown_path
+from twin.model.ranges import finite_number
 from twin.model.timing import PHYSICS_STEP_MS
 from twin.run.cli import build_parser, option_message, scenario_from_args
 from twin.run.scenario import Scenario
@@ -300,6 +301,8 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
         raise StudyError(f"{path}: not valid TOML: {e}") from None
     except RecursionError:
         raise StudyError(f"{path}: nested too deeply to be a study file; fix the file") from None
+    except ValueError:  # an integer too long to convert (not a TOMLDecodeError)
+        raise StudyError(f"{path}, {overlong_number(text)}; fix the file") from None
     if not doc:
         raise StudyError(
             f"{path}: the file sets nothing; give at least [base] or [grid] (see the README's "
@@ -374,8 +377,7 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
             if (
                 not isinstance(v, list)
                 or len(v) != 2
-                or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-                or not all(math.isfinite(x) for x in v)
+                or not all(finite_number(x) for x in v)
                 or v[0] > v[1]
             ):
                 w.fail("random", k, "a random option maps to [low, high], two numbers, low <= high")

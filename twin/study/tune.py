@@ -49,6 +49,7 @@ from twin.control.gains_file import GAINS_KIND
 from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
+from twin.model.ranges import finite_number
 from twin.run.loop_stability import method_stability
 from twin.study.machine import machine_counts
 from twin.study.spec import (
@@ -196,8 +197,7 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
         if (
             not isinstance(v, list)
             or len(v) != 2
-            or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-            or not all(math.isfinite(x) for x in v)
+            or not all(finite_number(x) for x in v)
             or not v[0] < v[1]
         ):
             w.fail("tune.space", k, "a gain maps to [low, high], two numbers, low < high")
