@@ -30,13 +30,17 @@ __all__ = [
     "load_mandrel_file",
     "MAX_MESH_BYTES",
     "MAX_FACES",
+    "MAX_VERTICES",
     "FORMATS",
 ]
 
 MAX_MESH_BYTES = 50 * 1024 * 1024
 """Largest mandrel file accepted [bytes] (50 MiB)."""
-MAX_FACES = 400_000
-"""Most triangles accepted (ray tests against the mandrel run every sample)."""
+MAX_FACES = 174_762
+"""Most triangles accepted: pybullet's mesh shape takes at most 524,288 indices (measured: one
+triangle more fails inside pybullet)."""
+MAX_VERTICES = 131_072
+"""Most vertices accepted: pybullet's mesh shape takes at most 2**17 (measured likewise)."""
 FORMATS = ("stl", "obj", "ply", "glb")
 """Accepted file types (by extension)."""
 SIZE_RANGE_M = (0.01, 1.5)
@@ -125,7 +129,12 @@ def load_mandrel(
         raise MeshError(f"{name}: faces refer to vertices that do not exist")
     scale = 1e-3 if pl.units == "mm" else 1.0
     v = v * scale
-    mesh = trimesh.Trimesh(v, f, process=True)
+    mesh = trimesh.Trimesh(v, f, process=True)  # shared corners merged (an STL repeats them)
+    if len(mesh.vertices) > MAX_VERTICES:
+        raise MeshError(
+            f"{name}: {len(mesh.vertices)} vertices exceed the limit of {MAX_VERTICES}; "
+            "decimate the mesh"
+        )
     areas = mesh.area_faces
     if len(areas) == 0 or float(areas.sum()) <= 0.0:
         raise MeshError(f"{name}: every triangle is degenerate (zero area)")

@@ -1,4 +1,4 @@
-"""planner/mandrel_io.py: user mandrels in four formats, units, seating and validation."""
+"""planner/mandrel_io.py: user mandrels in soup formats, units, seating and validation."""
 
 from __future__ import annotations
 
@@ -127,3 +127,27 @@ def test_a_flat_square_is_not_a_mandrel(cell: Cell) -> None:
     )
     with pytest.raises(MeshError, match=r"sq.stl: the mesh is flat .* thinner than 1 mm"):
         load_mandrel(_export(square, "stl"), "sq.stl", cell, MandrelPlacement(units="mm"))
+
+
+def test_the_limits_are_pybullets_a_mesh_at_them_mounts_and_one_vertex_more_is_refused(
+    cell: Cell,
+) -> None:
+    """A part of 163,840 triangles (under both limits) loads and mounts on the plant's chuck; a
+    part of more vertices than pybullet's mesh shape takes is refused by the loader in words (it
+    raised inside pybullet, under the old limit of 400,000 triangles)."""
+    from planner.mandrel_io import MAX_VERTICES
+    from twin.plant.plant import Plant
+
+    ball = trimesh.creation.icosphere(subdivisions=6, radius=40.0)
+    two = trimesh.util.concatenate([ball, ball.copy().apply_translation([90.0, 0, 0])])
+    assert len(two.faces) <= MAX_FACES and len(two.vertices) <= MAX_VERTICES
+    loaded = load_mandrel(_export(two, "stl"), "two.stl", cell)
+    plant = Plant(cell, loaded.mandrel.mesh)
+    plant.close()
+    # A soup of 50,000 separate small triangles: 150,000 corners that no merging can share.
+    rng = np.random.default_rng(3)
+    corners = rng.uniform(0.0, 100.0, (50_000, 1, 3)) + rng.uniform(0.0, 2.0, (50_000, 3, 3))
+    soup = trimesh.Trimesh(corners.reshape(-1, 3), np.arange(150_000).reshape(-1, 3), process=False)
+    assert len(soup.vertices) > MAX_VERTICES
+    with pytest.raises(MeshError, match="vertices exceed the limit of 131072; decimate"):
+        load_mandrel(_export(soup, "obj"), "soup.obj", cell)
