@@ -52,6 +52,31 @@ def build_twin(
     return server, session
 
 
+def _serving_address_problem(host: str, port: int) -> str:
+    """Why the page cannot be served at --host/--port ('' when it can): a port outside
+    [0, 65535], or a host that is not an address of this machine. viser itself would try the
+    next port on any bind failure, so a foreign host made it count ports up to an overflow
+    in its thread, and the command hung."""
+    import socket
+
+    if not 0 <= port <= 65535:
+        return f"--port must be in [0, 65535] (0: any free port), got {port}"
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as e:
+        return f"--host {host!r} is not an address or a known name ({e}); e.g. 127.0.0.1"
+    family, kind, proto, _, address = infos[0]
+    try:
+        with socket.socket(family, kind, proto) as probe:
+            probe.bind(address)
+    except OSError as e:
+        return (
+            f"--host {host!r} is not an address of this machine ({e.strerror or e}); give one "
+            "of its own, e.g. 127.0.0.1, or 0.0.0.0 for all"
+        )
+    return ""
+
+
 def serve(
     host: str,
     port: int,
@@ -136,6 +161,10 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
+    where = _serving_address_problem(args.host, args.port)
+    if where:
+        print(f"error: {where}", file=sys.stderr)
+        return 2
     try:
         serve(args.host, args.port, args.allow_origin, studies_root=root)
     except TwinError as e:

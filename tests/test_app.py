@@ -26,3 +26,14 @@ def test_web_options_in_a_headless_run_are_refused_not_ignored() -> None:
 def test_a_studies_root_that_is_not_a_folder_is_refused() -> None:
     r = run_app("--studies-root", "/no/such/folder", "--port", "0")
     assert_one_error_line(r, "--studies-root: /no/such/folder is not a folder on this machine")
+
+
+def test_a_port_out_of_range_or_a_host_not_of_this_machine_is_refused_not_hung() -> None:
+    """--port 99999 and --host 8.8.8.8 or a name that resolves nowhere are refused at once (viser
+    counted ports up from a failed bind until it overflowed in its thread, and the command hung)."""
+    r = run_app("--port", "99999")
+    assert_one_error_line(r, "--port must be in [0, 65535] (0: any free port), got 99999")
+    r = run_app("--host", "8.8.8.8", "--port", "0")
+    assert_one_error_line(r, "--host '8.8.8.8' is not an address of this machine")
+    r = run_app("--host", "999.1.1.1", "--port", "0")
+    assert_one_error_line(r, "--host '999.1.1.1' is not an address or a known name")
