@@ -32,10 +32,16 @@ def test_the_helper_draws_the_same_file(results: dict[str, MethodRun], tmp_path:
 
 
 def test_a_failure_in_the_helper_is_raised(results: dict[str, MethodRun], tmp_path: Path) -> None:
-    """A folder that does not exist: the helper's error comes back as the run's."""
-    failed = pytest.raises(RuntimeError, match="drawing errors.png failed: FileNotFoundError")
-    with failed, ErrorPlotter(processes_busy=0) as plotter:
-        plotter.draw(tmp_path / "missing" / "errors.png", results)
+    """A folder that does not exist, or a folder where the file goes: the helper's error comes
+    back as the run's own, the OSError it would have raised drawing in the run's process (which
+    the command line turns into one line naming the file)."""
+    missing = tmp_path / "missing" / "errors.png"
+    with pytest.raises(FileNotFoundError) as e, ErrorPlotter(processes_busy=0) as plotter:
+        plotter.draw(missing, results)
+    assert e.value.filename == str(missing)
+    (tmp_path / "errors.png").mkdir()
+    with pytest.raises(IsADirectoryError), ErrorPlotter(processes_busy=0) as plotter:
+        plotter.draw(tmp_path / "errors.png", results)
 
 
 def test_leaving_on_an_error_stops_the_helper() -> None:

@@ -133,6 +133,8 @@ def _helper(conn: Connection) -> None:
         return
     try:
         draw_errors(*job)
+    except OSError as e:  # the file cannot be written: the run says so as for its other files
+        conn.send((e.errno, e.strerror, e.filename))
     except Exception as e:  # noqa: BLE001 (reported to the run, which raises it)
         conn.send(f"{type(e).__name__}: {e}")
     else:
@@ -200,5 +202,7 @@ class ErrorPlotter:
         except EOFError:
             answer = f"the helper process ended (exit code {proc.exitcode})"
         self._stop()  # the answer comes after the file is closed: nothing is left to wait for
+        if isinstance(answer, tuple):
+            raise OSError(*answer)
         if answer is not None:
             raise RuntimeError(f"drawing errors.png failed: {answer}")
