@@ -127,6 +127,10 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
             "key random.latency_ms: [low, high] reaches -100",
         ),
         (
+            "[random]\nn = 3\ntrajectory = [0, 1]\n",  # drew floats as file names, every run failed
+            "line 3, key random.trajectory: [random] draws numbers, and this option takes names",
+        ),
+        (
             "[grid]\n"  # 10^5 points x 4 methods: refused before any point is made
             + "noise_scale = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\n"
             + "latency_ms = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90]\n"
@@ -196,3 +200,27 @@ def test_run_options_beside_a_study_are_refused_not_ignored(tmp_path: Path, valu
     path = _write(tmp_path, GOOD)
     r = run_app("--study", str(path), "--out", str(tmp_path / "o"), "--seed", value)
     assert_one_error_line(r, "--seed: a study's runs take their options from the file's [base]")
+
+
+def test_a_study_whose_every_run_failed_exits_3_and_one_that_kept_some_exits_0(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A study where nothing was computed well tells scripts so (exit 3 and a line saying where
+    the reasons are); a study with some failed runs is done (exit 0), as documented."""
+    from twin.run.cli import build_parser
+    from twin.study import cli, engine
+
+    def outcome(failed: int) -> Any:
+        def run(*_: Any, **__: Any) -> engine.StudyOutcome:
+            return engine.StudyOutcome(4, 4, 0, failed, False, 1.0, 0.0, "local", "")
+
+        return run
+
+    args = build_parser().parse_args(
+        ["--study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "o"), "--workers", "1"]
+    )
+    monkeypatch.setattr(engine, "run_study", outcome(4))
+    assert cli.main(args) == cli.ALL_FAILED == 3
+    assert "error: every run of the study failed; the status column of" in capsys.readouterr().err
+    monkeypatch.setattr(engine, "run_study", outcome(1))
+    assert cli.main(args) == 0

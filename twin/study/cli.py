@@ -2,7 +2,8 @@
 
 Exit codes as for a headless run: 0 done (failed runs are recorded in results.csv and counted in
 the last line, they do not fail the study), 2 bad input (one ``error:`` line: the study file,
-line and key, or the option), 130 interrupted by Ctrl-C (what finished is kept), 1 a bug.
+line and key, or the option), 3 every run failed (results.csv says why, run by run), 130
+interrupted by Ctrl-C (what finished is kept), 1 a bug.
 """
 
 from __future__ import annotations
@@ -52,6 +53,10 @@ def _front(args: argparse.Namespace, what: str, out_holds: str) -> Path:
     return Path(args.out)
 
 
+ALL_FAILED = 3
+"""Exit code of a study whose every run failed."""
+
+
 def _guarded(body: Callable[[], int]) -> int:
     """Run a command's body; its bad input as one ``error:`` line and exit 2."""
     try:
@@ -89,6 +94,13 @@ def main(args: argparse.Namespace) -> int:
             f"{res.runs} run(s): {res.computed} computed, {res.reused} reused, {res.failed} "
             f"failed ({res.engine}; {res.wall_s:.1f} s{factor}); wrote {out / 'results.csv'}"
         )
+        if res.runs and res.failed == res.runs and not res.interrupted:
+            print(
+                f"error: every run of the study failed; the status column of "
+                f"{out / 'results.csv'} says why, run by run",
+                file=sys.stderr,
+            )
+            return ALL_FAILED
         return _ended(res.interrupted, "finish")
 
     return _guarded(body)

@@ -374,6 +374,13 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
                 w.fail("random", k, f"unknown option; {_suggest(k, options)}")
             if k in base or k in grid:
                 w.fail("random", k, "is set in [base] or [grid] too; keep it in one place")
+            if options[k].type not in (int, float):
+                w.fail(
+                    "random",
+                    k,
+                    "[random] draws numbers, and this option takes names or lists of numbers; "
+                    "give its values in [grid]",
+                )
             if (
                 not isinstance(v, list)
                 or len(v) != 2
