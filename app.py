@@ -109,6 +109,10 @@ WEB_OPTIONS = frozenset({"host", "port", "allow_origin", "studies_root"})
 refused."""
 
 
+ENGINE_OPTIONS = frozenset({"workers", "scheduler", "dashboard"})
+"""The options of a study's or a tuning's engine; a headless run would ignore them."""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
     from twin.run.cli import build_parser, options_set
@@ -124,6 +128,16 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"error: {', '.join(web)}: options of the web twin, with nothing to do in a "
                 f"{mode} run; leave them out (or leave out {mode} to serve the page)",
+                file=sys.stderr,
+            )
+            return 2
+    if args.headless and not (args.study or args.tune):
+        engine = options_set(args, parser, sorted(ENGINE_OPTIONS))
+        if engine:
+            print(
+                f"error: {', '.join(engine)}: options of a study or a tuning's Dask engine, with "
+                "nothing to do in a --headless run (which runs its methods in its own processes); "
+                "leave them out, or run a study file with --study",
                 file=sys.stderr,
             )
             return 2

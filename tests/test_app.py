@@ -37,3 +37,12 @@ def test_a_port_out_of_range_or_a_host_not_of_this_machine_is_refused_not_hung()
     assert_one_error_line(r, "--host '8.8.8.8' is not an address of this machine")
     r = run_app("--host", "999.1.1.1", "--port", "0")
     assert_one_error_line(r, "--host '999.1.1.1' is not an address or a known name")
+
+
+def test_engine_options_in_a_headless_run_and_an_off_step_controller_latency_are_refused() -> None:
+    """--workers, --scheduler and --dashboard have no engine to go to in a headless run, and a
+    controller latency of 25 ms is off the 10 ms physics step: each was accepted and ignored."""
+    r = run_app("--headless", "--out", "somewhere", "--workers", "3", "--dashboard")
+    assert_one_error_line(r, "--workers, --dashboard: options of a study or a tuning's Dask engine")
+    r = run_app("--headless", "--out", "somewhere", "--controller-latency-ms", "25")
+    assert_one_error_line(r, "--controller-latency-ms must be a multiple of 10 ms")

@@ -16,7 +16,7 @@ from twin.control.registry import METHOD_KEYS, method_info
 from twin.model.errors import ScenarioError, shown
 from twin.model.injection import ARM_ERROR_MM, CALIB_SHIFT_MM, CALIB_TURN_DEG
 from twin.model.ranges import NumberRange
-from twin.model.timing import LATENCY_MS_RANGE, TIMING_PROFILES, TimingProfile
+from twin.model.timing import LATENCY_MS_RANGE, PHYSICS_STEP_MS, TIMING_PROFILES, TimingProfile
 from twin.model.tow import TowSpec
 from twin.run.loop import HOLD_RANGE, SETTLE_RANGE
 from twin.sensing.sensor import DROPOUT_RANGE, NOISE_SCALE_RANGE
@@ -111,6 +111,13 @@ class Scenario:
             )
         for i, v in enumerate(c):
             (CALIB_SHIFT_MM if i < 3 else CALIB_TURN_DEG).check(CALIB_AXES[i], v)
+        cl = self.controller_latency_ms
+        if cl is not None and cl % PHYSICS_STEP_MS:
+            raise ScenarioError(
+                "controller_latency_ms",
+                f"controller_latency_ms must be a multiple of {PHYSICS_STEP_MS} ms (the physics "
+                f"step, as the latency itself), got {cl}",
+            )
         if not self.methods:
             raise ScenarioError("methods", "methods: name at least one method")
         for m in self.methods:
