@@ -43,6 +43,6 @@ def test_engine_options_in_a_headless_run_and_an_off_step_controller_latency_are
     """--workers, --scheduler and --dashboard have no engine to go to in a headless run, and a
     controller latency of 25 ms is off the 10 ms physics step: each was accepted and ignored."""
     r = run_app("--headless", "--out", "somewhere", "--workers", "3", "--dashboard")
-    assert_one_error_line(r, "--workers, --dashboard: options of a study or a tuning's Dask engine")
+    assert_one_error_line(r, "--dashboard, --workers: options of a study or a tuning's Dask engine")
     r = run_app("--headless", "--out", "somewhere", "--controller-latency-ms", "25")
     assert_one_error_line(r, "--controller-latency-ms must be a multiple of 10 ms")
