@@ -428,3 +428,28 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     assert opened.sum() > 200, opened.sum()  # a curve is drawn at all
     overlap = (watched & opened).sum() / max(1, (watched | opened).sum())
     assert watched.shape == opened.shape and overlap > 0.6, overlap
+
+
+def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
+    twin: tuple[str, Any],
+) -> None:
+    """A number field emptied on the page sends nothing, so Apply uses the last number it had:
+    the field then shows that number again instead of staying blank."""
+    url, browser = twin
+    page = _page(browser, url)
+    _open(page, "Injected errors")
+    noise = _field(page, "Sensor noise scale")
+    noise.fill("2")
+    noise.press("Tab")
+    noise.fill("")
+    noise.press("Tab")
+    page.get_by_role("button", name="Apply errors (resets the run)").click()
+    page.get_by_text("Errors applied").first.wait_for(timeout=10_000)
+    from playwright.sync_api import expect
+
+    expect(noise).to_have_value("2", timeout=10_000)
+    noise.fill("1")
+    noise.press("Tab")
+    page.get_by_role("button", name="Apply errors (resets the run)").click()
+    page.get_by_text(re.compile("noise x2")).first.wait_for(state="detached", timeout=10_000)
+    page.close()

@@ -16,7 +16,7 @@ import functools
 import math
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -347,6 +347,17 @@ def stability_words(r: StabilityReport) -> str:
     )
 
 
+RESHOW_GAP_S = 0.2
+"""Between a field's passing value and its own when it is shown again (``Panel._reshow``) [s]:
+long enough for the page to draw the passing one."""
+
+
+def _passing(v: float) -> float:
+    """What a field shows for a moment before v itself, so that the page takes v anew: no
+    number (an empty field; a number near v would be shown rounded and echoed back as v)."""
+    return math.nan
+
+
 def _take_down(note: viser.NotificationHandle | None) -> None:
     """Remove a notification from its page, if there is one to remove."""
     if note is not None:
@@ -637,6 +648,8 @@ class Panel:
         self._place_live = False  # the placement plot holds a course (its scales fit it)
         self._shown_settings: tuple[Scenario, str, PlannedCourse | None] | None = None
         self._place_title = ""
+        self._apply_lock = threading.Lock()
+        """Held by an Apply handler until its fields are shown again (``_reshowing``)."""
         self._plot_fit: dict[int, object] = {}
         """Per live plot (by id): the axis ranges last sent to the page."""
         self._had_plots = False
@@ -875,6 +888,7 @@ class Panel:
             )
 
         @self.apply_tow.on_click
+        @self._reshowing(lambda: (self.ply, *self.tow_fields.values()))
         def _(event: Any) -> None:
             try:
                 with s.lock:
@@ -916,6 +930,7 @@ class Panel:
             self._placement_shown = None  # the plot follows
 
         @self.apply_speed.on_click
+        @self._reshowing(lambda: (self.speed_mm_s,))
         def _(event: Any) -> None:
             v = float(self.speed_mm_s.value)
             try:
@@ -944,6 +959,7 @@ class Panel:
                 )
 
         @self.apply_length.on_click
+        @self._reshowing(lambda: (self.course_length,))
         def _(event: Any) -> None:
             v = float(self.course_length.value)
             try:
@@ -972,6 +988,9 @@ class Panel:
             self._applied(event.client, "Course length applied", what)
 
         @self.apply.on_click
+        @self._reshowing(
+            lambda: (self.calib_t, self.calib_r, self.arm_err, self.noise, self.dropout)
+        )
         def _(event: Any) -> None:
             cal = (*self.calib_t.value, *self.calib_r.value)
             try:
@@ -1016,6 +1035,7 @@ class Panel:
                 self._syncing = False
 
         @self.apply_timing.on_click
+        @self._reshowing(lambda: (self.latency, self.transport, *self.taus.values()))
         def _(event: Any) -> None:
             try:
                 with s.lock:
@@ -1060,6 +1080,7 @@ class Panel:
             self._update_stability()
 
         @self.apply_gains.on_click
+        @self._reshowing(lambda: tuple(self.gain_fields.values()))
         def _(event: Any) -> None:
             typed = {name: float(h.value) for name, h in self.gain_fields.items()}
             try:
@@ -1394,6 +1415,56 @@ class Panel:
         for c in self.server.get_clients().values():
             if c.client_id != client.client_id:
                 self._notify(c, title, body, error)
+
+    def _reshowing(
+        self, fields: Callable[[], Sequence[Any]]
+    ) -> Callable[[Callable[[Any], None]], Callable[[Any], None]]:
+        """An Apply handler that shows its folder's fields again when it is done, applied or
+        refused (``_reshow``); one Apply at a time, so none reads a field's passing value."""
+
+        def wrap(handler: Callable[[Any], None]) -> Callable[[Any], None]:
+            @functools.wraps(handler)
+            def reshown(event: Any) -> None:
+                with self._apply_lock:
+                    try:
+                        handler(event)
+                    finally:
+                        self._reshow(fields())
+
+            return reshown
+
+        return wrap
+
+    def _reshow(self, fields: Sequence[Any]) -> None:
+        """Send each field's value to the pages again. A number field emptied, or given letters,
+        on a page sends nothing, so the server keeps the last number: Apply used that value
+        while the page showed a blank field. Each value goes out anew (viser sends only a
+        changed value, so by way of a passing one a hair's breadth away, sent first), and the
+        blank shows what was used. A field typed in meanwhile keeps what was typed."""
+        values = [h.value for h in fields]
+        passing = [tuple(map(_passing, v)) if isinstance(v, tuple) else _passing(v) for v in values]
+        with self._synced():
+            for h, p in zip(fields, passing, strict=True):
+                h.value = p
+        # Apart from the values that follow: viser merges a field's updates in one message, and
+        # the page takes those of one frame together.
+        self.server.flush()
+        time.sleep(RESHOW_GAP_S)
+        with self._synced():
+            for h, v in zip(fields, values, strict=True):
+                # Not typed in meanwhile: still the passing value, or v echoed by the page.
+                now = np.asarray(h.value, float)
+                if np.all(np.isnan(now) | np.isclose(now, v, rtol=1e-9, atol=1e-12)):
+                    h.value = v
+
+    @contextlib.contextmanager
+    def _synced(self) -> Iterator[None]:
+        """Fields set by the panel itself: their update callbacks do nothing meanwhile."""
+        self._syncing = True
+        try:
+            yield
+        finally:
+            self._syncing = False
 
     def _applied(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
         """``_notify`` client's page of what it applied, and the other pages that it was
