@@ -406,7 +406,8 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     twin: tuple[str, Any],
 ) -> None:
     """The placement plot of the page that watched a run grow is the one a page opened after the
-    run draws (it froze on the course's first millimetre while the tow went out of tolerance)."""
+    run draws (it froze on the course's first millimetre while the tow went out of tolerance);
+    a Step after the end asks before it clears the finished run."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
@@ -421,6 +422,11 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     fresh.wait_for_timeout(1500)
     opened = _placement_curve(fresh)
     fresh.close()
+    # One Step after the end would clear the finished run: it asks first.
+    page.get_by_role("button", name="Step", exact=True).click()
+    page.get_by_text("Step starts a new run").first.wait_for(timeout=10_000)
+    page.wait_for_timeout(500)
+    assert _status(page).startswith("status: finished"), _status(page)
     apply_course_length(page, 0)
     _choose(page, "Speed", "real time")
     _reset(page)

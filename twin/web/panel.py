@@ -641,6 +641,7 @@ class Panel:
         """The last gains file loaded and its gains (the scenario line names it while they are
         the gains in use)."""
         self._armed_until = 0.0
+        self._step_armed_until = 0.0
         self._shown_results: object = None
         self._shown_plan: object = None
         self._shown_ply: object = None
@@ -665,8 +666,26 @@ class Panel:
         def poster(cmd: str) -> Callable[[Any], None]:
             return lambda _: s.post(cmd)
 
-        for button, cmd in ((self.pause, "pause"), (self.step, "step"), (self.reset, "reset")):
+        for button, cmd in ((self.pause, "pause"), (self.reset, "reset")):
             button.on_click(poster(cmd))
+
+        @self.step.on_click
+        def _(event: Any) -> None:
+            # After a finished run, one sample more is a new run that clears the finished one:
+            # asked first, as Run asks before an unstable loop.
+            now = time.monotonic()
+            if s.finished and s.summary is not None and now > self._step_armed_until:
+                self._step_armed_until = now + CONFIRM_S
+                self._notify(
+                    event.client,
+                    "Step starts a new run",
+                    "the finished run's plots, results and downloads will be cleared; click Step "
+                    f"again within {CONFIRM_S:.0f} s to start it",
+                    error=True,
+                )
+                return
+            self._step_armed_until = 0.0
+            s.post("step")
 
         @self.run.on_click
         def _(event: Any) -> None:
