@@ -1718,6 +1718,7 @@ class Panel:
             self._syncing = False
 
     def _scenario_markdown(self, snap: PanelSnapshot) -> str:
+        """The line under Run: what the next run will be, folder by folder."""
         sc = snap.scenario
         c = sc.calib_error_mm_deg
         if any(c):
@@ -1727,23 +1728,19 @@ class Panel:
             )
         else:
             err = "no base calibration error"
-        extra = []
+        errors = [err]
         if sc.arm_error_mm:
-            extra.append(f"arm error {sc.arm_error_mm:g} mm")
+            errors.append(f"arm error {sc.arm_error_mm:g} mm")
+        if sc.dropout:
+            errors.append(f"dropout {sc.dropout:g}")
+        if sc.noise_scale != 1.0:
+            errors.append(f"noise x{sc.noise_scale:g}")
         t = sc.timing
-        extra.append(
+        timing = (
             f"timing {t.name} ({t.latency_ms} ms latency, {t.transport_ms} ms transport)"
             if t.name != "ideal"
             else "ideal timing"
         )
-        if sc.dropout:
-            extra.append(f"dropout {sc.dropout:g}")
-        if sc.noise_scale != 1.0:
-            extra.append(f"noise x{sc.noise_scale:g}")
-        if sc.ply > 1:
-            extra.append(f"a ply of {sc.ply} courses")
-        if sc.duration_s is not None:
-            extra.append(f"each course cut after {sc.duration_s:g} s")
         loaded = self._gains_file
         gains = preset_name(sc.gains) or (
             f"from {plain(loaded[0], 60)}"
@@ -1759,11 +1756,16 @@ class Panel:
             if ld
             else "loading"
         )
+        if sc.ply > 1:
+            course += f", a ply of {sc.ply} courses"
+        if sc.duration_s is not None:
+            course += f", {'each ' if sc.ply > 1 else ''}cut after {sc.duration_s:g} s"
         preset = f"{sc.preset}: " if sc.preset else ""
         return (
-            f"Scenario: {preset}{err}{'; ' + ', '.join(extra) if extra else ''}; gains {gains}; "
-            f"{LABELS[snap.method]}; course {course}. To change it, use the folders Injected "
-            "errors, Timing, Gains, and Course and mandrel."
+            f"Scenario: {preset}{', '.join(errors)}; {timing}; gains {gains}; "
+            f"{LABELS[snap.method]}; course {course}; tow {sc.tow.tow_width_mm:g} mm. To change "
+            "it, use the folders Injected errors, Timing, Gains, Course and mandrel, and Tow and "
+            "ply."
         )
 
     def _show_cursor(self, snap: PanelSnapshot) -> None:
