@@ -46,7 +46,7 @@ def test_labels_signs_and_notes() -> None:
     text = results_markdown(_summary(("pblf_ff", "nonc", "sots")))
     assert "| PBLF-FF MAE |" in text and "| Non-C steady |" in text and "pblf_ff" not in text
     assert "| -19.984 | -19.984 | -19.984 |" in text
-    assert "negative means worse than Non-C" in text and "-160.5 %" in text
+    assert "negative means worse than Non-C" in text and "| -160.5 |" in text
     assert "SOTS is our reconstruction" in text
 
 

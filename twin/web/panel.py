@@ -324,8 +324,10 @@ def _cursor(k: int) -> uplot.Series:
     )
 
 
-def stability_words(r: StabilityReport) -> str:
-    """The stability check in words a newcomer can read (PBLF's follower law at the arm's home)."""
+def stability_words(r: StabilityReport, speed_mm_s: float | None = None) -> str:
+    """The stability check in words a newcomer can read (PBLF's follower law at the arm's home);
+    the lag at the course's top speed (20 mm/s, the built-ins' default, before a course is
+    planned)."""
     if r.recursion_stable:
         verdict = (
             f"**stable**: its error recursion's spectral radius is {r.spectral_radius:.3f} < 1"
@@ -341,9 +343,11 @@ def stability_words(r: StabilityReport) -> str:
         else "The paper's sufficient conditions (Eq. 45-51) are not met here: they are stricter "
         f"than needed (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}), so this is no fault."
     )
+    v = 20.0 if speed_mm_s is None else speed_mm_s
     return (
         f"PBLF's follower law with these gains is {verdict}. {paper} Without PBLF-FF's "
-        f"feedforward the head lags {r.lag_per_speed_s * 20:.1f} mm behind at 20 mm/s."
+        f"feedforward the head lags {r.lag_per_speed_s * v:.1f} mm behind at {v:.3g} mm/s"
+        + (" (the course's top speed)." if speed_mm_s is not None else ".")
     )
 
 
@@ -1575,7 +1579,9 @@ class Panel:
         except TwinError as e:
             self.stability.content = f"invalid gains: {plain(str(e), MAX_SHOWN)}"
             return None
-        text = stability_words(stability_at_home(self.cell, g))
+        planned = self.session.latest.planned if self.session is not None else None
+        speed = _top_speed_mm_s(planned) if planned is not None else None
+        text = stability_words(stability_at_home(self.cell, g), speed)
         sc = self.session.settings.scenario if self.session is not None else None
         if sc is not None and g != sc.gains:
             text = "**The gains typed, not applied yet** (Apply gains uses them): " + text
@@ -1628,6 +1634,7 @@ class Panel:
             self._shown_plan = snap.planned
             self._show_plan(snap.planned)
             self._close_planning_notes()
+            self._update_stability()  # its lag is at the new course's speed
         ply_key = (id(snap.planned), *(id(p) for p in snap.ply_planned))
         if ply_key != self._shown_ply:
             self._shown_ply = ply_key

@@ -110,12 +110,12 @@ def results_markdown(summary: dict[str, Any]) -> str:
             "**Reduction against Non-C** (the paper's way: mean over the axes of 1 - m / m_Non-C; "
             "negative means worse than Non-C):",
             "",
-            "| method | MAE pos | MAE ori | RMSE pos | RMSE ori |",
+            "| method | MAE pos [%] | MAE ori [%] | RMSE pos [%] | RMSE ori [%] |",
             "|---|---:|---:|---:|---:|",
         ]
         for m, r in red.items():
             cells = " | ".join(
-                f"{r[k]:.1f} %"
+                f"{r[k]:.1f}"
                 for k in ("mae_position", "mae_orientation", "rmse_position", "rmse_orientation")
             )
             lines.append(f"| {METHODS[m].label} | {cells} |")
