@@ -48,6 +48,11 @@ def _decode(data: bytes, name: str) -> str:
             f"{name}: file is {len(data) / 2**20:.1f} MiB, over the {MAX_FILE_BYTES // 2**20} MiB limit; "
             "split the course or sample it more coarsely"
         )
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise TrajectoryError(
+            f"{name}: the file is UTF-16 text (as some spreadsheet programs save it); save it "
+            "as UTF-8 (CSV UTF-8)"
+        )
     if b"\x00" in data:
         raise TrajectoryError(
             f"{name}: file contains NUL bytes: it is binary, not a CSV or JSON text file"

@@ -305,3 +305,11 @@ def test_a_huge_cell_gives_a_short_message() -> None:
     with pytest.raises(TrajectoryError, match="line 2, column 2") as e:
         parse_trajectory(data, "big.csv")
     assert len(str(e.value)) < 200
+
+
+def test_a_utf16_csv_is_told_to_be_saved_as_utf8() -> None:
+    """A spreadsheet's UTF-16 CSV (NUL bytes between the letters) is named as UTF-16, not as a
+    binary file."""
+    data = "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,0,0,0,0,0,0\n".encode("utf-16")
+    with pytest.raises(TrajectoryError, match="is UTF-16 text .*; save it as UTF-8"):
+        parse_trajectory(data, "sheet.csv")

@@ -33,7 +33,7 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
     [
         (["--trajectory", "nope.csv"], "nope.csv: cannot read the file"),
         (["--trajectory", "spiral"], "neither a built-in"),
-        (["--mandrel", "part.step"], "unknown mesh format '.step'"),
+        (["--mandrel", "part.step"], "--mandrel 'part.step' is neither a built-in"),
         (["--calib-error", "1,x,3"], "--calib-error: value 2 ('x') is not a number"),
         (["--calib-error", "1,2"], "--calib-error takes 3 to 6 comma-separated numbers, got 2"),
         (["--calib-error", "600,0,0"], "--calib-error dx must be in [-500, 500] mm, got 600.0"),
@@ -69,6 +69,8 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--fiber-angle-tol", "90"], "--fiber-angle-tol must be in (0, 45] deg, got 90.0"),
         (["--gap-tol", "-1"], "--gap-tol must be in [0, 20] mm, got -1.0"),
         (["--preset", "paper-xyz"], "argument --preset: invalid choice"),
+        (["--mandrel", "D_PRISM"], "--mandrel 'D_PRISM' is neither a built-in (d_prism, y_shape,"),
+        (["--out", "/proc/x/y"], "--out /proc/x/y: cannot make the folder"),
     ],
 )
 def test_bad_input_exits_2_with_one_message(tmp_path: Path, args: list[str], message: str) -> None:

@@ -489,6 +489,23 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
     return summary, sum(len(r) for r in runs)
 
 
+def _out_folder(given: str) -> Path:
+    """--out as a folder that exists, made now (before any planning or running, so that a
+    folder that cannot be made is said at once, by the option's name)."""
+    out = Path(given)
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(
+            "out", f"--out {given}: is a file; give a folder (it is made if it does not exist)"
+        )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ScenarioError(
+            "out", f"--out {given}: cannot make the folder ({e.strerror}); give one you can write"
+        ) from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Headless entry point (called by app.py when --headless is given)."""
     args = build_parser().parse_args(argv)
@@ -496,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.out:
             raise ScenarioError("out", "--headless needs --out DIR (the folder for the report)")
         sc = scenario_from_args(args)
-        out = Path(args.out)
+        out = _out_folder(args.out)
         return _plan_only(sc, out) if args.plan_only else _run(sc, out)
     except ScenarioError as e:
         print(f"error: {option_message(e)}", file=sys.stderr)

@@ -24,6 +24,7 @@ from planner.feasibility import (
     check_feasibility,
     follower_setpoints,
 )
+from planner.mandrel_io import FORMATS as MESH_FORMATS
 from planner.mandrel_io import MandrelPlacement, load_mandrel_file
 from planner.mandrels import BUILTIN_MANDRELS, Mandrel, builtin_mandrel
 from planner.otp import OtpParams, Plan, plan_otp
@@ -140,6 +141,13 @@ def scenario_mandrel(sc: Scenario, cell: Cell) -> tuple[Mandrel | None, tuple[st
         return builtin_mandrel(sc.mandrel, cell), ()
     if sc.mandrel in NO_MANDREL:
         return None, ()
+    if Path(sc.mandrel).suffix.lower().lstrip(".") not in MESH_FORMATS:
+        raise ScenarioError(
+            "mandrel",
+            f"mandrel {shown_path(sc.mandrel)} is neither a built-in "
+            f"({', '.join((*BUILTIN_MANDRELS, 'none'))}) nor a mesh file "
+            f"({', '.join('.' + f for f in MESH_FORMATS)})",
+        )
     loaded = load_mandrel_file(sc.mandrel, cell, MandrelPlacement(units=sc.mandrel_units))
     return loaded.mandrel, tuple(loaded.warnings)
 
