@@ -57,6 +57,20 @@ ALL_FAILED = 3
 """Exit code of a study whose every run failed."""
 
 
+def _first_reason(trials_csv: Path) -> str:
+    """The reason column's first entry in a tuning's trials.csv ('' if none)."""
+    import csv
+
+    try:
+        with trials_csv.open(newline="", encoding="utf-8") as f:
+            for row in csv.DictReader(f):
+                if row.get("reason"):
+                    return str(row["reason"])
+    except OSError:
+        pass
+    return ""
+
+
 def _guarded(body: Callable[[], int]) -> int:
     """Run a command's body; its bad input as one ``error:`` line and exit 2."""
     try:
@@ -119,9 +133,12 @@ def tune_main(args: argparse.Namespace) -> int:
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )
         if res.best_gains is None:
+            why = _first_reason(out / "trials.csv")
             print(
-                f"{res.trials} trial(s), none complete: widen [tune.space] "
-                f"(see {out / 'trials.csv'})"
+                f"{res.trials} trial(s), none complete"
+                + (f"; the first was refused: {why}" if why else "")
+                + f" (every trial's reason is in {out / 'trials.csv'}); change [tune.space] or "
+                "the gains it leaves fixed ([base] gains) so that the trials can pass"
             )
         else:
             tuned = ", ".join(f"{k} = {getattr(res.best_gains, k):.4g}" for k in spec.space)

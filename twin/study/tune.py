@@ -202,7 +202,7 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
         ):
             w.fail("tune.space", k, "a gain maps to [low, high], two numbers, low < high")
         if not (GAIN_RANGE.contains(float(v[0])) and GAIN_RANGE.contains(float(v[1]))):
-            w.fail("tune.space", k, f"[low, high] must lie in the gains' range {GAIN_RANGE.text()}")
+            w.fail("tune.space", k, f"[low, high] must lie {GAIN_RANGE.text()}, the gains' range")
         space[k] = (float(v[0]), float(v[1]))
     base = dict(spec.base) | {"methods": [method]}
     study = replace(spec, base=base)
