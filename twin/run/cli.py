@@ -34,6 +34,7 @@ from twin.model.cell import nominal_cell
 from twin.model.errors import CourseError, RangeError, ScenarioError, TwinError, shown
 from twin.model.ranges import NumberRange
 from twin.model.timing import (
+    ACCEL_RANGE,
     LATENCY_MS_RANGE,
     PHYSICS_STEP_MS,
     TAU_RANGE_S,
@@ -396,11 +397,21 @@ def _timing(args: argparse.Namespace, base: TimingProfile) -> TimingProfile:
     if args.accel_scale is not None:
         if not (0 < args.accel_scale <= 100):
             raise RangeError("accel_max", "in (0, 100]", shown(args.accel_scale))
-        for field in ("arm", "cranks", "stage"):
-            d = changes.get(field, getattr(t, field))
-            changes[field] = DriveResponse(
-                d.tau_s, tuple(a * args.accel_scale for a in d.accel_max)
+        k = args.accel_scale
+        caps = {f: changes.get(f, getattr(t, f)) for f in ("arm", "cranks", "stage")}
+        lowest = min(min(d.accel_max) for d in caps.values())
+        highest = max(max(d.accel_max) for d in caps.values())
+        if not ACCEL_RANGE.contains(lowest * k) or not ACCEL_RANGE.contains(highest * k):
+            raise ScenarioError(
+                "accel_max",
+                f"--accel-scale {k:g} takes the drives' acceleration caps to "
+                f"[{lowest * k:.3g}, {highest * k:.3g}] rad/s^2, not all "
+                f"{ACCEL_RANGE.text()} as the drives' model takes them; with the {t.name} timing the "
+                f"scale must be in [{ACCEL_RANGE.lo / lowest:.3g}, "
+                f"{min(100.0, ACCEL_RANGE.hi / highest):.3g}]",
             )
+        for field, d in caps.items():
+            changes[field] = DriveResponse(d.tau_s, tuple(a * k for a in d.accel_max))
     return t.with_changes(**changes) if changes else t
 
 
