@@ -189,3 +189,15 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(
     while _processes_with(marker) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _processes_with(marker) == []
+
+
+def test_a_run_into_a_folder_with_another_run_s_csvs_says_so(tmp_path: Path) -> None:
+    """A second run of fewer methods into the same --out leaves the first run's other CSVs
+    there: the run warns that they are not its own."""
+    first = run_app(
+        "--headless", "--methods", "pblf,nonc", "--duration", "1", "--out", str(tmp_path)
+    )
+    assert first.returncode == 0, first.stderr
+    again = run_app("--headless", "--methods", "pblf", "--duration", "1", "--out", str(tmp_path))
+    assert again.returncode == 0, again.stderr
+    assert f"warning: {tmp_path} also holds nonc.csv of an earlier run" in again.stderr

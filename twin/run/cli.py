@@ -470,6 +470,15 @@ def _run(sc: Scenario, out: Path) -> int:
         f"wrote {out / 'summary.json'}, {n_csv} CSV file(s) and errors.png "
         f"in {time.perf_counter() - t0:.1f} s"
     )
+    stale = [f"{m}.csv" for m in METHOD_KEYS if m not in sc.methods and (out / f"{m}.csv").exists()]
+    if stale:
+        _warn(
+            (
+                f"{out} also holds {', '.join(stale)} of an earlier run, not of this one "
+                "(summary.json names the methods of this run); give a new --out to keep runs "
+                "apart",
+            )
+        )
     return 0
 
 
