@@ -364,13 +364,11 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     )
     apply_course_length(page, 4)
     _wait_status(page, r"ready: semicircle on d_prism \(cut after 4\.0 s of its 23\.\d s\)")
-    page.get_by_text(re.compile(r"each course cut after 4 s")).first.wait_for(
-        state="attached", timeout=10_000
-    )
-    # The scenario line gives the speed that runs (the field may hold one not applied).
-    page.get_by_text(re.compile(r"course semicircle on d_prism \(up to 20 mm/s\)")).first.wait_for(
-        state="attached", timeout=10_000
-    )
+    # The scenario line gives the speed that runs (the field may hold one not applied), and the
+    # cut beside the course.
+    page.get_by_text(
+        re.compile(r"course semicircle on d_prism \(up to 20 mm/s\), cut after 4 s; tow ")
+    ).first.wait_for(state="attached", timeout=10_000)
     _choose(page, "Speed", "as fast as possible")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, r"finished: t = ")
