@@ -35,6 +35,7 @@ import itertools
 import json
 import math
 import re
+import sys
 import tomllib
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -494,6 +495,10 @@ def _resolve_paths(spec: StudySpec, options: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+CHECK_NOTE_POINTS = 5000
+"""From this many points on, a study says that it is checking them (it takes seconds)."""
+
+
 def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
     """Every point and every run of the study, each run with its complete scenario."""
     w = _Where(spec.path, spec.text)
@@ -502,6 +507,13 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
     if len(points) * len(spec.seeds) > MAX_RUNS:
         w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
     tasks: list[RunTask] = []
+    if len(points) >= CHECK_NOTE_POINTS:
+        # About 1.3 ms a point here: a study of 100,000 points was silent for minutes.
+        print(
+            f"checking the study's {len(points)} points before anything runs...",
+            file=sys.stderr,
+            flush=True,
+        )
     for pt in points:
         options = _resolve_paths(spec, spec.base | pt.values)
         argv = ["--headless"]
