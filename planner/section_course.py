@@ -127,11 +127,20 @@ def course_from_section(
         nq[i] = g @ FN
     norm = np.linalg.norm(nq, axis=1)
     if np.any(norm < 1e-9):
+        n_hat = np.asarray(normal, float) / np.linalg.norm(normal)
+        along = np.asarray(mesh.vertices) @ n_hat * 1e3
+        at = float(np.asarray(origin, float) @ n_hat) * 1e3
+        across = abs(n_hat[2]) > 0.99  # already across the built-in parts' axis
+        fix = (
+            f"move the plane to another place along its normal: the part spans "
+            f"{along.min():.0f} to {along.max():.0f} mm that way and this cut is at {at:.0f} mm"
+            if across
+            else "cut across its axis (for the built-in parts, normal 0, 0, 1)"
+        )
         raise TrajectoryError(
             f"{name}: the surface normal is undefined along the section: faces closer than "
-            f"{smooth_m * 1e3:.0f} mm face opposite ways there (a knife edge, or a plane that "
-            "slices a thin wall); a course runs round the part, so cut across its axis (for the "
-            "built-in parts, normal 0, 0, 1)"
+            f"{smooth_m * 1e3:.0f} mm face opposite ways there (a knife edge, a plane that "
+            f"slices a thin wall, or where two branches meet); {fix}"
         )
     nq /= norm[:, None]
     return time_course(SurfaceCurve(p, nq), name, speed=speed, dt=dt)

@@ -61,3 +61,16 @@ def test_open_sections_work() -> None:
     half.apply_translation([0, 0, 0.25])
     P, _, closed = section_curves(half, [0, 0, 0.25], [0, 0, 1])[0]
     assert not closed and np.ptp(P[:, 1]) == pytest.approx(0.1, abs=1e-6)
+
+
+def test_a_cut_where_the_y_tube_branches_says_where_else_along_its_normal_to_cut(
+    cell: Cell,
+) -> None:
+    """The default plane (z = 255 mm, across the axis) meets the Y tube where its branches meet:
+    refused with the part's extent along the normal and the cut's place, not with the advice to
+    cut across the axis that it already follows."""
+    mesh = builtin_mandrel("y_shape", cell).mesh
+    with pytest.raises(
+        TrajectoryError, match=r"spans 110 to 285 mm that way and this cut is at 255"
+    ):
+        course_from_section(mesh, (0.0, 0.0, 0.255), (0.0, 0.0, 1.0), name="cut")
