@@ -150,7 +150,8 @@ class CellScene:
             scene.add_label(
                 "/labels/leader",
                 "leader: 6-RSS robot, rotary stage, mandrel",
-                position=(0.0, 0.0, cell.leader.home_height_m + 0.55),
+                # Low, by the base: above the mandrel it sat among Compare's head labels.
+                position=(0.0, -0.35, 0.12),
             ),
             scene.add_label(
                 "/labels/follower",
