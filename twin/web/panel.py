@@ -352,14 +352,8 @@ def stability_words(r: StabilityReport, speed_mm_s: float | None = None) -> str:
 
 
 RESHOW_GAP_S = 0.2
-"""Between a field's passing value and its own when it is shown again (``Panel._reshow``) [s]:
-long enough for the page to draw the passing one."""
-
-
-def _passing(v: float) -> float:
-    """What a field shows for a moment before v itself, so that the page takes v anew: no
-    number (an empty field; a number near v would be shown rounded and echoed back as v)."""
-    return math.nan
+"""Between a field's passing empty value and its own when it is shown again
+(``Panel._reshow``) [s]: long enough for the page to draw the empty one."""
 
 
 def _take_down(note: viser.NotificationHandle | None) -> None:
@@ -1462,13 +1456,13 @@ class Panel:
         """Send each field's value to the pages again. A number field emptied, or given letters,
         on a page sends nothing, so the server keeps the last number: Apply used that value
         while the page showed a blank field. Each value goes out anew (viser sends only a
-        changed value, so by way of a passing one a hair's breadth away, sent first), and the
-        blank shows what was used. A field typed in meanwhile keeps what was typed."""
+        changed value, so by way of no number first: a number near the value would be shown
+        rounded and echoed back as the value), and the blank shows what was used. A field typed
+        in meanwhile keeps what was typed."""
         values = [h.value for h in fields]
-        passing = [tuple(map(_passing, v)) if isinstance(v, tuple) else _passing(v) for v in values]
         with self._synced():
-            for h, p in zip(fields, passing, strict=True):
-                h.value = p
+            for h, v in zip(fields, values, strict=True):
+                h.value = tuple(math.nan for _ in v) if isinstance(v, tuple) else math.nan
         # Apart from the values that follow: viser merges a field's updates in one message, and
         # the page takes those of one frame together.
         self.server.flush()
