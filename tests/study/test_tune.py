@@ -166,7 +166,10 @@ def test_a_tuning_whose_runs_all_fail_stops_after_a_batch_with_the_reason(
         ),
         (TUNE.replace("k_s1 = [0.05, 1.5]", "k_s9 = [0, 1]"), "key tune.space.k_s9: unknown gain"),
         (TUNE.replace("k_s1 = [0.05, 1.5]", "k_s3 = [0, 1]"), "PBLF does not use k_s3"),
-        (TUNE.replace("k_s1 = [0.05, 1.5]", "k_s1 = [0.5, 3]"), "must lie in [0, 2], the gains' range"),
+        (
+            TUNE.replace("k_s1 = [0.05, 1.5]", "k_s1 = [0.5, 3]"),
+            "must lie in [0, 2], the gains' range",
+        ),
         (TUNE.replace("trials = 6", "trials = 0"), "key tune.trials: trials must be"),
         (TUNE.replace("duration = 1", 'duration = 1\nmethods = ["pblf"]'), "leave methods out"),
         (TUNE.replace("[tune]", '[tune]\nobjective = "speed"'), "objective must be one of"),
