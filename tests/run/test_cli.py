@@ -201,3 +201,16 @@ def test_a_run_into_a_folder_with_another_run_s_csvs_says_so(tmp_path: Path) -> 
     again = run_app("--headless", "--methods", "pblf", "--duration", "1", "--out", str(tmp_path))
     assert again.returncode == 0, again.stderr
     assert f"warning: {tmp_path} also holds nonc.csv of an earlier run" in again.stderr
+
+
+def test_a_headless_run_of_a_course_the_cell_cannot_lay_warns(tmp_path: Path) -> None:
+    """The semicircle on the Y tube digs the head into the part: the run goes on (as the page's
+    does after its warning) but says so on stderr; the semicircle on its own D-prism does not."""
+    bad = run_app(
+        "--headless", "--methods", "pblf", "--duration", "1", "--mandrel", "y_shape",
+        "--out", str(tmp_path / "bad"),
+    )  # fmt: skip
+    assert bad.returncode == 0, bad.stderr
+    assert "warning: the plan is NOT feasible: at t = 0.00 s, collision: head digs" in bad.stderr
+    good = run_app("--headless", "--methods", "pblf", "--duration", "1", "--out", str(tmp_path))
+    assert good.returncode == 0 and "NOT feasible" not in good.stderr, good.stderr

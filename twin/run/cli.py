@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from planner.courses import BUILTIN_TRAJECTORIES
+from planner.feasibility import FeasibilityConfig, check_feasibility
 from planner.mandrels import BUILTIN_MANDRELS
 from twin.control.gains import GAIN_PRESETS
 from twin.control.gains_file import gains_option
@@ -45,6 +46,7 @@ from twin.model.timing import (
     timing_profile,
 )
 from twin.model.tow import TowSpec, tow_range
+from twin.run.build import Prepared
 from twin.run.course import load_course, plan_course
 from twin.run.error_plot import ErrorPlotter
 from twin.run.experiment import processes_for
@@ -482,6 +484,30 @@ def _run(sc: Scenario, out: Path) -> int:
     return 0
 
 
+HEADLESS_CHECK_EVERY = 10
+"""A headless run checks its plan's feasibility at every this many samples (the full preview,
+--plan-only, checks them all): 0.17 s for the semicircle on the D-prism instead of 1.05 s."""
+
+
+def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
+    """The warning for a plan that the nominal cell cannot follow (a head that digs into the
+    part, an arm out of reach), from a check of every ``HEADLESS_CHECK_EVERY``-th sample: the
+    run goes on, as the page's Run does after its warning, but not without a word."""
+    pc = prep.planned
+    mesh = pc.mandrel.mesh if pc.mandrel else None
+    report = check_feasibility(
+        prep.nominal, pc.trajectory, pc.plan, mesh, FeasibilityConfig(every=HEADLESS_CHECK_EVERY)
+    )
+    ff = report.first_failure
+    if ff is None or ff.k >= prep.course_samples:  # none in the part that runs (a cut course)
+        return ()
+    return (
+        f"the plan is NOT feasible: at t = {ff.t:.2f} s, {ff.kind.value}: {ff.detail} (every "
+        f"{HEADLESS_CHECK_EVERY}th sample checked; --plan-only writes the whole preview); the "
+        "run goes on, but its numbers are of a course the cell cannot lay",
+    )
+
+
 def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dict[str, Any], int]:
     """Prepare, run every method and write the report; the summary and the CSV count."""
     preps = prepare_ply(sc)
@@ -489,6 +515,7 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
     _warn(prep.planned.warnings)
     for i, p in enumerate(preps[1:], start=2):
         _warn(tuple(f"ply course {i}: {w}" for w in p.planned.warnings))
+    _warn(_coarse_feasibility(prep))
     checks = scenario_stability(sc, prep.nominal)
     _warn(
         tuple(
