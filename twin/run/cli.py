@@ -302,12 +302,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _floats(text: str, option: str, n_min: int, n_max: int) -> tuple[float, ...]:
+def _calib_floats(text: str, option: str) -> tuple[float, ...]:
+    """--calib-error's DX,DY,DZ[,RX,RY,RZ]: three numbers or six (four were read as a turn
+    about x alone, without a word)."""
     parts = [s.strip() for s in text.split(",")]
-    if not n_min <= len(parts) <= n_max:
+    if len(parts) not in (3, 6):
         raise ScenarioError(
             "calib_error_mm_deg",
-            f"{option} takes {n_min} to {n_max} comma-separated numbers, got {len(parts)}: {shown(text)}",
+            f"{option} takes 3 comma-separated numbers (DX,DY,DZ in mm) or 6 (and RX,RY,RZ in "
+            f"deg), got {len(parts)}: {shown(text)}",
         )
     out = []
     for i, s in enumerate(parts, start=1):
@@ -335,7 +338,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     if args.methods is not None:
         fields["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.calib_error is not None:
-        v = _floats(args.calib_error, "--calib-error", 3, 6)
+        v = _calib_floats(args.calib_error, "--calib-error")
         fields["calib_error_mm_deg"] = tuple(list(v) + [0.0] * (6 - len(v)))
     for name, value in (
         ("arm_error_mm", args.arm_error),
