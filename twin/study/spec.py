@@ -250,9 +250,9 @@ def _as_text(key: str, value: Any) -> str:
     if isinstance(value, bool):
         raise ValueError("true/false is not a value of this option")
     if isinstance(value, list):
-        if not value or not all(
-            isinstance(v, int | float | str) and not isinstance(v, bool) for v in value
-        ):
+        if not value:
+            raise ValueError("an empty list; give at least one value")
+        if not all(isinstance(v, int | float | str) and not isinstance(v, bool) for v in value):
             raise ValueError("a list must hold numbers or names")
         return ",".join(_as_text(key, v) for v in value)
     if isinstance(value, float):
@@ -262,6 +262,18 @@ def _as_text(key: str, value: Any) -> str:
     if isinstance(value, int | str):
         return str(value)
     raise ValueError(f"{type(value).__name__} is not a value of this option")
+
+
+def _as_toml(value: Any) -> str:
+    """A value for a message as the study file writes it (true, 1979-05-27, [1, 2]), not as
+    Python shows it (True, datetime.date(1979, 5, 27))."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list):
+        return shown("[" + ", ".join(_as_toml(v) for v in value) + "]")[1:-1]
+    if hasattr(value, "isoformat"):
+        return str(value.isoformat())
+    return shown(value)
 
 
 def written(value: Any) -> str:
@@ -446,11 +458,11 @@ def _check_value(
     try:
         text = _as_text(key, value)
     except ValueError as e:
-        w.fail(table, key, f"value {shown(value)}: {e}")
+        w.fail(table, key, f"value {_as_toml(value)}: {e}")
     try:
         parser.parse_args([f"--{key.replace('_', '-')}={text}"])
     except ScenarioError as e:
-        w.fail(table, key, f"value {shown(value)}: {e}")
+        w.fail(table, key, f"value {_as_toml(value)}: {e}")
 
 
 def _draws(spec: StudySpec) -> list[dict[str, Any]]:
