@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -79,7 +80,11 @@ class LoadedMandrel(NamedTuple):
 
 def _to_mesh(data: bytes, kind: str, name: str) -> trimesh.Trimesh:
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False, force=None)
+        # trimesh's own RuntimeWarnings on a bad file (an inf vertex) would come before the one
+        # message the checks below give.
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False, force=None)
     except Exception as e:  # trimesh raises many types on garbage; all mean "cannot read"
         raise MeshError(
             f"{name}: cannot read it as {kind.upper()} ({type(e).__name__}: {str(e)[:120]})"

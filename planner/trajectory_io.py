@@ -42,6 +42,12 @@ _AXES_L = ("x", "y", "z")
 _AXES_A = ("gamma", "beta", "alpha")
 
 
+MAX_POSITION_M = 1.0e4
+"""Farthest head position from F_ref a file may give [m]: beyond 10 km the numbers are wrong
+whatever their unit, and speeds of them overflow (a cell in millimetres read as metres stays
+below it, and its speed check says so)."""
+
+
 def _decode(data: bytes, name: str) -> str:
     if len(data) > MAX_FILE_BYTES:
         raise TrajectoryError(
@@ -238,6 +244,14 @@ def _build(arr: np.ndarray, where: list[int], name: str, unit: str) -> RelativeT
         raise TrajectoryError(
             f"{name}, {unit} {where[i]}: time {arr[i, 0]} s does not increase (previous {arr[i - 1, 0]} s); "
             "times must be strictly increasing"
+        )
+    far = np.flatnonzero(np.any(np.abs(arr[:, 1:4]) > MAX_POSITION_M, axis=1))
+    if len(far):
+        i = int(far[0])
+        raise TrajectoryError(
+            f"{name}, {unit} {where[i]}: the head at {np.abs(arr[i, 1:4]).max():.3g} m from the "
+            f"mandrel's frame is far outside any cell (over {MAX_POSITION_M:g} m); check the "
+            "values and their units"
         )
     return RelativeTrajectory(arr[:, 0], arr[:, 1:], name)
 

@@ -313,3 +313,14 @@ def test_a_utf16_csv_is_told_to_be_saved_as_utf8() -> None:
     data = "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,0,0,0,0,0,0\n".encode("utf-16")
     with pytest.raises(TrajectoryError, match="is UTF-16 text .*; save it as UTF-8"):
         parse_trajectory(data, "sheet.csv")
+
+
+def test_a_position_far_outside_any_cell_is_refused_by_line_before_any_speed() -> None:
+    """1e308 mm overflowed the speed check (a numpy warning, then 'speed inf mm/s ... more likely
+    millimetres'); a head over 10 km from F_ref is refused by its line instead."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning on the way
+        with pytest.raises(TrajectoryError, match=r"a\.csv, line 3: the head at 1e\+305 m .* far"):
+            parse_trajectory(_csv("0,10,0,250,0,0,0", "1,1e308,0,250,0,0,0"), "a.csv")
