@@ -322,5 +322,5 @@ def test_a_position_far_outside_any_cell_is_refused_by_line_before_any_speed() -
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no RuntimeWarning on the way
-        with pytest.raises(TrajectoryError, match=r"a\.csv, line 3: the head at 1e\+305 m .* far"):
+        with pytest.raises(TrajectoryError, match=r"a\.csv, line 4: the head at 1e\+305 m .* far"):
             parse_trajectory(_csv("0,10,0,250,0,0,0", "1,1e308,0,250,0,0,0"), "a.csv")
