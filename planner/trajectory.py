@@ -148,6 +148,11 @@ class RelativeTrajectory:
     def check_limits(self, limits: TrajectoryLimits, dt: float) -> None:
         """Raise ``TrajectoryError`` naming the first sample over a limit (speed, accel, angle step)."""
         n_grid = int(math.floor(self.duration / dt + 1e-9)) + 1
+        if n_grid < 2:
+            raise TrajectoryError(
+                f"{self.name}: the course lasts {self.duration:.3g} s, less than one "
+                f"{dt * 1e3:.0f} ms control interval; a course needs at least two of its samples"
+            )
         if max(len(self), n_grid) > limits.max_samples:
             raise TrajectoryError(
                 f"{self.name}: {max(len(self), n_grid)} samples (at {dt * 1e3:.0f} ms for "

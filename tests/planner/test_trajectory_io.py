@@ -16,6 +16,7 @@ from planner.courses import semicircle
 from planner.trajectory import TrajectoryError, TrajectoryLimits
 from planner.trajectory_io import (
     MAX_FILE_BYTES,
+    accept_trajectory,
     load_trajectory,
     parse_trajectory,
     save_csv,
@@ -324,3 +325,10 @@ def test_a_position_far_outside_any_cell_is_refused_by_line_before_any_speed() -
         warnings.simplefilter("error")  # no RuntimeWarning on the way
         with pytest.raises(TrajectoryError, match=r"a\.csv, line 4: the head at 1e\+305 m .* far"):
             parse_trajectory(_csv("0,10,0,250,0,0,0", "1,1e308,0,250,0,0,0"), "a.csv")
+
+
+def test_a_course_shorter_than_one_control_interval_says_so() -> None:
+    """Two samples 1e-12 s apart make one sample at 30 ms: said as the course's length, not as
+    'got 1 sample' of a file that has two."""
+    with pytest.raises(TrajectoryError, match=r"lasts 1e-12 s, less than one 30 ms control"):
+        accept_trajectory(_csv("0,10,0,250,0,0,0", "1e-12,10,0,250,0,0,0"), "a.csv")
