@@ -443,7 +443,16 @@ def _warn(lines: tuple[str, ...]) -> None:
 def _plan_only(sc: Scenario, out: Path) -> int:
     """OTP + feasibility; writes out/plan.json; prints a one-paragraph summary."""
     cell = nominal_cell()
-    planned = plan_course(cell, load_course(sc, cell), preview=True)
+    shown_at: dict[str, int] = {}
+
+    def progress(stage: str, f: float) -> None:
+        """Each stage's progress in tenths on stderr: a long course plans for a minute."""
+        tenth = int(f * 10)
+        if tenth > shown_at.get(stage, -1):
+            shown_at[stage] = tenth
+            print(f"  planning: {stage} {tenth * 10} %", file=sys.stderr, flush=True)
+
+    planned = plan_course(cell, load_course(sc, cell), preview=True, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
     (out / "plan.json").write_text(json.dumps(plan_document(planned), indent=1))
     _warn(planned.warnings)
