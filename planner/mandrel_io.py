@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,14 @@ def _to_mesh(data: bytes, kind: str, name: str) -> trimesh.Trimesh:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False, force=None)
+    except IndexError as e:  # a face naming a vertex the file does not have (OBJ, PLY)
+        m = re.search(r"index (-?\d+) is out of bounds for axis 0 with size (\d+)", str(e))
+        if m is None:
+            raise MeshError(f"{name}: a face names a vertex that does not exist") from None
+        raise MeshError(
+            f"{name}: a face names vertex {int(m.group(1)) + 1} (counting from 1), but the file has "
+            f"{m.group(2)} vertices; fix the file"
+        ) from None
     except Exception as e:  # trimesh raises many types on garbage; all mean "cannot read"
         raise MeshError(
             f"{name}: cannot read it as {kind.upper()} ({type(e).__name__}: {str(e)[:120]})"

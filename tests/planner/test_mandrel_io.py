@@ -79,6 +79,12 @@ def test_not_watertight_is_a_warning(cell: Cell) -> None:
             r"(degenerate|no triangles|flat)",
         ),
         (b"xx", "part.step", "mm", r"unknown mesh format '.step'"),
+        (
+            b"v 0 0 0\nv 100 0 0\nv 0 100 0\nf 1 2 99999\n",
+            "badidx.obj",
+            "mm",
+            r"a face names vertex 99999 \(counting from 1\), but the file has 3 vertices",
+        ),
     ],
 )
 def test_bad_meshes_raise_a_clear_mesh_error(
