@@ -59,6 +59,10 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--arm-tau-ms", "500"], "--arm-tau-ms must be in [0, 200] ms, got 500.0"),
         (["--accel-scale", "0"], "--accel-scale must be in (0, 100], got 0.0"),
         (["--accel-scale", "0.01"], "--accel-scale 0.01 takes the drives' acceleration caps to"),
+        (
+            ["--timing", "ideal", "--accel-scale", "2"],
+            "--accel-scale: the ideal timing's drives have no acceleration caps to scale",
+        ),
         (["--timing", "fast"], "argument --timing: invalid choice"),
         (["--speed", "0.5"], "--speed must be in [1, 100] mm/s, got 0.5"),
         (["--speed", "10", "--trajectory", "x.csv"], "--speed: a speed applies to built-in"),

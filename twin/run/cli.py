@@ -404,8 +404,14 @@ def _timing(args: argparse.Namespace, base: TimingProfile) -> TimingProfile:
             raise RangeError("accel_max", "in (0, 100]", shown(args.accel_scale))
         k = args.accel_scale
         caps = {f: changes.get(f, getattr(t, f)) for f in ("arm", "cranks", "stage")}
-        lowest = min(min(d.accel_max) for d in caps.values())
-        highest = max(max(d.accel_max) for d in caps.values())
+        every = [a for d in caps.values() for a in d.accel_max]
+        if not every:
+            raise ScenarioError(
+                "accel_max",
+                f"--accel-scale: the {t.name} timing's drives have no acceleration caps to scale; "
+                "leave it out, or give --timing cell",
+            )
+        lowest, highest = min(every), max(every)
         if not ACCEL_RANGE.contains(lowest * k) or not ACCEL_RANGE.contains(highest * k):
             raise ScenarioError(
                 "accel_max",
