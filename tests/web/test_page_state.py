@@ -438,13 +438,18 @@ def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
     twin: tuple[str, Any],
 ) -> None:
     """A number field emptied on the page sends nothing, so Apply uses the last number it had:
-    the field then shows that number again instead of staying blank."""
+    the field then shows that number again instead of staying blank; while a typed value is not
+    applied, the folder's Apply button says so."""
     url, browser = twin
     page = _page(browser, url)
     _open(page, "Injected errors")
     noise = _field(page, "Sensor noise scale")
     noise.fill("2")
     noise.press("Tab")
+    # The Apply button says the folder holds a value typed but not applied.
+    page.get_by_role(
+        "button", name="Apply errors (resets the run): values typed, not applied yet"
+    ).wait_for(timeout=10_000)
     noise.fill("")
     noise.press("Tab")
     page.get_by_role("button", name="Apply errors (resets the run)").click()
@@ -456,4 +461,7 @@ def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
     noise.press("Tab")
     page.get_by_role("button", name="Apply errors (resets the run)").click()
     page.get_by_text(re.compile("noise x2")).first.wait_for(state="detached", timeout=10_000)
+    page.get_by_role("button", name="Apply errors (resets the run)", exact=True).wait_for(
+        timeout=10_000
+    )
     page.close()

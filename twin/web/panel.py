@@ -351,6 +351,19 @@ def stability_words(r: StabilityReport, speed_mm_s: float | None = None) -> str:
     )
 
 
+APPLY_LABELS = {
+    "errors": "Apply errors (resets the run)",
+    "timing": "Apply timing (resets the run)",
+    "tow": "Apply tow and ply (resets the run)",
+    "speed": "Apply speed (re-plans a built-in course)",
+    "length": "Apply course length (resets the run)",
+}
+"""The Apply buttons' own labels."""
+UNAPPLIED = "values typed, not applied yet"
+"""Added to an Apply button's label while its folder holds values typed but not applied."""
+DEFAULT_SPEED_MM_S = 20.0
+"""The course speed field's value while the scenario sets none (the built-ins' own) [mm/s]."""
+
 RESHOW_GAP_S = 0.2
 """Between a field's passing empty value and its own when it is shown again
 (``Panel._reshow``) [s]: long enough for the page to draw the empty one."""
@@ -507,7 +520,7 @@ class Panel:
                 field_range("speed_mm_s"),
                 1.0,
             )
-            self.apply_speed = gui.add_button("Apply speed (re-plans a built-in course)")
+            self.apply_speed = gui.add_button(APPLY_LABELS["speed"])
             self.course_length = _number(
                 gui,
                 "Course length [s] (0: the whole course)",
@@ -515,7 +528,7 @@ class Panel:
                 COURSE_LENGTH_RANGE,
                 1.0,
             )
-            self.apply_length = gui.add_button("Apply course length (resets the run)")
+            self.apply_length = gui.add_button(APPLY_LABELS["length"])
             self.cut_origin = gui.add_vector3(
                 "Section plane point [mm]", (0.0, 0.0, 255.0), step=1.0
             )
@@ -543,14 +556,14 @@ class Panel:
             self.dropout = _number(
                 gui, "Dropout probability [-]", defaults.dropout, field_range("dropout"), 0.05
             )
-            self.apply = gui.add_button("Apply errors (resets the run)")
+            self.apply = gui.add_button(APPLY_LABELS["errors"])
         with gui.add_folder("Tow and ply", expand_by_default=False):
             self.ply = _number(gui, "Ply courses [-]", defaults.ply, PLY_RANGE, 1)
             self.tow_fields = {
                 name: _number(gui, label, getattr(defaults.tow, name), tow_range(name), step)
                 for name, (label, step) in TOW_FIELDS.items()
             }
-            self.apply_tow = gui.add_button("Apply tow and ply (resets the run)")
+            self.apply_tow = gui.add_button(APPLY_LABELS["tow"])
             self.colour_by = gui.add_dropdown(
                 "Colour the tow by", list(COLOUR_BY), initial_value="lateral"
             )
@@ -581,7 +594,7 @@ class Panel:
             """The profile the Timing fields were filled from (Apply changes it by the typed
             figures); None: the timing in use."""
             self.timing_note = gui.add_markdown(TIMING_NOTE)
-            self.apply_timing = gui.add_button("Apply timing (resets the run)")
+            self.apply_timing = gui.add_button(APPLY_LABELS["timing"])
         with gui.add_folder("Gains", expand_by_default=False):
             g = defaults.gains
             self.gain_preset = gui.add_dropdown(
@@ -956,7 +969,7 @@ class Panel:
             except ScenarioError as e:
                 with s.lock:
                     old = s.settings.scenario.speed_mm_s
-                self.speed_mm_s.value = old or 20.0
+                self.speed_mm_s.value = old or DEFAULT_SPEED_MM_S
                 self._refuse(
                     event.client,
                     "Course speed",
@@ -1166,6 +1179,17 @@ class Panel:
 
         for h in (self.latency, self.transport, *self.taus.values()):
             h.on_update(timing_edited)
+
+        def typed(_: Any) -> None:
+            if not self._syncing:
+                self._mark_unapplied()
+
+        for h in (
+            self.calib_t, self.calib_r, self.arm_err, self.noise, self.dropout,
+            self.latency, self.transport, *self.taus.values(),
+            self.ply, *self.tow_fields.values(), self.speed_mm_s, self.course_length,
+        ):  # fmt: skip
+            h.on_update(typed)
 
         @self.scrub.on_update
         def _(_: Any) -> None:
@@ -1433,6 +1457,63 @@ class Panel:
             if c.client_id != client.client_id:
                 self._notify(c, title, body, error)
 
+    def _folders(self, sc: Scenario) -> list[tuple[Any, str, list[Any], list[float]]]:
+        """Per folder with an Apply button: the button, its own label, the fields' typed values
+        and the values in use, flat (the gains have their own text, ``_update_stability``)."""
+        t = sc.timing
+        return [
+            (
+                self.apply,
+                APPLY_LABELS["errors"],
+                [
+                    *self.calib_t.value,
+                    *self.calib_r.value,
+                    self.arm_err.value,
+                    self.noise.value,
+                    self.dropout.value,
+                ],
+                [*sc.calib_error_mm_deg, sc.arm_error_mm, sc.noise_scale, sc.dropout],
+            ),  # fmt: skip
+            (
+                self.apply_timing,
+                APPLY_LABELS["timing"],
+                [self.latency.value, self.transport.value, *(h.value for h in self.taus.values())],
+                [t.latency_ms, t.transport_ms, *(getattr(t, f).tau_s * 1e3 for f in self.taus)],
+            ),
+            (
+                self.apply_tow,
+                APPLY_LABELS["tow"],
+                [self.ply.value, *(h.value for h in self.tow_fields.values())],
+                [sc.ply, *(getattr(sc.tow, n) for n in self.tow_fields)],
+            ),
+            (
+                self.apply_speed,
+                APPLY_LABELS["speed"],
+                [self.speed_mm_s.value],
+                [sc.speed_mm_s or DEFAULT_SPEED_MM_S],
+            ),
+            (
+                self.apply_length,
+                APPLY_LABELS["length"],
+                [self.course_length.value],
+                [sc.duration_s or 0.0],
+            ),
+        ]
+
+    def _mark_unapplied(self) -> None:
+        """Each Apply button says when its folder holds values typed but not applied (they
+        show on every page, and the next run would not use them)."""
+        if self.session is None:
+            return
+        sc = self.session.settings.scenario  # one read of an immutable value: no lock needed
+        for button, label, typed, in_use in self._folders(sc):
+            same = np.allclose(
+                np.asarray(typed, float), np.asarray(in_use, float), rtol=1e-9, atol=1e-9
+            )
+            want = label if same else f"{label}: {UNAPPLIED}"
+            if button.label != want:
+                button.label = want
+
     def _reshowing(
         self, fields: Callable[[], Sequence[Any]]
     ) -> Callable[[Callable[[Any], None]], Callable[[Any], None]]:
@@ -1473,6 +1554,7 @@ class Panel:
                 now = np.asarray(h.value, float)
                 if np.all(np.isnan(now) | np.isclose(now, v, rtol=1e-9, atol=1e-12)):
                     h.value = v
+        self._mark_unapplied()
 
     @contextlib.contextmanager
     def _synced(self) -> Iterator[None]:
@@ -1649,6 +1731,7 @@ class Panel:
         ):
             self._shown_settings = (snap.scenario, snap.method, snap.planned)
             self.scenario_line.content = self._scenario_markdown(snap)
+            self._mark_unapplied()  # applied on another page, or restored
         if snap.summary is not None and self._shown_results is not snap.summary:
             self._shown_results = snap.summary
             self.results.content = results_markdown(snap.summary)
