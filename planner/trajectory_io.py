@@ -21,6 +21,7 @@ import numpy as np
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import overlong_number, shown
+from twin.model.ranges import finite_number
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -220,11 +221,7 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
             field = f"t_s[{i}]" if j == 0 else f"pose[{i}][{j - 1}]"
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise TrajectoryError(f'{name}: field "{field}" is {shown(v)}, not a number')
-            try:
-                finite = math.isfinite(float(v))
-            except OverflowError:  # an integer too large for a float
-                finite = False
-            if not finite:
+            if not finite_number(v):  # NaN, infinity, or an integer too large for a float
                 raise TrajectoryError(f'{name}: field "{field}" is not a finite number')
         l_s, a_s = _LENGTH[lu], _ANGLE[au]
         rows.append(

@@ -46,5 +46,8 @@ def test_an_integer_too_long_to_read_is_found_by_line_and_column_in_every_reader
     with pytest.raises(StudyError, match=r"s\.toml, line 1, column 10: a number of 5001"):
         study_from_text(f"seeds = [{big}]\n", Path("s.toml"))
     assert not finite_number(10**400) and not finite_number(True) and finite_number(10**300)
+    from twin.model.ranges import NumberRange
+
+    assert not NumberRange(0.0, 1.0).contains(10**400)  # float() of it raised OverflowError
     with pytest.raises(ScenarioError, match="is not a finite number"):
         gains_from_text('{"gains": {"k_s1": 1' + "0" * 400 + "}}", "g.json")

@@ -55,10 +55,10 @@ class NumberRange:
 
     def contains(self, value: object) -> bool:
         """Whether value is a finite number (whole where required) inside the range."""
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not finite_number(value):  # float() of an integer beyond a float's range raises
             return False
-        v = float(value)
-        if not math.isfinite(v) or (self.integer and not v.is_integer()):
+        v = float(value)  # type: ignore[arg-type]  # finite_number() proved it is a number
+        if self.integer and not v.is_integer():
             return False
         above_lo = v > self.lo if self.lo_open else v >= self.lo
         return above_lo and v <= self.hi

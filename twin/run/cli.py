@@ -554,14 +554,20 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
     return summary, sum(len(r) for r in runs)
 
 
-def _out_folder(given: str) -> Path:
-    """--out as a folder that exists, made now (before any planning or running, so that a
-    folder that cannot be made is said at once, by the option's name)."""
+def refuse_file_as_out(given: str) -> Path:
+    """--out as a path, refused when it is a file (a headless run's, a study's or a tuning's)."""
     out = Path(given)
     if out.exists() and not out.is_dir():
         raise ScenarioError(
             "out", f"--out {given}: is a file; give a folder (it is made if it does not exist)"
         )
+    return out
+
+
+def _out_folder(given: str) -> Path:
+    """--out as a folder that exists, made now (before any planning or running, so that a
+    folder that cannot be made is said at once, by the option's name)."""
+    out = refuse_file_as_out(given)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from twin.model.errors import TwinError
+from twin.run.cli import refuse_file_as_out
 
 __all__ = ["main", "tune_main"]
 
@@ -41,16 +42,13 @@ def _front(args: argparse.Namespace, what: str, out_holds: str) -> Path:
     flag = "--study" if what == "study" else "--tune"
     if not args.out:
         raise TwinError(f"{flag} needs --out DIR (the folder for {out_holds})")
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise TwinError(
-            f"--out {args.out}: is a file; give a folder (it is made if it does not exist)"
-        )
+    out = refuse_file_as_out(args.out)
     if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
         raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
     _no_run_options(args, what)
-    return Path(args.out)
+    return out
 
 
 ALL_FAILED = 3

@@ -657,7 +657,6 @@ class Panel:
         self._shown_plan: object = None
         self._shown_ply: object = None
         self._placement_shown: object = None
-        self._place_live = False  # the placement plot holds a course (its scales fit it)
         self._shown_settings: tuple[Scenario, str, PlannedCourse | None] | None = None
         self._place_title = ""
         self._apply_lock = threading.Lock()
@@ -1767,10 +1766,8 @@ class Panel:
         unit = q.rsplit("_", 1)[1]
         if pp is None or len(pp.arc_mm) < 2:
             self.plot_place.data = tuple(np.zeros(1) for _ in range(4))
-            if self._place_live:
-                self._place_live = False
+            if self._plot_fit.pop(id(self.plot_place), None) is not None:  # it held a course
                 self.plot_place.scales = _plot_scales(None, empty=True, x_span=PLACEMENT_EMPTY_MM)
-                self._plot_fit.pop(id(self.plot_place), None)
             return
         v = np.nan_to_num(pp.values[q])
         tol = pp.tolerances.get(q)
@@ -1788,7 +1785,6 @@ class Panel:
                 _placement_series(f"{label} [{unit}]"),
                 *self.plot_place.series[2:],
             )
-        self._place_live = True
         self._show_data(self.plot_place, (pp.arc_mm, v, band, -band), None)
 
     def _show_tow(self, sc: Scenario) -> None:
