@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from planner.mandrels import BUILTIN_MANDRELS, builtin_mandrel
+from planner.mandrels import BUILTIN_MANDRELS, as_trimesh, builtin_mandrel
 from twin.model.cell import nominal_cell
 from twin.plant.description import write_assets
 
@@ -24,7 +24,7 @@ def main() -> int:
     (HERE / "mandrels").mkdir(exist_ok=True)
     for name in BUILTIN_MANDRELS:
         path = HERE / "mandrels" / f"{name}.stl"
-        builtin_mandrel(name, cell).mesh.export(path)
+        as_trimesh(builtin_mandrel(name, cell).mesh).export(path)
         written.append(path)
     for p in written:
         print(p.relative_to(HERE.parent))

@@ -20,11 +20,11 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from planner.mandrels import DPrism, YShape
 from planner.trajectory import RelativeTrajectory, TrajectoryError
 from twin.model.control_interval import CONTROL_DT
+from twin.model.rotation_arrays import zyx_from_matrices
 
 __all__ = [
     "SurfaceCurve",
@@ -111,7 +111,7 @@ def time_course(
     )
     U, _, Vt = np.linalg.svd(Rk)
     Rk = U @ Vt
-    ang = Rotation.from_matrix(Rk).as_euler("ZYX")
+    ang = zyx_from_matrices(Rk)
     return RelativeTrajectory(t, np.hstack([pos, np.unwrap(ang, axis=0)]), name)
 
 

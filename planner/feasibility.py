@@ -23,7 +23,6 @@ from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
 
 from planner.otp import Plan
@@ -34,6 +33,7 @@ from twin.model.cell import Cell
 from twin.model.cell_frames import follower_setpoint
 from twin.model.errors import JointLimitError, KinematicsError
 from twin.model.frames import T_ra
+from twin.model.triangles import Triangles
 from twin.plant.plant import Plant
 from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
 
@@ -258,7 +258,7 @@ def check_feasibility(
     cell: Cell,
     traj: RelativeTrajectory,
     plan: Plan,
-    mandrel_mesh: trimesh.Trimesh | None,
+    mandrel_mesh: Triangles | None,
     config: FeasibilityConfig | None = None,
     *,
     arm: ArmSweep | None = None,

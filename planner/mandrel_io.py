@@ -16,14 +16,16 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import trimesh
 
 from planner.mandrels import Mandrel
 from twin.model.cell import Cell
 from twin.model.errors import MeshError, shown
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = [
     "MandrelPlacement",
@@ -80,6 +82,8 @@ class LoadedMandrel(NamedTuple):
 
 
 def _to_mesh(data: bytes, kind: str, name: str) -> trimesh.Trimesh:
+    import trimesh  # here: over half a second to import; a run of a built-in mandrel needs none
+
     try:
         # trimesh's own RuntimeWarnings on a bad file (an inf vertex) would come before the one
         # message the checks below give.
@@ -143,6 +147,8 @@ def load_mandrel(
         raise MeshError(f"{name}: faces refer to vertices that do not exist")
     scale = 1e-3 if pl.units == "mm" else 1.0
     v = v * scale
+    import trimesh
+
     mesh = trimesh.Trimesh(v, f, process=True)  # shared corners merged (an STL repeats them)
     if len(mesh.vertices) > MAX_VERTICES:
         raise MeshError(

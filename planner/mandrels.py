@@ -19,14 +19,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
 
 from twin.model.cell import Cell
 from twin.model.errors import MeshError
+from twin.model.triangles import TriangleArrays, Triangles
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = [
     "Mandrel",
@@ -37,6 +40,7 @@ __all__ = [
     "y_shape_mesh",
     "builtin_mandrel",
     "BUILTIN_MANDRELS",
+    "as_trimesh",
 ]
 
 Vec = NDArray[np.float64]
@@ -49,8 +53,19 @@ class Mandrel(NamedTuple):
 
     name: str
     """Built-in name or the file it came from."""
-    mesh: trimesh.Trimesh
-    """Triangle mesh in F_ref [m]."""
+    mesh: Triangles
+    """Triangle mesh in F_ref [m]: a ``trimesh.Trimesh`` from a file or a boolean, the D-prism's
+    two arrays otherwise (``as_trimesh`` gives trimesh's view of either)."""
+
+
+def as_trimesh(mesh: Triangles) -> trimesh.Trimesh:
+    """The mesh as a ``trimesh.Trimesh`` (itself if it is one), for trimesh's own features:
+    sections, booleans, file export, volume and watertightness."""
+    import trimesh  # here: over half a second to import, and a headless run needs none of it
+
+    if isinstance(mesh, trimesh.Trimesh):
+        return mesh
+    return trimesh.Trimesh(np.array(mesh.vertices), np.array(mesh.faces), process=False)
 
 
 class OutlineSample(NamedTuple):
@@ -200,11 +215,12 @@ class YShape:
         )
 
 
-def d_prism_mesh(cell: Cell, d: DPrism = DPrism()) -> trimesh.Trimesh:
+def d_prism_mesh(cell: Cell, d: DPrism = DPrism()) -> TriangleArrays:
     """Watertight D-prism in F_ref, from the chuck's top face up to ``d.top_z``.
 
     The D is convex, so the caps are triangle fans round its centroid and no polygon library is
-    needed.
+    needed; no vertex repeats, so the arrays are final as built (trimesh's merging would keep
+    them as they are; tests/planner/test_mandrels.py checks it).
     """
     z0 = cell.mandrel_seat_z_m
     # 1 mm steps: the chord error is 0.001 mm on the round side and 0.006 mm on the fillets.
@@ -226,11 +242,13 @@ def d_prism_mesh(cell: Cell, d: DPrism = DPrism()) -> trimesh.Trimesh:
         faces += [[i, j, n + j], [i, n + j, n + i]]  # side quad, outward normal
         faces.append([c0, j, i])  # bottom cap fan from the centre (no sliver triangles), normal -z
         faces.append([c1, n + i, n + j])  # top cap, normal +z
-    return trimesh.Trimesh(verts, np.array(faces), process=True)
+    return TriangleArrays(verts, np.array(faces))
 
 
 def _swept_tube(spine: OutlineSample, r: float) -> trimesh.Trimesh:
     """Closed tube of radius r [m] swept along a planar spine (frames: right n, up z)."""
+    import trimesh
+
     k = SECTIONS
     ang = np.linspace(0.0, 2 * math.pi, k, endpoint=False)
     up = np.array([0.0, 0.0, 1.0])
@@ -257,7 +275,10 @@ def _swept_tube(spine: OutlineSample, r: float) -> trimesh.Trimesh:
 
 
 def y_shape_mesh(cell: Cell, y: YShape = YShape()) -> trimesh.Trimesh:
-    """Watertight Y in F_ref: swept trunk-and-right-branch, left branch, stem on the chuck."""
+    """Watertight Y in F_ref: swept trunk-and-right-branch, left branch, stem on the chuck (a
+    boolean union: trimesh is imported here)."""
+    import trimesh
+
     z0 = cell.mandrel_seat_z_m
     r = y.tube_radius
     # Spine sampled every ~3 deg of bend (straight parts need no inner rings but get a few).

@@ -31,7 +31,7 @@ MAX_COURSES = 20
 
 def across(traj: RelativeTrajectory) -> tuple[Vec, Vec]:
     """(b, n) per sample: the unit vector across the course (n x t) and the outward normal."""
-    R = traj.rotations().as_matrix()
+    R = traj.rotation_matrices()
     n = -R[:, :, 2]
     t = np.gradient(traj.positions, axis=0)
     t -= np.einsum("ij,ij->i", t, n)[:, None] * n

@@ -15,12 +15,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from planner.courses import PAPER_SPEED, SurfaceCurve, time_course
+from planner.mandrels import as_trimesh
 from planner.trajectory import RelativeTrajectory, TrajectoryError
 from twin.model.control_interval import CONTROL_DT
+from twin.model.triangles import Triangles
 
 __all__ = ["section_curves", "course_from_section"]
 
@@ -28,9 +29,12 @@ Vec = NDArray[np.float64]
 
 
 def section_curves(
-    mesh: trimesh.Trimesh, origin: ArrayLike, normal: ArrayLike
+    triangles: Triangles, origin: ArrayLike, normal: ArrayLike
 ) -> list[tuple[Vec, Vec, bool]]:
     """Chains of the plane section: [(points (N, 3), face normals (N-1, 3), closed)], longest first."""
+    import trimesh.intersections
+
+    mesh = as_trimesh(triangles)
     n = np.asarray(normal, dtype=float)
     if not (n.shape == (3,) and np.all(np.isfinite(n)) and np.linalg.norm(n) > 0):
         raise TrajectoryError(
@@ -85,7 +89,7 @@ def section_curves(
 
 
 def course_from_section(
-    mesh: trimesh.Trimesh,
+    mesh: Triangles,
     origin: ArrayLike,
     normal: ArrayLike,
     *,

@@ -16,14 +16,15 @@ make every face a candidate.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import trimesh
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from twin.model.errors import MeshError
+
+if TYPE_CHECKING:
+    from planner.triangles import Triangles
 
 __all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
 
@@ -125,8 +126,8 @@ def _split_long_edges(tri: Vec, max_edge: float) -> Vec:
 class Surface:
     """A mandrel's surface in F_ref [m], ready for closest-point queries."""
 
-    def __init__(self, mesh: trimesh.Trimesh, max_edge_m: float = MAX_EDGE_M) -> None:
-        if mesh.is_empty or len(mesh.faces) == 0:
+    def __init__(self, mesh: Triangles, max_edge_m: float = MAX_EDGE_M) -> None:
+        if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
             raise MeshError("surface: the mesh has no faces")
         tri = _split_long_edges(
             np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)], max_edge_m
@@ -144,6 +145,10 @@ class Surface:
         self._reach = float(np.max(np.linalg.norm(tri - centroid[:, None, :], axis=2)))
         self._lo, self._hi = tri.min(axis=1), tri.max(axis=1)
         """(F, 3) each face's axis-aligned bounding box [m]."""
+        # scipy.spatial is imported here, not with the module: it costs a third of a second, and a
+        # headless run builds its first Surface only after the loop.
+        from scipy.spatial import cKDTree
+
         self._centroids = cKDTree(centroid)
 
     def closest(self, points: ArrayLike) -> Closest:
@@ -197,10 +202,10 @@ class Surface:
         return Closest(best_pt, sign * best_d, n, best_f)
 
 
-_CACHE: dict[int, tuple[trimesh.Trimesh, Surface]] = {}
+_CACHE: dict[int, tuple[Triangles, Surface]] = {}
 
 
-def surface_of(mesh: trimesh.Trimesh) -> Surface:
+def surface_of(mesh: Triangles) -> Surface:
     """The Surface of a mesh, built once per mesh object (the few most recent are kept)."""
     hit = _CACHE.get(id(mesh))
     if hit is not None and hit[0] is mesh:

@@ -2,7 +2,7 @@
 
 ``RelativeTrajectory`` holds times t [s] (N,) and poses (N, 6) [x, y, z, gamma, beta, alpha] in
 [m, rad], angles unwrapped (continuous). ``resample(dt)`` puts it on the control grid: positions
-linearly, orientations by spherical linear interpolation (scipy's Slerp), then back to continuous
+linearly, orientations by spherical linear interpolation (``twin.model.rotation_arrays``), then back to continuous
 ZYX angles. Velocities and accelerations are the finite differences the samples imply.
 """
 
@@ -13,9 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation, Slerp
 
 from twin.model.errors import TwinError
+from twin.model.rotation_arrays import (
+    matrices_from_zyx,
+    slerp_matrices,
+    step_angles,
+    zyx_from_matrices,
+)
 
 __all__ = ["TrajectoryError", "TrajectoryLimits", "RelativeTrajectory", "unwrap_euler"]
 
@@ -97,14 +102,14 @@ class RelativeTrajectory:
         """(N, 3) tip positions in F_ref [m]."""
         return self.poses[:, :3]
 
-    def rotations(self) -> Rotation:
-        """The N orientations R_ref_se (R = Rz(gamma) Ry(beta) Rx(alpha))."""
-        return Rotation.from_euler("ZYX", self.poses[:, 3:])
+    def rotation_matrices(self) -> Vec:
+        """(N, 3, 3) orientations R_ref_se (R = Rz(gamma) Ry(beta) Rx(alpha))."""
+        return matrices_from_zyx(self.poses[:, 3:])
 
     def matrices(self) -> Vec:
         """(N, 4, 4) poses T_ref_se."""
         T = np.tile(np.eye(4), (len(self), 1, 1))
-        T[:, :3, :3] = self.rotations().as_matrix()
+        T[:, :3, :3] = self.rotation_matrices()
         T[:, :3, 3] = self.positions
         return T
 
@@ -123,8 +128,7 @@ class RelativeTrajectory:
 
     def angle_steps_deg(self) -> Vec:
         """(N-1,) rotation angle between consecutive samples [deg]."""
-        R = self.rotations()
-        return np.degrees((R[:-1].inv() * R[1:]).magnitude())
+        return np.degrees(step_angles(self.rotation_matrices()))
 
     def path_length(self) -> float:
         """Length of the tip's path [m]."""
@@ -138,8 +142,8 @@ class RelativeTrajectory:
         n = int(math.floor(self.duration / dt + 1e-9)) + 1
         tq = self.t[0] + dt * np.arange(n)
         pos = np.column_stack([np.interp(tq, self.t, self.positions[:, k]) for k in range(3)])
-        rot = Slerp(self.t, self.rotations())(np.clip(tq, self.t[0], self.t[-1]))
-        ang = rot.as_euler("ZYX")
+        R = slerp_matrices(self.t, self.rotation_matrices(), np.clip(tq, self.t[0], self.t[-1]))
+        ang = zyx_from_matrices(R)
         # Continue the angles from the given first sample (as_euler wraps to (-pi, pi]).
         ang = np.unwrap(ang, axis=0)
         ang += np.round((self.poses[0, 3:] - ang[0]) / (2 * np.pi)) * 2 * np.pi

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from planner.courses import builtin_trajectory, semicircle, y_shape
-from planner.mandrels import builtin_mandrel
+from planner.mandrels import as_trimesh, builtin_mandrel
 from tests.geometry import distance_to_mesh
 from twin.model.cell import Cell
 
@@ -15,7 +15,7 @@ from twin.model.cell import Cell
 def test_builtin_path_lies_on_its_mandrel(cell: Cell, name: str, mandrel: str) -> None:
     """Every 3rd sample of the course is within 0.05 mm of the mandrel mesh."""
     tr = builtin_trajectory(name)
-    mesh = builtin_mandrel(mandrel, cell).mesh
+    mesh = as_trimesh(builtin_mandrel(mandrel, cell).mesh)
     d = distance_to_mesh(tr.positions[::3], mesh.triangles)
     assert d.max() < 5e-5
 
@@ -37,7 +37,7 @@ def test_semicircle_is_closed_at_one_height_with_the_head_normal_to_the_wall() -
     tr = semicircle()
     np.testing.assert_allclose(tr.positions[0], tr.positions[-1], atol=1e-9)
     assert np.all((tr.positions[:, 2] > 0.23) & (tr.positions[:, 2] < 0.28))
-    R = tr.rotations().as_matrix()
+    R = tr.rotation_matrices()
     np.testing.assert_allclose(R[:, 2, 2], 0.0, atol=1e-9)  # z_se horizontal: phi = pi/2
 
 
@@ -50,7 +50,7 @@ def test_y_shape_starts_with_a_constant_pitch_helix_along_y() -> None:
     pitch = np.diff(p[on_helix, 1]) / np.diff(ang)
     assert np.ptp(pitch[np.isfinite(pitch)]) < 1e-6
     # Head normal to the tube: z_se points at the trunk axis.
-    R = tr.rotations().as_matrix()[on_helix]
+    R = tr.rotation_matrices()[on_helix]
     radial = np.column_stack([p[on_helix, 0], np.zeros(on_helix.sum()), p[on_helix, 2] - 0.255])
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
     np.testing.assert_allclose(np.einsum("ij,ij->i", R[:, :, 2], -radial), 1.0, atol=1e-6)

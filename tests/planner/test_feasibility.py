@@ -55,7 +55,7 @@ def test_a_leader_pose_out_of_its_workspace_is_reported(cell: Cell) -> None:
 def test_a_course_inside_the_mandrel_is_a_collision(cell: Cell) -> None:
     """The semicircle pushed 20 mm into the D-prism makes the head body dig into it."""
     tr = builtin_trajectory("semicircle")
-    R = tr.rotations().as_matrix()
+    R = tr.rotation_matrices()
     inside = tr.poses.copy()
     inside[:, :3] += 0.03 * R[:, :, 2]  # along z_se, into the surface
     deep = RelativeTrajectory(tr.t, inside, "deep")

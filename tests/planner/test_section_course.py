@@ -33,7 +33,7 @@ def test_section_course_lies_on_the_mesh_with_the_head_normal_to_it(cell: Cell) 
     p = tr.positions
     radial = np.column_stack([p[:, 0], np.zeros(len(p)), p[:, 2] - 0.255])
     radial /= np.linalg.norm(radial, axis=1, keepdims=True)
-    z_se = tr.rotations().as_matrix()[:, :, 2]
+    z_se = tr.rotation_matrices()[:, :, 2]
     upper = p[:, 2] > 0.2  # away from the stem at the bottom of the section
     assert np.min(np.einsum("ij,ij->i", z_se[upper], -radial[upper])) > 0.99
     assert tr.speed().max() <= 0.02 + 1e-9

@@ -64,10 +64,10 @@ def test_an_empty_mesh_is_refused_and_surfaces_are_cached_per_mesh() -> None:
 def test_points_just_off_a_built_in_mandrel_match_the_brute_force_search() -> None:
     """Where the bounded search prunes hardest (points within a millimetre of a CAD mandrel's
     long faces), the distances still equal the search over every face, to 1e-12 m."""
-    from planner.mandrels import builtin_mandrel
+    from planner.mandrels import as_trimesh, builtin_mandrel
     from twin.model.cell import nominal_cell
 
-    mesh = builtin_mandrel("d_prism", nominal_cell()).mesh
+    mesh = as_trimesh(builtin_mandrel("d_prism", nominal_cell()).mesh)
     on, face = trimesh.sample.sample_surface(mesh, 150, seed=3)
     off = np.random.default_rng(2).uniform(-1e-3, 1e-3, (150, 1)) * mesh.face_normals[face]
     p = on + off

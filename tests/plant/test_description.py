@@ -8,7 +8,7 @@ import numpy as np
 import trimesh
 
 from twin.model.cell import nominal_cell
-from twin.plant.description import mesh_files, urdfs
+from twin.plant.description import committed_parts, mesh_files, part_infos, urdfs
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets" / "robots"
 FIX = "regenerate them with `make assets` and commit"
@@ -30,6 +30,26 @@ def test_committed_meshes_are_not_stale() -> None:
         loaded = trimesh.load_mesh(path, process=False)
         assert len(loaded.faces) == len(mesh.faces), f"{path} is stale; {FIX}"
         assert np.allclose(loaded.vertices, mesh.vertices, atol=1e-6), f"{path} is stale; {FIX}"
+
+
+def test_committed_part_records_are_the_generated_ones() -> None:
+    """parts.json, which plants read instead of building the meshes, holds every part's
+    generated colour, mass, collision pieces and mesh extents (to 1 nm), and its meshes exist."""
+    committed = committed_parts()
+    assert committed is not None, f"{ASSETS / 'parts.json'} or a mesh is missing; {FIX}"
+    infos, mesh_dir = committed
+    assert mesh_dir == ASSETS / "meshes"
+    generated = part_infos(nominal_cell())
+    assert sorted(infos) == sorted(generated), f"parts.json is stale; {FIX}"
+    for name, info in generated.items():
+        got = infos[name]
+        assert (got.name, got.rgba, got.mass, got.collision_pieces) == (
+            info.name,
+            info.rgba,
+            info.mass,
+            info.collision_pieces,
+        ), f"parts.json is stale for {name}; {FIX}"
+        np.testing.assert_allclose(got.extents, info.extents, atol=1e-9, err_msg=name)
 
 
 def test_generated_meshes_are_watertight() -> None:

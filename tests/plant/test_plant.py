@@ -180,3 +180,25 @@ def test_physics_step_divides_the_control_interval() -> None:
     assert cfg.physics_dt * cfg.substeps == pytest.approx(0.03, abs=1e-15)
     with pytest.raises(CellConfigError):
         PlantConfig(substeps=0)
+
+
+def test_a_plant_without_the_committed_assets_builds_its_parts_and_moves_the_same(
+    cell: Cell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where assets/robots is missing, the plant builds the part meshes itself; the two plants
+    then move through 20 samples of the same commands to identical joints and tip poses."""
+    import twin.plant.plant as plant_module
+
+    mesh = builtin_mandrel("d_prism", cell).mesh
+    cmd = (np.full(6, 0.05), np.array([0.2, -0.1, 0.15, -0.2, 0.1, 0.05]), 0.3)
+    states = []
+    for committed in (True, False):
+        if not committed:
+            monkeypatch.setattr(plant_module, "committed_parts", lambda: None)
+        with Plant(cell, mesh) as p:
+            p.command(*cmd)
+            for _ in range(20):
+                p.step()
+            states.append((p.arm_q(), p.crank_q(), p.T_pb_se()))
+    for a, b in zip(*states, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from planner.courses import semicircle
-from planner.mandrels import builtin_mandrel
+from planner.mandrels import as_trimesh, builtin_mandrel
 from planner.trajectory_io import save_csv
 from tests.browser import (
     CHROMIUM,
@@ -185,7 +185,7 @@ def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
     no second upload."""
     from twin.model.cell import nominal_cell
 
-    mesh = builtin_mandrel("d_prism", nominal_cell()).mesh.copy()
+    mesh = as_trimesh(builtin_mandrel("d_prism", nominal_cell()).mesh).copy()
     mesh.apply_scale(1e3)  # metres -> the dropdown's default mm
     part = tmp_path / "my_part.stl"
     mesh.export(part)

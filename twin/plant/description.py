@@ -2,7 +2,11 @@
 
 The same functions build the committed nominal assets (``make assets``, i.e. assets/generate.py,
 checked for staleness by the tests) and, at plant start-up, the true cell's URDFs in a temporary
-folder (the true arm differs from the nominal by the injected kinematic error).
+folder (the true arm differs from the nominal by the injected kinematic error). Link shapes are
+nominal in every plant, so a plant takes them from the committed assets (``committed_parts``: the
+meshes and ``parts.json``, what a URDF says of each part besides its mesh) and builds them with
+trimesh only where the assets are not there; building them costs trimesh's import, over half a
+second of a headless run's start-up.
 
 Bodies (each link's frame is its URDF frame, with the centre of mass placed at the frame origin
 so that pybullet's COM frames and our frames coincide):
@@ -18,18 +22,26 @@ so that pybullet's COM frames and our frames coincide):
 from __future__ import annotations
 
 import functools
+import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from twin.model.cell import Cell
 from twin.model.frames import T_from_pose, se3, zyx_from_rot
 
+if TYPE_CHECKING:
+    import trimesh
+
 __all__ = [
     "Part",
+    "PartInfo",
+    "part_infos",
+    "committed_parts",
+    "ASSETS_DIR",
     "arm_parts",
     "leader_parts",
     "all_parts",
@@ -42,6 +54,26 @@ __all__ = [
 
 MESH_SECTIONS = 24
 """Facets around each cylinder (enough to look round, few enough to keep ray tests cheap)."""
+ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets" / "robots"
+"""The committed nominal descriptions (``make assets``): URDFs, ``meshes/`` and ``parts.json``."""
+PARTS_FILE = "parts.json"
+"""File name, in ASSETS_DIR, of the committed ``PartInfo`` records."""
+
+
+@dataclass(frozen=True)
+class PartInfo:
+    """What a URDF says of a part besides its mesh: name, colour, mass, inertia's box, pieces."""
+
+    name: str
+    """Link name (also the mesh file stem)."""
+    rgba: tuple[float, float, float, float]
+    """Display colour."""
+    mass: float
+    """Mass [kg]."""
+    extents: tuple[float, float, float]
+    """Size of the mesh's bounding box [m] (the inertia is that solid box's)."""
+    collision_pieces: int
+    """Collision meshes ``{name}_c{i}.obj``; 0: the mesh itself collides."""
 
 
 @dataclass(frozen=True)
@@ -65,8 +97,22 @@ class Part:
         """The pieces pybullet collides with."""
         return self.collision or (self.mesh,)
 
+    @property
+    def info(self) -> PartInfo:
+        """The part as its URDF sees it."""
+        ext = self.mesh.extents if not self.mesh.is_empty else np.full(3, 0.01)
+        return PartInfo(
+            self.name,
+            self.rgba,
+            self.mass,
+            (float(ext[0]), float(ext[1]), float(ext[2])),
+            len(self.collision),
+        )
+
 
 def _box(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> trimesh.Trimesh:
+    import trimesh.creation
+
     lo_a, hi_a = np.asarray(lo, float), np.asarray(hi, float)
     return trimesh.creation.box(extents=hi_a - lo_a, transform=se3(np.eye(3), 0.5 * (lo_a + hi_a)))
 
@@ -75,6 +121,8 @@ def _cyl(
     radius: float, p0: tuple[float, float, float], p1: tuple[float, float, float]
 ) -> trimesh.Trimesh:
     """Cylinder of radius [m] between two points [m]."""
+    import trimesh.creation
+
     return trimesh.creation.cylinder(
         radius=radius, segment=np.array([p0, p1], float), sections=MESH_SECTIONS
     )
@@ -82,6 +130,8 @@ def _cyl(
 
 def _union(*meshes: trimesh.Trimesh) -> trimesh.Trimesh:
     """Watertight union (manifold3d) of overlapping primitives."""
+    import trimesh.boolean
+
     if len(meshes) == 1:
         return meshes[0]
     out = trimesh.boolean.union(list(meshes), engine="manifold")
@@ -237,9 +287,9 @@ def sensor_bar_mesh(cell: Cell) -> trimesh.Trimesh:
     return _union(*parts)
 
 
-def _inertia_xml(part: Part) -> str:
+def _inertia_xml(part: PartInfo) -> str:
     m = max(part.mass, 1e-3)
-    ext = part.mesh.extents if not part.mesh.is_empty else np.full(3, 0.01)
+    ext = part.extents
     ixx = m * (ext[1] ** 2 + ext[2] ** 2) / 12.0
     iyy = m * (ext[0] ** 2 + ext[2] ** 2) / 12.0
     izz = m * (ext[0] ** 2 + ext[1] ** 2) / 12.0
@@ -249,7 +299,7 @@ def _inertia_xml(part: Part) -> str:
     )
 
 
-def _link_xml(part: Part | None, name: str, mesh_dir: str) -> str:
+def _link_xml(part: PartInfo | None, name: str, mesh_dir: str) -> str:
     if part is None:
         return (
             f'  <link name="{name}">\n    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.001"/>'
@@ -257,8 +307,8 @@ def _link_xml(part: Part | None, name: str, mesh_dir: str) -> str:
         )
     r, g, b, a = part.rgba
     geom = f'<geometry><mesh filename="{mesh_dir}/{part.name}.obj"/></geometry>'
-    if part.collision:
-        stems = [f"{part.name}_c{i}" for i in range(len(part.collision))]
+    if part.collision_pieces:
+        stems = [f"{part.name}_c{i}" for i in range(part.collision_pieces)]
     else:
         stems = [part.name]
     coll = "".join(
@@ -307,14 +357,17 @@ def _rpy(T: np.ndarray) -> tuple[float, float, float]:
     return (roll, pitch, yaw)
 
 
-def urdfs(cell: Cell, mesh_dir: str = "meshes", parts_cell: Cell | None = None) -> dict[str, str]:
+def urdfs(
+    cell: Cell, mesh_dir: str = "meshes", parts: dict[str, PartInfo] | None = None
+) -> dict[str, str]:
     """URDF texts of the cell's bodies, keyed by body name, meshes referenced under mesh_dir.
 
     Kinematics (joint origins, limits) come from ``cell``; the link meshes, masses and colours
-    from ``parts_cell`` (default: the same cell). The plant passes the nominal cell there, so a
-    true arm with sub-millimetre errors reuses the committed meshes.
+    from ``parts`` (default: ``part_infos(cell)``). The plant passes the nominal cell's there, so
+    a true arm with sub-millimetre errors reuses the committed meshes.
     """
-    parts = all_parts(cell if parts_cell is None else parts_cell)
+    if parts is None:
+        parts = part_infos(cell)
     # Serial arm.
     arm = '<?xml version="1.0"?>\n<!-- generated by twin/description.py from twin/cell.py: do not edit -->\n'
     arm += '<robot name="m20ia">\n' + _link_xml(parts["base"], "base", mesh_dir)
@@ -347,7 +400,7 @@ def urdfs(cell: Cell, mesh_dir: str = "meshes", parts_cell: Cell | None = None) 
     for i in range(6):
         x = np.cross(lr.crank_dirs_pb[i], [0.0, 0.0, 1.0])  # axis: u_i x z (so y = u_i, z up)
         R = np.column_stack([x, lr.crank_dirs_pb[i], [0.0, 0.0, 1.0]])
-        crank = Part(f"crank{i + 1}", parts["crank"].mesh, parts["crank"].rgba, parts["crank"].mass)
+        crank = replace(parts["crank"], name=f"crank{i + 1}")
         rb += _link_xml(crank, f"crank{i + 1}", mesh_dir).replace(
             f"{mesh_dir}/crank{i + 1}.obj", f"{mesh_dir}/crank.obj"
         )
@@ -391,6 +444,57 @@ def all_parts(cell: Cell) -> dict[str, Part]:
     return {p.name: p for p in arm_parts(cell) + leader_parts(cell)}
 
 
+def part_infos(cell: Cell) -> dict[str, PartInfo]:
+    """Every part's ``PartInfo`` by name, from its mesh."""
+    return {name: p.info for name, p in all_parts(cell).items()}
+
+
+def _parts_json(infos: dict[str, PartInfo]) -> str:
+    """parts.json's text: floats as Python writes them, so they read back exactly."""
+    rows = {
+        n: {
+            "rgba": list(i.rgba),
+            "mass": i.mass,
+            "extents": list(i.extents),
+            "collision_pieces": i.collision_pieces,
+        }
+        for n, i in infos.items()
+    }
+    lines = [f"  {json.dumps(n)}: {json.dumps(r)}" for n, r in sorted(rows.items())]
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+@functools.lru_cache(maxsize=1)
+def committed_parts() -> tuple[dict[str, PartInfo], Path] | None:
+    """The nominal cell's parts as committed (``make assets``): their ``PartInfo`` records and the
+    folder of their meshes, or None when the assets are not there (a copy of the package without
+    the repository's assets folder). tests/plant/test_description.py keeps them current."""
+    path = ASSETS_DIR / PARTS_FILE
+    try:
+        rows = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    infos = {
+        n: PartInfo(
+            n,
+            (r["rgba"][0], r["rgba"][1], r["rgba"][2], r["rgba"][3]),
+            r["mass"],
+            (r["extents"][0], r["extents"][1], r["extents"][2]),
+            r["collision_pieces"],
+        )
+        for n, r in rows.items()
+    }
+    meshes = ASSETS_DIR / "meshes"
+    stems = [
+        st
+        for i in infos.values()
+        for st in (i.name, *(f"{i.name}_c{k}" for k in range(i.collision_pieces)))
+    ]
+    if not all((meshes / f"{st}.obj").is_file() for st in stems):
+        return None
+    return infos, meshes
+
+
 def mesh_files(cell: Cell) -> dict[str, trimesh.Trimesh]:
     """Every mesh file of the descriptions, keyed by file stem."""
     out = {}
@@ -411,10 +515,14 @@ def write_assets(cell: Cell, out_dir: Path, mesh_subdir: str = "meshes") -> list
         path = out_dir / mesh_subdir / f"{name}.obj"
         path.write_text(mesh_obj_text(mesh))
         written.append(path)
-    for name, text in urdfs(cell, mesh_subdir).items():
+    infos = part_infos(cell)
+    for name, text in urdfs(cell, mesh_subdir, infos).items():
         path = out_dir / f"{name}.urdf"
         path.write_text(text)
         written.append(path)
+    path = out_dir / PARTS_FILE
+    path.write_text(_parts_json(infos))
+    written.append(path)
     return written
 
 

@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
@@ -51,8 +50,9 @@ from twin.model.frames import (
     transform_points,
 )
 from twin.model.timing import TimingProfile
+from twin.model.triangles import Triangles
 from twin.plant.bullet import pybullet
-from twin.plant.description import mesh_files, mesh_obj_text, urdfs
+from twin.plant.description import committed_parts, mesh_files, mesh_obj_text, part_infos, urdfs
 
 __all__ = [
     "PlantConfig",
@@ -190,7 +190,8 @@ class PartPoses(NamedTuple):
 
 @functools.lru_cache(maxsize=2)
 def _mesh_texts(parts_cell: Cell) -> dict[str, str]:
-    """OBJ texts of a cell's part meshes, made once per process and kept in memory."""
+    """OBJ texts of a cell's part meshes, made once per process and kept in memory (only where
+    the committed assets are missing)."""
     return {name: mesh_obj_text(mesh) for name, mesh in mesh_files(parts_cell).items()}
 
 
@@ -207,10 +208,10 @@ def _rod_quat(tip: list[float], top: list[float]) -> list[float]:
     return quat_xyzw_from_rows([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
 
 
-_MESH_LISTS: dict[int, tuple[weakref.ref[trimesh.Trimesh], list[list[float]], list[int]]] = {}
+_MESH_LISTS: dict[int, tuple[weakref.ref[Triangles], list[list[float]], list[int]]] = {}
 
 
-def _mesh_lists(mesh: trimesh.Trimesh, name: str) -> tuple[list[list[float]], list[int]]:
+def _mesh_lists(mesh: Triangles, name: str) -> tuple[list[list[float]], list[int]]:
     """The mesh's vertices and indices as the Python lists pybullet takes, made once per mesh.
 
     pybullet 3.2.7's createCollisionShape keeps a reference to every number of the lists it is
@@ -240,7 +241,7 @@ class Plant:
     def __init__(
         self,
         cell: Cell,
-        mandrel_mesh: trimesh.Trimesh | None = None,
+        mandrel_mesh: Triangles | None = None,
         *,
         config: PlantConfig | None = None,
         q_arm: ArrayLike | None = None,
@@ -265,7 +266,7 @@ class Plant:
             raise
 
     # ------------------------------------------------------------------ construction
-    def _build(self, mandrel_mesh: trimesh.Trimesh | None) -> None:
+    def _build(self, mandrel_mesh: Triangles | None) -> None:
         c = self._cid
         pybullet.resetSimulation(physicsClientId=c)
         pybullet.setGravity(0, 0, 0, physicsClientId=c)
@@ -287,11 +288,18 @@ class Plant:
     def _load_bodies(self, folder: Path) -> None:
         """Write the cell's descriptions into folder and load them into this client."""
         c = self._cid
-        parts = nominal_cell()  # part shapes are nominal; the true cell moves the joints
-        for name, text in _mesh_texts(parts).items():
-            (folder / f"{name}.obj").write_text(text)
+        # Part shapes are nominal; the true cell moves the joints. The committed meshes serve
+        # where they are; else they are built and written beside the URDFs.
+        committed = committed_parts()
+        if committed is not None:
+            infos, mesh_dir = committed
+        else:
+            parts = nominal_cell()
+            for name, text in _mesh_texts(parts).items():
+                (folder / f"{name}.obj").write_text(text)
+            infos, mesh_dir = part_infos(parts), folder
         paths = {}
-        for name, text in urdfs(self.cell, str(folder), parts_cell=parts).items():
+        for name, text in urdfs(self.cell, str(mesh_dir), infos).items():
             paths[name] = str(folder / f"{name}.urdf")
             (folder / f"{name}.urdf").write_text(text)
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
@@ -315,7 +323,7 @@ class Plant:
             for _ in range(6)
         ]
 
-    def _finish_build(self, mandrel_mesh: trimesh.Trimesh | None) -> None:
+    def _finish_build(self, mandrel_mesh: Triangles | None) -> None:
         c = self._cid
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
@@ -367,7 +375,7 @@ class Plant:
         if mandrel_mesh is not None:
             self.set_mandrel(mandrel_mesh)
 
-    def set_mandrel(self, mesh: trimesh.Trimesh, name: str = "mandrel") -> None:
+    def set_mandrel(self, mesh: Triangles, name: str = "mandrel") -> None:
         """Mount a mandrel (mesh in F_ref [m]) on the chuck, replacing the current one."""
         c = self._cid
         if self.mandrel is not None:

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
 
 from twin.control.method import Method, SetPoint
@@ -26,6 +25,7 @@ from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import CellConfigError
 from twin.model.frames import T_from_pose, pose_from_T, se3_inv
 from twin.model.ranges import NumberRange
+from twin.model.triangles import Triangles
 from twin.plant.plant import Plant, PlantConfig
 from twin.run.phases import COURSE, HOLD, SETTLE
 from twin.sensing.observer import Observer, SensingConfig
@@ -151,7 +151,7 @@ class ClosedLoop:
         config: LoopConfig | None = None,
         *,
         observer_cell: Cell,
-        mandrel_mesh: trimesh.Trimesh | None = None,
+        mandrel_mesh: Triangles | None = None,
         sensing: SensingConfig | None = None,
         plant_config: PlantConfig | None = None,
         course_samples: int | None = None,

@@ -32,7 +32,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from planner.ply import arc_across
 from planner.surface import Surface
@@ -294,6 +293,8 @@ def gaps_between(
     of B's laid centre line to each point of A (M, 3)."""
     if len(laid_a) == 0 or len(laid_b) < 2:
         return np.full(len(laid_a), np.nan), np.zeros_like(laid_a)
+    from scipy.spatial import cKDTree  # here: a third of a second to import, needed after the run
+
     _, j = cKDTree(laid_b).query(laid_a)
     # Refine on B's two segments at the nearest point.
     best = np.full(len(laid_a), np.inf)

@@ -12,7 +12,6 @@ import math
 from typing import Any
 
 import numpy as np
-import trimesh
 import viser
 from numpy.typing import NDArray
 
@@ -21,6 +20,7 @@ from planner.trajectory import RelativeTrajectory
 from twin.control.registry import METHODS
 from twin.model.cell import Cell
 from twin.model.frames import quat_wxyz_from_R, se3_inv
+from twin.model.triangles import Triangles
 from twin.plant.description import all_parts, sensor_bar_mesh
 from twin.plant.plant import PartPoses
 from twin.web.snapshot import LaidPath, LaidTow, SceneSnapshot
@@ -68,7 +68,7 @@ class CellScene:
     """Robots, stage, mandrel, sensor bar and frames of one cell in a viser scene."""
 
     def __init__(
-        self, server: viser.ViserServer, cell: Cell, mandrel_mesh: trimesh.Trimesh | None
+        self, server: viser.ViserServer, cell: Cell, mandrel_mesh: Triangles | None
     ) -> None:
         self.server = server
         self.cell = cell
@@ -112,7 +112,7 @@ class CellScene:
         mesh("leader/platform", "platform")
         mesh("leader/stage", "stage")
         self._mandrel: viser.MeshHandle | None = None
-        self._mandrel_mesh: trimesh.Trimesh | None = None
+        self._mandrel_mesh: Triangles | None = None
         if mandrel_mesh is not None:
             self.set_mandrel(mandrel_mesh)
         # Sensor bar and its two camera frustums (OpenCV convention, as ours: z fwd, x right, y down).
@@ -320,7 +320,7 @@ class CellScene:
             self._planned_tows = None
         segs = []
         for traj in courses:
-            R = traj.rotations().as_matrix()
+            R = traj.rotation_matrices()
             n = -R[:, :, 2]
             t = np.gradient(traj.positions, axis=0)
             t -= np.einsum("ij,ij->i", t, n)[:, None] * n
@@ -393,7 +393,7 @@ class CellScene:
             h.wxyz = quat_wxyz_from_R(T[:3, :3])
             h.position = T[:3, 3]
 
-    def set_mandrel(self, mesh: trimesh.Trimesh) -> None:
+    def set_mandrel(self, mesh: Triangles) -> None:
         """Replace the mandrel mesh (in F_ref); sent once, then moved with the stage."""
         if self._mandrel is not None:
             if self._mandrel_mesh is mesh:
