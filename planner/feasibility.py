@@ -267,7 +267,7 @@ def check_feasibility(
     """Check every (every-th) sample of a plan against the nominal cell; see the module docstring.
 
     arm: the arm's path along this course if already computed (``arm_course`` with the same
-    ``every``); computed here otherwise. progress: told the fraction of samples checked.
+    ``every``, or of every sample, as the planning makes it); computed here otherwise. progress: told the fraction of samples checked.
     """
     cfg = config or FeasibilityConfig()
     n = len(traj)
@@ -300,11 +300,16 @@ def check_feasibility(
                 continue
             sol = arm.q[k]
             if arm.failure is not None and k >= arm.failure[0]:
-                if k == arm.failure[0]:
-                    T_pb_se = cell.T_pb_sb @ T_sb_se[k]
+                # Said once, at the sample that failed (an arm path of every sample can fail
+                # between two checked ones).
+                kf = arm.failure[0]
+                if k - every < kf:
+                    T_pb_se = cell.T_pb_sb @ T_sb_se[kf]
                     add(
                         arm.failure[1],
                         f"head tip at {np.round(T_pb_se[:3, 3] * 1e3, 1).tolist()} mm in F_pb: {arm.failure[2]}",
+                        kf,
+                        float(traj.t[kf]),
                     )
                 continue
             q_arm[k] = sol

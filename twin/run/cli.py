@@ -514,7 +514,12 @@ def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
     pc = prep.planned
     mesh = pc.mandrel.mesh if pc.mandrel else None
     report = check_feasibility(
-        prep.nominal, pc.trajectory, pc.plan, mesh, FeasibilityConfig(every=HEADLESS_CHECK_EVERY)
+        prep.nominal,
+        pc.trajectory,
+        pc.plan,
+        mesh,
+        FeasibilityConfig(every=HEADLESS_CHECK_EVERY),
+        arm=pc.arm,  # the planning's arm path, of every sample
     )
     ff = report.first_failure
     if ff is None or ff.k >= prep.course_samples:  # none in the part that runs (a cut course)
