@@ -37,6 +37,51 @@ def test_the_blocks_give_the_radius_of_the_whole_matrix(seed: int) -> None:
     assert ds.spectral_radius(np.zeros((4, 4))) == 0.0
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_components_are_scipys_strongly_connected_ones(seed: int) -> None:
+    """On random sparse graphs (chains, cycles, self-loops) the components are those of scipy's
+    csgraph, each state in exactly one."""
+    from scipy.sparse import csr_array
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(10 + seed)
+    n = 80
+    M = np.zeros((n, n))
+    for _ in range(120):
+        M[rng.integers(n), rng.integers(n)] = 1.0
+    for i in range(1, 30):
+        M[i, i - 1] = 1.0
+    M[0, 29] = 1.0  # one long cycle
+    comps = ds.strong_components(M)
+    assert sorted(i for c in comps for i in c) == list(range(n))
+    rows, cols = np.nonzero(M)
+    _, label = connected_components(
+        csr_array((np.ones(len(rows)), (rows, cols)), shape=(n, n)),
+        directed=True,
+        connection="strong",
+    )
+    ref = sorted(np.flatnonzero(label == c).tolist() for c in np.unique(label))
+    assert sorted(comps) == ref
+
+
+@pytest.mark.parametrize(
+    ("sigma", "accel"), [(1e-4, 0.5), (3e-5, 2.0), (1e-3, 0.01), (0.01, 100.0), (1e-5, 1e-6)]
+)
+def test_the_closed_form_gains_solve_the_riccati_equation(sigma: float, accel: float) -> None:
+    """The steady-state alpha-beta gains are those of scipy's discrete Riccati solution of the
+    filter's model, over six decades of tracking index."""
+    from scipy.linalg import solve_discrete_are
+
+    dt = 0.03
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    H = np.array([[1.0, 0.0]])
+    Q = accel**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    R = np.array([[sigma**2]])
+    P = solve_discrete_are(F.T, H.T, Q, R)
+    K = (P @ H.T / float((H @ P @ H.T + R)[0, 0])).ravel()
+    np.testing.assert_allclose(ds.FilterAxis(sigma, accel).gains(dt), K, rtol=1e-8)
+
+
 def test_every_loop_map_of_the_margin_search_has_the_same_radius(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

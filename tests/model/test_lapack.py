@@ -45,3 +45,41 @@ def test_singular_matrices_raise_numpys_error() -> None:
         lapack.solve(A, np.ones(2))
     with pytest.raises(np.linalg.LinAlgError):
         lapack.inv(A)
+
+
+def test_the_answers_are_scipys_lapack_bindings_bit_for_bit() -> None:
+    """The ufuncs numpy calls give the very numbers of scipy's gesv and gesdd bindings."""
+    from scipy.linalg import lapack as sl
+
+    rng = np.random.default_rng(7)
+    for n in (3, 6):
+        for _ in range(200):
+            A = rng.normal(size=(n, n))
+            b = rng.normal(size=n)
+            np.testing.assert_array_equal(lapack.solve(A, b), sl.dgesv(A, b)[2])
+            u, s, vt, _ = sl.dgesdd(A, compute_uv=1, full_matrices=1)
+            for got, ref in zip(lapack.svd(A), (u, s, vt), strict=True):
+                np.testing.assert_array_equal(got, ref)
+
+
+def test_a_singular_matrix_prints_no_warning_before_the_error() -> None:
+    """In a fresh interpreter (pytest resets warning filters per test), a singular solve, inverse
+    and SVD raise LinAlgError with nothing printed before: numpy's RuntimeWarning of the
+    NaN-filled result is filtered for these calls."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from twin.model import lapack\n"
+        "A = np.array([[1.0, 2.0], [2.0, 4.0]])\n"
+        "for f in (lambda: lapack.solve(A, np.ones(2)), lambda: lapack.solve(A, np.ones((2, 3))),\n"
+        "          lambda: lapack.inv(A), lambda: lapack.svd(np.full((3, 3), np.nan))):\n"
+        "    try:\n"
+        "        f()\n"
+        "    except np.linalg.LinAlgError:\n"
+        "        print('raised')\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.stdout.split() == ["raised"] * 4, p.stdout + p.stderr
+    assert p.stderr == ""

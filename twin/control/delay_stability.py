@@ -30,7 +30,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve_discrete_are
 
 from twin.control.gains import Gains
 from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
@@ -41,6 +40,7 @@ __all__ = [
     "DelayStability",
     "delay_stability",
     "spectral_radius",
+    "strong_components",
     "MARGIN_LIMIT_MS",
     "EDGE_RADIUS",
 ]
@@ -64,15 +64,19 @@ class FilterAxis(NamedTuple):
     """The filter's process acceleration std [m/s^2 or rad/s^2]."""
 
     def gains(self, dt: float = CONTROL_DT) -> tuple[float, float]:
-        """Steady-state Kalman gains (position, velocity [1/s]) of the 2-state filter."""
-        F = np.array([[1.0, dt], [0.0, 1.0]])
-        H = np.array([[1.0, 0.0]])
-        q = self.accel**2
-        Q = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-        R = np.array([[max(self.sigma, 1e-9) ** 2]])
-        P = solve_discrete_are(F.T, H.T, Q, R)
-        K = P @ H.T / float((H @ P @ H.T + R)[0, 0])
-        return float(K[0, 0]), float(K[1, 0])
+        """Steady-state Kalman gains (position, velocity [1/s]) of the 2-state filter.
+
+        The filter is constant velocity with piecewise-constant white acceleration (process
+        covariance accel^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]], measurement variance sigma^2), so
+        its Riccati equation has a closed solution, the steady-state alpha-beta filter: with the
+        tracking index lam = accel dt^2 / sigma and r = sqrt(1 - alpha) the root below 1 of
+        2 r^2 - (4 + lam) r + 2 = 0, alpha = 1 - r^2 and beta = 2 (1 - r)^2, the gains are
+        (alpha, beta / dt). Both are written without cancellation; tests compare them with scipy's
+        discrete Riccati solver.
+        """
+        lam = self.accel * dt * dt / max(self.sigma, 1e-9)
+        r = 4.0 / (4.0 + lam + math.sqrt(lam * lam + 8.0 * lam))
+        return (1.0 - r) * (1.0 + r), 2.0 * (1.0 - r) ** 2 / dt
 
 
 Mix = tuple[tuple[float, float, float], ...]
@@ -123,20 +127,65 @@ def spectral_radius(M: Vec) -> float:
     (220 states) the largest block has 41, and the eigenvalues cost a fiftieth of those of the
     whole matrix. The same eigenvalues, up to rounding (5e-15 on the radius, measured).
     """
-    from scipy.sparse import csr_array
-    from scipy.sparse.csgraph import connected_components
+    radius = 0.0
+    for comp in strong_components(M):
+        if len(comp) == 1:
+            radius = max(radius, abs(float(M[comp[0], comp[0]])))
+        else:
+            idx = np.array(comp)
+            radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)])))))
+    return radius
 
+
+def strong_components(M: Vec) -> list[list[int]]:
+    """The strongly connected components of the graph "state j feeds state i" (M[i, j] != 0),
+    each as its states in increasing order (Tarjan's algorithm, without recursion)."""
     n = len(M)
     rows, cols = np.nonzero(M)
-    graph = csr_array((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    n_comp, label = connected_components(graph, directed=True, connection="strong")
-    size = np.bincount(label, minlength=n_comp)
-    single = size[label] == 1
-    radius = float(np.max(np.abs(np.diag(M)[single]), initial=0.0))
-    for c in np.flatnonzero(size > 1):
-        idx = np.flatnonzero(label == c)
-        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(idx, idx)])))))
-    return radius
+    starts = np.searchsorted(rows, np.arange(n + 1))
+    succ = [cols[starts[i] : starts[i + 1]].tolist() for i in range(n)]
+    index = [-1] * n
+    low = [0] * n
+    on_stack = [False] * n
+    stack: list[int] = []
+    comps: list[list[int]] = []
+    counter = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack[root] = True
+        work = [(root, 0)]
+        while work:
+            v, i = work[-1]
+            if i < len(succ[v]):
+                work[-1] = (v, i + 1)
+                w = succ[v][i]
+                if index[w] < 0:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on_stack[w] = True
+                    work.append((w, 0))
+                elif on_stack[w]:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                u = work[-1][0]
+                low[u] = min(low[u], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack[w] = False
+                    comp.append(w)
+                    if w == v:
+                        break
+                comps.append(sorted(comp))
+    return comps
 
 
 class _Scalar:
