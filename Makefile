@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
@@ -17,15 +17,15 @@ run: $(STAMP)
 	$(PY) app.py $(ARGS)
 
 test: $(STAMP)
-	$(PY) -m ruff check twin planner tests app.py assets examples docs
-	$(PY) -m ruff format --check twin planner tests app.py assets examples docs
+	$(PY) -m ruff check twin planner tests app.py setup.py assets examples docs
+	$(PY) -m ruff format --check twin planner tests app.py setup.py assets examples docs
 	$(PY) -m mypy twin planner app.py
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest tests
 
 lint: $(STAMP)
-	$(PY) -m ruff check --fix twin planner tests app.py assets examples docs
-	$(PY) -m ruff format twin planner tests app.py assets examples docs
+	$(PY) -m ruff check --fix twin planner tests app.py setup.py assets examples docs
+	$(PY) -m ruff format twin planner tests app.py setup.py assets examples docs
 
 bench: $(STAMP)
 	$(PY) -m tests.bench.run_all
@@ -34,4 +34,4 @@ assets: $(STAMP)
 	$(PY) assets/generate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so

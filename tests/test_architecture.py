@@ -98,8 +98,17 @@ def test_control_loads_neither_pybullet_nor_viser() -> None:
     assert len(modules) > 5 and r.stdout.strip() == "[]"
 
 
+ALLOWED_PRIVATE = {
+    # numpy's LAPACK ufuncs without np.linalg's wrapping (twin/model/lapack.py says why); scipy's
+    # public bindings take over where a numpy lacks them.
+    "twin.model.lapack: from numpy.linalg import _umath_linalg",
+}
+"""The one private name taken from another package, on purpose."""
+
+
 def test_no_private_name_is_imported_from_another_package() -> None:
-    """``from pkg.mod import _name`` happens only inside pkg (private names stay private)."""
+    """``from pkg.mod import _name`` happens only inside pkg (private names stay private), but
+    for the one listed exception."""
     bad = []
     for path in [*ROOT.glob("twin/**/*.py"), *ROOT.glob("planner/**/*.py"), ROOT / "app.py"]:
         here = ".".join(path.relative_to(ROOT).with_suffix("").parts)
@@ -109,7 +118,7 @@ def test_no_private_name_is_imported_from_another_package() -> None:
                 for alias in node.names:
                     if alias.name.startswith("_") and not here.startswith(pkg + "."):
                         bad.append(f"{here}: from {node.module} import {alias.name}")
-    assert bad == []
+    assert [b for b in bad if b not in ALLOWED_PRIVATE] == []
 
 
 def test_nothing_cites_a_document_outside_the_repository() -> None:

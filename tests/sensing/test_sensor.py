@@ -12,7 +12,7 @@ from twin.model.cell import Cell, Reflector, SensorBar
 from twin.model.errors import CellConfigError, TwinError
 from twin.model.frames import se3, se3_inv, transform_points
 from twin.plant.plant import Plant
-from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
+from twin.sensing.sensor import SENSOR_KERNEL, Measurement, PhotogrammetrySensor, SensorConfig
 
 
 def _pose_error(T_true: np.ndarray, T_meas: np.ndarray) -> np.ndarray:
@@ -190,3 +190,39 @@ def test_bad_sensor_config_is_refused(kwargs: dict[str, float], match: str) -> N
     """Negative noise and other impossible settings raise a TwinError naming the field."""
     with pytest.raises(TwinError, match=match):
         SensorConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def _same_measurement(a: Measurement, b: Measurement) -> None:
+    for oa, ob in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa.visible, ob.visible)
+        assert oa.reason == ob.reason
+        if oa.T_ps_obj is None:
+            assert ob.T_ps_obj is None
+            continue
+        assert ob.T_ps_obj is not None
+        np.testing.assert_allclose(oa.T_ps_obj, ob.T_ps_obj, rtol=0, atol=1e-12)
+        assert oa.rms_residual_m == pytest.approx(ob.rms_residual_m, rel=1e-9, abs=1e-16)
+
+
+@pytest.mark.skipif(SENSOR_KERNEL != "compiled", reason="the compiled module was not built")
+def test_the_compiled_measurement_is_the_numpy_reference(plant: Plant, cell: Cell) -> None:
+    """With noise, dropouts and model error, over 40 poses of both robots (with reflectors hidden
+    by the head and the mandrel) and behind a wall that hides both objects, the compiled
+    arithmetic gives the numpy reference's poses to 1e-12 (m and rotation entries) and the same visibility and reasons."""
+    cfg = SensorConfig(noise_scale=3.0, dropout_prob=0.2, reflector_error_m=2e-5, seed=4)
+    fast, ref = PhotogrammetrySensor(cell, cfg), PhotogrammetrySensor(cell, cfg)
+    ref._use_compiled = False
+    rng = np.random.default_rng(0)
+    q0 = plant.arm_q()
+    hidden = 0
+    for _ in range(40):
+        plant.reset(q0 + rng.normal(0.0, 0.08, 6), cell.leader.home_pose, rng.uniform(-3, 3))
+        a, b = fast.measure(plant), ref.measure(plant)
+        _same_measurement(a, b)
+        hidden += int((~a.head.visible).sum())
+    assert hidden > 0
+    # A wall before the bar: both objects drop out, with the same reasons.
+    plant.add_obstacle_box([1.0, 1.0, 0.01], cell.sensor.T_pb_ps @ se3(np.eye(3), [0.0, 0.0, 0.5]))
+    a, b = fast.measure(plant), ref.measure(plant)
+    _same_measurement(a, b)
+    assert a.head.reason == "0 reflectors visible (< 4)"

@@ -36,6 +36,11 @@ from twin.model.lapack import svd
 from twin.model.ranges import NumberRange
 from twin.sensing.plant_view import PlantView
 
+try:  # the compiled arithmetic of ``measure`` (setup.py builds it where a C compiler is)
+    import twin.sensing._measure as _compiled
+except ImportError:  # pragma: no cover - built without it: the numpy reference runs
+    _compiled = None  # type: ignore[assignment]
+
 __all__ = [
     "NOISE_SCALE_RANGE",
     "DROPOUT_RANGE",
@@ -46,6 +51,7 @@ __all__ = [
     "kabsch",
     "kabsch_many",
     "OBJECTS",
+    "SENSOR_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
@@ -55,6 +61,10 @@ NOISE_SCALE_RANGE = NumberRange(0.0, 100.0)
 """Accepted noise scale [-]: 100 is 2 px of noise, a badly focused camera; beyond, no fit holds."""
 DROPOUT_RANGE = NumberRange(0.0, 0.95)
 """Accepted probability of losing an object's measurement per sample [-]."""
+SENSOR_KERNEL = "compiled" if _compiled is not None else "numpy"
+"""Which arithmetic ``measure`` runs: the compiled module (twin/sensing/_measure.c) or, where it
+was not built, the numpy reference of this file. The two agree to rounding (about 1e-15 relative,
+tested), so runs of one seed repeat exactly only between machines of the same kind."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +149,13 @@ def kabsch(model_o: Vec, measured_ps: Vec) -> Vec:
     n = len(model_o)
     ca = model_o.sum(axis=0) / n
     cb = measured_ps.sum(axis=0) / n
-    U, _, Vt = svd((model_o - ca).T @ (measured_ps - cb))
+    return _rigid_fit(ca, cb, (model_o - ca).T @ (measured_ps - cb))
+
+
+def _rigid_fit(ca: Vec, cb: Vec, H: Vec) -> Vec:
+    """``kabsch`` from its moments: the centroids ca, cb (3,) of model and measured points and
+    their cross-covariance H (3, 3) = sum (model - ca)(measured - cb)^T."""
+    U, _, Vt = svd(H)
     R = Vt.T @ U.T
     # det(R) written out (np.linalg.det and np.cross cost more than the SVD on a 3 x 3).
     m = R.tolist()
@@ -225,6 +241,42 @@ class PhotogrammetrySensor:
         self._f = np.array([[c[0].fx, c[0].fy, c[0].cx, c[0].cy] for c in self._cams])
         self._size = np.array([[c[0].width, c[0].height] for c in self._cams], dtype=float)
         self._check_geometry()
+        self._use_compiled = _compiled is not None
+        self._pack_compiled()
+
+    def _pack_compiled(self) -> None:
+        """The compiled measurement's inputs, packed once (layout: twin/sensing/_measure.c), and
+        its output buffers, reused every sample."""
+        op, oh = self._objects["platform"], self._objects["head"]
+        T_pb_ps = self.cell.sensor.T_pb_ps
+        self._params = np.concatenate(
+            [
+                self._R_cam_ps.ravel(),
+                self._t_cam_ps.ravel(),
+                self._c_ps.ravel(),
+                self._f.ravel(),
+                self._size.ravel(),
+                [self._cos_cone],
+                T_pb_ps[:3].ravel(),
+                self._c_pb.ravel(),
+                [self.config.los_margin_m],
+            ]
+        )
+        self._stacked = np.ascontiguousarray(
+            np.hstack([np.vstack([op.true, oh.true]), np.vstack([op.normals, oh.normals])])
+        )
+        self._model_all = np.vstack([op.model, oh.model])
+        self._tri_cams = np.concatenate(
+            [np.concatenate([c[4].ravel(), c[2][:3].ravel()]) for c in self._cams]
+        )
+        n = len(self._stacked)
+        self._poses = np.empty((2, 12))
+        self._pts = np.empty((n, 3))
+        self._uv = np.empty((2, n, 2))
+        self._ok = np.empty(n, np.uint8)
+        self._from = np.empty((2 * n, 3))
+        self._to = np.empty((2 * n, 3))
+        self._moments = np.empty((2, 15))
 
     def _project(self, pts_ps: Vec) -> tuple[Vec, Vec, NDArray[np.bool_]]:
         """Eq. 3 for both cameras: pixels u, v (2, n) of points (n, 3) in F_ps, and whether each
@@ -266,6 +318,8 @@ class PhotogrammetrySensor:
         T_ps_pb = self.T_ps_pb
         T_pe = T_ps_pb @ plant.T_pb_pe()
         T_se = T_ps_pb @ plant.T_pb_se()
+        if self._use_compiled:
+            return self._drop(self._measure_compiled(plant, T_pe, T_se))
         op, oh = self._objects["platform"], self._objects["head"]
         # True reflectors and their facing directions in F_ps, both objects stacked: (n, 3).
         pts = np.vstack(
@@ -298,6 +352,46 @@ class PhotogrammetrySensor:
         n_p = len(op.model)
         m = Measurement(*self._fit_both((op, oh), (ok[:n_p], ok[n_p:]), (tri[:n_p], tri[n_p:])))
         return self._drop(m)
+
+    def _measure_compiled(self, plant: PlantView, T_pe: Vec, T_se: Vec) -> Measurement:
+        """``measure``'s steps with the compiled arithmetic: the same draws of the same random
+        numbers in the same order, the same LAPACK SVD of the rigid fits."""
+        assert _compiled is not None
+        n_p = len(self._objects["platform"].model)
+        n = len(self._stacked)
+        self._poses[0] = T_pe[:3].ravel()
+        self._poses[1] = T_se[:3].ravel()
+        m = _compiled.geometry(
+            self._params, self._stacked, self._poses, n, n_p, self._pts, self._uv, self._ok,
+            self._from, self._to,
+        )  # fmt: skip
+        ok = self._ok.view(bool)
+        if m:
+            idx = np.flatnonzero(ok)
+            hits = plant.ray_test(self._from[: 2 * m], self._to[: 2 * m]).hit
+            ok[idx[hits[:m] | hits[m:]]] = False
+        sel = np.flatnonzero(ok)
+        uv = np.ascontiguousarray(self._uv[:, sel, :])  # (2, m, 2) pixels of the visible points
+        sigma = self.config.sigma_px
+        if sigma > 0:
+            uv = uv + self._rng.normal(0.0, sigma, uv.shape)
+        k = len(sel)
+        split = int(np.searchsorted(sel, n_p))  # visible platform reflectors come first
+        model = self._model_all[sel]
+        tri = np.empty((k, 3))
+        _compiled.triangulate(self._tri_cams, uv, model, k, split, tri, self._moments)
+        k_min = self.config.min_reflectors
+        out = []
+        for i, (lo, hi, vis) in enumerate(((0, split, ok[:n_p]), (split, k, ok[n_p:]))):
+            if hi - lo < k_min:
+                reason = f"{hi - lo} reflectors visible (< {k_min})"
+                out.append(ObjectMeasurement(None, vis.copy(), math.nan, reason))
+                continue
+            mom = self._moments[i]
+            T = _rigid_fit(mom[:3], mom[3:6], mom[6:].reshape(3, 3))
+            rms = _compiled.residual(T[:3].copy(), model, tri, lo, hi)
+            out.append(ObjectMeasurement(T, vis.copy(), rms, ""))
+        return Measurement(*out)
 
     def _triangulate(self, pix: list[Vec]) -> Vec:
         """Midpoint of the two viewing rays of each point's noisy pixels, in F_ps (N, 3) [m]."""

@@ -1,0 +1,271 @@
+/* The photogrammetry measurement's arithmetic per sample, compiled (twin/sensing/sensor.py).
+ *
+ * sensor.py holds the same steps in numpy, and is the reference: tests/sensing/test_sensor.py
+ * checks that both give the same measurement to rounding. Here they are loops over the 58
+ * reflectors, where numpy spends most of its time in per-call work on arrays of 58 rows.
+ *
+ *   geometry(params, objects, poses, pts, uv, ok, ray_from, ray_to) -> m
+ *       Eq. 4-5 (true reflectors into F_ps), Eq. 3 (both cameras' pixels), the field of view
+ *       and the reflectors' facing cone; for the m candidates seen by both cameras, the two
+ *       lines of sight in F_pb (camera 0's m rays, then camera 1's) for the plant's ray test.
+ *   triangulate(cams, uv, model, split, tri, moments)
+ *       Midpoints of the two viewing rays of each visible reflector's noisy pixels, and per
+ *       object (rows [0, split) and [split, m)) the centroids of model and measured points and
+ *       their cross-covariance, the rigid fit's input.
+ *   residual(T, model, tri, lo, hi) -> RMS distance of the fitted model to the points [m].
+ *
+ * Arguments are C-contiguous float64 buffers (ok: uint8), laid out as sensor.py packs them. The
+ * arithmetic is plain IEEE double; the build turns floating-point contraction off, so every
+ * machine rounds the same way.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+/* params: R_cam_ps (2 x 9), t_cam_ps (2 x 3), c_ps (2 x 3), f = fx fy cx cy (2 x 4),
+ * size = w h (2 x 2), cos_cone, T_pb_ps (3 x 4 rows), c_pb (2 x 3), los_margin. */
+#define P_R 0
+#define P_T 18
+#define P_C 24
+#define P_F 30
+#define P_SIZE 38
+#define P_COS 42
+#define P_PB 43
+#define P_CPB 55
+#define P_MARGIN 61
+#define P_LEN 62
+
+static int get(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t min_bytes,
+               const char *what) {
+    int flags = PyBUF_C_CONTIGUOUS | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) != 0)
+        return -1;
+    if (view->len < min_bytes) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, need %zd", what, view->len, min_bytes);
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *geometry(PyObject *self, PyObject *args) {
+    PyObject *o_par, *o_obj, *o_pose, *o_pts, *o_uv, *o_ok, *o_from, *o_to;
+    Py_ssize_t n, n_p;
+    if (!PyArg_ParseTuple(args, "OOOnnOOOOO", &o_par, &o_obj, &o_pose, &n, &n_p, &o_pts, &o_uv,
+                          &o_ok, &o_from, &o_to))
+        return NULL;
+    Py_buffer b[8];
+    int got = 0;
+    PyObject *result = NULL;
+    const Py_ssize_t d = sizeof(double);
+    if (get(o_par, &b[0], 0, P_LEN * d, "params") || (++got, 0) ||
+        get(o_obj, &b[1], 0, n * 6 * d, "objects") || (++got, 0) ||
+        get(o_pose, &b[2], 0, 24 * d, "poses") || (++got, 0) ||
+        get(o_pts, &b[3], 1, n * 3 * d, "pts") || (++got, 0) ||
+        get(o_uv, &b[4], 1, 4 * n * d, "uv") || (++got, 0) ||
+        get(o_ok, &b[5], 1, n, "ok") || (++got, 0) ||
+        get(o_from, &b[6], 1, 2 * n * 3 * d, "ray_from") || (++got, 0) ||
+        get(o_to, &b[7], 1, 2 * n * 3 * d, "ray_to") || (++got, 0))
+        goto done;
+    {
+        const double *P = b[0].buf, *O = b[1].buf, *pose = b[2].buf;
+        double *pts = b[3].buf, *uv = b[4].buf, *from = b[6].buf, *to = b[7].buf;
+        unsigned char *ok = b[5].buf;
+        Py_ssize_t m = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *T = pose + (i < n_p ? 0 : 12); /* T_ps_pe, then T_ps_se */
+            const double *q = O + 6 * i, *nq = q + 3;
+            double p[3], nr[3];
+            for (int r = 0; r < 3; r++) {
+                const double *row = T + 4 * r;
+                p[r] = q[0] * row[0] + q[1] * row[1] + q[2] * row[2] + row[3];
+                nr[r] = nq[0] * row[0] + nq[1] * row[1] + nq[2] * row[2];
+            }
+            pts[3 * i] = p[0];
+            pts[3 * i + 1] = p[1];
+            pts[3 * i + 2] = p[2];
+            int seen = 1;
+            for (int c = 0; c < 2; c++) {
+                const double *R = P + P_R + 9 * c, *t = P + P_T + 3 * c, *f = P + P_F + 4 * c;
+                double pc[3];
+                for (int r = 0; r < 3; r++)
+                    pc[r] = R[3 * r] * p[0] + R[3 * r + 1] * p[1] + R[3 * r + 2] * p[2] + t[r];
+                double z = pc[2];
+                double u = f[0] * pc[0] / z + f[2];
+                double v = f[1] * pc[1] / z + f[3];
+                uv[(c * n + i) * 2] = u;
+                uv[(c * n + i) * 2 + 1] = v;
+                const double *cam = P + P_C + 3 * c;
+                double tc0 = cam[0] - p[0], tc1 = cam[1] - p[1], tc2 = cam[2] - p[2];
+                int facing = nr[0] * tc0 + nr[1] * tc1 + nr[2] * tc2 >
+                             P[P_COS] * sqrt(tc0 * tc0 + tc1 * tc1 + tc2 * tc2);
+                int inside = z > 0 && u >= 0 && u < P[P_SIZE + 2 * c] && v >= 0 &&
+                             v < P[P_SIZE + 2 * c + 1];
+                seen = seen && inside && facing;
+            }
+            ok[i] = (unsigned char)seen;
+            m += seen;
+        }
+        /* Lines of sight of the candidates, in F_pb: camera 0's m rays, then camera 1's. */
+        const double *A = P + P_PB, margin = P[P_MARGIN];
+        Py_ssize_t j = 0;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!ok[i])
+                continue;
+            const double *p = pts + 3 * i;
+            double q[3];
+            for (int r = 0; r < 3; r++)
+                q[r] = p[0] * A[4 * r] + p[1] * A[4 * r + 1] + p[2] * A[4 * r + 2] + A[4 * r + 3];
+            for (int c = 0; c < 2; c++) {
+                const double *cam = P + P_CPB + 3 * c;
+                double dx = q[0] - cam[0], dy = q[1] - cam[1], dz = q[2] - cam[2];
+                double len = sqrt(dx * dx + dy * dy + dz * dz);
+                double *fr = from + 3 * (c * m + j), *t = to + 3 * (c * m + j);
+                fr[0] = cam[0];
+                fr[1] = cam[1];
+                fr[2] = cam[2];
+                t[0] = q[0] - dx / len * margin;
+                t[1] = q[1] - dy / len * margin;
+                t[2] = q[2] - dz / len * margin;
+            }
+            j++;
+        }
+        result = PyLong_FromSsize_t(m);
+    }
+done:
+    for (int k = 0; k < got; k++)
+        PyBuffer_Release(&b[k]);
+    return result;
+}
+
+/* cams: per camera Kinv (9, rows) then T_ps_cam (12, rows 3 x 4): 2 x 21. */
+static PyObject *triangulate(PyObject *self, PyObject *args) {
+    PyObject *o_cam, *o_uv, *o_model, *o_tri, *o_mom;
+    Py_ssize_t m, split;
+    if (!PyArg_ParseTuple(args, "OOOnnOO", &o_cam, &o_uv, &o_model, &m, &split, &o_tri, &o_mom))
+        return NULL;
+    if (split < 0 || split > m) {
+        PyErr_SetString(PyExc_ValueError, "split outside [0, m]");
+        return NULL;
+    }
+    Py_buffer b[5];
+    int got = 0;
+    PyObject *result = NULL;
+    const Py_ssize_t d = sizeof(double);
+    if (get(o_cam, &b[0], 0, 42 * d, "cams") || (++got, 0) ||
+        get(o_uv, &b[1], 0, 4 * m * d, "uv") || (++got, 0) ||
+        get(o_model, &b[2], 0, 3 * m * d, "model") || (++got, 0) ||
+        get(o_tri, &b[3], 1, 3 * m * d, "tri") || (++got, 0) ||
+        get(o_mom, &b[4], 1, 30 * d, "moments") || (++got, 0))
+        goto done;
+    {
+        const double *C = b[0].buf, *uv = b[1].buf, *model = b[2].buf;
+        double *tri = b[3].buf, *mom = b[4].buf;
+        const double *T0 = C + 9, *T1 = C + 21 + 9;
+        double c0[3] = {T0[3], T0[7], T0[11]}, c1[3] = {T1[3], T1[7], T1[11]};
+        double w[3] = {c0[0] - c1[0], c0[1] - c1[1], c0[2] - c1[2]};
+        for (Py_ssize_t i = 0; i < m; i++) {
+            double dir[2][3];
+            for (int c = 0; c < 2; c++) {
+                const double *K = C + 21 * c, *T = K + 9;
+                double px = uv[(c * m + i) * 2], py = uv[(c * m + i) * 2 + 1];
+                double k[3];
+                for (int r = 0; r < 3; r++)
+                    k[r] = px * K[3 * r] + py * K[3 * r + 1] + K[3 * r + 2];
+                for (int r = 0; r < 3; r++)
+                    dir[c][r] = k[0] * T[4 * r] + k[1] * T[4 * r + 1] + k[2] * T[4 * r + 2];
+            }
+            const double *d0 = dir[0], *d1 = dir[1];
+            double a = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
+            double bb = d0[0] * d1[0] + d0[1] * d1[1] + d0[2] * d1[2];
+            double cc = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2];
+            double dd = d0[0] * w[0] + d0[1] * w[1] + d0[2] * w[2];
+            double e = d1[0] * w[0] + d1[1] * w[1] + d1[2] * w[2];
+            double den = a * cc - bb * bb;
+            double s = (bb * e - cc * dd) / den, t = (a * e - bb * dd) / den;
+            for (int r = 0; r < 3; r++)
+                tri[3 * i + r] = 0.5 * ((c0[r] + s * d0[r]) + (c1[r] + t * d1[r]));
+        }
+        /* Per object: centroids of model and points, then sum (model - ca)(pts - cb)^T. */
+        for (int o = 0; o < 2; o++) {
+            Py_ssize_t lo = o ? split : 0, hi = o ? m : split, k = hi - lo;
+            double *out = mom + 15 * o;
+            for (int r = 0; r < 15; r++)
+                out[r] = 0.0;
+            if (k == 0)
+                continue;
+            for (Py_ssize_t i = lo; i < hi; i++)
+                for (int r = 0; r < 3; r++) {
+                    out[r] += model[3 * i + r];
+                    out[3 + r] += tri[3 * i + r];
+                }
+            for (int r = 0; r < 6; r++)
+                out[r] /= (double)k;
+            for (Py_ssize_t i = lo; i < hi; i++) {
+                double x[3], y[3];
+                for (int r = 0; r < 3; r++) {
+                    x[r] = model[3 * i + r] - out[r];
+                    y[r] = tri[3 * i + r] - out[3 + r];
+                }
+                for (int r = 0; r < 3; r++)
+                    for (int c = 0; c < 3; c++)
+                        out[6 + 3 * r + c] += x[r] * y[c];
+            }
+        }
+        Py_INCREF(Py_None);
+        result = Py_None;
+    }
+done:
+    for (int k = 0; k < got; k++)
+        PyBuffer_Release(&b[k]);
+    return result;
+}
+
+static PyObject *residual(PyObject *self, PyObject *args) {
+    PyObject *o_T, *o_model, *o_tri;
+    Py_ssize_t lo, hi;
+    if (!PyArg_ParseTuple(args, "OOOnn", &o_T, &o_model, &o_tri, &lo, &hi))
+        return NULL;
+    if (lo < 0 || hi <= lo) {
+        PyErr_SetString(PyExc_ValueError, "need 0 <= lo < hi");
+        return NULL;
+    }
+    Py_buffer b[3];
+    int got = 0;
+    PyObject *result = NULL;
+    const Py_ssize_t d = sizeof(double);
+    if (get(o_T, &b[0], 0, 12 * d, "T") || (++got, 0) ||
+        get(o_model, &b[1], 0, 3 * hi * d, "model") || (++got, 0) ||
+        get(o_tri, &b[2], 0, 3 * hi * d, "tri") || (++got, 0))
+        goto done;
+    {
+        const double *T = b[0].buf, *model = b[1].buf, *tri = b[2].buf;
+        double sum = 0.0;
+        for (Py_ssize_t i = lo; i < hi; i++) {
+            const double *x = model + 3 * i;
+            for (int r = 0; r < 3; r++) {
+                const double *row = T + 4 * r;
+                double e = x[0] * row[0] + x[1] * row[1] + x[2] * row[2] + row[3] - tri[3 * i + r];
+                sum += e * e;
+            }
+        }
+        result = PyFloat_FromDouble(sqrt(sum / (double)(hi - lo)));
+    }
+done:
+    for (int k = 0; k < got; k++)
+        PyBuffer_Release(&b[k]);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"geometry", geometry, METH_VARARGS, "Reflectors in F_ps, pixels, visibility, lines of sight."},
+    {"triangulate", triangulate, METH_VARARGS, "Ray midpoints and the rigid fits' moments."},
+    {"residual", residual, METH_VARARGS, "RMS distance of a fitted model to its points [m]."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_measure", "The sensor's per-sample arithmetic, compiled.", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__measure(void) { return PyModule_Create(&module); }

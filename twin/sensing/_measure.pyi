@@ -1,0 +1,19 @@
+# Signatures of the compiled module twin/sensing/_measure.c (see its header for the layouts).
+from typing import Any
+
+def geometry(
+    params: Any,
+    objects: Any,
+    poses: Any,
+    n: int,
+    n_platform: int,
+    pts: Any,
+    uv: Any,
+    ok: Any,
+    ray_from: Any,
+    ray_to: Any,
+) -> int: ...
+def triangulate(
+    cams: Any, uv: Any, model: Any, m: int, split: int, tri: Any, moments: Any
+) -> None: ...
+def residual(T: Any, model: Any, tri: Any, lo: int, hi: int) -> float: ...
