@@ -1,20 +1,21 @@
-"""The one compiled module: the sensor's per-sample arithmetic (twin/sensing/_measure.c).
+"""The compiled modules: the sensor's per-sample arithmetic (twin/sensing/_measure.c) and the
+6-RSS forward kinematics (twin/kinematics/_rss_fk.c).
 
-Everything else is in pyproject.toml. The module is optional: where it cannot be built (no C
-compiler, no Python headers) the install goes on and the sensor runs its numpy reference instead
-(twin/sensing/sensor.py says which one ran, ``SENSOR_KERNEL``). Floating-point contraction is
-off so that the compiled arithmetic rounds the same on every machine.
+Everything else is in pyproject.toml. Both are optional: where they cannot be built (no C
+compiler, no Python headers) the install goes on and the numpy/Python references run instead
+(``SENSOR_KERNEL`` in twin/sensing/sensor.py, ``RSS_FK_KERNEL`` in twin/kinematics/rss.py say
+which ran). Floating-point contraction is off so that the compiled arithmetic rounds the same on
+every machine.
 """
 
 from setuptools import Extension, setup
 
 setup(
     ext_modules=[
-        Extension(
-            "twin.sensing._measure",
-            ["twin/sensing/_measure.c"],
-            extra_compile_args=["-ffp-contract=off"],
-            optional=True,
+        Extension(name, [source], extra_compile_args=["-ffp-contract=off"], optional=True)
+        for name, source in (
+            ("twin.sensing._measure", "twin/sensing/_measure.c"),
+            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c"),
         )
     ]
 )

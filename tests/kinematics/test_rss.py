@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from twin.kinematics import rss
 from twin.kinematics.rss import leg_points, rss_fk, rss_ik
 from twin.model.cell import Cell, ParallelRobot
 from twin.model.errors import JointLimitError, WorkspaceError
@@ -77,3 +78,32 @@ def test_home_is_an_assembled_regular_pose(cell: Cell) -> None:
     np.testing.assert_allclose(
         pose_from_T(rss_fk(cell.leader, q)), cell.leader.home_pose, atol=1e-10
     )
+
+
+@pytest.mark.skipif(rss.RSS_FK_KERNEL != "compiled", reason="the compiled module was not built")
+def test_the_compiled_iteration_is_the_python_reference(
+    cell: Cell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Over 200 random crank sets near home, from guesses a step away (as the plant closes its
+    loops) and from home, the compiled Newton iteration gives the Python one's pose to 1e-14 m and
+    rad; crank angles with no assembly fail in both with the same error."""
+    lr = cell.leader
+    rng = np.random.default_rng(5)
+    home = T_from_pose(lr.home_pose)
+    for _ in range(200):
+        p = lr.home_pose + rng.normal(0.0, [0.02, 0.02, 0.02, 0.05, 0.05, 0.1])
+        q = rss_ik(lr, p)
+        near = T_from_pose(p + rng.normal(0.0, 1e-3, 6))
+        for guess in (near, home, None):
+            fast = rss_fk(lr, q, guess)
+            monkeypatch.setattr(rss, "_use_compiled", False)
+            ref = rss_fk(lr, q, guess)
+            monkeypatch.setattr(rss, "_use_compiled", True)
+            np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+    messages = []
+    for compiled in (True, False):
+        monkeypatch.setattr(rss, "_use_compiled", compiled)
+        with pytest.raises(WorkspaceError) as e:
+            rss_fk(lr, np.array([1.4, -1.4, 1.4, -1.4, 1.4, -1.4]))
+        messages.append(str(e.value))
+    assert messages[0] == messages[1]

@@ -33,6 +33,11 @@ from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
 from twin.model.lapack import solve
 
+try:  # the Newton iteration compiled (setup.py builds it where a C compiler is)
+    import twin.kinematics._rss_fk as _compiled
+except ImportError:  # pragma: no cover - built without it: the Python iteration runs
+    _compiled = None  # type: ignore[assignment]
+
 __all__ = [
     "LegPoints",
     "leg_points",
@@ -41,12 +46,17 @@ __all__ = [
     "rss_fk_pose",
     "crank_tips",
     "rss_jacobian_cond",
+    "RSS_FK_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
 _E_Z = np.array([0.0, 0.0, 1.0])
 _E_Z.flags.writeable = False
 """The crank plane's vertical, F_pb's z axis."""
+RSS_FK_KERNEL = "compiled" if _compiled is not None else "python"
+"""Which iteration ``rss_fk`` runs: the compiled one (twin/kinematics/_rss_fk.c) or, where it
+was not built, the Python reference of this file; they agree to rounding (tested)."""
+_GEOMETRY: dict[int, tuple[ParallelRobot, Vec]] = {}
 
 
 class LegPoints(NamedTuple):
@@ -166,12 +176,14 @@ def rss_fk(
     ``SingularityError`` if the loop Jacobian is singular and ``WorkspaceError`` if Newton does
     not converge (no assembly near the guess). tol_m: residual tolerance on |P_i - C_i| - rod [m].
     """
-    Cq = crank_tips(robot, q)
     T = (
         T_from_pose([0.0, 0.0, robot.home_height_m, 0.0, 0.0, 0.0])
         if T_guess_pb_pe is None
         else np.asarray(T_guess_pb_pe, dtype=float)
     )
+    if _compiled is not None and _use_compiled:
+        return _rss_fk_compiled(robot, q, T, tol_m, max_iter)
+    Cq = crank_tips(robot, q)
     R, t = T[:3, :3], T[:3, 3]
     J = np.empty((6, 6))
     rod = robot.rod_m
@@ -183,14 +195,11 @@ def rss_fk(
         try:
             dx = solve(J, -f)
         except np.linalg.LinAlgError:
-            raise SingularityError(
-                f"6-RSS forward kinematics: loop Jacobian singular at crank angles "
-                f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg"
-            ) from None
+            raise _fk_failure(_FK_SINGULAR, q) from None
         d = dx.tolist()
         step = math.sqrt(sum(v * v for v in d))  # |dx|
         if not math.isfinite(step):
-            raise SingularityError("6-RSS forward kinematics: non-finite Newton step (singular)")
+            raise _fk_failure(_FK_NOT_FINITE, q)
         if step > 0.05:  # keep Newton in its basin: at most 5 cm / 0.05 rad per iteration
             d = [v * (0.05 / step) for v in d]
         R = rotvec_to_R(d[3:]) @ R
@@ -199,11 +208,56 @@ def rss_fk(
         # below tol_m, so the check of one more iteration can be skipped.
         if step < 1e-7 and tol_m >= 1e-12:
             return se3(R, t)
-    raise WorkspaceError(
-        "6-RSS forward kinematics did not converge for crank angles "
-        f"{np.round(np.degrees(np.asarray(q, float)), 3).tolist()} deg (no assembly near the "
-        "previous platform pose)"
+    raise _fk_failure(_FK_NO_CONVERGENCE, q)
+
+
+_FK_SINGULAR, _FK_NOT_FINITE, _FK_NO_CONVERGENCE = 1, 2, 3
+"""How the iteration failed (the compiled one returns these codes)."""
+
+
+def _fk_failure(status: int, q: ArrayLike) -> SingularityError | WorkspaceError:
+    """The error for a failed forward kinematics at crank angles q [rad]."""
+    deg = np.round(np.degrees(np.asarray(q, float)), 3).tolist()
+    if status == _FK_SINGULAR:
+        return SingularityError(
+            f"6-RSS forward kinematics: loop Jacobian singular at crank angles {deg} deg"
+        )
+    if status == _FK_NOT_FINITE:
+        return SingularityError("6-RSS forward kinematics: non-finite Newton step (singular)")
+    return WorkspaceError(
+        f"6-RSS forward kinematics did not converge for crank angles {deg} deg (no assembly "
+        "near the previous platform pose)"
     )
+
+
+_use_compiled = True
+"""Whether ``rss_fk`` runs the compiled iteration where it was built (tests turn it off to
+compare the two)."""
+
+
+def _rss_fk_compiled(
+    robot: ParallelRobot, q: ArrayLike, T: Vec, tol_m: float, max_iter: int
+) -> Vec:
+    """``rss_fk``'s iteration in the compiled module, with the same errors."""
+    assert _compiled is not None
+    hit = _GEOMETRY.get(id(robot))
+    if hit is None or hit[0] is not robot:
+        geo = np.concatenate(
+            [
+                robot.base_points_pb.ravel(),
+                robot.crank_dirs_pb.ravel(),
+                robot.platform_points_pe.ravel(),
+                [robot.crank_m, robot.rod_m],
+            ]
+        )
+        _GEOMETRY[id(robot)] = hit = (robot, geo)
+    qv = np.ascontiguousarray(q, dtype=float).reshape(6)
+    out = np.empty((4, 4))
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    status = _compiled.fk(hit[1], qv, np.ascontiguousarray(T[:3]), tol_m, max_iter, out)
+    if status != 0:
+        raise _fk_failure(status, qv)
+    return out
 
 
 def rss_jacobian_cond(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> float:

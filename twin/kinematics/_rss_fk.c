@@ -1,0 +1,193 @@
+/* The 6-RSS forward kinematics' Newton iteration, compiled (twin/kinematics/rss.py).
+ *
+ * rss.py's ``rss_fk`` holds the same iteration in numpy and Python floats and is the reference:
+ * tests/kinematics/test_rss.py checks that both give the same pose to rounding. The plant closes
+ * the leader's loops with it once or twice a sample and PBLF-FF predicts with it, so its dozen
+ * small array operations per Newton step are most of its cost in Python.
+ *
+ *   fk(geometry, q, guess, tol_m, max_iter, out) -> status
+ *       geometry: B (6 x 3), u (6 x 3), d (6 x 3), crank, rod (56 doubles); q (6) [rad]; guess
+ *       and out: the top three rows of T_pb_pe (12). status 0: converged (out holds the pose);
+ *       1: the loop Jacobian is singular; 2: a Newton step is not finite; 3: no convergence
+ *       within max_iter. rss.py raises the same errors for them as its own loop does.
+ *
+ * Plain IEEE double arithmetic; the build turns floating-point contraction off.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+/* x := A^-1 b for a 6 x 6 A (destroyed), by Gaussian elimination with partial pivoting, as
+ * LAPACK's gesv; returns 1 on an exactly zero pivot (singular), else 0. */
+static int solve6(double A[6][6], double b[6], double x[6]) {
+    for (int k = 0; k < 6; k++) {
+        int p = k;
+        double best = fabs(A[k][k]);
+        for (int i = k + 1; i < 6; i++)
+            if (fabs(A[i][k]) > best) {
+                best = fabs(A[i][k]);
+                p = i;
+            }
+        if (best == 0.0)
+            return 1;
+        if (p != k) {
+            for (int j = 0; j < 6; j++) {
+                double t = A[k][j];
+                A[k][j] = A[p][j];
+                A[p][j] = t;
+            }
+            double t = b[k];
+            b[k] = b[p];
+            b[p] = t;
+        }
+        for (int i = k + 1; i < 6; i++) {
+            double l = A[i][k] / A[k][k];
+            for (int j = k + 1; j < 6; j++)
+                A[i][j] -= l * A[k][j];
+            b[i] -= l * b[k];
+        }
+    }
+    for (int i = 5; i >= 0; i--) {
+        double s = b[i];
+        for (int j = i + 1; j < 6; j++)
+            s -= A[i][j] * x[j];
+        x[i] = s / A[i][i];
+    }
+    return 0;
+}
+
+/* R := Rodrigues(w) @ R, with the formula of frames.rotvec_to_R. */
+static void turn(const double w[3], double R[3][3]) {
+    double x = w[0], y = w[1], z = w[2];
+    double th = sqrt(x * x + y * y + z * z), a, b;
+    if (th < 1e-9) {
+        a = 1.0;
+        b = 0.5;
+    } else {
+        a = sin(th) / th;
+        b = (1.0 - cos(th)) / (th * th);
+    }
+    double xy = b * (x * y), xz = b * (x * z), yz = b * (y * z);
+    double W[3][3] = {
+        {1.0 - b * (y * y + z * z), xy - a * z, xz + a * y},
+        {xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x},
+        {xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y)},
+    };
+    double out[3][3];
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+            out[r][c] = W[r][0] * R[0][c] + W[r][1] * R[1][c] + W[r][2] * R[2][c];
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+            R[r][c] = out[r][c];
+}
+
+static PyObject *fk(PyObject *self, PyObject *args) {
+    PyObject *o_geo, *o_q, *o_guess, *o_out;
+    double tol;
+    int max_iter;
+    if (!PyArg_ParseTuple(args, "OOOdiO", &o_geo, &o_q, &o_guess, &tol, &max_iter, &o_out))
+        return NULL;
+    Py_buffer b[4];
+    int got = 0, status = 3;
+    PyObject *result = NULL;
+    PyObject *objs[4] = {o_geo, o_q, o_guess, o_out};
+    const Py_ssize_t need[4] = {56, 6, 12, 12};
+    for (; got < 4; got++) {
+        int flags = PyBUF_C_CONTIGUOUS | (got == 3 ? PyBUF_WRITABLE : 0);
+        if (PyObject_GetBuffer(objs[got], &b[got], flags) != 0)
+            goto done;
+        if (b[got].len < need[got] * (Py_ssize_t)sizeof(double)) {
+            PyBuffer_Release(&b[got]);
+            PyErr_SetString(PyExc_ValueError, "rss fk: a buffer is too short");
+            goto done;
+        }
+    }
+    {
+        const double *G = b[0].buf, *q = b[1].buf, *g = b[2].buf;
+        double *out = b[3].buf;
+        const double *B = G, *U = G + 18, *D = G + 36, crank = G[54], rod = G[55];
+        double C[6][3], R[3][3], t[3];
+        for (int i = 0; i < 6; i++) {
+            double c = cos(q[i]), s = sin(q[i]);
+            for (int r = 0; r < 3; r++)
+                C[i][r] = B[3 * i + r] + crank * (c * U[3 * i + r] + s * (r == 2 ? 1.0 : 0.0));
+        }
+        for (int r = 0; r < 3; r++) {
+            for (int c = 0; c < 3; c++)
+                R[r][c] = g[4 * r + c];
+            t[r] = g[4 * r + 3];
+        }
+        for (int it = 0; it < max_iter; it++) {
+            double J[6][6], f[6], fmax = 0.0;
+            for (int i = 0; i < 6; i++) {
+                const double *d = D + 3 * i;
+                double Rd[3], rr[3];
+                for (int r = 0; r < 3; r++) {
+                    Rd[r] = d[0] * R[r][0] + d[1] * R[r][1] + d[2] * R[r][2];
+                    rr[r] = Rd[r] + t[r] - C[i][r];
+                }
+                J[i][0] = rr[0];
+                J[i][1] = rr[1];
+                J[i][2] = rr[2];
+                J[i][3] = Rd[1] * rr[2] - Rd[2] * rr[1];
+                J[i][4] = Rd[2] * rr[0] - Rd[0] * rr[2];
+                J[i][5] = Rd[0] * rr[1] - Rd[1] * rr[0];
+                f[i] = 0.5 * ((rr[0] * rr[0] + rr[1] * rr[1] + rr[2] * rr[2]) - rod * rod);
+                if (fabs(f[i]) > fmax)
+                    fmax = fabs(f[i]);
+            }
+            if (fmax / rod < tol) {
+                status = 0;
+                break;
+            }
+            double rhs[6], dx[6];
+            for (int i = 0; i < 6; i++)
+                rhs[i] = -f[i];
+            if (solve6(J, rhs, dx)) {
+                status = 1;
+                break;
+            }
+            double step = 0.0;
+            for (int i = 0; i < 6; i++)
+                step += dx[i] * dx[i];
+            step = sqrt(step);
+            if (!isfinite(step)) {
+                status = 2;
+                break;
+            }
+            if (step > 0.05)
+                for (int i = 0; i < 6; i++)
+                    dx[i] = dx[i] * (0.05 / step);
+            turn(dx + 3, R);
+            for (int r = 0; r < 3; r++)
+                t[r] = t[r] + dx[r];
+            if (step < 1e-7 && tol >= 1e-12) {
+                status = 0;
+                break;
+            }
+        }
+        if (status == 0)
+            for (int r = 0; r < 3; r++) {
+                for (int c = 0; c < 3; c++)
+                    out[4 * r + c] = R[r][c];
+                out[4 * r + 3] = t[r];
+            }
+        result = PyLong_FromLong(status);
+    }
+done:
+    for (int k = 0; k < got; k++)
+        PyBuffer_Release(&b[k]);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"fk", fk, METH_VARARGS, "6-RSS forward kinematics by Newton from a guess."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_rss_fk", "The 6-RSS forward kinematics, compiled.", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__rss_fk(void) { return PyModule_Create(&module); }
