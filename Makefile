@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss_fk.c
+$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss_fk.c twin/kinematics/_serial.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
@@ -34,4 +34,4 @@ assets: $(STAMP)
 	$(PY) assets/generate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss_fk.*.so
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss_fk.*.so twin/kinematics/_serial.*.so

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import pybullet
 import pytest
 
+from twin.kinematics import serial
 from twin.kinematics.serial import arm_fk, arm_ik, arm_jacobian, check_joint_limits, manipulability
 from twin.model.cell import Cell
 from twin.model.errors import JointLimitError, WorkspaceError
@@ -131,3 +135,59 @@ def test_a_joint_about_a_tilted_axis_composes_as_the_rotation_about_it(cell: Cel
         np.testing.assert_allclose((Tp[:3, 3] - Tm[:3, 3]) / (2 * h), J[:3, i], atol=1e-6)
         w = R_to_rotvec(Tp[:3, :3] @ Tm[:3, :3].T) / (2 * h)
         np.testing.assert_allclose(w, J[3:, i], atol=1e-6)
+
+
+@pytest.mark.skipif(serial.SERIAL_KERNEL != "compiled", reason="the compiled module was not built")
+def test_the_compiled_chain_and_ik_are_the_python_references(
+    cell: Cell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Over 200 random configurations (and an arm with a tilted joint axis), the compiled tip
+    pose and Jacobian are the Python ones to 1e-14, and the IK from a nearby start reaches the
+    same solution (to 1e-12 rad) in the same number of iterations; an unreachable target fails in
+    both with the same message."""
+    import dataclasses
+
+    rng = np.random.default_rng(9)
+    arm, head = cell.arm, cell.head
+    tilted = dataclasses.replace(
+        arm,
+        joints=(
+            *arm.joints[:3],
+            dataclasses.replace(arm.joints[3], axis=(0.6, 0.0, 0.8)),
+            *arm.joints[4:],
+        ),
+    )
+
+    def both(f: Callable[[], Any]) -> tuple[Any, Any]:
+        """f with the compiled chain, then with the Python one."""
+        fast = f()
+        monkeypatch.setattr(serial, "_use_compiled", False)
+        try:
+            return fast, f()
+        finally:
+            monkeypatch.setattr(serial, "_use_compiled", True)
+
+    home = np.array(arm.home_q)
+    for a in (arm, tilted):
+        for _ in range(100):
+            q = home + rng.normal(0.0, 0.4, 6)
+            (T1, J1), (T2, J2) = both(lambda a=a, q=q: serial.arm_fk_and_jacobian(a, head, q))
+            np.testing.assert_allclose(T1, T2, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(J1, J2, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(*both(lambda a=a, q=q: arm_fk(a, head, q)), atol=1e-14)
+    for _ in range(50):
+        q = home + rng.normal(0.0, 0.2, 6)
+        target = arm_fk(arm, head, q)
+        start = q + rng.normal(0.0, 0.02, 6)
+        r1, r2 = both(lambda t=target, s=start: arm_ik(arm, head, t, s, min_manipulability=0.0))
+        np.testing.assert_allclose(r1.q, r2.q, rtol=0, atol=1e-12)
+        assert r1.iterations == r2.iterations
+        assert r1.manipulability == pytest.approx(r2.manipulability, rel=1e-9)
+    far = se3(np.eye(3), [5.0, 0.0, 0.5])
+    messages = []
+    for compiled in (True, False):
+        monkeypatch.setattr(serial, "_use_compiled", compiled)
+        with pytest.raises(WorkspaceError) as e:
+            arm_ik(arm, head, far, home)
+        messages.append(str(e.value))
+    assert messages[0] == messages[1]

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from twin.kinematics.rss import RSS_FK_KERNEL
+from twin.kinematics.serial import SERIAL_KERNEL
 from twin.sensing.sensor import SENSOR_KERNEL
 from twin.study.machine import blas_core, computed_on
 
@@ -23,7 +24,10 @@ def test_the_line_names_the_cpu_the_kernel_and_the_versions() -> None:
     assert line.startswith(platform.machine())
     assert f"OpenBLAS {blas_core()}" in line
     assert "numpy SIMD " in line
-    assert f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS FK {RSS_FK_KERNEL};" in line
+    assert (
+        f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS FK {RSS_FK_KERNEL}; "
+        f"arm kinematics {SERIAL_KERNEL};" in line
+    )
     assert f"numpy {np.__version__}" in line and "pybullet " in line and "afp-twin " in line
 
 

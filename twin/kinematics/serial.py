@@ -17,6 +17,11 @@ from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import R_to_rotvec, rotvec_to_R
 from twin.model.lapack import solve
 
+try:  # the chain and the IK iteration compiled (setup.py builds it where a C compiler is)
+    import twin.kinematics._serial as _compiled
+except ImportError:  # pragma: no cover - built without it: the Python chain runs
+    _compiled = None  # type: ignore[assignment]
+
 __all__ = [
     "link_frames",
     "arm_fk",
@@ -26,9 +31,16 @@ __all__ = [
     "check_joint_limits",
     "ArmIkResult",
     "arm_ik",
+    "SERIAL_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
+SERIAL_KERNEL = "compiled" if _compiled is not None else "python"
+"""Which chain and IK iteration run: the compiled ones (twin/kinematics/_serial.c) or, where they
+were not built, the Python references of this file; they agree to rounding (tested)."""
+_use_compiled = True
+"""Whether the compiled chain runs where it was built (tests turn it off to compare the two)."""
+_PACKED: dict[int, tuple[SerialArm, Head, Vec, Vec]] = {}
 Rows = list[list[float]]
 """A pose as the top three rows of its (4, 4) matrix, in Python floats (the last row is 0 0 0 1)."""
 
@@ -100,8 +112,34 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
     return [_matrix(T) for T in _chain(arm, q)]
 
 
+def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
+    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c)."""
+    hit = _PACKED.get(id(arm))
+    if hit is None or hit[0] is not arm or hit[1] is not head:
+        joints = np.array(
+            [
+                [*sum(j.origin_rows, []), *j.basis_axis, *(float(a) for a in j.axis)]
+                for j in arm.joints
+            ]
+        )
+        hit = _PACKED[id(arm)] = (arm, head, joints, np.array(head.tip_rows))
+    return hit[2], hit[3]
+
+
+def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, jacobian: bool) -> tuple[Vec, Vec]:
+    assert _compiled is not None
+    joints, tip = _packed(arm, head)
+    T = np.empty((4, 4))
+    T[3] = (0.0, 0.0, 0.0, 1.0)
+    J = np.empty((6, 6)) if jacobian else None
+    _compiled.fk_jacobian(joints, tip, np.ascontiguousarray(q, dtype=float).reshape(6), T, J)
+    return T, J if J is not None else T
+
+
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
     """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
+    if _compiled is not None and _use_compiled:
+        return _compiled_fk(arm, head, q, False)[0]
     return _matrix(_compose(_chain(arm, q)[-1], head.tip_rows))
 
 
@@ -115,6 +153,8 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 
 def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
     """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
+    if _compiled is not None and _use_compiled:
+        return _compiled_fk(arm, head, q, True)
     frames = _chain(arm, q)
     T_tip = _compose(frames[-1], head.tip_rows)
     px, py, pz = T_tip[0][3], T_tip[1][3], T_tip[2][3]
@@ -178,6 +218,17 @@ def arm_ik(
     """
     target = np.asarray(T_sb_se, dtype=float)
     q = np.asarray(q0, dtype=float).reshape(6).copy()
+    if _compiled is not None and _use_compiled:
+        joints, tip = _packed(arm, head)
+        J = np.empty((6, 6))
+        status, it, err_norm = _compiled.ik(
+            joints, tip, np.ascontiguousarray(target[:3]), q, tol_m, tol_rad, max_iter, J
+        )
+        if status == 1:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if status == 0:
+            return _ik_solution(arm, q, it, J, min_manipulability)
+        raise _ik_failure(target, err_norm, max_iter)
     err_norm = math.inf
     for it in range(1, max_iter + 1):
         # Pose and Jacobian from one pass over the links (the same numbers as arm_fk and
@@ -185,15 +236,7 @@ def arm_ik(
         T, J = arm_fk_and_jacobian(arm, head, q)
         e = np.concatenate([target[:3, 3] - T[:3, 3], R_to_rotvec(target[:3, :3] @ T[:3, :3].T)])
         if np.linalg.norm(e[:3]) < tol_m and np.linalg.norm(e[3:]) < tol_rad:
-            w = manipulability(J)
-            if w < min_manipulability:
-                raise SingularityError(
-                    f"arm IK: solution is near a singularity (manipulability {w:.2e} m^3 < "
-                    f"{min_manipulability:.0e}); move the target away from full stretch or from "
-                    "the wrist alignment J4/J6"
-                )
-            check_joint_limits(arm, q)
-            return ArmIkResult(q, it, w)
+            return _ik_solution(arm, q, it, J, min_manipulability)
         # Levenberg-Marquardt step: dq = J^T (J J^T + mu^2 I)^-1 e, robust near singularities.
         err_norm = float(np.linalg.norm(e))
         mu2 = min(1e-2, err_norm) ** 2 * 1e-2
@@ -202,7 +245,26 @@ def arm_ik(
         if step > 0.3:
             dq *= 0.3 / step
         q += dq
-    raise WorkspaceError(
+    raise _ik_failure(target, err_norm, max_iter)
+
+
+def _ik_solution(
+    arm: SerialArm, q: Vec, iterations: int, J: Vec, min_manipulability: float
+) -> ArmIkResult:
+    """The IK's answer at a converged q, checked for manipulability and the joint ranges."""
+    w = manipulability(J)
+    if w < min_manipulability:
+        raise SingularityError(
+            f"arm IK: solution is near a singularity (manipulability {w:.2e} m^3 < "
+            f"{min_manipulability:.0e}); move the target away from full stretch or from "
+            "the wrist alignment J4/J6"
+        )
+    check_joint_limits(arm, q)
+    return ArmIkResult(q, iterations, w)
+
+
+def _ik_failure(target: Vec, err_norm: float, max_iter: int) -> WorkspaceError:
+    return WorkspaceError(
         f"arm IK: head tip target at {np.round(target[:3, 3], 4).tolist()} m in F_sb not reached "
         f"(residual {err_norm:.2e}) within {max_iter} iterations; it is out of the arm's reach "
         "from this configuration"
