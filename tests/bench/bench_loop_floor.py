@@ -3,14 +3,14 @@
 Run: ``python -m tests.bench.bench_loop_floor`` (part of ``make bench``). Two parts of every run
 are not ours to make faster: the time inside pybullet (three physics substeps, the ray tests of
 the sensor, joint reads and drive commands, placing the leader's bodies) and the import of the
-three compiled libraries a run needs at all (numpy, pybullet, scipy's LAPACK bindings). The
-``loop_floor`` line measures both:
+two compiled libraries a run needs at all (numpy and pybullet: a run loads no scipy before its
+first sample). The ``loop_floor`` line measures both:
 
 * ``pybullet_ms_per_sample``: wall time spent inside pybullet's functions per 30 ms sample of a
   whole PBLF run of the default scenario (every pybullet function the plant calls is wrapped by
   a timer; the wrapper adds well under a microsecond a call), median of ``RUNS`` runs, beside
   the whole sample's time in the same runs;
-* ``import_floor_s``: a fresh interpreter that imports numpy, pybullet and scipy.linalg and
+* ``import_floor_s``: a fresh interpreter that imports numpy and pybullet and
   exits, timed from outside, median of ``RUNS``;
 * ``best_realtime_factor``: the simulated time (settle, course, hold) over the floor of one run
   (import floor + samples x pybullet time), i.e. the end-to-end real-time factor a run would
@@ -106,10 +106,10 @@ def pybullet_share() -> tuple[float, float, int]:
 
 
 def import_floor() -> float:
-    """Wall time [s] of a fresh interpreter importing numpy, pybullet and scipy.linalg."""
+    """Wall time [s] of a fresh interpreter importing numpy and pybullet."""
     t0 = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-c", "import numpy, pybullet, scipy.linalg"],
+        [sys.executable, "-c", "import numpy, pybullet"],
         check=True,
         capture_output=True,
     )
