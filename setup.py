@@ -11,13 +11,22 @@ every machine.
 
 from setuptools import Extension, setup
 
+SMALL = "twin/kinematics/_small.h"
+"""The small dense arithmetic both kinematics modules include."""
+
 setup(
     ext_modules=[
-        Extension(name, [source], extra_compile_args=["-ffp-contract=off"], optional=True)
-        for name, source in (
-            ("twin.sensing._measure", "twin/sensing/_measure.c"),
-            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c"),
-            ("twin.kinematics._serial", "twin/kinematics/_serial.c"),
+        Extension(
+            name,
+            [source],
+            depends=depends,
+            extra_compile_args=["-ffp-contract=off"],
+            optional=True,
+        )
+        for name, source, depends in (
+            ("twin.sensing._measure", "twin/sensing/_measure.c", []),
+            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c", [SMALL]),
+            ("twin.kinematics._serial", "twin/kinematics/_serial.c", [SMALL]),
         )
     ]
 )

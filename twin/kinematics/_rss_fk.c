@@ -17,63 +17,12 @@
 #include <Python.h>
 #include <math.h>
 
-/* x := A^-1 b for a 6 x 6 A (destroyed), by Gaussian elimination with partial pivoting, as
- * LAPACK's gesv; returns 1 on an exactly zero pivot (singular), else 0. */
-static int solve6(double A[6][6], double b[6], double x[6]) {
-    for (int k = 0; k < 6; k++) {
-        int p = k;
-        double best = fabs(A[k][k]);
-        for (int i = k + 1; i < 6; i++)
-            if (fabs(A[i][k]) > best) {
-                best = fabs(A[i][k]);
-                p = i;
-            }
-        if (best == 0.0)
-            return 1;
-        if (p != k) {
-            for (int j = 0; j < 6; j++) {
-                double t = A[k][j];
-                A[k][j] = A[p][j];
-                A[p][j] = t;
-            }
-            double t = b[k];
-            b[k] = b[p];
-            b[p] = t;
-        }
-        for (int i = k + 1; i < 6; i++) {
-            double l = A[i][k] / A[k][k];
-            for (int j = k + 1; j < 6; j++)
-                A[i][j] -= l * A[k][j];
-            b[i] -= l * b[k];
-        }
-    }
-    for (int i = 5; i >= 0; i--) {
-        double s = b[i];
-        for (int j = i + 1; j < 6; j++)
-            s -= A[i][j] * x[j];
-        x[i] = s / A[i][i];
-    }
-    return 0;
-}
+#include "_small.h"
 
-/* R := Rodrigues(w) @ R, with the formula of frames.rotvec_to_R. */
+/* R := Rodrigues(w) @ R. */
 static void turn(const double w[3], double R[3][3]) {
-    double x = w[0], y = w[1], z = w[2];
-    double th = sqrt(x * x + y * y + z * z), a, b;
-    if (th < 1e-9) {
-        a = 1.0;
-        b = 0.5;
-    } else {
-        a = sin(th) / th;
-        b = (1.0 - cos(th)) / (th * th);
-    }
-    double xy = b * (x * y), xz = b * (x * z), yz = b * (y * z);
-    double W[3][3] = {
-        {1.0 - b * (y * y + z * z), xy - a * z, xz + a * y},
-        {xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x},
-        {xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y)},
-    };
-    double out[3][3];
+    double W[3][3], out[3][3];
+    rodrigues(w[0], w[1], w[2], W);
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++)
             out[r][c] = W[r][0] * R[0][c] + W[r][1] * R[1][c] + W[r][2] * R[2][c];

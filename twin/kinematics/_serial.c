@@ -19,6 +19,9 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <string.h>
+
+#include "_small.h"
 
 #define JOINT_LEN 17
 
@@ -30,25 +33,6 @@ static void compose(const Rows A, const Rows B, Rows out) {
             out[r][c] = A[r][0] * B[0][c] + A[r][1] * B[1][c] + A[r][2] * B[2][c];
         out[r][3] = A[r][0] * B[0][3] + A[r][1] * B[1][3] + A[r][2] * B[2][3] + A[r][3];
     }
-}
-
-/* Rodrigues' formula of frames.rotvec_to_R, as rows with a zero translation. */
-static void rodrigues(double x, double y, double z, Rows W) {
-    double th = sqrt(x * x + y * y + z * z), a, b;
-    if (th < 1e-9) {
-        a = 1.0;
-        b = 0.5;
-    } else {
-        a = sin(th) / th;
-        b = (1.0 - cos(th)) / (th * th);
-    }
-    double xy = b * (x * y), xz = b * (x * z), yz = b * (y * z);
-    double M[3][4] = {
-        {1.0 - b * (y * y + z * z), xy - a * z, xz + a * y, 0.0},
-        {xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x, 0.0},
-        {xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y), 0.0},
-    };
-    memcpy(W, M, sizeof(M));
 }
 
 /* The tip's rows T and, when J is not NULL, the geometric Jacobian J[row][joint]. */
@@ -71,8 +55,11 @@ static void chain(const double *joints, const double *head, const double *q, Row
                 cur[r][b] = c * rb - s * ra;
             }
         } else {
-            Rows W;
-            rodrigues(jt[14] * q[i], jt[15] * q[i], jt[16] * q[i], W);
+            double R3[3][3];
+            rodrigues(jt[14] * q[i], jt[15] * q[i], jt[16] * q[i], R3);
+            Rows W = {{R3[0][0], R3[0][1], R3[0][2], 0.0},
+                      {R3[1][0], R3[1][1], R3[1][2], 0.0},
+                      {R3[2][0], R3[2][1], R3[2][2], 0.0}};
             compose(cur, W, tmp);
             memcpy(cur, tmp, sizeof(cur));
         }
@@ -134,45 +121,6 @@ static void rotvec(const double m[3][3], double out[3]) {
     double f = th / (2.0 * sin(th));
     for (int r = 0; r < 3; r++)
         out[r] = f * v[r];
-}
-
-/* x := A^-1 b for a 6 x 6 A (destroyed), Gaussian elimination with partial pivoting; 1 if a
- * pivot is exactly zero. */
-static int solve6(double A[6][6], double b[6], double x[6]) {
-    for (int k = 0; k < 6; k++) {
-        int p = k;
-        double best = fabs(A[k][k]);
-        for (int i = k + 1; i < 6; i++)
-            if (fabs(A[i][k]) > best) {
-                best = fabs(A[i][k]);
-                p = i;
-            }
-        if (best == 0.0)
-            return 1;
-        if (p != k) {
-            for (int j = 0; j < 6; j++) {
-                double t = A[k][j];
-                A[k][j] = A[p][j];
-                A[p][j] = t;
-            }
-            double t = b[k];
-            b[k] = b[p];
-            b[p] = t;
-        }
-        for (int i = k + 1; i < 6; i++) {
-            double l = A[i][k] / A[k][k];
-            for (int j = k + 1; j < 6; j++)
-                A[i][j] -= l * A[k][j];
-            b[i] -= l * b[k];
-        }
-    }
-    for (int i = 5; i >= 0; i--) {
-        double s = b[i];
-        for (int j = i + 1; j < 6; j++)
-            s -= A[i][j] * x[j];
-        x[i] = s / A[i][i];
-    }
-    return 0;
 }
 
 static int buffers(PyObject **objs, Py_buffer *b, const Py_ssize_t *need, const int *writable,
