@@ -267,7 +267,8 @@ def check_feasibility(
     """Check every (every-th) sample of a plan against the nominal cell; see the module docstring.
 
     arm: the arm's path along this course if already computed (``arm_course`` with the same
-    ``every``, or of every sample, as the planning makes it); computed here otherwise. progress: told the fraction of samples checked.
+    ``every``, or of every sample, as the planning makes it); computed here otherwise.
+    progress: told the fraction of samples checked.
     """
     cfg = config or FeasibilityConfig()
     n = len(traj)

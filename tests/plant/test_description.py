@@ -37,8 +37,9 @@ def test_committed_part_records_are_the_generated_ones() -> None:
     generated colour, mass, collision pieces and mesh extents (to 1 nm), and its meshes exist."""
     committed = committed_parts()
     assert committed is not None, f"{ASSETS / 'parts.json'} or a mesh is missing; {FIX}"
-    infos, mesh_dir = committed
-    assert mesh_dir == ASSETS / "meshes"
+    infos, texts = committed
+    assert texts == {n: (ASSETS / "meshes" / f"{n}.obj").read_text() for n in texts}
+    assert set(texts) <= set(mesh_files(nominal_cell()))
     generated = part_infos(nominal_cell())
     assert sorted(infos) == sorted(generated), f"parts.json is stale; {FIX}"
     for name, info in generated.items():

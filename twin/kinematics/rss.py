@@ -57,6 +57,8 @@ RSS_FK_KERNEL = "compiled" if _compiled is not None else "python"
 """Which iteration ``rss_fk`` runs: the compiled one (twin/kinematics/_rss_fk.c) or, where it
 was not built, the Python reference of this file; they agree to rounding (tested)."""
 _GEOMETRY: dict[int, tuple[ParallelRobot, Vec]] = {}
+_GEOMETRY_KEPT = 8
+"""Leaders whose packed geometry is kept (a study's worker meets a new true leader per point)."""
 
 
 class LegPoints(NamedTuple):
@@ -251,6 +253,8 @@ def _rss_fk_compiled(
             ]
         )
         _GEOMETRY[id(robot)] = hit = (robot, geo)
+        while len(_GEOMETRY) > _GEOMETRY_KEPT:
+            _GEOMETRY.pop(next(iter(_GEOMETRY)))
     qv = np.ascontiguousarray(q, dtype=float).reshape(6)
     out = np.empty((4, 4))
     out[3] = (0.0, 0.0, 0.0, 1.0)

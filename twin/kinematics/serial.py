@@ -41,6 +41,8 @@ were not built, the Python references of this file; they agree to rounding (test
 _use_compiled = True
 """Whether the compiled chain runs where it was built (tests turn it off to compare the two)."""
 _PACKED: dict[int, tuple[SerialArm, Head, Vec, Vec]] = {}
+_PACKED_KEPT = 8
+"""Arms whose packed arrays are kept (a study's worker meets a new true arm per point)."""
 Rows = list[list[float]]
 """A pose as the top three rows of its (4, 4) matrix, in Python floats (the last row is 0 0 0 1)."""
 
@@ -113,7 +115,8 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
 
 
 def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
-    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c)."""
+    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c), made once
+    per arm and head (the last few are kept)."""
     hit = _PACKED.get(id(arm))
     if hit is None or hit[0] is not arm or hit[1] is not head:
         joints = np.array(
@@ -123,23 +126,25 @@ def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
             ]
         )
         hit = _PACKED[id(arm)] = (arm, head, joints, np.array(head.tip_rows))
+        while len(_PACKED) > _PACKED_KEPT:
+            _PACKED.pop(next(iter(_PACKED)))
     return hit[2], hit[3]
 
 
-def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, jacobian: bool) -> tuple[Vec, Vec]:
+def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, J: Vec | None) -> Vec:
+    """T_sb_se (4, 4) from the compiled chain, and J_g,s written into J (6, 6) when given."""
     assert _compiled is not None
     joints, tip = _packed(arm, head)
     T = np.empty((4, 4))
     T[3] = (0.0, 0.0, 0.0, 1.0)
-    J = np.empty((6, 6)) if jacobian else None
     _compiled.fk_jacobian(joints, tip, np.ascontiguousarray(q, dtype=float).reshape(6), T, J)
-    return T, J if J is not None else T
+    return T
 
 
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
     """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
     if _compiled is not None and _use_compiled:
-        return _compiled_fk(arm, head, q, False)[0]
+        return _compiled_fk(arm, head, q, None)
     return _matrix(_compose(_chain(arm, q)[-1], head.tip_rows))
 
 
@@ -154,7 +159,8 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
     """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
     if _compiled is not None and _use_compiled:
-        return _compiled_fk(arm, head, q, True)
+        J = np.empty((6, 6))
+        return _compiled_fk(arm, head, q, J), J
     frames = _chain(arm, q)
     T_tip = _compose(frames[-1], head.tip_rows)
     px, py, pz = T_tip[0][3], T_tip[1][3], T_tip[2][3]

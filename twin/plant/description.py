@@ -465,34 +465,32 @@ def _parts_json(infos: dict[str, PartInfo]) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def committed_parts() -> tuple[dict[str, PartInfo], Path] | None:
+def committed_parts() -> tuple[dict[str, PartInfo], dict[str, str]] | None:
     """The nominal cell's parts as committed (``make assets``): their ``PartInfo`` records and the
-    folder of their meshes, or None when the assets are not there (a copy of the package without
-    the repository's assets folder). tests/plant/test_description.py keeps them current."""
-    path = ASSETS_DIR / PARTS_FILE
+    OBJ texts of their meshes by file stem, read once; None when the assets are not there (a copy
+    of the package without the repository's assets folder) or not whole.
+    tests/plant/test_description.py keeps them current."""
     try:
-        rows = json.loads(path.read_text())
-    except (OSError, ValueError):
+        rows = json.loads((ASSETS_DIR / PARTS_FILE).read_text())
+        infos = {
+            n: PartInfo(
+                n,
+                (r["rgba"][0], r["rgba"][1], r["rgba"][2], r["rgba"][3]),
+                r["mass"],
+                (r["extents"][0], r["extents"][1], r["extents"][2]),
+                r["collision_pieces"],
+            )
+            for n, r in rows.items()
+        }
+        stems = [
+            st
+            for i in infos.values()
+            for st in (i.name, *(f"{i.name}_c{k}" for k in range(i.collision_pieces)))
+        ]
+        texts = {st: (ASSETS_DIR / "meshes" / f"{st}.obj").read_text() for st in stems}
+    except (OSError, ValueError, KeyError, IndexError, TypeError):
         return None
-    infos = {
-        n: PartInfo(
-            n,
-            (r["rgba"][0], r["rgba"][1], r["rgba"][2], r["rgba"][3]),
-            r["mass"],
-            (r["extents"][0], r["extents"][1], r["extents"][2]),
-            r["collision_pieces"],
-        )
-        for n, r in rows.items()
-    }
-    meshes = ASSETS_DIR / "meshes"
-    stems = [
-        st
-        for i in infos.values()
-        for st in (i.name, *(f"{i.name}_c{k}" for k in range(i.collision_pieces)))
-    ]
-    if not all((meshes / f"{st}.obj").is_file() for st in stems):
-        return None
-    return infos, meshes
+    return infos, texts
 
 
 def mesh_files(cell: Cell) -> dict[str, trimesh.Trimesh]:

@@ -289,17 +289,17 @@ class Plant:
         """Write the cell's descriptions into folder and load them into this client."""
         c = self._cid
         # Part shapes are nominal; the true cell moves the joints. The committed meshes serve
-        # where they are; else they are built and written beside the URDFs.
+        # where they are; else they are built. Either way they are written beside the URDFs.
         committed = committed_parts()
         if committed is not None:
-            infos, mesh_dir = committed
+            infos, texts = committed
         else:
             parts = nominal_cell()
-            for name, text in _mesh_texts(parts).items():
-                (folder / f"{name}.obj").write_text(text)
-            infos, mesh_dir = part_infos(parts), folder
+            infos, texts = part_infos(parts), _mesh_texts(parts)
+        for name, text in texts.items():
+            (folder / f"{name}.obj").write_text(text)
         paths = {}
-        for name, text in urdfs(self.cell, str(mesh_dir), infos).items():
+        for name, text in urdfs(self.cell, str(folder), infos).items():
             paths[name] = str(folder / f"{name}.urdf")
             (folder / f"{name}.urdf").write_text(text)
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE

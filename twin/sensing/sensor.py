@@ -63,8 +63,8 @@ DROPOUT_RANGE = NumberRange(0.0, 0.95)
 """Accepted probability of losing an object's measurement per sample [-]."""
 SENSOR_KERNEL = "compiled" if _compiled is not None else "numpy"
 """Which arithmetic ``measure`` runs: the compiled module (twin/sensing/_measure.c) or, where it
-was not built, the numpy reference of this file. The two agree to rounding (about 1e-15 relative,
-tested), so runs of one seed repeat exactly only between machines of the same kind."""
+was not built, the numpy reference of this file. The two agree to rounding (measured poses to
+1e-12, tested), so a seed's run repeats to the last digit only where the same one runs."""
 
 
 @dataclass(frozen=True)
@@ -172,6 +172,11 @@ def _rigid_fit(ca: Vec, cb: Vec, H: Vec) -> Vec:
     T[:3, :3] = R
     T[:3, 3] = cb - R @ ca
     return T
+
+
+def _too_few(n: int, k_min: int) -> str:
+    """An object's dropout reason when n of its reflectors were seen, fewer than k_min."""
+    return f"{n} reflectors visible (< {k_min})"
 
 
 def kabsch_many(models_o: list[Vec], measured_ps: list[Vec]) -> list[Vec]:
@@ -384,8 +389,7 @@ class PhotogrammetrySensor:
         out = []
         for i, (lo, hi, vis) in enumerate(((0, split, ok[:n_p]), (split, k, ok[n_p:]))):
             if hi - lo < k_min:
-                reason = f"{hi - lo} reflectors visible (< {k_min})"
-                out.append(ObjectMeasurement(None, vis.copy(), math.nan, reason))
+                out.append(ObjectMeasurement(None, vis.copy(), math.nan, _too_few(hi - lo, k_min)))
                 continue
             mom = self._moments[i]
             T = _rigid_fit(mom[:3], mom[3:6], mom[6:].reshape(3, 3))
@@ -425,9 +429,7 @@ class PhotogrammetrySensor:
         for i, (o, v, t) in enumerate(zip(objs, vis, tri, strict=True)):
             n = int(v.sum())
             if n < k_min:
-                out[i] = ObjectMeasurement(
-                    None, v.copy(), math.nan, f"{n} reflectors visible (< {k_min})"
-                )
+                out[i] = ObjectMeasurement(None, v.copy(), math.nan, _too_few(n, k_min))
             else:
                 fit.append(i)
                 models.append(o.model[v])
