@@ -11,6 +11,8 @@ $(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss_f
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	@# setup.py's C modules are optional: say which arithmetic this installation runs.
+	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS FK {r.RSS_FK_KERNEL}, arm kinematics {s.SERIAL_KERNEL}')"
 	touch $(STAMP)
 
 run: $(STAMP)

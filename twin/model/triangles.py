@@ -41,8 +41,8 @@ class TriangleArrays:
     """(F, 3) vertex indices of each triangle, counter-clockwise seen from outside."""
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.vertices, dtype=float).reshape(-1, 3)
-        f = np.asarray(self.faces, dtype=np.int64).reshape(-1, 3)
+        v = np.array(self.vertices, dtype=float).reshape(-1, 3)  # own copies, made read-only
+        f = np.array(self.faces, dtype=np.int64).reshape(-1, 3)
         v.flags.writeable = False
         f.flags.writeable = False
         object.__setattr__(self, "vertices", v)
