@@ -10,6 +10,7 @@ import pytest
 
 from tests.cli import run_app
 from twin.control.registry import METHODS
+from twin.run.machine import computed_on
 from twin.run.report import CSV_COLUMNS, SCHEMA
 
 AXES = {"x_mm", "y_mm", "z_mm", "gamma_deg", "beta_deg", "alpha_deg"}
@@ -29,7 +30,8 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 5
+    assert s["schema"] == SCHEMA == 6
+    assert s["computed_on"] == computed_on()
     sc = s["scenario"]
     assert set(sc) == {
         "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",

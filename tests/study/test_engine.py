@@ -11,8 +11,8 @@ from typing import Any
 
 import pytest
 
+from twin.run.machine import computed_on
 from twin.study.engine import run_study
-from twin.study.machine import computed_on
 from twin.study.spec import RunTask, load_study
 
 STUDY = """\

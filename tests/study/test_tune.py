@@ -12,8 +12,8 @@ from typing import Any
 import pytest
 
 from twin.control.gains_file import load_gains_file
+from twin.run.machine import computed_on
 from twin.study import tune as tune_mod
-from twin.study.machine import computed_on
 from twin.study.spec import StudyError
 from twin.study.store import ResultStore
 from twin.study.tune import TuneError, load_tune, run_tune, tune_from_text

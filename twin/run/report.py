@@ -30,6 +30,7 @@ from twin.run.error_plot import ErrorPlotter, draw_errors, error_curves
 from twin.run.experiment import MethodRun
 from twin.run.loop import Record
 from twin.run.loop_stability import scenario_stability, stability_dict
+from twin.run.machine import computed_on
 from twin.run.metrics import error_stats, phase_masks, reduction_pct
 from twin.run.phases import PHASES
 from twin.run.placement import QUANTITIES, Placement, placement, ply_gaps
@@ -50,11 +51,12 @@ __all__ = [
 
 CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 """Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 5
+SCHEMA = 6
 """Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
 controllers' latency replace latency_samples, speed and per-method stability are added; 4: the
 tow, the ply and per-method placement and ply metrics are added; 5: the whole course's samples,
-so that a cut course says so)."""
+so that a cut course says so; 6: computed_on, the machine and arithmetic the run's last digits
+depend on)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -173,6 +175,7 @@ def summarize(
         },
         "methods": methods,
         "reduction_vs_nonc_pct": reductions,
+        "computed_on": computed_on(),
         "stability": stability_dict(
             scenario_stability(replace(sc, methods=tuple(results)), prep.nominal)
         ),

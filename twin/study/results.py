@@ -16,7 +16,7 @@ import re
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from twin.study.machine import machine_counts
+from twin.run.machine import machine_counts
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
 
@@ -52,7 +52,7 @@ class Written(NamedTuple):
     """Runs whose status is not ``ok``."""
     computed_on: dict[str, int]
     """Finished runs per machine and library set they were computed on
-    (``twin.study.machine.computed_on``; runs stored by an older version have none)."""
+    (``twin.run.machine.computed_on``; runs stored by an older version have none)."""
 
 
 def _cell(v: Any) -> str:

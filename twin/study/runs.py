@@ -21,11 +21,11 @@ from twin.model.pose_error import AXES
 from twin.run.build import prepare
 from twin.run.course import PlannedCourse
 from twin.run.experiment import run_method
+from twin.run.machine import computed_on
 from twin.run.placement import ply_gaps
 from twin.run.ply import prepare_ply
 from twin.run.report import method_metrics, method_placements
 from twin.run.scenario import Scenario
-from twin.study.machine import computed_on
 from twin.study.spec import RunTask, file_digest
 
 __all__ = ["run_task", "METRIC_COLUMNS", "PLACEMENT_COLUMNS", "PLY_COLUMNS", "failed_row"]

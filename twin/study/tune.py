@@ -51,7 +51,7 @@ from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.model.ranges import finite_number
 from twin.run.loop_stability import method_stability
-from twin.study.machine import machine_counts
+from twin.run.machine import machine_counts
 from twin.study.spec import (
     RunTask,
     StudySpec,

@@ -14,8 +14,8 @@ import pytest
 
 from twin.kinematics.rss import RSS_FK_KERNEL
 from twin.kinematics.serial import SERIAL_KERNEL
+from twin.run.machine import blas_core, computed_on
 from twin.sensing.sensor import SENSOR_KERNEL
-from twin.study.machine import blas_core, computed_on
 
 
 def test_the_line_names_the_cpu_the_kernel_and_the_versions() -> None:
@@ -45,7 +45,7 @@ def _has_avx() -> bool:
 def test_a_process_made_to_use_another_blas_kernel_gets_another_line() -> None:
     """OPENBLAS_CORETYPE=Sandybridge (a kernel every x86-64 with AVX runs) stands for another
     kind of machine: the line says so, where a run's numbers differ in their last digits."""
-    code = "from twin.study.machine import computed_on; print(computed_on())"
+    code = "from twin.run.machine import computed_on; print(computed_on())"
     env = {**os.environ, "OPENBLAS_CORETYPE": "Sandybridge"}
     other = subprocess.run(
         [sys.executable, "-c", code],
