@@ -32,7 +32,7 @@ from twin.kinematics.serial import arm_ik, arm_jacobian, check_joint_limits, man
 from twin.model.cell import Cell
 from twin.model.cell_frames import follower_setpoint
 from twin.model.errors import JointLimitError, KinematicsError
-from twin.model.frames import T_ra
+from twin.model.frames import T_from_pose, T_ra
 from twin.model.triangles import Triangles
 from twin.plant.plant import Plant
 from twin.sensing.sensor import PhotogrammetrySensor, SensorConfig
@@ -278,9 +278,8 @@ def check_feasibility(
     visible = np.full((n, 2), -1, dtype=int)
     sensor = PhotogrammetrySensor(cell, SensorConfig(pixel_noise_px=0.0))
     every = max(1, cfg.every)
-    T_sb_se = follower_setpoints(cell, traj, plan)
     if arm is None:
-        arm = arm_course(cell, T_sb_se, every)
+        arm = arm_course(cell, follower_setpoints(cell, traj, plan), every)
     with Plant(cell, mandrel_mesh) as plant:
         for k in range(0, n, every):
             if progress is not None and k % PROGRESS_EVERY == 0:
@@ -305,7 +304,11 @@ def check_feasibility(
                 # between two checked ones).
                 kf = arm.failure[0]
                 if k - every < kf:
-                    T_pb_se = cell.T_pb_sb @ T_sb_se[kf]
+                    T_ref_se = T_from_pose(traj.poses[kf])
+                    T_sb_se = follower_setpoint(
+                        cell, plan.p_dp[kf], float(plan.theta_d[kf]), T_ref_se
+                    )
+                    T_pb_se = cell.T_pb_sb @ T_sb_se
                     add(
                         arm.failure[1],
                         f"head tip at {np.round(T_pb_se[:3, 3] * 1e3, 1).tolist()} mm in F_pb: {arm.failure[2]}",
