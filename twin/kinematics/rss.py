@@ -253,8 +253,10 @@ def _rss_fk_compiled(
             ]
         )
         _GEOMETRY[id(robot)] = hit = (robot, geo)
-        while len(_GEOMETRY) > _GEOMETRY_KEPT:
-            _GEOMETRY.pop(next(iter(_GEOMETRY)))
+        for old in list(_GEOMETRY)[
+            :-_GEOMETRY_KEPT
+        ]:  # a copy of the keys: another thread may add one
+            _GEOMETRY.pop(old, None)
     qv = np.ascontiguousarray(q, dtype=float).reshape(6)
     out = np.empty((4, 4))
     out[3] = (0.0, 0.0, 0.0, 1.0)

@@ -126,8 +126,8 @@ def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
             ]
         )
         hit = _PACKED[id(arm)] = (arm, head, joints, np.array(head.tip_rows))
-        while len(_PACKED) > _PACKED_KEPT:
-            _PACKED.pop(next(iter(_PACKED)))
+        for old in list(_PACKED)[:-_PACKED_KEPT]:  # a copy of the keys: another thread may add one
+            _PACKED.pop(old, None)
     return hit[2], hit[3]
 
 
