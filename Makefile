@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss_fk.c twin/kinematics/_serial.c twin/kinematics/_small.h
+$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss_fk.c twin/kinematics/_serial.c twin/kinematics/_small.h twin/_buffers.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'

@@ -11,6 +11,8 @@ every machine.
 
 from setuptools import Extension, setup
 
+BUFFERS = "twin/_buffers.h"
+"""Taking the arguments' buffers, which every module includes."""
 SMALL = "twin/kinematics/_small.h"
 """The small dense arithmetic both kinematics modules include."""
 
@@ -24,9 +26,9 @@ setup(
             optional=True,
         )
         for name, source, depends in (
-            ("twin.sensing._measure", "twin/sensing/_measure.c", []),
-            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c", [SMALL]),
-            ("twin.kinematics._serial", "twin/kinematics/_serial.c", [SMALL]),
+            ("twin.sensing._measure", "twin/sensing/_measure.c", [BUFFERS]),
+            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c", [BUFFERS, SMALL]),
+            ("twin.kinematics._serial", "twin/kinematics/_serial.c", [BUFFERS, SMALL]),
         )
     ]
 )

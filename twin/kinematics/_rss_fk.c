@@ -17,6 +17,7 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../_buffers.h"
 #include "_small.h"
 
 /* R := Rodrigues(w) @ R. */
@@ -37,21 +38,15 @@ static PyObject *fk(PyObject *self, PyObject *args) {
     int max_iter;
     if (!PyArg_ParseTuple(args, "OOOdiO", &o_geo, &o_q, &o_guess, &tol, &max_iter, &o_out))
         return NULL;
+    const Py_ssize_t d = sizeof(double);
+    const BufferSpec spec[4] = {
+        {o_geo, 56 * d, 0, "geometry"}, {o_q, 6 * d, 0, "q"},
+        {o_guess, 12 * d, 0, "guess"},  {o_out, 12 * d, 1, "out"},
+    };
     Py_buffer b[4];
-    int got = 0, status = 3;
-    PyObject *result = NULL;
-    PyObject *objs[4] = {o_geo, o_q, o_guess, o_out};
-    const Py_ssize_t need[4] = {56, 6, 12, 12};
-    for (; got < 4; got++) {
-        int flags = PyBUF_C_CONTIGUOUS | (got == 3 ? PyBUF_WRITABLE : 0);
-        if (PyObject_GetBuffer(objs[got], &b[got], flags) != 0)
-            goto done;
-        if (b[got].len < need[got] * (Py_ssize_t)sizeof(double)) {
-            PyBuffer_Release(&b[got]);
-            PyErr_SetString(PyExc_ValueError, "rss fk: a buffer is too short");
-            goto done;
-        }
-    }
+    if (take_buffers(spec, b, 4))
+        return NULL;
+    int status = 3;
     {
         const double *G = b[0].buf, *q = b[1].buf, *g = b[2].buf;
         double *out = b[3].buf;
@@ -122,12 +117,9 @@ static PyObject *fk(PyObject *self, PyObject *args) {
                     out[4 * r + c] = R[r][c];
                 out[4 * r + 3] = t[r];
             }
-        result = PyLong_FromLong(status);
     }
-done:
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
-    return result;
+    release_buffers(b, 4);
+    return PyLong_FromLong(status);
 }
 
 static PyMethodDef methods[] = {

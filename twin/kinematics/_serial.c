@@ -21,6 +21,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "../_buffers.h"
 #include "_small.h"
 
 #define JOINT_LEN 17
@@ -123,40 +124,24 @@ static void rotvec(const double m[3][3], double out[3]) {
         out[r] = f * v[r];
 }
 
-static int buffers(PyObject **objs, Py_buffer *b, const Py_ssize_t *need, const int *writable,
-                   int n, int *got) {
-    for (*got = 0; *got < n; (*got)++) {
-        int flags = PyBUF_C_CONTIGUOUS | (writable[*got] ? PyBUF_WRITABLE : 0);
-        if (PyObject_GetBuffer(objs[*got], &b[*got], flags) != 0)
-            return -1;
-        if (b[*got].len < need[*got] * (Py_ssize_t)sizeof(double)) {
-            PyBuffer_Release(&b[*got]);
-            PyErr_SetString(PyExc_ValueError, "serial kinematics: a buffer is too short");
-            return -1;
-        }
-    }
-    return 0;
-}
-
 static PyObject *fk_jacobian(PyObject *self, PyObject *args) {
     PyObject *o[5];
     if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4]))
         return NULL;
-    int with_j = o[4] != Py_None, got = 0;
+    const Py_ssize_t d = sizeof(double);
+    const BufferSpec spec[5] = {
+        {o[0], 6 * JOINT_LEN * d, 0, "joints"}, {o[1], 12 * d, 0, "head"}, {o[2], 6 * d, 0, "q"},
+        {o[3], 12 * d, 1, "T"},                 {o[4], 36 * d, 1, "J"},
+    };
+    int n = o[4] != Py_None ? 5 : 4; /* J is optional */
     Py_buffer b[5];
-    const Py_ssize_t need[5] = {6 * JOINT_LEN, 12, 6, 12, 36};
-    const int writable[5] = {0, 0, 0, 1, 1};
-    PyObject *result = NULL;
-    if (buffers(o, b, need, writable, with_j ? 5 : 4, &got) == 0) {
-        Rows T;
-        chain(b[0].buf, b[1].buf, b[2].buf, T, with_j ? (double *)b[4].buf : NULL);
-        memcpy(b[3].buf, T, sizeof(T));
-        Py_INCREF(Py_None);
-        result = Py_None;
-    }
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
-    return result;
+    if (take_buffers(spec, b, n))
+        return NULL;
+    Rows T;
+    chain(b[0].buf, b[1].buf, b[2].buf, T, n == 5 ? (double *)b[4].buf : NULL);
+    memcpy(b[3].buf, T, sizeof(T));
+    release_buffers(b, n);
+    Py_RETURN_NONE;
 }
 
 static PyObject *ik(PyObject *self, PyObject *args) {
@@ -166,12 +151,17 @@ static PyObject *ik(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOddiO", &o[0], &o[1], &o[2], &o[3], &tol_m, &tol_rad,
                           &max_iter, &o[4]))
         return NULL;
+    const Py_ssize_t d = sizeof(double);
+    const BufferSpec spec[5] = {
+        {o[0], 6 * JOINT_LEN * d, 0, "joints"}, {o[1], 12 * d, 0, "head"},
+        {o[2], 12 * d, 0, "target"},            {o[3], 6 * d, 1, "q"},
+        {o[4], 36 * d, 1, "J"},
+    };
     Py_buffer b[5];
-    int got = 0;
-    const Py_ssize_t need[5] = {6 * JOINT_LEN, 12, 12, 6, 36};
-    const int writable[5] = {0, 0, 0, 1, 1};
-    PyObject *result = NULL;
-    if (buffers(o, b, need, writable, 5, &got) == 0) {
+    if (take_buffers(spec, b, 5))
+        return NULL;
+    PyObject *result;
+    {
         const double *joints = b[0].buf, *head = b[1].buf, *tg = b[2].buf;
         double *q = b[3].buf, *Jout = b[4].buf;
         int status = 3, it;
@@ -228,8 +218,7 @@ static PyObject *ik(PyObject *self, PyObject *args) {
         }
         result = Py_BuildValue("iid", status, it > max_iter ? max_iter : it, err_norm);
     }
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
+    release_buffers(b, 5);
     return result;
 }
 

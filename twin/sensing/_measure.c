@@ -22,6 +22,8 @@
 #include <Python.h>
 #include <math.h>
 
+#include "../_buffers.h"
+
 /* params: R_cam_ps (2 x 9), t_cam_ps (2 x 3), c_ps (2 x 3), f = fx fy cx cy (2 x 4),
  * size = w h (2 x 2), cos_cone, T_pb_ps (3 x 4 rows), c_pb (2 x 3), los_margin. */
 #define P_R 0
@@ -35,38 +37,23 @@
 #define P_MARGIN 61
 #define P_LEN 62
 
-static int get(PyObject *obj, Py_buffer *view, int writable, Py_ssize_t min_bytes,
-               const char *what) {
-    int flags = PyBUF_C_CONTIGUOUS | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, view, flags) != 0)
-        return -1;
-    if (view->len < min_bytes) {
-        PyErr_Format(PyExc_ValueError, "%s: %zd bytes, need %zd", what, view->len, min_bytes);
-        PyBuffer_Release(view);
-        return -1;
-    }
-    return 0;
-}
-
 static PyObject *geometry(PyObject *self, PyObject *args) {
     PyObject *o_par, *o_obj, *o_pose, *o_pts, *o_uv, *o_ok, *o_from, *o_to;
     Py_ssize_t n, n_p;
     if (!PyArg_ParseTuple(args, "OOOnnOOOOO", &o_par, &o_obj, &o_pose, &n, &n_p, &o_pts, &o_uv,
                           &o_ok, &o_from, &o_to))
         return NULL;
-    Py_buffer b[8];
-    int got = 0;
-    PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
-    if (get(o_par, &b[0], 0, P_LEN * d, "params") || (++got, 0) ||
-        get(o_obj, &b[1], 0, n * 6 * d, "objects") || (++got, 0) ||
-        get(o_pose, &b[2], 0, 24 * d, "poses") || (++got, 0) ||
-        get(o_pts, &b[3], 1, n * 3 * d, "pts") || (++got, 0) ||
-        get(o_uv, &b[4], 1, 4 * n * d, "uv") || (++got, 0) ||
-        get(o_ok, &b[5], 1, n, "ok") || (++got, 0) ||
-        get(o_from, &b[6], 1, 2 * n * 3 * d, "ray_from") || (++got, 0) ||
-        get(o_to, &b[7], 1, 2 * n * 3 * d, "ray_to") || (++got, 0))
-        goto done;
+    const BufferSpec spec[8] = {
+        {o_par, P_LEN * d, 0, "params"},    {o_obj, n * 6 * d, 0, "objects"},
+        {o_pose, 24 * d, 0, "poses"},       {o_pts, n * 3 * d, 1, "pts"},
+        {o_uv, 4 * n * d, 1, "uv"},         {o_ok, n, 1, "ok"},
+        {o_from, 2 * n * 3 * d, 1, "ray_from"}, {o_to, 2 * n * 3 * d, 1, "ray_to"},
+    };
+    Py_buffer b[8];
+    if (take_buffers(spec, b, 8))
+        return NULL;
+    PyObject *result;
     {
         const double *P = b[0].buf, *O = b[1].buf, *pose = b[2].buf;
         double *pts = b[3].buf, *uv = b[4].buf, *from = b[6].buf, *to = b[7].buf;
@@ -132,9 +119,7 @@ static PyObject *geometry(PyObject *self, PyObject *args) {
         }
         result = PyLong_FromSsize_t(m);
     }
-done:
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
+    release_buffers(b, 8);
     return result;
 }
 
@@ -148,16 +133,15 @@ static PyObject *triangulate(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "split outside [0, m]");
         return NULL;
     }
-    Py_buffer b[5];
-    int got = 0;
-    PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
-    if (get(o_cam, &b[0], 0, 42 * d, "cams") || (++got, 0) ||
-        get(o_uv, &b[1], 0, 4 * m * d, "uv") || (++got, 0) ||
-        get(o_model, &b[2], 0, 3 * m * d, "model") || (++got, 0) ||
-        get(o_tri, &b[3], 1, 3 * m * d, "tri") || (++got, 0) ||
-        get(o_mom, &b[4], 1, 30 * d, "moments") || (++got, 0))
-        goto done;
+    const BufferSpec spec[5] = {
+        {o_cam, 42 * d, 0, "cams"},     {o_uv, 4 * m * d, 0, "uv"},
+        {o_model, 3 * m * d, 0, "model"}, {o_tri, 3 * m * d, 1, "tri"},
+        {o_mom, 30 * d, 1, "moments"},
+    };
+    Py_buffer b[5];
+    if (take_buffers(spec, b, 5))
+        return NULL;
     {
         const double *C = b[0].buf, *uv = b[1].buf, *model = b[2].buf;
         double *tri = b[3].buf, *mom = b[4].buf;
@@ -212,13 +196,9 @@ static PyObject *triangulate(PyObject *self, PyObject *args) {
                         out[6 + 3 * r + c] += x[r] * y[c];
             }
         }
-        Py_INCREF(Py_None);
-        result = Py_None;
     }
-done:
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
-    return result;
+    release_buffers(b, 5);
+    Py_RETURN_NONE;
 }
 
 static PyObject *residual(PyObject *self, PyObject *args) {
@@ -230,14 +210,14 @@ static PyObject *residual(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "need 0 <= lo < hi");
         return NULL;
     }
-    Py_buffer b[3];
-    int got = 0;
-    PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
-    if (get(o_T, &b[0], 0, 12 * d, "T") || (++got, 0) ||
-        get(o_model, &b[1], 0, 3 * hi * d, "model") || (++got, 0) ||
-        get(o_tri, &b[2], 0, 3 * hi * d, "tri") || (++got, 0))
-        goto done;
+    const BufferSpec spec[3] = {
+        {o_T, 12 * d, 0, "T"}, {o_model, 3 * hi * d, 0, "model"}, {o_tri, 3 * hi * d, 0, "tri"},
+    };
+    Py_buffer b[3];
+    if (take_buffers(spec, b, 3))
+        return NULL;
+    PyObject *result;
     {
         const double *T = b[0].buf, *model = b[1].buf, *tri = b[2].buf;
         double sum = 0.0;
@@ -251,9 +231,7 @@ static PyObject *residual(PyObject *self, PyObject *args) {
         }
         result = PyFloat_FromDouble(sqrt(sum / (double)(hi - lo)));
     }
-done:
-    for (int k = 0; k < got; k++)
-        PyBuffer_Release(&b[k]);
+    release_buffers(b, 3);
     return result;
 }
 
