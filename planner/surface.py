@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.model.errors import MeshError
+from twin.model.identity_cache import IdentityCache
 
 if TYPE_CHECKING:
     from planner.triangles import Triangles
@@ -202,16 +203,9 @@ class Surface:
         return Closest(best_pt, sign * best_d, n, best_f)
 
 
-_CACHE: dict[int, tuple[Triangles, Surface]] = {}
+_SURFACES: IdentityCache[Surface] = IdentityCache(kept=4)
 
 
 def surface_of(mesh: Triangles) -> Surface:
     """The Surface of a mesh, built once per mesh object (the few most recent are kept)."""
-    hit = _CACHE.get(id(mesh))
-    if hit is not None and hit[0] is mesh:
-        return hit[1]
-    surface = Surface(mesh)
-    if len(_CACHE) >= 4:
-        _CACHE.pop(next(iter(_CACHE)))
-    _CACHE[id(mesh)] = (mesh, surface)
-    return surface
+    return _SURFACES.get(Surface, mesh)

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from twin.model.cell import ParallelRobot
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
+from twin.model.identity_cache import IdentityCache
 from twin.model.lapack import solve
 
 try:  # the Newton iteration compiled (setup.py builds it where a C compiler is)
@@ -56,9 +57,9 @@ _E_Z.flags.writeable = False
 RSS_FK_KERNEL = "compiled" if _compiled is not None else "python"
 """Which iteration ``rss_fk`` runs: the compiled one (twin/kinematics/_rss_fk.c) or, where it
 was not built, the Python reference of this file; they agree to rounding (tested)."""
-_GEOMETRY: dict[int, tuple[ParallelRobot, Vec]] = {}
-_GEOMETRY_KEPT = 8
-"""Leaders whose packed geometry is kept (a study's worker meets a new true leader per point)."""
+_GEOMETRY: IdentityCache[Vec] = IdentityCache(kept=8)
+"""Leaders' packed geometry for the compiled iteration (a study's worker meets a new true leader
+per point)."""
 
 
 class LegPoints(NamedTuple):
@@ -237,30 +238,28 @@ _use_compiled = True
 compare the two)."""
 
 
+def _packed_geometry(robot: ParallelRobot) -> Vec:
+    """The compiled iteration's geometry array (layout: twin/kinematics/_rss_fk.c)."""
+    return np.concatenate(
+        [
+            robot.base_points_pb.ravel(),
+            robot.crank_dirs_pb.ravel(),
+            robot.platform_points_pe.ravel(),
+            [robot.crank_m, robot.rod_m],
+        ]
+    )
+
+
 def _rss_fk_compiled(
     robot: ParallelRobot, q: ArrayLike, T: Vec, tol_m: float, max_iter: int
 ) -> Vec:
     """``rss_fk``'s iteration in the compiled module, with the same errors."""
     assert _compiled is not None
-    hit = _GEOMETRY.get(id(robot))
-    if hit is None or hit[0] is not robot:
-        geo = np.concatenate(
-            [
-                robot.base_points_pb.ravel(),
-                robot.crank_dirs_pb.ravel(),
-                robot.platform_points_pe.ravel(),
-                [robot.crank_m, robot.rod_m],
-            ]
-        )
-        _GEOMETRY[id(robot)] = hit = (robot, geo)
-        for old in list(_GEOMETRY)[
-            :-_GEOMETRY_KEPT
-        ]:  # a copy of the keys: another thread may add one
-            _GEOMETRY.pop(old, None)
+    geo = _GEOMETRY.get(_packed_geometry, robot)
     qv = np.ascontiguousarray(q, dtype=float).reshape(6)
     out = np.empty((4, 4))
     out[3] = (0.0, 0.0, 0.0, 1.0)
-    status = _compiled.fk(hit[1], qv, np.ascontiguousarray(T[:3]), tol_m, max_iter, out)
+    status = _compiled.fk(geo, qv, np.ascontiguousarray(T[:3]), tol_m, max_iter, out)
     if status != 0:
         raise _fk_failure(status, qv)
     return out

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from twin.model.cell import Head, SerialArm
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import R_to_rotvec, rotvec_to_R
+from twin.model.identity_cache import IdentityCache
 from twin.model.lapack import solve
 
 try:  # the chain and the IK iteration compiled (setup.py builds it where a C compiler is)
@@ -40,9 +41,9 @@ SERIAL_KERNEL = "compiled" if _compiled is not None else "python"
 were not built, the Python references of this file; they agree to rounding (tested)."""
 _use_compiled = True
 """Whether the compiled chain runs where it was built (tests turn it off to compare the two)."""
-_PACKED: dict[int, tuple[SerialArm, Head, Vec, Vec]] = {}
-_PACKED_KEPT = 8
-"""Arms whose packed arrays are kept (a study's worker meets a new true arm per point)."""
+_PACKED: IdentityCache[tuple[Vec, Vec]] = IdentityCache(kept=8)
+"""Arms' and heads' packed arrays for the compiled chain (a study's worker meets a new true arm
+per point)."""
 Rows = list[list[float]]
 """A pose as the top three rows of its (4, 4) matrix, in Python floats (the last row is 0 0 0 1)."""
 
@@ -115,26 +116,17 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
 
 
 def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
-    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c), made once
-    per arm and head (the last few are kept)."""
-    hit = _PACKED.get(id(arm))
-    if hit is None or hit[0] is not arm or hit[1] is not head:
-        joints = np.array(
-            [
-                [*sum(j.origin_rows, []), *j.basis_axis, *(float(a) for a in j.axis)]
-                for j in arm.joints
-            ]
-        )
-        hit = _PACKED[id(arm)] = (arm, head, joints, np.array(head.tip_rows))
-        for old in list(_PACKED)[:-_PACKED_KEPT]:  # a copy of the keys: another thread may add one
-            _PACKED.pop(old, None)
-    return hit[2], hit[3]
+    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c)."""
+    joints = np.array(
+        [[*sum(j.origin_rows, []), *j.basis_axis, *(float(a) for a in j.axis)] for j in arm.joints]
+    )
+    return joints, np.array(head.tip_rows)
 
 
 def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, J: Vec | None) -> Vec:
     """T_sb_se (4, 4) from the compiled chain, and J_g,s written into J (6, 6) when given."""
     assert _compiled is not None
-    joints, tip = _packed(arm, head)
+    joints, tip = _PACKED.get(_packed, arm, head)
     T = np.empty((4, 4))
     T[3] = (0.0, 0.0, 0.0, 1.0)
     _compiled.fk_jacobian(joints, tip, np.ascontiguousarray(q, dtype=float).reshape(6), T, J)
@@ -225,7 +217,7 @@ def arm_ik(
     target = np.asarray(T_sb_se, dtype=float)
     q = np.asarray(q0, dtype=float).reshape(6).copy()
     if _compiled is not None and _use_compiled:
-        joints, tip = _packed(arm, head)
+        joints, tip = _PACKED.get(_packed, arm, head)
         J = np.empty((6, 6))
         status, it, err_norm = _compiled.ik(
             joints, tip, np.ascontiguousarray(target[:3]), q, tol_m, tol_rad, max_iter, J
