@@ -1,10 +1,10 @@
 """The compiled modules: the sensor's per-sample arithmetic (twin/sensing/_measure.c), the 6-RSS
-forward kinematics (twin/kinematics/_rss_fk.c) and the serial arm's chain and IK
+robot's kinematics (twin/kinematics/_rss.c) and the serial arm's chain and IK
 (twin/kinematics/_serial.c).
 
 Everything else is in pyproject.toml. Both are optional: where they cannot be built (no C
 compiler, no Python headers) the install goes on and the numpy/Python references run instead
-(``SENSOR_KERNEL`` in twin/sensing/sensor.py, ``RSS_FK_KERNEL`` and ``SERIAL_KERNEL`` in
+(``SENSOR_KERNEL`` in twin/sensing/sensor.py, ``RSS_KERNEL`` and ``SERIAL_KERNEL`` in
 twin/kinematics say which ran). Floating-point contraction is off so that the compiled arithmetic rounds the same on
 every machine.
 """
@@ -27,7 +27,7 @@ setup(
         )
         for name, source, depends in (
             ("twin.sensing._measure", "twin/sensing/_measure.c", [BUFFERS]),
-            ("twin.kinematics._rss_fk", "twin/kinematics/_rss_fk.c", [BUFFERS, SMALL]),
+            ("twin.kinematics._rss", "twin/kinematics/_rss.c", [BUFFERS, SMALL]),
             ("twin.kinematics._serial", "twin/kinematics/_serial.c", [BUFFERS, SMALL]),
         )
     ]

@@ -1,5 +1,5 @@
 /* Taking the buffers of a compiled module's arguments (twin/sensing/_measure.c,
- * twin/kinematics/_rss_fk.c, twin/kinematics/_serial.c): each a C-contiguous buffer of at least
+ * twin/kinematics/_rss.c, twin/kinematics/_serial.c): each a C-contiguous buffer of at least
  * so many bytes, writable where the function writes into it. */
 #ifndef TWIN_BUFFERS_H
 #define TWIN_BUFFERS_H

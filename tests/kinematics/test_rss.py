@@ -80,7 +80,7 @@ def test_home_is_an_assembled_regular_pose(cell: Cell) -> None:
     )
 
 
-@pytest.mark.skipif(rss.RSS_FK_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(rss.RSS_KERNEL != "compiled", reason="the compiled module was not built")
 def test_the_compiled_iteration_is_the_python_reference(
     cell: Cell, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -107,3 +107,47 @@ def test_the_compiled_iteration_is_the_python_reference(
             rss_fk(lr, np.array([1.4, -1.4, 1.4, -1.4, 1.4, -1.4]))
         messages.append(str(e.value))
     assert messages[0] == messages[1]
+
+
+def _both(monkeypatch: pytest.MonkeyPatch, f, *args, **kwargs) -> tuple[object, object]:  # type: ignore[no-untyped-def]
+    """f's answers (or raised errors' type and message) with the compiled kinematics, then with
+    the Python reference."""
+    out = []
+    for compiled in (True, False):
+        monkeypatch.setattr(rss, "_use_compiled", compiled)
+        try:
+            out.append(f(*args, **kwargs))
+        except (WorkspaceError, JointLimitError) as e:
+            out.append((type(e), str(e)))
+    monkeypatch.setattr(rss, "_use_compiled", True)
+    return out[0], out[1]
+
+
+@pytest.mark.skipif(rss.RSS_KERNEL != "compiled", reason="the compiled module was not built")
+def test_the_compiled_ik_and_rod_frames_are_the_python_reference(
+    cell: Cell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Over 300 random poses about home (some beyond the workspace) the compiled leg IK gives the
+    Python one's crank angles to 1e-14 rad, or the same error, with and without the limit check;
+    the compiled rod frames (crank tips and quaternions) equal the Python ones to 1e-14."""
+    lr = cell.leader
+    tight = ParallelRobot(crank_limits_rad=(-0.3, 0.3))
+    rng = np.random.default_rng(6)
+    errors, frames = set(), 0
+    for _ in range(300):
+        p = lr.home_pose + rng.normal(0.0, [0.05, 0.05, 0.08, 0.1, 0.2, 0.2])
+        for robot, check in ((tight, True), (lr, True), (lr, False)):
+            fast, ref = _both(monkeypatch, rss_ik, robot, p, check_limits=check)
+            if isinstance(ref, tuple):
+                errors.add(ref[0])
+                assert fast == ref
+            else:
+                np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+        if not isinstance(ref, tuple):  # the nominal leader reaches p: its rods
+            fast, ref = _both(monkeypatch, rss.rod_frames, lr, ref, T_from_pose(p))
+            np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+            frames += 1
+    assert errors == {WorkspaceError, JointLimitError}  # both failures were met
+    assert frames > 200
+    fast, ref = _both(monkeypatch, rss_ik, lr, [np.nan, 0, 0.5, 0, 0, 0])
+    assert fast == ref and ref[0] is WorkspaceError  # type: ignore[index]

@@ -119,3 +119,32 @@ def test_bad_estimator_config_is_refused() -> None:
     """A non-positive acceleration model raises CellConfigError naming the field."""
     with pytest.raises(CellConfigError, match="accel_linear"):
         EstimatorConfig(accel_linear=0.0)
+
+
+def test_steady_state_recursion_agrees_with_the_full_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Once its gain has settled a filter runs filterpy's steady-state recursion, leaves it at a
+    dropout and returns after; its states stay within rounding of the full recursion's."""
+    import twin.sensing.estimation as estimation
+
+    def run(steady_tolerance: float) -> tuple[np.ndarray, list[bool], np.ndarray]:
+        monkeypatch.setattr(estimation, "STEADY_TOLERANCE", steady_tolerance)
+        rng = np.random.default_rng(12)
+        f = PoseFilter(DT, np.diag(SIGMA**2), EstimatorConfig())
+        s = StageFilter(DT, 1e-8, EstimatorConfig())
+        states, steady = [], []
+        for k in range(400):
+            dropout = 150 <= k < 160
+            f.step(None if dropout else _noisy(rng, _truth(k)))
+            s.step(0.01 * k + rng.normal(0.0, 1e-4))
+            states.append(np.concatenate([f.chart_state, f.chart_rates, [s.theta, s.rate]]))
+            steady.append(f._recursion.steady)
+        return np.array(states), steady, f.P_pose
+
+    tolerance = estimation.STEADY_TOLERANCE
+    full, never, P_full = run(-1.0)  # a negative tolerance: the gain never counts as settled
+    fast, steady, P_fast = run(tolerance)
+    assert not any(never)
+    # Settled within 60 samples; out of it through the dropout; settled again 60 samples later.
+    assert all(steady[60:150]) and not any(steady[150:161]) and all(steady[220:])
+    np.testing.assert_allclose(fast, full, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(P_fast, P_full, rtol=1e-12)

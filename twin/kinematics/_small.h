@@ -1,4 +1,4 @@
-/* Small dense arithmetic shared by the compiled kinematics (_rss_fk.c, _serial.c). */
+/* Small dense arithmetic shared by the compiled kinematics (_rss.c, _serial.c). */
 #ifndef TWIN_KINEMATICS_SMALL_H
 #define TWIN_KINEMATICS_SMALL_H
 

@@ -30,13 +30,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.model.cell import ParallelRobot
 from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
-from twin.model.frames import T_from_pose, pose_from_T, rotvec_to_R, se3
+from twin.model.frames import T_from_pose, pose_from_T, quat_xyzw_from_rows, rotvec_to_R, se3
 from twin.model.identity_cache import IdentityCache
 from twin.model.lapack import solve
 
-try:  # the Newton iteration compiled (setup.py builds it where a C compiler is)
-    import twin.kinematics._rss_fk as _compiled
-except ImportError:  # pragma: no cover - built without it: the Python iteration runs
+try:  # the kinematics compiled (setup.py builds them where a C compiler is)
+    import twin.kinematics._rss as _compiled
+except ImportError:  # pragma: no cover - built without it: the Python kinematics run
     _compiled = None  # type: ignore[assignment]
 
 __all__ = [
@@ -46,19 +46,21 @@ __all__ = [
     "rss_fk",
     "rss_fk_pose",
     "crank_tips",
+    "rod_frames",
     "rss_jacobian_cond",
-    "RSS_FK_KERNEL",
+    "RSS_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
 _E_Z = np.array([0.0, 0.0, 1.0])
 _E_Z.flags.writeable = False
 """The crank plane's vertical, F_pb's z axis."""
-RSS_FK_KERNEL = "compiled" if _compiled is not None else "python"
-"""Which iteration ``rss_fk`` runs: the compiled one (twin/kinematics/_rss_fk.c) or, where it
-was not built, the Python reference of this file; they agree to rounding (tested)."""
+RSS_KERNEL = "compiled" if _compiled is not None else "python"
+"""Which arithmetic ``rss_fk``, ``rss_ik`` and ``rod_frames`` run: the compiled one
+(twin/kinematics/_rss.c) or, where it was not built, the Python reference of this file; they
+agree to rounding (tested)."""
 _GEOMETRY: IdentityCache[Vec] = IdentityCache(kept=8)
-"""Leaders' packed geometry for the compiled iteration (a study's worker meets a new true leader
+"""Leaders' packed geometry for the compiled kinematics (a study's worker meets a new true leader
 per point)."""
 
 
@@ -99,6 +101,15 @@ def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -
     (or whose rod would pass too close to the crank line, a near-singular leg), and
     ``JointLimitError`` naming the leg and the limit when ``check_limits``.
     """
+    if _compiled is not None and _use_compiled:
+        pose = np.ascontiguousarray(p_p, dtype=float).reshape(6)
+        q = np.empty(6)
+        lo, hi = robot.crank_limits_rad
+        geo = _GEOMETRY.get(_packed_geometry, robot)
+        margin = robot.singular_margin
+        if _compiled.ik(geo, pose, robot.branch, margin, lo, hi, check_limits, q) == 0:
+            return q
+        # A leg failed: the Python path below names it in its error.
     T_pb_pe = T_from_pose(p_p)
     P = _platform_points(robot, T_pb_pe)
     v = P - robot.base_points_pb
@@ -123,6 +134,35 @@ def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -
                         f"{np.round(np.asarray(p_p, float), 4).tolist()}"
                     )
     return q
+
+
+def rod_frames(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> Vec:
+    """Each rod's frame in F_pb for crank angles q (6,) [rad] and platform pose T_pb_pe: (6, 7),
+    its origin at the crank tip [m], then its orientation quaternion [x, y, z, w].
+
+    The rod's z axis points from its crank tip to its platform joint; x = (e_y or, for a rod
+    within 26 deg of e_y, e_x) x z, normalised; y = z x x. The plant places the rods' bodies so.
+    """
+    T = np.asarray(T_pb_pe, dtype=float)
+    if _compiled is not None and _use_compiled:
+        out = np.empty((6, 7))
+        qv = np.ascontiguousarray(q, dtype=float).reshape(6)
+        _compiled.rods(_GEOMETRY.get(_packed_geometry, robot), qv, np.ascontiguousarray(T[:3]), out)
+        return out
+    out = np.empty((6, 7))
+    for i, (tip, top) in enumerate(
+        zip(crank_tips(robot, q).tolist(), _platform_points(robot, T).tolist(), strict=True)
+    ):
+        z0, z1, z2 = top[0] - tip[0], top[1] - tip[1], top[2] - tip[2]
+        n = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+        z0, z1, z2 = z0 / n, z1 / n, z2 / n
+        x0, x1, x2 = (z2, 0.0, -z0) if abs(z1) < 0.9 else (0.0, -z2, z1)
+        n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        x0, x1, x2 = x0 / n, x1 / n, x2 / n
+        y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
+        out[i, :3] = tip
+        out[i, 3:] = quat_xyzw_from_rows([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
+    return out
 
 
 def _leg_failure(robot: ParallelRobot, p_p: ArrayLike, P: Vec, ratio: Vec) -> NoReturn:
@@ -234,12 +274,12 @@ def _fk_failure(status: int, q: ArrayLike) -> SingularityError | WorkspaceError:
 
 
 _use_compiled = True
-"""Whether ``rss_fk`` runs the compiled iteration where it was built (tests turn it off to
-compare the two)."""
+"""Whether ``rss_fk``, ``rss_ik`` and ``rod_frames`` run the compiled kinematics where they were
+built (tests turn it off to compare the two)."""
 
 
 def _packed_geometry(robot: ParallelRobot) -> Vec:
-    """The compiled iteration's geometry array (layout: twin/kinematics/_rss_fk.c)."""
+    """The compiled kinematics' geometry array (layout: twin/kinematics/_rss.c)."""
     return np.concatenate(
         [
             robot.base_points_pb.ravel(),

@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.kinematics.rss import crank_tips, rss_fk, rss_ik
+from twin.kinematics.rss import rod_frames, rss_fk, rss_ik
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell, nominal_cell
 from twin.model.cell_frames import T_pe_ref
@@ -47,7 +47,6 @@ from twin.model.frames import (
     quat_xyzw_from_R,
     quat_xyzw_from_rows,
     se3,
-    transform_points,
 )
 from twin.model.timing import TimingProfile
 from twin.model.triangles import Triangles
@@ -193,19 +192,6 @@ def _mesh_texts(parts_cell: Cell) -> dict[str, str]:
     """OBJ texts of a cell's part meshes, made once per process and kept in memory (only where
     the committed assets are missing)."""
     return {name: mesh_obj_text(mesh) for name, mesh in mesh_files(parts_cell).items()}
-
-
-def _rod_quat(tip: list[float], top: list[float]) -> list[float]:
-    """Orientation [x, y, z, w] of a rod from its crank tip to its platform joint: z along the
-    rod, x = (e_y or e_x) x z, y = z x x (scalar arithmetic: six rods a sample)."""
-    z0, z1, z2 = top[0] - tip[0], top[1] - tip[1], top[2] - tip[2]
-    n = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
-    z0, z1, z2 = z0 / n, z1 / n, z2 / n
-    x0, x1, x2 = (z2, 0.0, -z0) if abs(z1) < 0.9 else (0.0, -z2, z1)
-    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    x0, x1, x2 = x0 / n, x1 / n, x2 / n
-    y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
-    return quat_xyzw_from_rows([[x0, y0, z0], [x1, y1, z1], [x2, y2, z2]])
 
 
 _MESH_LISTS: dict[int, tuple[weakref.ref[Triangles], list[list[float]], list[int]]] = {}
@@ -643,13 +629,11 @@ class Plant:
         c = self._cid
         T = self._T_pb_pe
         leader = self.cell.leader
-        C = crank_tips(leader, self._qc).tolist()
-        P = transform_points(T, leader.platform_points_pe).tolist()
         reset = pybullet.resetBasePositionAndOrientation
         rows = T.tolist()
         reset(self.platform, [r[3] for r in rows[:3]], quat_xyzw_from_rows(rows), physicsClientId=c)
-        for rod, tip, top in zip(self.rods, C, P, strict=True):
-            reset(rod, tip, _rod_quat(tip, top), physicsClientId=c)
+        for rod, frame in zip(self.rods, rod_frames(leader, self._qc, T).tolist(), strict=True):
+            reset(rod, frame[:3], frame[3:], physicsClientId=c)
         if self.mandrel is not None:
             rows = (T @ T_pe_ref(self.stage_theta())).tolist()
             reset(

@@ -8,7 +8,7 @@ moved a 3 s PBLF run's course RMSEs by 2e-13 to 2e-11 (relative). numpy's SIMD l
 library versions can play the same part (turning numpy's AVX2 loops off changed nothing in that
 run; other versions were not tried). The sensor's arithmetic and the two robots' kinematics are
 more: compiled where setup.py could build them, numpy's and Python's elsewhere (``SENSOR_KERNEL``,
-``RSS_FK_KERNEL``, ``SERIAL_KERNEL``; each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
+``RSS_KERNEL``, ``SERIAL_KERNEL``; each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
 with each run so study.json can say where its numbers came from.
 """
 
@@ -88,15 +88,15 @@ def _versions() -> str:
 @functools.cache
 def computed_on() -> str:
     """One line naming this process's machine and numeric libraries, e.g. 'x86_64 AMD EPYC;
-    OpenBLAS Haswell; numpy SIMD X86_V3; sensor arithmetic compiled; 6-RSS FK compiled; arm
+    OpenBLAS Haswell; numpy SIMD X86_V3; sensor arithmetic compiled; 6-RSS kinematics compiled; arm
     kinematics compiled; Python 3.11.7, afp-twin 0.1.0, numpy 2.4.6, ...'."""
-    from twin.kinematics.rss import RSS_FK_KERNEL
+    from twin.kinematics.rss import RSS_KERNEL
     from twin.kinematics.serial import SERIAL_KERNEL
     from twin.sensing.sensor import SENSOR_KERNEL
 
     return (
         f"{platform.machine()} {_cpu_model()}; OpenBLAS {blas_core()}; numpy SIMD {_simd()}; "
-        f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS FK {RSS_FK_KERNEL}; "
+        f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS kinematics {RSS_KERNEL}; "
         f"arm kinematics {SERIAL_KERNEL}; "
         f"Python {platform.python_version()}, {_versions()}"
     )

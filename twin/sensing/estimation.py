@@ -10,6 +10,13 @@ Each measured object gets a 12-state constant-velocity filter (``filterpy.kalman
 observing the 6-DOF measured pose. Angle innovations are wrapped to [-pi, pi) (the state's angles
 stay continuous through +-pi). A dropout runs the prediction only.
 
+**Steady state.** The model is time-invariant, so the gain K converges: within about 40 samples it
+changes by no more than the last bit of its largest entry. Once an update leaves it unchanged to
+``STEADY_TOLERANCE`` (relative), the filter goes on with filterpy's steady-state recursion
+(``predict_steadystate`` / ``update_steadystate``: the state only, with that gain), which costs a
+third as much; a dropout leaves it (its prediction grows P again) and the full recursion runs until
+the gain has settled anew. The states agree with the full recursion's to rounding (test).
+
 **Orientation chart.** ZYX angles lock at beta = +-pi/2, and a head seen from the sensor can sit
 near that (its course tangent along F_ps's z axis gives beta of about -68 deg at home). Each filter
 therefore works in a chart of its own: its angles are the ZYX angles of R_pre R R_post, with R_pre
@@ -33,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +58,44 @@ _POS = np.arange(0, 12, 2)
 KalmanFilter = kalman_filter_class()
 """filterpy's ``filterpy.kalman.KalmanFilter``, loaded without the rest of filterpy and the scipy
 modules it drags in (``twin.sensing.kalman_import``)."""
+STEADY_TOLERANCE = 1e-14
+"""Largest change of the gain, relative to its largest entry, over one update at which a filter
+counts as settled and switches to the steady-state recursion (the gain's rounding wobble is
+about 2e-16)."""
+
+
+class _Recursion:
+    """Which recursion a filterpy filter runs: the full one until its gain settles, then the
+    steady-state one (module docstring); one per filter."""
+
+    def __init__(self, kf: Any) -> None:
+        self._kf = kf
+        self.steady = False
+
+    def predict(self) -> None:
+        """The prediction of one sample that has a measurement."""
+        if self.steady:
+            self._kf.predict_steadystate()
+        else:
+            self._kf.predict()
+
+    def predict_only(self) -> None:
+        """The prediction of a sample without a measurement: P grows, so the gain must settle
+        again."""
+        self._kf.predict()
+        self.steady = False
+
+    def update(self, z: Vec) -> None:
+        """The update with measurement z (as filterpy takes it, already of its shape)."""
+        kf = self._kf
+        if self.steady:
+            kf.update_steadystate(z)
+            return
+        K_before = kf.K
+        kf.update(z, H=kf.H)  # H given: z taken as it is
+        K = kf.K
+        scale = float(np.max(np.abs(K)))
+        self.steady = float(np.max(np.abs(K - K_before))) <= STEADY_TOLERANCE * scale
 
 
 def _white_noise_q(dt: float, var: float) -> Vec:
@@ -140,6 +186,7 @@ class PoseFilter:
         q_ang = _white_noise_q(dt, config.accel_angular**2)
         kf.Q = _block_diag(q_lin, q_lin, q_lin, q_ang, q_ang, q_ang)
         self._kf = kf
+        self._recursion = _Recursion(kf)
         self._v0 = config.initial_velocity_std
         self.initialized = False
 
@@ -163,15 +210,16 @@ class PoseFilter:
             kf.P = P
             self.initialized = True
             return
-        kf.predict()
         if T_meas is None:
+            self._recursion.predict_only()
             return
+        self._recursion.predict()
         z = self.chart.to_chart(T_meas)
-        pred = kf.H @ kf.x
+        pred = kf.x[_POS]  # H x
         # Wrapped angle innovation: hand filterpy a measurement that lies within pi of the
         # prediction, so its z - Hx is the wrapped innovation and the state stays continuous.
         z[3:] = pred[3:] + wrap_angle(z[3:] - pred[3:])
-        kf.update(z, H=kf.H)  # H given: filterpy takes z as it is (already (6,)), no reshaping
+        self._recursion.update(z)
 
     @property
     def T(self) -> Vec:
@@ -206,6 +254,7 @@ class StageFilter:
         kf.R = np.array([[max(var_meas, 1e-18)]])
         kf.Q = _white_noise_q(dt, config.accel_stage**2)
         self._kf = kf
+        self._recursion = _Recursion(kf)
         self._v0 = config.initial_velocity_std
         self.initialized = False
 
@@ -217,8 +266,8 @@ class StageFilter:
             kf.P = np.diag([kf.R[0, 0], self._v0**2])
             self.initialized = True
             return
-        kf.predict()
-        kf.update(np.array([theta_meas]), H=kf.H)
+        self._recursion.predict()
+        self._recursion.update(np.array([theta_meas]))
 
     @property
     def theta(self) -> float:
