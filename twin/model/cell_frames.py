@@ -36,8 +36,9 @@ def T_pe_ref(theta: float) -> Vec:
 
 
 def relative_pose(T_ps_pe: ArrayLike, T_ps_se: ArrayLike, theta: float) -> Vec:
-    """Eq. 16-18: T_ref_se (4, 4) from the platform and head poses in F_ps and theta [rad]."""
-    return se3_inv(T_pe_ref(theta)) @ se3_inv(T_ps_pe) @ np.asarray(T_ps_se, dtype=float)
+    """Eq. 16-18: T_ref_se (4, 4) from the platform and head poses in F_ps and theta [rad]
+    (inv(T_pe_ref(theta)) is T_pe_ref(-theta): a rotation about z, its inverse its transpose)."""
+    return T_pe_ref(-theta) @ se3_inv(T_ps_pe) @ np.asarray(T_ps_se, dtype=float)
 
 
 def follower_setpoint(cell: Cell, p_dp: ArrayLike, theta_d: float, T_ref_se_d: ArrayLike) -> Vec:

@@ -73,16 +73,19 @@ def rot_z(a: float) -> Mat:
 
 def rot_zyx(gamma: float, beta: float, alpha: float) -> Mat:
     """R = Rz(gamma) Ry(beta) Rx(alpha), angles [rad]: (3, 3). Closed form of the product."""
+    return np.array(_rot_zyx_rows(gamma, beta, alpha))
+
+
+def _rot_zyx_rows(gamma: float, beta: float, alpha: float) -> list[list[float]]:
+    """``rot_zyx``'s rows as Python floats."""
     cg, sg = math.cos(gamma), math.sin(gamma)
     cb, sb = math.cos(beta), math.sin(beta)
     ca, sa = math.cos(alpha), math.sin(alpha)
-    return np.array(
-        [
-            [cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa],
-            [sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa],
-            [-sb, cb * sa, cb * ca],
-        ]
-    )
+    return [
+        [cg * cb, cg * sb * sa - sg * ca, cg * sb * ca + sg * sa],
+        [sg * cb, sg * sb * sa + cg * ca, sg * sb * ca - cg * sa],
+        [-sb, cb * sa, cb * ca],
+    ]
 
 
 def zyx_from_rot(R: ArrayLike) -> tuple[float, float, float]:
@@ -117,19 +120,26 @@ def se3(R: ArrayLike, p: ArrayLike) -> Mat:
 
 
 def se3_inv(T: ArrayLike) -> Mat:
-    """Inverse of a rigid transform (4, 4): inv(T_a_b) = T_b_a, using R^T rather than a general inverse."""
-    m = np.asarray(T, dtype=float)
-    R_t = m[:3, :3].T
-    out = _I4.copy()
-    out[:3, :3] = R_t
-    out[:3, 3] = -R_t @ m[:3, 3]
-    return out
+    """Inverse of a rigid transform (4, 4): inv(T_a_b) = T_b_a = [[R^T, -R^T p], [0, 1]], not a
+    general inverse; in Python floats (a sample inverts some ten poses, and numpy's per-call cost
+    was most of the work; the same numbers as the array form)."""
+    (a, b, c, x), (d, e, f, y), (g, h, i, z) = np.asarray(T, dtype=float).tolist()[:3]
+    return np.array(
+        [
+            [a, d, g, -(a * x + d * y + g * z)],
+            [b, e, h, -(b * x + e * y + h * z)],
+            [c, f, i, -(c * x + f * y + i * z)],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def T_from_pose(pose: ArrayLike) -> Mat:
-    """(4, 4) from a pose vector [x, y, z, gamma, beta, alpha] in [m, rad]."""
+    """(4, 4) from a pose vector [x, y, z, gamma, beta, alpha] in [m, rad]: ``rot_zyx``'s closed
+    form with the position, built in one go (several times a sample)."""
     x, y, z, g, b, a = np.asarray(pose, dtype=float).reshape(6).tolist()
-    return se3(rot_zyx(g, b, a), (x, y, z))
+    r0, r1, r2 = _rot_zyx_rows(g, b, a)
+    return np.array([[*r0, x], [*r1, y], [*r2, z], [0.0, 0.0, 0.0, 1.0]])
 
 
 def pose_from_T(T: ArrayLike) -> Mat:
