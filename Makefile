@@ -7,12 +7,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c twin/kinematics/_serial.c twin/kinematics/_small.h twin/_buffers.h
+$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c twin/kinematics/_serial.c twin/plant/_drives.c twin/kinematics/_small.h twin/_buffers.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	@# setup.py's C modules are optional: say which arithmetic this installation runs.
-	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}')"
+	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s, twin.plant.plant as p; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}, drives {p.DRIVES_KERNEL}')"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -36,4 +36,4 @@ assets: $(STAMP)
 	$(PY) assets/generate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss.*.so twin/kinematics/_serial.*.so
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss.*.so twin/kinematics/_serial.*.so twin/plant/_drives.*.so

@@ -1,11 +1,11 @@
 """The compiled modules: the sensor's per-sample arithmetic (twin/sensing/_measure.c), the 6-RSS
-robot's kinematics (twin/kinematics/_rss.c) and the serial arm's chain and IK
-(twin/kinematics/_serial.c).
+robot's kinematics (twin/kinematics/_rss.c), the serial arm's chain and IK
+(twin/kinematics/_serial.c) and the dynamic drives' step (twin/plant/_drives.c).
 
-Everything else is in pyproject.toml. Both are optional: where they cannot be built (no C
+Everything else is in pyproject.toml. All are optional: where they cannot be built (no C
 compiler, no Python headers) the install goes on and the numpy/Python references run instead
 (``SENSOR_KERNEL`` in twin/sensing/sensor.py, ``RSS_KERNEL`` and ``SERIAL_KERNEL`` in
-twin/kinematics say which ran). Floating-point contraction is off so that the compiled arithmetic rounds the same on
+twin/kinematics, ``DRIVES_KERNEL`` in twin/plant/plant.py say which ran). Floating-point contraction is off so that the compiled arithmetic rounds the same on
 every machine.
 """
 
@@ -29,6 +29,7 @@ setup(
             ("twin.sensing._measure", "twin/sensing/_measure.c", [BUFFERS]),
             ("twin.kinematics._rss", "twin/kinematics/_rss.c", [BUFFERS, SMALL]),
             ("twin.kinematics._serial", "twin/kinematics/_serial.c", [BUFFERS, SMALL]),
+            ("twin.plant._drives", "twin/plant/_drives.c", [BUFFERS]),
         )
     ]
 )

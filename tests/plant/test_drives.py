@@ -11,6 +11,7 @@ import pytest
 from twin.model.cell import Cell
 from twin.model.control_interval import CONTROL_DT, PHYSICS_DT
 from twin.model.timing import TIMING_PROFILES, DriveResponse, TimingProfile
+from twin.plant import plant as plant_module
 from twin.plant.plant import Plant, PlantConfig
 
 TAU_S = 0.020
@@ -96,3 +97,42 @@ def test_ideal_timing_keeps_the_drives_exact(cell: Cell) -> None:
         np.testing.assert_allclose(p.arm_q() - q0, 0.1 * CONTROL_DT, atol=1e-5)
     finally:
         p.close()
+
+
+@pytest.mark.skipif(
+    plant_module.DRIVES_KERNEL != "compiled", reason="the compiled step was not built"
+)
+def test_the_compiled_drive_step_is_the_numpy_reference(
+    cell: Cell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Under the cell's drives, with commands that hit the speed, acceleration and position
+    limits, the compiled drive step and the numpy one move two plants identically: the same
+    drive velocities, joint angles and clamping flags, bit for bit, over 80 intervals (2.4 s)."""
+    plants = [_plant(cell, TIMING_PROFILES["cell"]) for _ in range(2)]
+    try:
+        rng = np.random.default_rng(7)
+        clamped = np.zeros(4, bool)
+        signs = rng.choice([-1.0, 1.0], 13)
+        for k in range(80):
+            if k < 30:  # far beyond every speed limit, one way, until the joints reach their ends
+                v = 10.0 * signs
+            else:  # then random commands within the limits, a new one every interval
+                v = rng.normal(0.0, 0.3, 13)
+            qd_arm, qd_cranks, thetad = v[:6], v[6:12], float(v[12])
+            flags = []
+            for compiled, p in zip((True, False), plants, strict=True):
+                monkeypatch.setattr(plant_module, "_use_compiled", compiled)
+                p.command(qd_arm, qd_cranks, thetad)
+                flags.append(p.step())
+            a, b = plants
+            assert np.array_equal(a._v_drive, b._v_drive)
+            assert np.array_equal(a.arm_q(), b.arm_q()) and np.array_equal(a.crank_q(), b.crank_q())
+            assert a.stage_theta() == b.stage_theta()
+            for fa, fb in zip(flags[0], flags[1], strict=True):
+                assert np.array_equal(fa, fb)
+            f = flags[0]
+            clamped |= [f.arm_speed.any(), f.arm_position.any(), f.crank_speed.any(), f.stage]
+        assert clamped.all()  # every kind of clamp was met
+    finally:
+        for p in plants:
+            p.close()

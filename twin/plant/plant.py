@@ -53,7 +53,13 @@ from twin.model.triangles import Triangles
 from twin.plant.bullet import pybullet
 from twin.plant.description import committed_parts, mesh_files, mesh_obj_text, part_infos, urdfs
 
+try:  # the dynamic drives' step compiled (setup.py builds it where a C compiler is)
+    import twin.plant._drives as _drives
+except ImportError:  # pragma: no cover - built without it: the numpy step runs
+    _drives = None  # type: ignore[assignment]
+
 __all__ = [
+    "DRIVES_KERNEL",
     "PlantConfig",
     "TruthFrames",
     "RayHits",
@@ -64,6 +70,12 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
+DRIVES_KERNEL = "compiled" if _drives is not None else "numpy"
+"""Which arithmetic the dynamic drives' steps run: the compiled one (twin/plant/_drives.c) or,
+where it was not built, the numpy reference of ``Plant.step``; they agree bit for bit (tested)."""
+_use_compiled = True
+"""Whether ``Plant.step`` runs the compiled drive step where it was built (tests turn it off to
+compare the two)."""
 
 
 @dataclass(frozen=True)
@@ -514,19 +526,31 @@ class Plant:
             h = self.config.physics_dt
             d = self.config.drives
             self._in_transit.append((self._substep + round(d.transport_ms * 1e-3 / h), v_cmd))
+            compiled = _drives is not None and _use_compiled
+            if compiled:
+                gain, cap = self._drive_gain_cap(h)
+                self._v_drive = self._v_drive.copy()  # stepped in place below
             for j in range(n_sub):
                 while self._in_transit and self._in_transit[0][0] <= self._substep:
                     self._v_target = self._in_transit.popleft()[1]
-                v = self._drive_velocities(h)
-                vs = np.minimum(np.maximum(v, -self._vmax), self._vmax)
-                vp = np.minimum(np.maximum(vs, (self._lo - q) / h), (self._hi - q) / h)
-                speed |= np.abs(vs - v) > 1e-12
-                pos |= np.abs(vp - vs) > 1e-15
-                self._v_drive = vp
+                if compiled:
+                    assert _drives is not None
+                    _drives.drive_step(
+                        self._v_target, self._v_drive, gain, cap, self._vmax, self._lo,
+                        self._hi, q, h, speed, pos,
+                    )  # fmt: skip
+                    vp = self._v_drive
+                else:
+                    v = self._drive_velocities(h)
+                    vs = np.minimum(np.maximum(v, -self._vmax), self._vmax)
+                    vp = np.minimum(np.maximum(vs, (self._lo - q) / h), (self._hi - q) / h)
+                    speed |= np.abs(vs - v) > 1e-12
+                    pos |= np.abs(vp - vs) > 1e-15
+                    self._v_drive = vp
+                    q = q + vp * h
                 self._set_velocities(vp)
                 self._step_physics()
                 self._substep += 1
-                q = q + vp * h
                 if after_substep is not None and j < n_sub - 1 and only_after in (None, j):
                     self._close_loops()
                     after_substep(j)

@@ -9,7 +9,8 @@ library versions can play the same part (turning numpy's AVX2 loops off changed 
 run; other versions were not tried). The sensor's arithmetic and the two robots' kinematics are
 more: compiled where setup.py could build them, numpy's and Python's elsewhere (``SENSOR_KERNEL``,
 ``RSS_KERNEL``, ``SERIAL_KERNEL``; each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
-with each run so study.json can say where its numbers came from.
+with each run so study.json can say where its numbers came from. (The compiled drive step,
+``DRIVES_KERNEL``, gives its reference's numbers bit for bit, so the line leaves it out.)
 """
 
 from __future__ import annotations
