@@ -114,10 +114,9 @@ def test_the_compiled_drive_step_is_the_numpy_reference(
         clamped = np.zeros(4, bool)
         signs = rng.choice([-1.0, 1.0], 13)
         for k in range(80):
-            if k < 30:  # far beyond every speed limit, one way, until the joints reach their ends
-                v = 10.0 * signs
-            else:  # then random commands within the limits, a new one every interval
-                v = rng.normal(0.0, 0.3, 13)
+            # Far beyond every speed limit, one way, until the joints reach their ends; then random
+            # commands within the limits, a new one every interval.
+            v = 10.0 * signs if k < 30 else rng.normal(0.0, 0.3, 13)
             qd_arm, qd_cranks, thetad = v[:6], v[6:12], float(v[12])
             flags = []
             for compiled, p in zip((True, False), plants, strict=True):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -12,7 +13,13 @@ from twin.model.cell import Cell, Reflector, SensorBar
 from twin.model.errors import CellConfigError, TwinError
 from twin.model.frames import se3, se3_inv, transform_points
 from twin.plant.plant import Plant
-from twin.sensing.sensor import SENSOR_KERNEL, Measurement, PhotogrammetrySensor, SensorConfig
+from twin.sensing.sensor import (
+    SENSOR_KERNEL,
+    Measurement,
+    PhotogrammetrySensor,
+    SensorConfig,
+    kabsch,
+)
 
 
 def _pose_error(T_true: np.ndarray, T_meas: np.ndarray) -> np.ndarray:
@@ -226,3 +233,34 @@ def test_the_compiled_measurement_is_the_numpy_reference(plant: Plant, cell: Cel
     a, b = fast.measure(plant), ref.measure(plant)
     _same_measurement(a, b)
     assert a.head.reason == "0 reflectors visible (< 4)"
+
+
+@pytest.mark.skipif(SENSOR_KERNEL != "compiled", reason="the compiled module was not built")
+def test_the_compiled_rigid_fit_is_kabsch() -> None:
+    """On 500 random point sets (4 to 30 points, some nearly planar, some so noisy that the SVD
+    needs its reflection fix) the compiled fit (Horn's quaternion method) gives kabsch's pose to
+    1e-12 and the RMS residual of that pose."""
+    from twin.sensing import _measure
+
+    rng = np.random.default_rng(9)
+    reflected = 0
+    for k in range(500):
+        n = int(rng.integers(4, 31))
+        model = rng.normal(0.0, 0.1, (n, 3))
+        if k % 3 == 0:
+            model[:, 2] *= 1e-3  # nearly planar
+        R = Rotation.random(random_state=k).as_matrix()
+        noise = 0.2 if k % 5 == 0 else 1e-5
+        pts = model @ R.T + rng.normal(0.0, 1.0, 3) + rng.normal(0.0, noise * 0.1, (n, 3))
+        ca, cb = model.mean(axis=0), pts.mean(axis=0)
+        H = (model - ca).T @ (pts - cb)
+        reflected += int(np.linalg.det(H) < 0)
+        moments = np.zeros((2, 15))
+        moments[1] = np.concatenate([ca, cb, H.ravel()])
+        T = np.empty((4, 4))
+        rms = _measure.fit(moments, 1, model, pts, 0, n, T)
+        ref = kabsch(model, pts)
+        np.testing.assert_allclose(T, ref, rtol=0.0, atol=1e-12)
+        res = model @ ref[:3, :3].T + ref[:3, 3] - pts
+        assert rms == pytest.approx(math.sqrt(np.mean(np.sum(res**2, axis=1))), rel=1e-9)
+    assert reflected > 10

@@ -12,7 +12,12 @@
  *       Midpoints of the two viewing rays of each visible reflector's noisy pixels, and per
  *       object (rows [0, split) and [split, m)) the centroids of model and measured points and
  *       their cross-covariance, the rigid fit's input.
- *   residual(T, model, tri, lo, hi) -> RMS distance of the fitted model to the points [m].
+ *   fit(moments, o, model, tri, lo, hi, T) -> RMS distance of the fitted model to the points [m]
+ *       The rigid fit of object o (0 or 1) from its moments: the rotation by Horn's quaternion
+ *       method (the unit eigenvector of the largest eigenvalue of the 4 x 4 symmetric matrix
+ *       built from the cross-covariance, by Jacobi's method), which is the proper rotation the
+ *       reference's Kabsch SVD with its reflection fix gives, to rounding; then t = cb - R ca.
+ *       T (16) is the fitted pose T_ps_obj; the RMS is over rows [lo, hi) of model and tri.
  *
  * Arguments are C-contiguous float64 buffers (ok: uint8), laid out as sensor.py packs them. The
  * arithmetic is plain IEEE double; the build turns floating-point contraction off, so every
@@ -201,44 +206,124 @@ static PyObject *triangulate(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
-static PyObject *residual(PyObject *self, PyObject *args) {
-    PyObject *o_T, *o_model, *o_tri;
+/* The eigenvector v (4) of the largest eigenvalue of the symmetric A (destroyed), by cyclic
+ * Jacobi rotations until the off-diagonal part is negligible against the whole. */
+static void top_eigenvector(double A[4][4], double v[4]) {
+    double V[4][4] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}, {0, 0, 0, 1}};
+    double norm = 0.0;
+    for (int r = 0; r < 4; r++)
+        for (int c = 0; c < 4; c++)
+            norm += A[r][c] * A[r][c];
+    for (int sweep = 0; sweep < 50; sweep++) {
+        double off = 0.0;
+        for (int p = 0; p < 3; p++)
+            for (int q = p + 1; q < 4; q++)
+                off += A[p][q] * A[p][q];
+        if (off <= 1e-36 * norm)
+            break;
+        for (int p = 0; p < 3; p++)
+            for (int q = p + 1; q < 4; q++) {
+                if (A[p][q] == 0.0)
+                    continue;
+                /* The rotation (c, s) in the (p, q) plane that zeroes A[p][q]. */
+                double theta = (A[q][q] - A[p][p]) / (2.0 * A[p][q]);
+                double t = 1.0 / (fabs(theta) + sqrt(theta * theta + 1.0));
+                if (theta < 0.0)
+                    t = -t;
+                double c = 1.0 / sqrt(t * t + 1.0), s = t * c;
+                for (int k = 0; k < 4; k++) { /* A := A J */
+                    double akp = A[k][p], akq = A[k][q];
+                    A[k][p] = c * akp - s * akq;
+                    A[k][q] = s * akp + c * akq;
+                }
+                for (int k = 0; k < 4; k++) { /* A := J^T A */
+                    double apk = A[p][k], aqk = A[q][k];
+                    A[p][k] = c * apk - s * aqk;
+                    A[q][k] = s * apk + c * aqk;
+                }
+                for (int k = 0; k < 4; k++) { /* V := V J */
+                    double vkp = V[k][p], vkq = V[k][q];
+                    V[k][p] = c * vkp - s * vkq;
+                    V[k][q] = s * vkp + c * vkq;
+                }
+            }
+    }
+    int best = 0;
+    for (int k = 1; k < 4; k++)
+        if (A[k][k] > A[best][best])
+            best = k;
+    for (int k = 0; k < 4; k++)
+        v[k] = V[k][best];
+}
+
+static PyObject *fit(PyObject *self, PyObject *args) {
+    PyObject *o_mom, *o_model, *o_tri, *o_T;
+    int o;
     Py_ssize_t lo, hi;
-    if (!PyArg_ParseTuple(args, "OOOnn", &o_T, &o_model, &o_tri, &lo, &hi))
+    if (!PyArg_ParseTuple(args, "OiOOnnO", &o_mom, &o, &o_model, &o_tri, &lo, &hi, &o_T))
         return NULL;
-    if (lo < 0 || hi <= lo) {
-        PyErr_SetString(PyExc_ValueError, "need 0 <= lo < hi");
+    if (o < 0 || o > 1 || lo < 0 || hi <= lo) {
+        PyErr_SetString(PyExc_ValueError, "need o in {0, 1} and 0 <= lo < hi");
         return NULL;
     }
     const Py_ssize_t d = sizeof(double);
-    const BufferSpec spec[3] = {
-        {o_T, 12 * d, 0, "T"}, {o_model, 3 * hi * d, 0, "model"}, {o_tri, 3 * hi * d, 0, "tri"},
+    const BufferSpec spec[4] = {
+        {o_mom, 30 * d, 0, "moments"},
+        {o_model, 3 * hi * d, 0, "model"},
+        {o_tri, 3 * hi * d, 0, "tri"},
+        {o_T, 16 * d, 1, "T"},
     };
-    Py_buffer b[3];
-    if (take_buffers(spec, b, 3))
+    Py_buffer b[4];
+    if (take_buffers(spec, b, 4))
         return NULL;
     PyObject *result;
     {
-        const double *T = b[0].buf, *model = b[1].buf, *tri = b[2].buf;
+        const double *mom = (const double *)b[0].buf + 15 * o, *model = b[1].buf, *tri = b[2].buf;
+        double *T = b[3].buf;
+        const double *ca = mom, *cb = mom + 3, *H = mom + 6; /* H[3 r + c] = sum x_r y_c */
+        double xx = H[0], xy = H[1], xz = H[2], yx = H[3], yy = H[4], yz = H[5];
+        double zx = H[6], zy = H[7], zz = H[8];
+        double N[4][4] = {
+            {xx + yy + zz, yz - zy, zx - xz, xy - yx},
+            {yz - zy, xx - yy - zz, xy + yx, zx + xz},
+            {zx - xz, xy + yx, -xx + yy - zz, yz + zy},
+            {xy - yx, zx + xz, yz + zy, -xx - yy + zz},
+        };
+        double q[4];
+        top_eigenvector(N, q);
+        double n = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+        double w = q[0] / n, x = q[1] / n, y = q[2] / n, z = q[3] / n;
+        double R[3][3] = {
+            {1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)},
+            {2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)},
+            {2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)},
+        };
+        for (int r = 0; r < 3; r++) {
+            for (int c = 0; c < 3; c++)
+                T[4 * r + c] = R[r][c];
+            T[4 * r + 3] = cb[r] - (R[r][0] * ca[0] + R[r][1] * ca[1] + R[r][2] * ca[2]);
+        }
+        T[12] = T[13] = T[14] = 0.0;
+        T[15] = 1.0;
         double sum = 0.0;
         for (Py_ssize_t i = lo; i < hi; i++) {
-            const double *x = model + 3 * i;
+            const double *m = model + 3 * i;
             for (int r = 0; r < 3; r++) {
                 const double *row = T + 4 * r;
-                double e = x[0] * row[0] + x[1] * row[1] + x[2] * row[2] + row[3] - tri[3 * i + r];
+                double e = m[0] * row[0] + m[1] * row[1] + m[2] * row[2] + row[3] - tri[3 * i + r];
                 sum += e * e;
             }
         }
         result = PyFloat_FromDouble(sqrt(sum / (double)(hi - lo)));
     }
-    release_buffers(b, 3);
+    release_buffers(b, 4);
     return result;
 }
 
 static PyMethodDef methods[] = {
     {"geometry", geometry, METH_VARARGS, "Reflectors in F_ps, pixels, visibility, lines of sight."},
     {"triangulate", triangulate, METH_VARARGS, "Ray midpoints and the rigid fits' moments."},
-    {"residual", residual, METH_VARARGS, "RMS distance of a fitted model to its points [m]."},
+    {"fit", fit, METH_VARARGS, "An object's rigid fit from its moments, and its RMS residual."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -360,7 +360,8 @@ class PhotogrammetrySensor:
 
     def _measure_compiled(self, plant: PlantView, T_pe: Vec, T_se: Vec) -> Measurement:
         """``measure``'s steps with the compiled arithmetic: the same draws of the same random
-        numbers in the same order, the same LAPACK SVD of the rigid fits."""
+        numbers in the same order; the rigid fits by Horn's quaternion method, which gives the
+        rotation of the reference's SVD to rounding (twin/sensing/_measure.c)."""
         assert _compiled is not None
         n_p = len(self._objects["platform"].model)
         n = len(self._stacked)
@@ -391,9 +392,8 @@ class PhotogrammetrySensor:
             if hi - lo < k_min:
                 out.append(ObjectMeasurement(None, vis.copy(), math.nan, _too_few(hi - lo, k_min)))
                 continue
-            mom = self._moments[i]
-            T = _rigid_fit(mom[:3], mom[3:6], mom[6:].reshape(3, 3))
-            rms = _compiled.residual(T[:3].copy(), model, tri, lo, hi)
+            T = np.empty((4, 4))
+            rms = _compiled.fit(self._moments, i, model, tri, lo, hi, T)
             out.append(ObjectMeasurement(T, vis.copy(), rms, ""))
         return Measurement(*out)
 
