@@ -10,6 +10,7 @@ from twin.kinematics.rss import rss_fk, rss_ik
 from twin.model.cell import Cell
 from twin.model.errors import CellConfigError, PlantError, WorkspaceError
 from twin.model.frames import rot_z
+from twin.plant.bullet import pybullet
 from twin.plant.plant import Plant, PlantConfig
 
 
@@ -108,6 +109,20 @@ def test_ray_test_sees_the_mandrel_and_free_space(plant: Plant) -> None:
     assert hits.hit.tolist() == [True, False]
     assert hits.body[0] == "mandrel"
     assert 0.0 < hits.fraction[0] < 1.0 and hits.fraction[1] == 1.0
+
+
+def test_rays_given_as_arrays_are_the_rays_given_as_lists(plant: Plant) -> None:
+    """pybullet takes the ray test's float64 arrays as they are: 400 random segments through the
+    cell (half of them through its centre) give exactly the answers of the same rays as lists."""
+    rng = np.random.default_rng(8)
+    centre = plant.T_pb_ref()[:3, 3]
+    a = centre + rng.normal(0.0, 0.6, (400, 3))
+    b = centre + rng.normal(0.0, 0.6, (400, 3))
+    b[:200] = 2.0 * centre - a[:200] + rng.normal(0.0, 0.02, (200, 3))  # through the centre
+    as_arrays = plant.ray_test(a, b)
+    as_lists = pybullet.rayTestBatch(a.tolist(), b.tolist(), physicsClientId=plant._cid)
+    assert as_arrays._raw == list(as_lists)
+    assert 150 < as_arrays.hit.sum() < 350
 
 
 def test_the_leaders_bodies_stand_where_the_last_closure_put_them_when_read(plant: Plant) -> None:

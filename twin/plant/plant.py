@@ -30,6 +30,7 @@ import weakref
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -131,21 +132,19 @@ class RayHits:
     def __init__(self, raw: list[tuple[Any, ...]], names: dict[int, str]) -> None:
         self._raw = raw
         self._names = names
-        self._ids = [int(r[0]) for r in raw]
-        self.hit: NDArray[np.bool_] = np.array(self._ids, dtype=np.int64) >= 0
+        self._ids = np.fromiter(map(itemgetter(0), raw), np.int64, len(raw))
+        self.hit: NDArray[np.bool_] = self._ids >= 0
         """(N,) True where something lies on the segment."""
 
     @property
     def fraction(self) -> Vec:
         """(N,) hit distance as a fraction of the segment (1 where nothing was hit)."""
-        return np.array(
-            [r[2] if i >= 0 else 1.0 for r, i in zip(self._raw, self._ids, strict=True)], float
-        )
+        return np.array([r[2] if r[0] >= 0 else 1.0 for r in self._raw], float)
 
     @property
     def body(self) -> list[str]:
         """(N,) name of the body hit ('' where nothing)."""
-        return [self._names.get(i, str(i)) if i >= 0 else "" for i in self._ids]
+        return [self._names.get(i, str(i)) if i >= 0 else "" for i in self._ids.tolist()]
 
 
 _ARM_LINKS = ("base", *(f"link{i}" for i in range(1, 7)), "head")
@@ -804,8 +803,12 @@ class Plant:
         res: list[tuple[Any, ...]] = []
         chunk = 16000  # below pybullet's batch limit
         for k in range(0, n, chunk):
+            # pybullet (built with numpy) reads float64 arrays as they are: the same rays as
+            # nested lists give, without making hundreds of Python floats a sample (tested).
             res += pybullet.rayTestBatch(
-                a[k : k + chunk].tolist(), b[k : k + chunk].tolist(), physicsClientId=self._cid
+                np.ascontiguousarray(a[k : k + chunk]),
+                np.ascontiguousarray(b[k : k + chunk]),
+                physicsClientId=self._cid,
             )
         return RayHits(res, self._names)
 

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.model.errors import CellConfigError
-from twin.model.frames import T_from_pose, pose_from_T, wrap_angle
+from twin.model.frames import T_from_pose, wrap_angle, zyx_from_rot
 from twin.model.lapack import inv
 from twin.sensing.kalman_import import kalman_filter_class
 
@@ -154,10 +154,9 @@ class OrientationChart:
 
     def to_chart(self, T: Vec) -> Vec:
         """(4, 4) pose -> chart coordinates (6,) [m, rad]."""
-        M = np.eye(4)
-        M[:3, :3] = self.R_pre @ T[:3, :3] @ self.R_post
-        M[:3, 3] = T[:3, 3]
-        return pose_from_T(M)
+        g, b, a = zyx_from_rot(self.R_pre @ T[:3, :3] @ self.R_post)
+        x, y, z = T[:3, 3].tolist()
+        return np.array([x, y, z, g, b, a])
 
     def from_chart(self, x: Vec) -> Vec:
         """Chart coordinates (6,) -> (4, 4) pose."""
