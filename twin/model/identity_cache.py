@@ -30,7 +30,7 @@ class IdentityCache(Generic[V]):
 
     def get(self, make: Callable[..., V], *objects: Any) -> V:
         """The value made from objects, made now if these objects have none."""
-        key = tuple(map(id, objects))
+        key = (id(objects[0]),) if len(objects) == 1 else tuple(map(id, objects))
         hit = self._values.get(key)
         if hit is not None:
             return hit[1]

@@ -352,7 +352,7 @@ class Plant:
         self.mandrel: int | None = None
         self.mandrel_name = ""
         self._T_pb_pe = np.eye(4)  # set by reset(); only needed here to place a mandrel
-        self._tip_cache: tuple[Vec, Vec] | None = None  # (arm_q, T_pb_se) of the last truth query
+        self._tip_cache: tuple[Vec, Vec] | None = None  # (arm reading, T_pb_se) of the last query
         # Joint readings of the current physics state: one sample asks for them about ten times,
         # pybullet is asked once per state (``_forget_joints`` after every physics step and reset).
         self._arm_read: Vec | None = None
@@ -742,9 +742,12 @@ class Plant:
         1e-7 (single precision); composing the true kinematics here keeps the truth exact.
         ``tip_link_T`` is pybullet's own answer, and the tests hold the two together.
         """
-        q = self.arm_q()
+        if self._arm_read is None:
+            self.arm_q()
+        q = self._arm_read
         cached = self._tip_cache
-        if cached is not None and np.array_equal(cached[0], q):
+        # The same reading (one per physics state, ``_forget_joints``): the same tip.
+        if cached is not None and cached[0] is q:
             return cached[1].copy()
         T = self.cell.T_pb_sb @ arm_fk(self.cell.arm, self.cell.head, q)
         self._tip_cache = (q, T)

@@ -247,8 +247,9 @@ class ClosedLoop:
         sp = self.setpoint(k)
         cmd = self.method.step(obs, sp)
         # Truth, for the record only.
-        tr = self.plant.truth()
-        p_true = pose_from_T(se3_inv(tr.T_pb_ref) @ tr.T_pb_se)
+        plant = self.plant
+        T_pb_pe = plant.T_pb_pe()
+        p_true = pose_from_T(se3_inv(plant.T_pb_ref()) @ plant.T_pb_se())
         drop = obs.dropout
         sample = Sample(
             k,
@@ -259,7 +260,7 @@ class ClosedLoop:
             obs.p_rs.copy() if obs.p_rs is not None else np.full(6, math.nan),
             np.asarray(cmd.p_dp, float).copy(),
             self.plan.p_dp[j].copy(),
-            pose_from_T(tr.T_pb_pe),
+            pose_from_T(T_pb_pe),
             sp.theta_d,
             self.plant.stage_theta(),
             (drop["platform"], drop["head"]),
