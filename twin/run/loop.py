@@ -179,6 +179,8 @@ class ClosedLoop:
             self.plant.close()
             raise
         self.T_ref_se_d = np.array([T_from_pose(p) for p in plan.p_rs_d])
+        # The plan's rows side by side, [p_rs_d (6) | p_dp (6) | theta_d], for the interpolation.
+        self._plan_rows = np.hstack([plan.p_rs_d, plan.p_dp, np.asarray(plan.theta_d)[:, None]])
         j_exp = self.observer.exposure_substep
         # A latency that is not a whole number of samples: expose between the samples.
         self._expose = (
@@ -224,15 +226,12 @@ class ClosedLoop:
 
         def at(kk: float) -> tuple[Vec, Vec, float]:
             x = min(max(kk - self.n_settle, 0.0), n - 1.0)
-            j0 = int(np.floor(x))
+            j0 = math.floor(x)
             j1 = min(j0 + 1, n - 1)
             f = x - j0
-            p = self.plan
-            return (
-                (1 - f) * p.p_rs_d[j0] + f * p.p_rs_d[j1],
-                (1 - f) * p.p_dp[j0] + f * p.p_dp[j1],
-                float((1 - f) * p.theta_d[j0] + f * p.theta_d[j1]),
-            )
+            rows = self._plan_rows
+            row = (1 - f) * rows[j0] + f * rows[j1]  # each entry as on its own: the same numbers
+            return row[:6], row[6:12], float(row[12])
 
         p_rs, p_dp, theta = at(k)
         p_rs_next, _, _ = at(k + 1)
