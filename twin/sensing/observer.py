@@ -13,6 +13,7 @@ relative pose stays right when that calibration is wrong.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -142,6 +143,33 @@ class Observation(NamedTuple):
         }
 
 
+@functools.lru_cache(maxsize=8)
+def _filter_noise(cell: Cell, sensor: SensorConfig) -> dict[str, tuple[OrientationChart, Vec]]:
+    """Per object: its filter's chart and measurement covariance R (6, 6), the configured pixel
+    noise propagated to the chart at the object's home pose (``pose_covariance``).
+
+    Made once per (hashable, frozen) cell and sensor configuration: some hundred rigid fits, which
+    every run of a study on the same nominal cell would otherwise redo. Read-only arrays.
+    """
+    measuring = PhotogrammetrySensor(cell, sensor)
+    T_ps_pb = cell.sensor.T_ps_pb
+    T_home = {
+        "platform": T_ps_pb @ T_from_pose(cell.leader.home_pose),
+        "head": T_ps_pb @ cell.T_pb_sb @ arm_fk(cell.arm, cell.head, cell.arm.home_q),
+    }
+    # Charts anchored at home; the head's is turned so its roll about y_se is the chart's gamma.
+    P = {"platform": np.eye(3), "head": rot_x(-math.pi / 2)}
+    out = {}
+    for obj in ("platform", "head"):
+        chart = OrientationChart(P[obj].T @ T_home[obj][:3, :3].T, P[obj])
+        sigma_floor = 1e-12 * np.eye(6)  # keeps R positive definite when the noise is zero
+        R = measuring.pose_covariance(obj, T_home[obj], chart.to_chart) + sigma_floor
+        for a in (chart.R_pre, chart.R_post, R):
+            a.flags.writeable = False
+        out[obj] = (chart, R)
+    return out
+
+
 class Observer:
     """Sensor, encoders and filters of one cell; ``sample(plant)`` once per control interval.
 
@@ -165,18 +193,10 @@ class Observer:
             raise CellConfigError(f"sensing: dt must be > 0 s, got {cfg.dt}")
         self.sensor = PhotogrammetrySensor(cell, cfg.sensor)
         T_ps_pb = cell.sensor.T_ps_pb
-        T_home = {
-            "platform": T_ps_pb @ T_from_pose(cell.leader.home_pose),
-            "head": T_ps_pb @ cell.T_pb_sb @ arm_fk(cell.arm, cell.head, cell.arm.home_q),
+        self.filters = {
+            obj: PoseFilter(cfg.dt, R, cfg.estimator, chart)
+            for obj, (chart, R) in _filter_noise(cell, cfg.sensor).items()
         }
-        # Charts anchored at home; the head's is turned so its roll about y_se is the chart's gamma.
-        P = {"platform": np.eye(3), "head": rot_x(-math.pi / 2)}
-        self.filters: dict[str, PoseFilter] = {}
-        for obj in ("platform", "head"):
-            chart = OrientationChart(P[obj].T @ T_home[obj][:3, :3].T, P[obj])
-            sigma_floor = 1e-12 * np.eye(6)  # keeps R positive definite when the noise is zero
-            R = self.sensor.pose_covariance(obj, T_home[obj], chart.to_chart) + sigma_floor
-            self.filters[obj] = PoseFilter(cfg.dt, R, cfg.estimator, chart)
         self.stage_filter = StageFilter(cfg.dt, cfg.encoder.variance, cfg.estimator)
         self._rng = np.random.default_rng([cfg.encoder.seed, 31])
         self._T_ps_pb = T_ps_pb
