@@ -195,7 +195,10 @@ class PblfFF:
         theta = obs.theta + float(lead_motion[6])
         p_p, q_c, T_ref_se = self._predicted(obs, q_arm, q_c_enc, theta)
         sp_l = sp.ahead(tm.leader_delay_s) if tm.leader_delay_s > 0 and sp.ahead else sp
-        sp_f = sp.ahead(tm.arm_delay_s) if tm.arm_delay_s > 0 and sp.ahead else sp
+        if tm.arm_delay_s == tm.leader_delay_s:  # the same set-point (the cell's drives)
+            sp_f = sp_l
+        else:
+            sp_f = sp.ahead(tm.arm_delay_s) if tm.arm_delay_s > 0 and sp.ahead else sp
         lead = self.leader.step(sp_l.p_dp, sp_l.theta_d, p_p, q_c_enc, theta, q_measured=q_c)
         D = None
         if p_p is not None:
