@@ -113,6 +113,14 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
         ),
         ('[base]\ntrajectory = "nope.csv"\n', "nope.csv"),
         ("[base\n", "not valid TOML"),
+        # Errors at the end of the file name where the unclosed part began, and the fix.
+        ("seeds = [0\n", "Unclosed array: the file ends inside what opens at line 1, column 9"),
+        (
+            '[base]\nmethods = ["pblf", # [\n  "nonc"\n',
+            "opens at line 2, column 11; close the list with ]",
+        ),
+        ('[base]\nm = [1, "]"\n', "opens at line 2, column 5; close the list with ]"),
+        ('[base]\nx = """abc\n', "opens at line 2, column 5; close the string with its quote"),
         ("[base]\nspeed = true\n", "key base.speed: value true: true/false is not a value"),
         ("[base]\nmethods = []\n", "key base.methods: value []: an empty list; give at least one"),
         ("[base]\nspeed = 1979-05-27\n", "key base.speed: value 1979-05-27: date is not a value"),

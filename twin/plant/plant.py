@@ -745,6 +745,7 @@ class Plant:
         if self._arm_read is None:
             self.arm_q()
         q = self._arm_read
+        assert q is not None  # read just now
         cached = self._tip_cache
         # The same reading (one per physics state, ``_forget_joints``): the same tip.
         if cached is not None and cached[0] is q:

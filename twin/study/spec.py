@@ -299,6 +299,67 @@ def read_text(path: str | Path) -> str:
     return text
 
 
+_TOML_FIXES = {
+    "Unclosed array": "close the list with ]",
+    "Unclosed inline table": "close the inline table with }",
+    "Unterminated string": "close the string with its quote",
+}
+"""A fix for the TOML errors whose cure is plain, by the start of tomllib's message."""
+
+
+def _unclosed(text: str) -> tuple[int, int] | None:
+    """(line, column), 1-based, where the construct open at the end of text began: the last
+    unclosed [ or { of a value, or an unterminated string (comments and strings skipped)."""
+    opened: list[tuple[int, str]] = []
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            while i < n and text[i] != "\n":
+                i += 1
+            continue
+        if c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            start, i = i, i + len(quote)
+            while i < n and not text.startswith(quote, i):
+                if quote == c and text[i] == "\n":
+                    break  # a one-line string ends at its line (tomllib says so, with a line)
+                i += 2 if (c == '"' and text[i] == "\\") else 1
+            if i >= n:
+                opened.append((start, quote))
+                break
+            i += len(quote)
+            continue
+        if c in "[{":
+            opened.append((i, c))
+        elif c in "]}" and opened:
+            opened.pop()
+        i += 1
+    if not opened:
+        return None
+    pos = opened[-1][0]
+    line = text.count("\n", 0, pos) + 1
+    return line, pos - (text.rfind("\n", 0, pos) + 1) + 1
+
+
+def toml_problem(message: str, text: str) -> str:
+    """tomllib's message for text, with a line and column where it gives none (an error at the
+    end of the document: where the unclosed list, table or string began) and the fix where it is
+    plain."""
+    fix = next((f for k, f in _TOML_FIXES.items() if message.startswith(k)), "fix the file there")
+    if "(at end of document)" in message:
+        where = _unclosed(text)
+        if where is not None:
+            what = message.replace(" (at end of document)", "")
+            return (
+                f"{what}: the file ends inside what opens at line {where[0]}, column {where[1]}; "
+                f"{fix}"
+            )
+        lines = text.count("\n") + 1
+        return f"{message.replace('(at end of document)', f'(at the end, line {lines})')}; {fix}"
+    return f"{message}; {fix}"
+
+
 def load_study(path: str | Path) -> StudySpec:
     """Read and check a study file (``StudyError`` for anything wrong with it)."""
     return study_from_text(read_text(path), Path(path))
@@ -311,7 +372,7 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise StudyError(f"{path}: not valid TOML: {e}") from None
+        raise StudyError(f"{path}: not valid TOML: {toml_problem(str(e), text)}") from None
     except RecursionError:
         raise StudyError(f"{path}: nested too deeply to be a study file; fix the file") from None
     except ValueError:  # an integer too long to convert (not a TOMLDecodeError)
