@@ -76,12 +76,17 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--gap-tol", "-1"], "--gap-tol must be in [0, 20] mm, got -1.0"),
         (["--preset", "paper-xyz"], "argument --preset: invalid choice"),
         (["--mandrel", "D_PRISM"], "--mandrel 'D_PRISM' is neither a built-in (d_prism, y_shape,"),
+        (["--mandrel-units", "m"], "--mandrel-units is the length unit of a mandrel file, and the"),
+        (["--methods", "pblf", "--methods=nonc"], "--methods is given twice; give it once"),
+        (["--seed", "1", "--se", "2"], "--seed is given twice; give it once"),
+        (["--mandrel", "none", "--mandrel-units", "mm"], "and no mandrel has no unit to set"),
         (["--out", "/proc/x/y"], "--out /proc/x/y: cannot make the folder"),
     ],
 )
 def test_bad_input_exits_2_with_one_message(tmp_path: Path, args: list[str], message: str) -> None:
     """Bad files and options exit 2 with one 'error:' line on stderr and no traceback."""
-    r = run_app("--headless", "--plan-only", "--out", str(tmp_path), *args)
+    out = [] if "--out" in args else ["--out", str(tmp_path)]
+    r = run_app("--headless", "--plan-only", *out, *args)
     assert_one_error_line(r, message)
 
 

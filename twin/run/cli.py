@@ -107,8 +107,40 @@ FIELD_OPTIONS = {
 """Scenario field -> the option that sets it."""
 
 
+class _Once(argparse.Action):
+    """An option's value, refused when the option comes a second time (argparse would keep the
+    last one without a word)."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        given = parser.given if isinstance(parser, _Parser) else set()
+        if self.dest in given:
+            parser.error(f"{option_string} is given twice; give it once")
+        given.add(self.dest)
+        setattr(namespace, self.dest, values)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: 'error: ...' on stderr and exit 2, no usage dump."""
+    """argparse with one-line errors: 'error: ...' on stderr and exit 2, no usage dump; an
+    option with a value may come once."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.register("action", None, _Once)  # the default action: store, once
+        self.register("action", "store", _Once)
+        self.given: set[str] = set()
+        """The options with a value this parse has met (their dests)."""
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Any = None, namespace: Any = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        self.given = set()
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"error: {message} (see python app.py --help)\n")
@@ -367,6 +399,15 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     )
     if tow:
         sc = replace(sc, tow=replace(sc.tow, **tow))
+    if args.mandrel_units is not None and sc.mandrel in (*BUILTIN_MANDRELS, "", "none"):
+        what = (
+            f"the built-in mandrel {sc.mandrel}" if sc.mandrel in BUILTIN_MANDRELS else "no mandrel"
+        )
+        raise ScenarioError(
+            "mandrel_units",
+            f"--mandrel-units is the length unit of a mandrel file, and {what} has no unit to "
+            "set: leave the option out, or give --mandrel PATH",
+        )
     return replace(sc, timing=_timing(args, sc.timing))
 
 
