@@ -482,7 +482,7 @@ class Plant:
             raise PlantError(
                 f"plant.command: need (6,) arm and (6,) crank velocities, got {a.shape}, {k.shape}"
             )
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(k)) and math.isfinite(thetad)):
+        if not (np.isfinite(a).all() and np.isfinite(k).all() and math.isfinite(thetad)):
             raise PlantError(
                 "plant.command: velocity commands must be finite (a controller emitted NaN/inf)"
             )
