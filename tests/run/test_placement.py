@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 from planner.surface import Surface
 from twin.model.frames import pose_from_T
 from twin.model.tow import TowSpec
+from twin.run import placement as placement_module
 from twin.run.phases import COURSE
 from twin.run.placement import placement, ply_gaps
 
@@ -186,3 +187,42 @@ def test_paper_sim_s_non_c_shows_as_lift_off_not_as_a_small_number() -> None:
     assert p["lift_off_pct"] + p["into_part_pct"] > 90.0
     assert p["within_tolerance_pct"] < 10.0
     assert p["worst"]["quantity"] == "normal_mm" and abs(p["worst"]["value"]) > 20.0
+
+
+def _feet_every_segment(P, j0, P_d, window):  # type: ignore[no-untyped-def]
+    """The feet by measuring every segment of each window (the reference of ``_feet``)."""
+    m = len(P_d)
+    a, d = P_d[:-1], np.diff(P_d, axis=0)
+    dd = np.einsum("ij,ij->i", d, d)
+    foot, seg, frac = np.empty_like(P), np.empty(len(P), int), np.empty(len(P))
+    for i, j in enumerate(j0):
+        lo, hi = max(0, int(j) - window), min(m - 1, int(j) + window)
+        aa, dv, d2 = a[lo:hi], d[lo:hi], dd[lo:hi]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.clip(np.einsum("ij,ij->i", P[i] - aa, dv) / d2, 0.0, 1.0)
+        f[d2 == 0] = 0.0
+        q = aa + f[:, None] * dv
+        r = q - P[i]
+        n = int(np.argmin(np.einsum("ij,ij->i", r, r)))
+        foot[i], seg[i], frac[i] = q[n], lo + n, f[n]
+    return foot, seg, frac
+
+
+def test_the_feet_are_those_of_every_segment_measured() -> None:
+    """Pruning the segments that cannot be nearest leaves the feet, segments and fractions
+    exactly those of measuring every segment of each window: on a helix laid with scatter from
+    0.5 to 50 mm, with repeated (zero-length) samples, and for windows of 2 to 200 samples."""
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 20.0, 700)
+    helix = np.column_stack([0.3 * np.cos(t), 0.3 * np.sin(t), 0.01 * t])
+    for k, scatter in enumerate((5e-4, 2e-3, 1e-2, 5e-2)):
+        P_d = helix.copy()
+        if k % 2:
+            P_d[100:110] = P_d[100]  # the head stood still
+        j0 = np.arange(len(P_d))
+        P = P_d + rng.normal(0.0, scatter, P_d.shape)
+        for window in (2, 37, 200):
+            got = placement_module._feet(P, j0, P_d, window)
+            want = _feet_every_segment(P, j0, P_d, window)
+            for g, w in zip(got, want, strict=True):
+                assert np.array_equal(g, w)

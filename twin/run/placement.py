@@ -110,28 +110,65 @@ def _surface_frames(P_d: Vec, R_d: Vec) -> tuple[Vec, Vec, Vec]:
     return t, b, n
 
 
+def _to_segments(p: Vec, a: Vec, d: Vec, dd: Vec, s: NDArray[np.int_]) -> tuple[Vec, Vec, Vec]:
+    """For points p (K, 3) and segments s (K,) of the polyline (starts a, steps d, squared lengths
+    dd): the squared distances (K,), the nearest points (K, 3) and their fractions along the
+    segments (K,)."""
+    aa, dv, d2 = a[s], d[s], dd[s]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.clip(np.einsum("ij,ij->i", p - aa, dv) / d2, 0.0, 1.0)
+    f[d2 == 0] = 0.0
+    q = aa + f[:, None] * dv
+    r = q - p
+    return np.einsum("ij,ij->i", r, r), q, f
+
+
+_FEET_CHUNK = 64
+"""Laid points whose windows are searched together (arrays of 64 x 2 windows of segments)."""
+
+
 def _feet(P: Vec, j0: NDArray[np.int_], P_d: Vec, window: int) -> tuple[Vec, NDArray[np.int_], Vec]:
     """For each laid point P[i] of course sample j0[i], the nearest point on the desired
-    polyline's segments within ``window`` samples of j0[i]: (foot points, segment index, fraction
-    along the segment)."""
+    polyline's segments within ``window`` samples of j0[i] (the first of equally near ones):
+    (foot points, segment index, fraction along the segment).
+
+    Exactly measured are only the segments that can be as near as the segment of the point's own
+    sample: a segment lies no nearer than the distance to its midpoint less half its length.
+    """
     m = len(P_d)
     if m == 1:
         return np.repeat(P_d, len(P), axis=0), np.zeros(len(P), int), np.zeros(len(P))
     a, d = P_d[:-1], np.diff(P_d, axis=0)
     dd = np.einsum("ij,ij->i", d, d)
+    mid, half = a + 0.5 * d, 0.5 * np.sqrt(dd)
+    j0 = np.asarray(j0, int)
+    lo_all = np.maximum(0, j0 - window)
+    hi_all = np.minimum(m - 1, j0 + window)
+    own = np.minimum(np.maximum(j0, lo_all), hi_all - 1)  # the point's own segment, in its window
+    bound = np.sqrt(_to_segments(P, a, d, dd, own)[0]) + 1e-9  # [m]; the margin covers rounding
+    offsets = np.arange(2 * window)
     foot = np.empty_like(P)
     seg = np.empty(len(P), int)
     frac = np.empty(len(P))
-    for i, j in enumerate(j0):
-        lo, hi = max(0, int(j) - window), min(m - 1, int(j) + window)
-        aa, dv, d2 = a[lo:hi], d[lo:hi], dd[lo:hi]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            f = np.clip(np.einsum("ij,ij->i", P[i] - aa, dv) / d2, 0.0, 1.0)
-        f[d2 == 0] = 0.0
-        q = aa + f[:, None] * dv
-        r = q - P[i]
-        n = int(np.argmin(np.einsum("ij,ij->i", r, r)))
-        foot[i], seg[i], frac[i] = q[n], lo + n, f[n]
+    for c in range(0, len(P), _FEET_CHUNK):
+        sl = slice(c, c + _FEET_CHUNK)
+        lo, p = lo_all[sl], P[sl]
+        idx = lo[:, None] + offsets
+        valid = idx < hi_all[sl, None]
+        idx = np.minimum(idx, m - 2)
+        to_mid = p[:, None, :] - mid[idx]
+        near = np.sqrt(np.einsum("nwj,nwj->nw", to_mid, to_mid)) - half[idx] <= bound[sl, None]
+        cand = valid & near
+        cand[np.arange(len(lo)), own[sl] - lo] = True
+        rows, cols = np.nonzero(cand)
+        d2, q, f = _to_segments(p[rows], a, d, dd, idx[rows, cols])
+        dist = np.full(cand.shape, np.inf)
+        dist[rows, cols] = d2
+        k = np.argmin(dist, axis=1)  # the first nearest, in the window's order
+        at = np.full(cand.shape, -1)
+        at[rows, cols] = np.arange(len(rows))
+        pick = at[np.arange(len(k)), k]
+        foot[sl], seg[sl], frac[sl] = q[pick], lo + k, f[pick]
     return foot, seg, frac
 
 
