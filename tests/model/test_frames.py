@@ -70,7 +70,8 @@ def test_se3_inverse_and_composition(seed: int) -> None:
 
 def test_scalar_transforms_are_the_array_forms() -> None:
     """T_from_pose and se3_inv, written in Python floats, give exactly the numbers of their array
-    forms (se3 of rot_zyx; R^T and -R^T p) over 2,000 random poses."""
+    forms (se3 of rot_zyx; R^T and -R^T p) over 2,000 random poses, and rot_zyx_many those of
+    rot_zyx row by row."""
     rng = np.random.default_rng(3)
     for _ in range(2000):
         pose = rng.normal(0.0, 2.0, 6)
@@ -78,6 +79,8 @@ def test_scalar_transforms_are_the_array_forms() -> None:
         assert np.array_equal(fr.T_from_pose(pose), T)
         R_t = T[:3, :3].T
         assert np.array_equal(fr.se3_inv(T), fr.se3(R_t, -R_t @ T[:3, 3]))
+    angles = rng.normal(0.0, 2.0, (50, 3))
+    assert np.array_equal(fr.rot_zyx_many(angles), np.array([fr.rot_zyx(*a) for a in angles]))
 
 
 @given(st.lists(st.floats(-2, 2), min_size=3, max_size=3), st.floats(-1.5, 1.5))

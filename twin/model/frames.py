@@ -27,6 +27,7 @@ __all__ = [
     "rot_y",
     "rot_z",
     "rot_zyx",
+    "rot_zyx_many",
     "zyx_from_rot",
     "se3",
     "se3_inv",
@@ -74,6 +75,13 @@ def rot_z(a: float) -> Mat:
 def rot_zyx(gamma: float, beta: float, alpha: float) -> Mat:
     """R = Rz(gamma) Ry(beta) Rx(alpha), angles [rad]: (3, 3). Closed form of the product."""
     return np.array(_rot_zyx_rows(gamma, beta, alpha))
+
+
+def rot_zyx_many(angles: ArrayLike) -> Mat:
+    """``rot_zyx`` of each row [gamma, beta, alpha] of angles (N, 3) [rad]: (N, 3, 3), the very
+    numbers of one call per row, in one array."""
+    rows = np.asarray(angles, dtype=float).reshape(-1, 3).tolist()
+    return np.array([_rot_zyx_rows(g, b, a) for g, b, a in rows]).reshape(-1, 3, 3)
 
 
 def _rot_zyx_rows(gamma: float, beta: float, alpha: float) -> list[list[float]]:

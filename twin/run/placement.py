@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from planner.ply import arc_across
 from planner.surface import Surface
-from twin.model.frames import T_from_pose
+from twin.model.frames import rot_zyx_many
 from twin.model.tow import TowSpec
 from twin.run.phases import COURSE
 
@@ -83,7 +83,8 @@ class Placement(NamedTuple):
 
 
 def _rotations(poses: Vec) -> Vec:
-    return np.stack([T_from_pose(p)[:3, :3] for p in poses])
+    """The rotations (N, 3, 3) of poses (N, 6) [m, rad]."""
+    return rot_zyx_many(poses[:, 3:])
 
 
 def _stats(v: Vec) -> dict[str, float]:
