@@ -106,3 +106,30 @@ def test_wrap_angle_range() -> None:
     assert np.all(w >= -np.pi) and np.all(w < np.pi)
     np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
     np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+
+
+def test_the_damped_inverse_damps_exactly_beyond_its_condition_limit() -> None:
+    """Over matrices of condition 1 to 1e8 the damped inverse is damped exactly where the
+    condition number exceeds the limit; undamped it is the inverse (to 1e-12 relative, whichever
+    of its two ways computed it), damped it stays finite and bounded."""
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        cond = 10.0 ** rng.uniform(0.0, 8.0)
+        U = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+        V = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+        s = np.geomspace(1.0, 1.0 / cond, 6) * 10.0 ** rng.uniform(-2, 2)
+        J = (U * s) @ V.T
+        J_inv, damped = fr.damped_inverse(J, 1e4)
+        true_cond = np.linalg.cond(J)
+        if abs(true_cond / 1e4 - 1.0) < 1e-6:
+            continue  # too close to the limit to tell by rounding
+        assert damped == (true_cond > 1e4)
+        if damped:
+            assert np.all(np.isfinite(J_inv)) and np.abs(J_inv).max() <= 1e4 / (2 * s[0]) * 1.0001
+        else:
+            np.testing.assert_allclose(J_inv @ J, np.eye(6), atol=1e-12 * true_cond)
+            ref = np.linalg.inv(J)
+            assert np.abs(J_inv - ref).max() <= 1e-12 * true_cond * np.abs(ref).max()
+    J_sing = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.0])  # exactly singular: the SVD damps it
+    J_inv, damped = fr.damped_inverse(J_sing)
+    assert damped and np.all(np.isfinite(J_inv))

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.model.lapack import svd
+from twin.model.lapack import inv, svd
 
 __all__ = [
     "rot_x",
@@ -317,6 +317,15 @@ def damped_inverse(J: ArrayLike, max_cond: float = 1e4) -> tuple[Mat, bool]:
     the result never holds NaN. Returns (inverse, damped?).
     """
     m = np.asarray(J, dtype=float)
+    # Most samples are far from singular: ||J||_F ||inv(J)||_F bounds the condition number from
+    # above (by at most n times), so a bound within max_cond means no damping, and the LU inverse
+    # is the SVD's to rounding, at a third of the cost. Otherwise the SVD decides.
+    try:
+        J_inv = inv(m)
+    except np.linalg.LinAlgError:
+        J_inv = None
+    if J_inv is not None and math.sqrt(float(np.vdot(m, m) * np.vdot(J_inv, J_inv))) <= max_cond:
+        return J_inv, False
     U, s, Vt = svd(m)
     if s[-1] > 0 and s[0] / s[-1] <= max_cond:
         return (Vt.T / s) @ U.T, False
