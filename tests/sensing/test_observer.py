@@ -72,7 +72,6 @@ def test_observation_carries_no_truth() -> None:
         "p_p",
         "T_ref_se",
         "p_rs",
-        "p_rs_measured",
         "theta_measured",
         "measurement",
         "q_arm",

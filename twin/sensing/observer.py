@@ -115,8 +115,6 @@ class Observation(NamedTuple):
     """(4, 4) filtered relative pose, F_se in F_ref (Eq. 16-18)."""
     p_rs: Vec | None
     """(6,) filtered relative pose vector [m, rad]."""
-    p_rs_measured: Vec | None
-    """(6,) relative pose from this sample's raw measurement and encoder (None on a dropout)."""
     theta_measured: float
     """Raw stage encoder reading [rad]."""
     measurement: Measurement
@@ -125,6 +123,15 @@ class Observation(NamedTuple):
     """(6,) arm joint encoders [rad]."""
     q_cranks: Vec
     """(6,) crank encoders [rad]."""
+
+    @property
+    def p_rs_measured(self) -> Vec | None:
+        """(6,) relative pose from this sample's raw measurement and encoder (None on a dropout);
+        made when asked (no controller uses it)."""
+        T_pe, T_se = self.measurement.platform.T_ps_obj, self.measurement.head.T_ps_obj
+        if T_pe is None or T_se is None:
+            return None
+        return pose_from_T(relative_pose(T_pe, T_se, self.theta_measured))
 
     @property
     def dropout(self) -> dict[str, bool]:
@@ -280,11 +287,6 @@ class Observer:
         T_rel = (
             relative_pose(T_pe, T_se, theta) if (T_pe is not None and T_se is not None) else None
         )
-        p_meas = None
-        if meas.platform.T_ps_obj is not None and meas.head.T_ps_obj is not None:
-            p_meas = pose_from_T(
-                relative_pose(meas.platform.T_ps_obj, meas.head.T_ps_obj, theta_meas)
-            )
         obs = Observation(
             k=self.k,
             T_ps_pe=T_pe,
@@ -294,7 +296,6 @@ class Observer:
             p_p=p_p,
             T_ref_se=T_rel,
             p_rs=pose_from_T(T_rel) if T_rel is not None else None,
-            p_rs_measured=p_meas,
             theta_measured=theta_meas,
             measurement=meas,
             q_arm=q_arm,
