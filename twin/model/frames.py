@@ -314,7 +314,9 @@ def damped_inverse(J: ArrayLike, max_cond: float = 1e4) -> tuple[Mat, bool]:
 
     Damped least squares through the SVD: 1/s_i becomes s_i / (s_i^2 + mu^2) with
     mu = s_max / max_cond, so no singular value is inverted to more than max_cond / (2 s_max) and
-    the result never holds NaN. Returns (inverse, damped?).
+    the result never holds NaN. Where a cheap upper bound of the condition number is already
+    within max_cond the plain LU inverse serves (the same decision, the same inverse to rounding).
+    Returns (inverse, damped?).
     """
     m = np.asarray(J, dtype=float)
     # Most samples are far from singular: ||J||_F ||inv(J)||_F bounds the condition number from

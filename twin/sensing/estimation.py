@@ -10,8 +10,9 @@ Each measured object gets a 12-state constant-velocity filter (``filterpy.kalman
 observing the 6-DOF measured pose. Angle innovations are wrapped to [-pi, pi) (the state's angles
 stay continuous through +-pi). A dropout runs the prediction only.
 
-**Steady state.** The model is time-invariant, so the gain K converges: within about 40 samples it
-changes by no more than the last bit of its largest entry. Once an update leaves it unchanged to
+**Steady state.** The model is time-invariant, so the gain K converges: after some 50 to 90
+samples a pose filter's changes by no more than the last bits of its largest entry (the stage
+filter's, with its small encoder noise, after some 300). Once an update leaves it unchanged to
 ``STEADY_TOLERANCE`` (relative), the filter goes on with filterpy's steady-state recursion
 (``predict_steadystate`` / ``update_steadystate``: the state only, with that gain), which costs a
 third as much; a dropout leaves it (its prediction grows P again) and the full recursion runs until
