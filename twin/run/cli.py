@@ -399,6 +399,12 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     )
     if tow:
         sc = replace(sc, tow=replace(sc.tow, **tow))
+    return replace(sc, timing=_timing(args, sc.timing))
+
+
+def _refuse_units_without_file(args: argparse.Namespace, sc: Scenario) -> None:
+    """A headless run's --mandrel-units without a mandrel file to apply it to (a study's grid may
+    mix built-in and file mandrels under one unit, so the study's points are not refused)."""
     if args.mandrel_units is not None and sc.mandrel in (*BUILTIN_MANDRELS, "", "none"):
         what = (
             f"the built-in mandrel {sc.mandrel}" if sc.mandrel in BUILTIN_MANDRELS else "no mandrel"
@@ -408,7 +414,6 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             f"--mandrel-units is the length unit of a mandrel file, and {what} has no unit to "
             "set: leave the option out, or give --mandrel PATH",
         )
-    return replace(sc, timing=_timing(args, sc.timing))
 
 
 def _whole_ms(name: str, value: float) -> int:
@@ -630,6 +635,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.out:
             raise ScenarioError("out", "--headless needs --out DIR (the folder for the report)")
         sc = scenario_from_args(args)
+        _refuse_units_without_file(args, sc)
         out = _out_folder(args.out)
         return _plan_only(sc, out) if args.plan_only else _run(sc, out)
     except ScenarioError as e:
