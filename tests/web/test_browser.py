@@ -159,7 +159,7 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
 
 def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any]) -> None:
     """Compare at full speed runs every method side by side (on the course's first 5 s) and ends
-    with their results table."""
+    with their results table; meanwhile the single-method plots name the method they show."""
     url, browser = twin
     page = _page(browser, url)
     _reset(page)
@@ -173,7 +173,16 @@ def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any
     for m in METHODS.values():
         page.get_by_text(f"{m.label} MAE", exact=True).first.wait_for(timeout=10_000)
     page.get_by_text("Reduction against Non-C", exact=False).first.wait_for(timeout=10_000)
+    # The single-method plots say whose they are (Shown in Compare: PBLF), and stop saying it
+    # once a single method is chosen again.
+    whose = page.get_by_text("relative position error [mm], PBLF", exact=True).first
+    whose.wait_for(state="attached", timeout=10_000)
     page.screenshot(path=str(SCREENSHOTS / "compare_results.png"), full_page=True)
+    _choose(page, "Compare all methods", "PBLF")
+    page.get_by_text("relative position error [mm]", exact=True).first.wait_for(
+        state="attached", timeout=20_000
+    )
+    whose.wait_for(state="detached", timeout=20_000)
     page.close()
 
 

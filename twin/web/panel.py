@@ -472,6 +472,12 @@ class Panel:
                 (self.plot_cmp, None),
             ]
             """The live plots and their fixed y ranges (None: fitted to the data)."""
+            self._plot_titles = [
+                (plot, plot.title or "")
+                for plot in (self.plot_pos, self.plot_drop, self.plot_ang, self.plot_leader)
+            ]
+            """The single-method plots and their titles (Compare appends the shown method)."""
+            self._plots_whose = ""
             self.plot_place = gui.add_uplot(
                 tuple(np.zeros(1) for _ in range(4)),
                 (
@@ -1677,6 +1683,7 @@ class Panel:
         """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""
         a = snap.plots
         n_plotted = 0 if a is None else len(a.t)
+        self._name_shown_method(snap.method == COMPARE and a is not None, a.method if a else "")
         self.status.content = (
             f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
@@ -1786,6 +1793,16 @@ class Panel:
                 *self.plot_place.series[2:],
             )
         self._show_data(self.plot_place, (pp.arc_mm, v, band, -band), None)
+
+    def _name_shown_method(self, comparing: bool, method: str) -> None:
+        """In Compare the single-method plots say whose they are (``Shown in Compare``); the
+        titles change only when that does (a new title makes the page build the plot anew)."""
+        whose = f", {LABELS[method]}" if comparing and method in LABELS else ""
+        if whose == self._plots_whose:
+            return
+        self._plots_whose = whose
+        for plot, title in self._plot_titles:
+            plot.title = title + whose
 
     def _show_tow(self, sc: Scenario) -> None:
         """Put the scenario's tow and ply back into their fields."""

@@ -820,4 +820,5 @@ class Session:
                     np.array([x.p_rs_d for x in ss]), np.array([x.p_rs_true for x in ss])
                 )
                 norms[m] = np.linalg.norm(em[:, :3], axis=1)
-        return PlotData(t, e, el, np.array([x.dropout for x in s], dtype=bool), norms)
+        dropout = np.array([x.dropout for x in s], dtype=bool)
+        return PlotData(t, e, el, dropout, norms, self.shown)

@@ -127,6 +127,8 @@ class PlotData(NamedTuple):
     """(K, 2) platform and head measurement lost."""
     norm_mm: dict[str, Vec]
     """Method key -> (K,) relative position error norm [mm] (every method in Compare)."""
+    method: str
+    """The shown method's key (whose errors and dropouts these are)."""
 
 
 class PanelSnapshot(NamedTuple):
