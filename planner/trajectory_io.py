@@ -137,6 +137,13 @@ def parse_csv(text: str, name: str = "trajectory.csv") -> RelativeTrajectory:
             f"{name}, line {header_line}: missing column(s) {', '.join(missing)}; the header needs t_s, "
             "x, y, z (_mm or _m) and gamma, beta, alpha (_deg or _rad)"
         )
+    for axes, kind in ((_AXES_L, "position"), (_AXES_A, "angle")):
+        if len({scale[a] for a in axes}) > 1:  # one column in the wrong unit makes the course jump
+            named = ", ".join(cols[index[a]] for a in axes)
+            raise TrajectoryError(
+                f"{name}, line {header_line}: the {kind} columns mix units ({named}); give all "
+                "three in one unit"
+            )
     order = ["t", *_AXES_L, *_AXES_A]
     rows: list[list[float]] = []
     line_of: list[int] = []

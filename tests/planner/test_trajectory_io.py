@@ -92,6 +92,14 @@ def test_columns_may_come_in_any_order() -> None:
             r"unknown length unit 'in'",
         ),
         (
+            _csv("0,1,2,3,0,0,0", header="t_s,x_mm,y_m,z_mm,gamma_deg,beta_deg,alpha_deg"),
+            r"line 2: the position columns mix units \(x_mm, y_m, z_mm\); give all three in one",
+        ),
+        (
+            _csv("0,1,2,3,0,0,0", header="t_s,x_mm,y_mm,z_mm,gamma_deg,beta_rad,alpha_deg"),
+            r"the angle columns mix units \(gamma_deg, beta_rad, alpha_deg\)",
+        ),
+        (
             _csv("0,1,2,3,0,0,0", "1,2,abc,3,0,0,0"),
             r"line 4, column 3 \(y_mm\): 'abc' is not a number",
         ),
