@@ -72,7 +72,9 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
     _choose(page, "Speed", "as fast as possible")
     _wait_status(page, "ready")
     page.get_by_role("button", name="Run", exact=True).click()
-    _wait_status(page, r"running: course 2 of 3", timeout=120_000)
+    # A course lasts well under a second as fast as possible: the page may show the next one (or
+    # the end) before the browser has drawn the status of the second.
+    _wait_status(page, r"(running: course [23] of 3|finished: 3 courses)", timeout=120_000)
     _wait_status(page, r"finished: 3 courses.*, the last to t = ", timeout=180_000)
     text = page.inner_text("body")
     assert "The tow as laid" in text and "The ply" in text
