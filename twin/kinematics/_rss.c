@@ -36,6 +36,14 @@
 #include "../_buffers.h"
 #include "_small.h"
 
+/* Crank tip i [m] in F_pb at crank angle q [rad]: C_i = B_i + crank (cos q u_i + sin q e_z). */
+static void crank_tip(const double *G, int i, double q, double tip[3]) {
+    const double *B = G + 3 * i, *U = G + 18 + 3 * i, crank = G[54];
+    double c = cos(q), s = sin(q);
+    for (int r = 0; r < 3; r++)
+        tip[r] = B[r] + crank * (c * U[r] + s * (r == 2 ? 1.0 : 0.0));
+}
+
 /* R := Rodrigues(w) @ R. */
 static void turn(const double w[3], double R[3][3]) {
     double W[3][3], out[3][3];
@@ -66,13 +74,10 @@ static PyObject *fk(PyObject *self, PyObject *args) {
     {
         const double *G = b[0].buf, *q = b[1].buf, *g = b[2].buf;
         double *out = b[3].buf;
-        const double *B = G, *U = G + 18, *D = G + 36, crank = G[54], rod = G[55];
+        const double *D = G + 36, rod = G[55];
         double C[6][3], R[3][3], t[3];
-        for (int i = 0; i < 6; i++) {
-            double c = cos(q[i]), s = sin(q[i]);
-            for (int r = 0; r < 3; r++)
-                C[i][r] = B[3 * i + r] + crank * (c * U[3 * i + r] + s * (r == 2 ? 1.0 : 0.0));
-        }
+        for (int i = 0; i < 6; i++)
+            crank_tip(G, i, q[i], C[i]);
         for (int r = 0; r < 3; r++) {
             for (int c = 0; c < 3; c++)
                 R[r][c] = g[4 * r + c];
@@ -261,12 +266,12 @@ static PyObject *rods(PyObject *self, PyObject *args) {
     {
         const double *G = b[0].buf, *q = b[1].buf, *T = b[2].buf;
         double *out = b[3].buf;
-        const double *B = G, *U = G + 18, *D = G + 36, crank = G[54];
+        const double *D = G + 36;
         for (int i = 0; i < 6; i++) {
             const double *di = D + 3 * i;
-            double c = cos(q[i]), s = sin(q[i]), tip[3], z[3], x[3], y[3];
+            double tip[3], z[3], x[3], y[3];
+            crank_tip(G, i, q[i], tip);
             for (int r = 0; r < 3; r++) {
-                tip[r] = B[3 * i + r] + crank * (c * U[3 * i + r] + s * (r == 2 ? 1.0 : 0.0));
                 double top = (di[0] * T[4 * r] + di[1] * T[4 * r + 1] + di[2] * T[4 * r + 2]) +
                              T[4 * r + 3];
                 z[r] = top - tip[r];
