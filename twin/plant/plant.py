@@ -527,8 +527,7 @@ class Plant:
             self._in_transit.append((self._substep + round(d.transport_ms * 1e-3 / h), v_cmd))
             compiled = _drives is not None and _use_compiled
             if compiled:
-                gain, cap = self._drive_gain_cap(h)
-                self._v_drive = self._v_drive.copy()  # stepped in place below
+                gain, cap = self._drive_gain_cap(h)  # the drives' own array is stepped in place
             for j in range(n_sub):
                 while self._in_transit and self._in_transit[0][0] <= self._substep:
                     self._v_target = self._in_transit.popleft()[1]
