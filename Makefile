@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c twin/kinematics/_serial.c twin/plant/_drives.c twin/kinematics/_small.h twin/_buffers.h
+$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c twin/kinematics/_serial.c twin/plant/_drives.c planner/_surface.c twin/kinematics/_small.h twin/_buffers.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
@@ -36,4 +36,4 @@ assets: $(STAMP)
 	$(PY) assets/generate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss.*.so twin/kinematics/_serial.*.so twin/plant/_drives.*.so
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss.*.so twin/kinematics/_serial.*.so twin/plant/_drives.*.so planner/_surface.*.so

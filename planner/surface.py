@@ -16,7 +16,7 @@ make every face a candidate.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,10 +24,15 @@ from numpy.typing import ArrayLike, NDArray
 from twin.model.errors import MeshError
 from twin.model.identity_cache import IdentityCache
 
+try:  # the compiled search of ``Surface.closest`` (setup.py builds it where a C compiler is)
+    import planner._surface as _compiled
+except ImportError:  # pragma: no cover - built without it: the numpy reference runs
+    _compiled = None  # type: ignore[assignment]
+
 if TYPE_CHECKING:
     from planner.triangles import Triangles
 
-__all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
+__all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of", "SURFACE_KERNEL"]
 
 Vec = NDArray[np.float64]
 MAX_EDGE_M = 0.03
@@ -36,6 +41,17 @@ _FIRST_GUESS = 4
 """Faces of the nearest centroids whose distance bounds a query's search radius."""
 _CHUNK = 200_000
 """Point-triangle pairs evaluated per numpy batch (bounds the memory of one batch)."""
+_TIE_M = 1e-12
+"""Faces whose distance is within this of the least [m] are tied: together they decide the side."""
+_CELL_OF_FACE = 1 / 3
+"""The compiled search's cell size over the median face's bounding box [-] (measured on the
+built-in mandrels: a third lists each face in about four cells and visits the fewest)."""
+_CELLS_PER_FACE = 8
+"""The compiled search's grid has at most this many cells per face (its memory)."""
+SURFACE_KERNEL = "compiled" if _compiled is not None else "numpy"
+"""Which search ``Surface.closest`` runs: the compiled grid search (planner/_surface.c) or, where
+it was not built, the numpy reference of this file. The two give the same distances, faces and
+points to rounding (tests/planner/test_surface.py)."""
 
 
 class Closest(NamedTuple):
@@ -124,6 +140,54 @@ def _split_long_edges(tri: Vec, max_edge: float) -> Vec:
     return np.concatenate(done)
 
 
+class _Grid(NamedTuple):
+    """The compiled search's cells: a uniform grid listing each face in every cell its bounding
+    box touches (planner/_surface.c)."""
+
+    origin_h: Vec
+    """(4,) the grid's lower corner [m] and its cell size [m]."""
+    dims: NDArray[np.int64]
+    """(3,) cells per axis."""
+    start: NDArray[np.int64]
+    """(cells + 1,) where each cell's faces begin in ``faces`` (cells in C order of x, y, z)."""
+    faces: NDArray[np.int64]
+    """The faces of each cell in turn, in increasing order within a cell."""
+
+    @staticmethod
+    def of(lo: Vec, hi: Vec) -> _Grid:
+        """The grid of faces with bounding boxes lo, hi (F, 3) [m]: cells a third of the median
+        face's box, coarsened until there are at most _CELLS_PER_FACE cells per face."""
+        origin = lo.min(axis=0)
+        span = hi.max(axis=0) - origin
+        h = float(np.median((hi - lo).max(axis=1))) * _CELL_OF_FACE
+        if not h > 0.0:
+            h = float(span.max()) / 16.0 if span.max() > 0 else 1.0
+        while True:
+            dims = np.floor(span / h).astype(np.int64) + 1
+            if int(np.prod(dims)) <= _CELLS_PER_FACE * len(lo) + 64:
+                break
+            h *= 1.25
+        c_lo = np.clip(np.floor((lo - origin) / h).astype(np.int64), 0, dims - 1)
+        c_hi = np.clip(np.floor((hi - origin) / h).astype(np.int64), 0, dims - 1)
+        size = c_hi - c_lo + 1
+        count = np.prod(size, axis=1)
+        face = np.repeat(np.arange(len(lo)), count)
+        # Each face's cells in turn: its k-th cell is k's digits in the bases of its box's size.
+        k = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
+        sz = size[face]
+        z = k % sz[:, 2]
+        y = (k // sz[:, 2]) % sz[:, 1]
+        x = k // (sz[:, 2] * sz[:, 1])
+        c = c_lo[face]
+        cell = ((c[:, 0] + x) * dims[1] + (c[:, 1] + y)) * dims[2] + (c[:, 2] + z)
+        order = np.argsort(cell, kind="stable")  # faces stay in increasing order within a cell
+        start = np.zeros(int(np.prod(dims)) + 1, np.int64)
+        np.cumsum(np.bincount(cell, minlength=len(start) - 1), out=start[1:])
+        return _Grid(
+            np.append(origin, h).astype(float), dims, start, np.ascontiguousarray(face[order])
+        )
+
+
 class Surface:
     """A mandrel's surface in F_ref [m], ready for closest-point queries."""
 
@@ -142,29 +206,58 @@ class Surface:
         n[keep] /= norm[keep, None]
         self.face_normals = n
         """(F, 3) outward unit normals (trimesh's winding), zero for degenerate faces."""
-        centroid = tri.mean(axis=1)
-        self._reach = float(np.max(np.linalg.norm(tri - centroid[:, None, :], axis=2)))
+        self._centroid = tri.mean(axis=1)
+        self._reach = float(np.max(np.linalg.norm(tri - self._centroid[:, None, :], axis=2)))
         self._lo, self._hi = tri.min(axis=1), tri.max(axis=1)
         """(F, 3) each face's axis-aligned bounding box [m]."""
-        # scipy.spatial is imported here, not with the module: it costs a third of a second, and a
-        # headless run builds its first Surface only after the loop.
-        from scipy.spatial import cKDTree
-
-        self._centroids = cKDTree(centroid)
+        self._tree: Any = None  # the reference's k-d tree of the centroids, made when first asked
+        self._grid: _Grid | None = None
+        if _compiled is not None:
+            self._tri = np.ascontiguousarray(tri.reshape(-1, 9))
+            self._box = np.ascontiguousarray(np.hstack([self._lo, self._hi]))
+            self._grid = _Grid.of(self._lo, self._hi)
 
     def closest(self, points: ArrayLike) -> Closest:
-        """The nearest surface point to each of the (N, 3) points [m], with its signed distance."""
+        """The nearest surface point to each of the (N, 3) points [m], with its signed distance.
+
+        Of faces at exactly the same least distance the one of least index is taken."""
         p = np.asarray(points, float).reshape(-1, 3)
+        if not np.isfinite(p).all():
+            raise MeshError("surface: a query point is not finite (NaN or inf)")
+        if self._grid is None or len(p) == 0:
+            return self.closest_reference(p)
+        g = self._grid
+        q = np.empty((len(p), 3))
+        d = np.empty(len(p))
+        face = np.empty(len(p), np.int64)
+        stamp = np.full(len(self._box), -1, np.int64)
+        _compiled.closest(
+            np.ascontiguousarray(p), len(p), len(self._box), self._tri, self._box,
+            self.face_normals, g.origin_h, g.dims, g.start, len(g.start) - 1, g.faces,
+            len(g.faces), _TIE_M, stamp, q, d, face,
+        )  # fmt: skip
+        return Closest(q, d, self.face_normals[face], face)
+
+    def closest_reference(self, points: ArrayLike) -> Closest:
+        """``closest`` in numpy, the reference of the compiled search (and where it was not
+        built): the candidates are bounded with a k-d tree of the faces' centroids."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        if self._tree is None:
+            # scipy.spatial is imported here, not with the module: it costs a third of a second
+            # of a headless run, which the compiled search spares.
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self._centroid)
         # An upper bound on each point's distance: its distance to the faces of the nearest few
         # centroids. Any face nearer than that has its centroid within the bound + the reach.
         k = min(_FIRST_GUESS, len(self._a))
-        _, near = self._centroids.query(p, k=k)
+        _, near = self._tree.query(p, k=k)
         near = np.asarray(near, int).reshape(len(p), k)
         o = np.repeat(np.arange(len(p)), k)
         fc = near.reshape(-1)
         q0 = closest_on_triangles(p[o], self._a[fc], self._b[fc], self._c[fc])
         bound = np.linalg.norm(q0 - p[o], axis=1).reshape(len(p), k).min(axis=1)
-        cand = self._centroids.query_ball_point(p, bound + self._reach + 1e-12)
+        cand = self._tree.query_ball_point(p, bound + self._reach + _TIE_M)
         sizes = np.fromiter((len(c) for c in cand), int, len(cand))
         owner = np.repeat(np.arange(len(p)), sizes)
         faces = (
@@ -174,7 +267,7 @@ class Surface:
         # cannot hold a nearer point (nor one that ties with the nearest).
         po = p[owner]
         out = np.maximum(self._lo[faces] - po, 0.0) + np.maximum(po - self._hi[faces], 0.0)
-        keep = np.einsum("ij,ij->i", out, out) <= (bound[owner] + 1e-12) ** 2
+        keep = np.einsum("ij,ij->i", out, out) <= (bound[owner] + _TIE_M) ** 2
         owner, faces = owner[keep], faces[keep]
         d = np.empty(len(faces))
         side = np.empty(len(faces))
@@ -186,8 +279,9 @@ class Surface:
             diff = p[o] - q[sl]
             d[sl] = np.linalg.norm(diff, axis=1)
             side[sl] = np.einsum("ij,ij->i", diff, self.face_normals[fc])
-        # The nearest candidate per point (candidates of one point are contiguous).
-        order = np.lexsort((d, owner))
+        # The nearest candidate per point (candidates of one point are contiguous), the least
+        # face index among exact ties.
+        order = np.lexsort((faces, d, owner))
         first = np.ones(len(order), bool)
         first[1:] = owner[order][1:] != owner[order][:-1]
         pick = order[first]
@@ -196,7 +290,7 @@ class Surface:
         best_f = faces[pick]
         # Inside or outside: on a corner or an edge several faces share the nearest point, and one
         # face's side can be wrong where the surface folds; the sum over the faces that tie says.
-        tied = d <= best_d[owner] + 1e-12
+        tied = d <= best_d[owner] + _TIE_M
         sides = np.bincount(owner[tied], weights=side[tied], minlength=len(p))
         sign = np.where(sides < 0, -1.0, 1.0)
         n = self.face_normals[best_f]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner.surface import Surface, closest_on_triangles, surface_of
+from planner.surface import SURFACE_KERNEL, Surface, closest_on_triangles, surface_of
 from twin.model.errors import MeshError
 
 
@@ -27,10 +27,14 @@ def _brute(mesh: trimesh.Trimesh, p: np.ndarray) -> np.ndarray:
         trimesh.creation.icosphere(subdivisions=2, radius=0.08),
     ],
 )
-def test_distances_equal_a_brute_force_search_over_every_face(mesh: trimesh.Trimesh) -> None:
-    """For 200 random points the distance is the smallest over all faces, to 1e-12 m."""
+@pytest.mark.parametrize("search", ["closest", "closest_reference"])
+def test_distances_equal_a_brute_force_search_over_every_face(
+    mesh: trimesh.Trimesh, search: str
+) -> None:
+    """For 200 random points the distance is the smallest over all faces, to 1e-12 m, by the
+    search that runs and by its numpy reference."""
     p = np.random.default_rng(1).uniform(-0.2, 0.2, (200, 3))
-    got = Surface(mesh).closest(p)
+    got = getattr(Surface(mesh), search)(p)
     np.testing.assert_allclose(np.abs(got.distance), _brute(mesh, p), atol=1e-12)
     np.testing.assert_allclose(
         np.linalg.norm(got.points - p, axis=1), np.abs(got.distance), atol=1e-12
@@ -73,3 +77,47 @@ def test_points_just_off_a_built_in_mandrel_match_the_brute_force_search() -> No
     p = on + off
     got = Surface(mesh).closest(p)
     np.testing.assert_allclose(np.abs(got.distance), _brute(mesh, p), atol=1e-12)
+
+
+def test_a_query_point_that_is_not_finite_is_refused() -> None:
+    """A NaN or infinite query point raises MeshError naming it, instead of a meaningless answer."""
+    s = Surface(trimesh.creation.box())
+    with pytest.raises(MeshError, match="not finite"):
+        s.closest(np.array([[0.0, np.nan, 0.0]]))
+
+
+@pytest.mark.skipif(SURFACE_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.parametrize("name", ["d_prism", "y_shape"])
+def test_the_compiled_search_gives_the_references_answers(name: str) -> None:
+    """On a built-in mandrel, for points within 5 mm and within 5 cm of its surface, points out of
+    the grid's box, its vertices and an empty query, the compiled grid search gives the numpy
+    reference's distances (to 1e-14 m), points (to 1e-12 m) and faces (or a face as near, to
+    1e-14 m, where two tie to rounding)."""
+    from planner.mandrels import as_trimesh, builtin_mandrel
+    from twin.model.cell import nominal_cell
+
+    mesh = as_trimesh(builtin_mandrel(name, nominal_cell()).mesh)
+    s = Surface(mesh)
+    rng = np.random.default_rng(4)
+    on, face = trimesh.sample.sample_surface(mesh, 300, seed=5)
+    normal = mesh.face_normals[face]
+    lo, hi = mesh.bounds
+    p = np.concatenate(
+        [
+            on + rng.uniform(-5e-3, 5e-3, (300, 1)) * normal,
+            on + rng.uniform(-5e-2, 5e-2, (300, 1)) * normal,
+            rng.uniform(lo - 0.3, hi + 0.3, (100, 3)),  # many beyond the grid
+            mesh.vertices[:100],
+        ]
+    )
+    got, ref = s.closest(p), s.closest_reference(p)
+    np.testing.assert_allclose(got.distance, ref.distance, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(got.points, ref.points, rtol=0, atol=1e-12)
+    other = got.face != ref.face
+    f = got.face[other]
+    q = closest_on_triangles(p[other], s._a[f], s._b[f], s._c[f])
+    np.testing.assert_allclose(
+        np.linalg.norm(q - p[other], axis=1), np.abs(ref.distance[other]), rtol=0, atol=1e-14
+    )
+    np.testing.assert_array_equal(got.normal, s.face_normals[got.face])
+    assert len(s.closest(np.zeros((0, 3))).distance) == 0

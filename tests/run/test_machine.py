@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.surface import SURFACE_KERNEL
 from twin.kinematics.rss import RSS_KERNEL
 from twin.kinematics.serial import SERIAL_KERNEL
 from twin.run.machine import blas_core, computed_on
@@ -26,7 +27,7 @@ def test_the_line_names_the_cpu_the_kernel_and_the_versions() -> None:
     assert "numpy SIMD " in line
     assert (
         f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS kinematics {RSS_KERNEL}; "
-        f"arm kinematics {SERIAL_KERNEL};" in line
+        f"arm kinematics {SERIAL_KERNEL}; surface search {SURFACE_KERNEL};" in line
     )
     assert f"numpy {np.__version__}" in line and "pybullet " in line and "afp-twin " in line
 

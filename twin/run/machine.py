@@ -7,8 +7,9 @@ another order: forcing the Sandybridge kernel instead of the Haswell one on the 
 moved a 3 s PBLF run's course RMSEs by 2e-13 to 2e-11 (relative). numpy's SIMD level and the
 library versions can play the same part (turning numpy's AVX2 loops off changed nothing in that
 run; other versions were not tried). The sensor's arithmetic and the two robots' kinematics are
-more: compiled where setup.py could build them, numpy's and Python's elsewhere (``SENSOR_KERNEL``,
-``RSS_KERNEL``, ``SERIAL_KERNEL``; each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
+more, and so is the placement's surface search: compiled where setup.py could build them, numpy's
+and Python's elsewhere (``SENSOR_KERNEL``, ``RSS_KERNEL``, ``SERIAL_KERNEL``, ``SURFACE_KERNEL``;
+each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
 with each run so study.json can say where its numbers came from. (The compiled drive step,
 ``DRIVES_KERNEL``, gives its reference's numbers bit for bit, so the line leaves it out.)
 """
@@ -90,7 +91,8 @@ def _versions() -> str:
 def computed_on() -> str:
     """One line naming this process's machine and numeric libraries, e.g. 'x86_64 AMD EPYC;
     OpenBLAS Haswell; numpy SIMD X86_V3; sensor arithmetic compiled; 6-RSS kinematics compiled; arm
-    kinematics compiled; Python 3.11.7, afp-twin 0.1.0, numpy 2.4.6, ...'."""
+    kinematics compiled; surface search compiled; Python 3.11.7, afp-twin 0.1.0, ...'."""
+    from planner.surface import SURFACE_KERNEL
     from twin.kinematics.rss import RSS_KERNEL
     from twin.kinematics.serial import SERIAL_KERNEL
     from twin.sensing.sensor import SENSOR_KERNEL
@@ -98,7 +100,7 @@ def computed_on() -> str:
     return (
         f"{platform.machine()} {_cpu_model()}; OpenBLAS {blas_core()}; numpy SIMD {_simd()}; "
         f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS kinematics {RSS_KERNEL}; "
-        f"arm kinematics {SERIAL_KERNEL}; "
+        f"arm kinematics {SERIAL_KERNEL}; surface search {SURFACE_KERNEL}; "
         f"Python {platform.python_version()}, {_versions()}"
     )
 
