@@ -3,8 +3,10 @@
 Drawing needs matplotlib, whose import (about 0.6 s) and drawing (about 0.65 s) were a sixth of a
 single headless run's wall time on the 2-core test machine. While one method runs on one core,
 the other is idle: ``ErrorPlotter`` starts a helper process at the start of the run that imports
-matplotlib there, and at the end hands it the curves (plain arrays, computed here) to draw while
-this process writes the CSVs and the summary. With no core to spare (several methods in parallel
+matplotlib there, builds the figure and draws it once with stand-in curves, and at the end hands
+it the curves (plain arrays, computed here) to draw while this process writes the CSVs and the
+summary. The warmed figure draws them in about half the time of a new one (0.23 against 0.48 s
+here), byte for byte the same file. With no core to spare (several methods in parallel
 processes, or one core), the plot is drawn in this process, as it always was.
 
 The helper ignores Ctrl-C (it is started with SIGINT ignored, ``child_signals``): the run's own
@@ -81,58 +83,85 @@ def error_curves(results: dict[str, MethodRun]) -> ErrorCurves:
 
 def draw_errors(path: Path, curves: ErrorCurves) -> None:
     """Write errors.png: relative position and orientation error norms, and the leader's."""
-    import matplotlib  # here, not at the top: matplotlib costs half a second to import
+    _ErrorFigure().draw(path, curves)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    for m, t in curves.t.items():
-        style = {"label": curves.labels[m], "color": curves.colors[m], "lw": 1}
-        axes[0].semilogy(t, curves.position_mm[m], **style)
-        axes[1].semilogy(t, curves.orientation_deg[m], **style)
-        axes[2].plot(t, curves.leader_mm[m], **style)
-    for ax in axes:
-        if curves.course_s is not None:
-            ax.axvspan(*curves.course_s, color="0.93", zorder=0)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("relative position error |e| [mm]")
-    axes[1].set_ylabel("relative orientation error |e| [deg]")
-    axes[2].set_ylabel("leader position error |e| [mm]")
-    axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
-    axes[0].legend(loc="upper right", ncol=4)
-    # Fixed margins for this fixed figure: tight_layout would measure every label again (a third
-    # of the plot's time) to arrive at about the same.
-    fig.subplots_adjust(left=0.085, right=0.985, top=0.985, bottom=0.06, hspace=0.08)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+class _ErrorFigure:
+    """errors.png's figure: the axes, labels and grids first, the curves when they come.
+
+    Built ahead and drawn once with stand-in curves (``warm``), a figure draws its real curves in
+    about half the time of a new one: matplotlib makes its ticks, their labels and the text
+    layout at the first draw and reuses them after. The picture is the same, pixel for pixel
+    (tests/run/test_error_plot.py)."""
+
+    def __init__(self) -> None:
+        import matplotlib  # here, not at the top: matplotlib costs half a second to import
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        self._plt = plt
+        self.fig, self.axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+        for ax in self.axes:
+            ax.grid(True, which="both", alpha=0.3)
+        self.axes[0].set_yscale("log")
+        self.axes[1].set_yscale("log")
+        self.axes[0].set_ylabel("relative position error |e| [mm]")
+        self.axes[1].set_ylabel("relative orientation error |e| [deg]")
+        self.axes[2].set_ylabel("leader position error |e| [mm]")
+        self.axes[2].set_xlabel("time [s] (shaded: course; before: settle; after: hold)")
+        # Fixed margins for this fixed figure: tight_layout would measure every label again (a
+        # third of the plot's time) to arrive at about the same.
+        self.fig.subplots_adjust(left=0.085, right=0.985, top=0.985, bottom=0.06, hspace=0.08)
+
+    def warm(self) -> None:
+        """Draw the figure once with stand-in curves (a run's usual ranges), then take them out."""
+        import io
+
+        t = np.linspace(0.0, 30.0, 50)
+        log = 10.0 ** np.linspace(-4.0, 2.0, 50)
+        drawn = [
+            self.axes[0].plot(t, log, label="warm-up [mm]")[0],
+            self.axes[1].plot(t, log)[0],
+            self.axes[2].plot(t, t / 30.0)[0],
+            self.axes[0].legend(loc="upper right", ncol=4),
+            *(ax.axvspan(5.0, 25.0, color="0.93", zorder=0) for ax in self.axes),
+        ]
+        self.fig.savefig(io.BytesIO(), format="png", dpi=90)
+        for artist in drawn:
+            artist.remove()
+
+    def draw(self, path: Path, curves: ErrorCurves) -> None:
+        """Add the curves and write the figure at path (once; the figure is closed after)."""
+        axes = self.axes
+        try:
+            for m, t in curves.t.items():
+                style = {"label": curves.labels[m], "color": curves.colors[m], "lw": 1}
+                axes[0].plot(t, curves.position_mm[m], **style)
+                axes[1].plot(t, curves.orientation_deg[m], **style)
+                axes[2].plot(t, curves.leader_mm[m], **style)
+            for ax in axes:
+                if curves.course_s is not None:
+                    ax.axvspan(*curves.course_s, color="0.93", zorder=0)
+                ax.relim()
+                ax.autoscale_view()
+            axes[0].legend(loc="upper right", ncol=4)
+            self.fig.savefig(path, dpi=90)
+        finally:
+            self._plt.close(self.fig)
 
 
 def _helper(conn: Connection) -> None:
-    """The helper process: import matplotlib while the run goes on, then draw what arrives and
-    answer None or the error's text (nothing if the run ends without a plot)."""
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # A small figure of the same kinds (log axis, labels, legend, PNG) while the run goes on:
-    # it loads the fonts and fills matplotlib's caches, a third of the first real plot's time.
-    fig, ax = plt.subplots(figsize=(2, 2))
-    ax.semilogy([0.0, 1.0], [1e-3, 1.0], label="warm-up [mm]")
-    ax.set_ylabel("warm-up [mm]")
-    ax.legend()
-    ax.grid(True, which="both")
-    fig.savefig(io.BytesIO(), format="png", dpi=90)
-    plt.close(fig)
+    """The helper process: import matplotlib and make the figure while the run goes on, then draw
+    what arrives and answer None or the error's text (nothing if the run ends without a plot)."""
+    figure = _ErrorFigure()
+    figure.warm()
     try:
         job = conn.recv()
     except EOFError:  # the run ended without a plot (an error, Ctrl-C)
         return
     try:
-        draw_errors(*job)
+        figure.draw(*job)
     except OSError as e:  # the file cannot be written: the run says so as for its other files
         conn.send((e.errno, e.strerror, e.filename))
     except Exception as e:  # noqa: BLE001 (reported to the run, which raises it)
