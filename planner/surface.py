@@ -46,8 +46,11 @@ _TIE_M = 1e-12
 _CELL_OF_FACE = 1 / 3
 """The compiled search's cell size over the median face's bounding box [-] (measured on the
 built-in mandrels: a third lists each face in about four cells and visits the fewest)."""
-_CELLS_PER_FACE = 8
-"""The compiled search's grid has at most this many cells per face (its memory)."""
+_CELLS_PER_FACE = 2
+"""The compiled search's grid has at most this many cells per face, and lists each face in at
+most _LISTED_PER_FACE cells on average (its memory: a mesh of fine detail and a few large faces
+would otherwise list those in thousands of cells each)."""
+_LISTED_PER_FACE = 16
 SURFACE_KERNEL = "compiled" if _compiled is not None else "numpy"
 """Which search ``Surface.closest`` runs: the compiled grid search (planner/_surface.c) or, where
 it was not built, the numpy reference of this file. The two give the same distances, faces and
@@ -156,7 +159,8 @@ class _Grid(NamedTuple):
     @staticmethod
     def of(lo: Vec, hi: Vec) -> _Grid:
         """The grid of faces with bounding boxes lo, hi (F, 3) [m]: cells a third of the median
-        face's box, coarsened until there are at most _CELLS_PER_FACE cells per face."""
+        face's box, coarsened until the grid's size is within _CELLS_PER_FACE and
+        _LISTED_PER_FACE."""
         origin = lo.min(axis=0)
         span = hi.max(axis=0) - origin
         h = float(np.median((hi - lo).max(axis=1))) * _CELL_OF_FACE
@@ -164,13 +168,14 @@ class _Grid(NamedTuple):
             h = float(span.max()) / 16.0 if span.max() > 0 else 1.0
         while True:
             dims = np.floor(span / h).astype(np.int64) + 1
-            if int(np.prod(dims)) <= _CELLS_PER_FACE * len(lo) + 64:
+            c_lo = np.clip(np.floor((lo - origin) / h).astype(np.int64), 0, dims - 1)
+            c_hi = np.clip(np.floor((hi - origin) / h).astype(np.int64), 0, dims - 1)
+            size = c_hi - c_lo + 1
+            count = np.prod(size, axis=1)
+            small = int(np.prod(dims)) <= _CELLS_PER_FACE * len(lo) + 64
+            if small and int(count.sum()) <= _LISTED_PER_FACE * len(lo):
                 break
             h *= 1.25
-        c_lo = np.clip(np.floor((lo - origin) / h).astype(np.int64), 0, dims - 1)
-        c_hi = np.clip(np.floor((hi - origin) / h).astype(np.int64), 0, dims - 1)
-        size = c_hi - c_lo + 1
-        count = np.prod(size, axis=1)
         face = np.repeat(np.arange(len(lo)), count)
         # Each face's cells in turn: its k-th cell is k's digits in the bases of its box's size.
         k = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)

@@ -121,3 +121,27 @@ def test_the_compiled_search_gives_the_references_answers(name: str) -> None:
     )
     np.testing.assert_array_equal(got.normal, s.face_normals[got.face])
     assert len(s.closest(np.zeros((0, 3))).distance) == 0
+
+
+@pytest.mark.skipif(SURFACE_KERNEL != "compiled", reason="the compiled module was not built")
+def test_a_mesh_of_fine_detail_and_large_faces_keeps_the_grid_small() -> None:
+    """A finely divided sphere beside a large box, where a grid of the sphere's face size would
+    list each of the box's faces in hundreds of cells: the grid keeps within its bounds on cells
+    and listings per face, and its answers are the reference's to 1e-14 m."""
+    from planner.surface import _CELLS_PER_FACE, _LISTED_PER_FACE
+
+    mesh = trimesh.util.concatenate(
+        [
+            trimesh.creation.icosphere(subdivisions=5, radius=0.01),
+            trimesh.creation.box(extents=(0.5, 0.5, 0.5)),
+        ]
+    )
+    s = Surface(mesh)
+    assert s._grid is not None
+    f = len(s.face_normals)
+    assert len(s._grid.start) - 1 <= _CELLS_PER_FACE * f + 64
+    assert len(s._grid.faces) <= _LISTED_PER_FACE * f
+    p = np.random.default_rng(6).uniform(-0.4, 0.4, (200, 3))
+    np.testing.assert_allclose(
+        s.closest(p).distance, s.closest_reference(p).distance, rtol=0, atol=1e-14
+    )

@@ -192,22 +192,22 @@ def csv_text(rec: Record, laid: Placement | None = None) -> str:
             extra[k] = [f"{laid.arc_mm[j]:.6g}"] + [f"{laid.values[q][j]:.6g}" for q in QUANTITIES]
     em = pose_error_mm_deg(rec.p_rs_d, rec.p_rs_meas)
     el = pose_error_mm_deg(rec.p_dp_plan, rec.p_p_true)
+    # Every number of a row as a Python float, made for all rows at once (the same values as
+    # row by row: element-wise products; 6g of a float is 6g of the numpy scalar).
+    numbers = np.hstack([rec.p_rs_d * MM_DEG, rec.p_rs_true * MM_DEG, e, em, el]).tolist()
+    t, theta_true, theta_d = rec.t.tolist(), rec.theta_true.tolist(), rec.theta_d.tolist()
+    phase, drop = rec.phase.tolist(), rec.dropout.astype(int).tolist()
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
-    for i in range(len(rec)):
+    for i, row in enumerate(numbers):
         w.writerow(
-            [f"{rec.t[i]:.3f}", PHASES[rec.phase[i]]]
-            + [f"{v:.6g}" for v in rec.p_rs_d[i] * MM_DEG]
-            + [f"{v:.6g}" for v in rec.p_rs_true[i] * MM_DEG]
-            + [f"{v:.6g}" for v in e[i]]
-            + [f"{v:.6g}" for v in em[i]]
-            + [f"{v:.6g}" for v in el[i]]
+            [f"{t[i]:.3f}", PHASES[phase[i]]]
+            + [f"{v:.6g}" for v in row]
             + [
-                f"{math.degrees(rec.theta_true[i]):.6g}",
-                f"{math.degrees(rec.theta_d[i]):.6g}",
-                int(rec.dropout[i, 0]),
-                int(rec.dropout[i, 1]),
+                f"{math.degrees(theta_true[i]):.6g}",
+                f"{math.degrees(theta_d[i]):.6g}",
+                *drop[i],
             ]
             + extra[i]
         )
