@@ -5,13 +5,16 @@ mesh (exact, not a vertex or a sampled approximation), the face it lies on, the 
 (positive outside the part, negative inside) and the face's outward normal. Placement metrics and
 ply offsets (design.md §10, §8) both stand on it.
 
-How it stays exact and fast without a spatial index package: the mesh's triangles are first split,
-without changing the surface, until no edge is longer than ``max_edge_m``; then for a query point the
-nearest *vertex* gives an upper bound d0 on the distance, and only faces whose centroid lies within
-d0 + r (r the largest distance from a face's centroid to its corners) can hold a closer point. Those
-candidates get the exact point-triangle closest point (the seven Voronoi regions of a triangle,
-vectorised). Meshes made of long thin triangles, as CAD exports of prisms are, would otherwise
-make every face a candidate.
+How it stays exact and fast: the mesh's triangles are first split, without changing the surface,
+until no edge is longer than ``max_edge_m`` (meshes made of long thin triangles, as CAD exports of
+prisms are, would otherwise make every face a candidate). The compiled search (planner/_surface.c)
+lists each face in the cells of a uniform grid that its bounding box touches and visits rings of
+cells around a query point until the nearest unvisited cell lies farther than the best face found.
+Its numpy reference, which runs where the module was not built, bounds the distance by the faces
+of the nearest few centroids of a k-d tree, and only faces whose centroid lies within that bound +
+r (r the largest distance from a face's centroid to its corners) can hold a closer point. Either
+way the candidates get the exact point-triangle closest point (the seven Voronoi regions of a
+triangle).
 """
 
 from __future__ import annotations
@@ -47,10 +50,10 @@ _CELL_OF_FACE = 1 / 3
 """The compiled search's cell size over the median face's bounding box [-] (measured on the
 built-in mandrels: a third lists each face in about four cells and visits the fewest)."""
 _CELLS_PER_FACE = 2
-"""The compiled search's grid has at most this many cells per face, and lists each face in at
-most _LISTED_PER_FACE cells on average (its memory: a mesh of fine detail and a few large faces
-would otherwise list those in thousands of cells each)."""
+"""The compiled search's grid has at most this many cells per face (its memory)."""
 _LISTED_PER_FACE = 16
+"""And it lists each face in at most this many cells on average: where a mesh of fine detail
+would list its larger faces in hundreds of cells each, the cells are made larger."""
 SURFACE_KERNEL = "compiled" if _compiled is not None else "numpy"
 """Which search ``Surface.closest`` runs: the compiled grid search (planner/_surface.c) or, where
 it was not built, the numpy reference of this file. The two give the same distances, faces and
