@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
+	@# An editable install leaves the project's bytecode to the first import, which a machine with
+	@# PYTHONDONTWRITEBYTECODE set never keeps: every process would compile every module again.
+	$(PY) -m compileall -q twin planner app.py
 	@# setup.py's C modules are optional: say which arithmetic this installation runs.
 	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s, twin.plant.plant as p, planner.surface as f; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}, drives {p.DRIVES_KERNEL}, surface search {f.SURFACE_KERNEL}')"
 	touch $(STAMP)
