@@ -212,11 +212,15 @@ def _same_measurement(a: Measurement, b: Measurement) -> None:
 
 
 @pytest.mark.skipif(SENSOR_KERNEL != "compiled", reason="the compiled module was not built")
-def test_the_compiled_measurement_is_the_numpy_reference(plant: Plant, cell: Cell) -> None:
-    """With noise, dropouts and model error, over 40 poses of both robots (with reflectors hidden
-    by the head and the mandrel) and behind a wall that hides both objects, the compiled
-    arithmetic gives the numpy reference's poses to 1e-12 (m and rotation entries) and the same visibility and reasons."""
-    cfg = SensorConfig(noise_scale=3.0, dropout_prob=0.2, reflector_error_m=2e-5, seed=4)
+@pytest.mark.parametrize("noise_scale", [3.0, 0.0])
+def test_the_compiled_measurement_is_the_numpy_reference(
+    plant: Plant, cell: Cell, noise_scale: float
+) -> None:
+    """With noise (or none), dropouts and model error, over 40 poses of both robots (with
+    reflectors hidden by the head and the mandrel) and behind a wall that hides both objects, the
+    compiled arithmetic gives the numpy reference's poses to 1e-12 (m and rotation entries) and
+    the same visibility and reasons."""
+    cfg = SensorConfig(noise_scale=noise_scale, dropout_prob=0.2, reflector_error_m=2e-5, seed=4)
     fast, ref = PhotogrammetrySensor(cell, cfg), PhotogrammetrySensor(cell, cfg)
     ref._use_compiled = False
     rng = np.random.default_rng(0)

@@ -8,6 +8,12 @@
  *       Eq. 4-5 (true reflectors into F_ps), Eq. 3 (both cameras' pixels), the field of view
  *       and the reflectors' facing cone; for the m candidates seen by both cameras, the two
  *       lines of sight in F_pb (camera 0's m rays, then camera 1's) for the plant's ray test.
+ *   select(ok, n, n_platform, m, blocked, uv_all, noisy, noise, model_all, uv, model) -> split
+ *       After the ray test: the m candidates (ok, in order) whose line of sight is blocked
+ *       (blocked, m bytes) are no longer ok; the k visible reflectors' pixels (uv_all, 2 x n x 2)
+ *       plus the pixel noise drawn for them (noise, 2 x k x 2; added where noisy) are packed into
+ *       uv (2 x k x 2) and their model points (model_all, n x 3) into model (k x 3), in order;
+ *       returns how many of them are the platform's (the first n_platform reflectors).
  *   triangulate(cams, uv, model, split, tri, moments)
  *       Midpoints of the two viewing rays of each visible reflector's noisy pixels, and per
  *       object (rows [0, split) and [split, m)) the centroids of model and measured points and
@@ -129,6 +135,67 @@ static PyObject *geometry(PyObject *self, PyObject *args) {
 }
 
 /* cams: per camera Kinv (9, rows) then T_ps_cam (12, rows 3 x 4): 2 x 21. */
+static PyObject *select_visible(PyObject *self, PyObject *args) {
+    PyObject *o_ok, *o_blocked, *o_uv_all, *o_noise, *o_model_all, *o_uv, *o_model;
+    Py_ssize_t n, n_p, m;
+    int noisy;
+    if (!PyArg_ParseTuple(args, "OnnnOOpOOOO", &o_ok, &n, &n_p, &m, &o_blocked, &o_uv_all, &noisy,
+                          &o_noise, &o_model_all, &o_uv, &o_model))
+        return NULL;
+    if (m < 0 || m > n || n_p < 0 || n_p > n) {
+        PyErr_SetString(PyExc_ValueError, "select: m or n_platform outside [0, n]");
+        return NULL;
+    }
+    const Py_ssize_t d = sizeof(double);
+    const BufferSpec spec[7] = {
+        {o_ok, n, 1, "ok"},
+        {o_blocked, m, 0, "blocked"},
+        {o_uv_all, 4 * n * d, 0, "uv_all"},
+        {o_noise, 0, 0, "noise"},
+        {o_model_all, 3 * n * d, 0, "model_all"},
+        {o_uv, 0, 1, "uv"},
+        {o_model, 0, 1, "model"},
+    };
+    Py_buffer b[7];
+    if (take_buffers(spec, b, 7))
+        return NULL;
+    char *ok = b[0].buf;
+    const char *blocked = b[1].buf;
+    Py_ssize_t j = 0, k = 0;
+    for (Py_ssize_t i = 0; i < n; i++)
+        if (ok[i]) {
+            if (j < m && blocked[j])
+                ok[i] = 0;
+            j++;
+            if (ok[i])
+                k++;
+        }
+    if (b[5].len < 4 * k * d || b[6].len < 3 * k * d || (noisy && b[3].len < 4 * k * d)) {
+        release_buffers(b, 7);
+        PyErr_SetString(PyExc_ValueError, "select: uv, model or noise too short for the visible");
+        return NULL;
+    }
+    const double *uv_all = b[2].buf, *noise = b[3].buf, *model_all = b[4].buf;
+    double *uv = b[5].buf, *model = b[6].buf;
+    Py_ssize_t t = 0, split = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (!ok[i])
+            continue;
+        for (int c = 0; c < 2; c++)
+            for (int r = 0; r < 2; r++) {
+                double px = uv_all[(c * n + i) * 2 + r];
+                uv[(c * k + t) * 2 + r] = noisy ? px + noise[(c * k + t) * 2 + r] : px;
+            }
+        for (int r = 0; r < 3; r++)
+            model[3 * t + r] = model_all[3 * i + r];
+        if (i < n_p)
+            split++;
+        t++;
+    }
+    release_buffers(b, 7);
+    return PyLong_FromSsize_t(split);
+}
+
 static PyObject *triangulate(PyObject *self, PyObject *args) {
     PyObject *o_cam, *o_uv, *o_model, *o_tri, *o_mom;
     Py_ssize_t m, split;
@@ -322,6 +389,7 @@ static PyObject *fit(PyObject *self, PyObject *args) {
 
 static PyMethodDef methods[] = {
     {"geometry", geometry, METH_VARARGS, "Reflectors in F_ps, pixels, visibility, lines of sight."},
+    {"select", select_visible, METH_VARARGS, "The visible reflectors' noisy pixels and models."},
     {"triangulate", triangulate, METH_VARARGS, "Ray midpoints and the rigid fits' moments."},
     {"fit", fit, METH_VARARGS, "An object's rigid fit from its moments, and its RMS residual."},
     {NULL, NULL, 0, NULL},

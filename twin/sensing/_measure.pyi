@@ -13,6 +13,19 @@ def geometry(
     ray_from: Any,
     ray_to: Any,
 ) -> int: ...
+def select(
+    ok: Any,
+    n: int,
+    n_platform: int,
+    m: int,
+    blocked: Any,
+    uv_all: Any,
+    noisy: bool,
+    noise: Any,
+    model_all: Any,
+    uv: Any,
+    model: Any,
+) -> int: ...
 def triangulate(
     cams: Any, uv: Any, model: Any, m: int, split: int, tri: Any, moments: Any
 ) -> None: ...

@@ -282,6 +282,10 @@ class PhotogrammetrySensor:
         self._from = np.empty((2 * n, 3))
         self._to = np.empty((2 * n, 3))
         self._moments = np.empty((2, 15))
+        self._none_blocked = np.zeros(0, bool)
+        self._uv_vis = np.empty((2, n, 2))  # the visible reflectors' pixels, packed
+        self._model_vis = np.empty((n, 3))  # and their model points
+        self._tri_vis = np.empty((n, 3))  # and their triangulated points
 
     def _project(self, pts_ps: Vec) -> tuple[Vec, Vec, NDArray[np.bool_]]:
         """Eq. 3 for both cameras: pixels u, v (2, n) of points (n, 3) in F_ps, and whether each
@@ -371,21 +375,19 @@ class PhotogrammetrySensor:
             self._params, self._stacked, self._poses, n, n_p, self._pts, self._uv, self._ok,
             self._from, self._to,
         )  # fmt: skip
-        ok = self._ok.view(bool)
+        blocked = self._none_blocked
         if m:
-            idx = np.flatnonzero(ok)
             hits = plant.ray_test(self._from[: 2 * m], self._to[: 2 * m]).hit
-            ok[idx[hits[:m] | hits[m:]]] = False
-        sel = np.flatnonzero(ok)
-        uv = np.ascontiguousarray(self._uv[:, sel, :])  # (2, m, 2) pixels of the visible points
+            blocked = hits[:m] | hits[m:]
+        k = m - int(np.count_nonzero(blocked))  # visible: seen by both cameras, unblocked
         sigma = self.config.sigma_px
-        if sigma > 0:
-            uv = uv + self._rng.normal(0.0, sigma, uv.shape)
-        k = len(sel)
-        split = int(np.searchsorted(sel, n_p))  # visible platform reflectors come first
-        model = self._model_all[sel]
-        tri = np.empty((k, 3))
+        noise = self._rng.normal(0.0, sigma, (2, k, 2)) if sigma > 0 else self._uv
+        uv, model, tri = self._uv_vis, self._model_vis, self._tri_vis
+        split = _compiled.select(
+            self._ok, n, n_p, m, blocked, self._uv, sigma > 0, noise, self._model_all, uv, model
+        )  # the visible ones in order, platform's first; ok := visible
         _compiled.triangulate(self._tri_cams, uv, model, k, split, tri, self._moments)
+        ok = self._ok.view(bool)
         k_min = self.config.min_reflectors
         out = []
         for i, (lo, hi, vis) in enumerate(((0, split, ok[:n_p]), (split, k, ok[n_p:]))):
