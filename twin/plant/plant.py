@@ -179,6 +179,8 @@ class LimitFlags(NamedTuple):
     """Stage speed or position limit active."""
     leader_blocked: bool
     """The cranks asked for a pose with no assembly; they were held."""
+    clamped: bool = False
+    """Any speed or position limit active: of the arm, the cranks or the stage."""
 
 
 class PartPoses(NamedTuple):
@@ -556,7 +558,13 @@ class Plant:
         self.time_s += self.config.control_dt
         self.steps += 1
         self.last_limits = LimitFlags(
-            speed[:6], pos[:6], speed[6:12], pos[6:12], bool(speed[12] or pos[12]), blocked
+            speed[:6],
+            pos[:6],
+            speed[6:12],
+            pos[6:12],
+            bool(speed[12] or pos[12]),
+            blocked,
+            bool(speed.any() or pos.any()),
         )
         return self.last_limits
 
@@ -597,11 +605,12 @@ class Plant:
     def _set_velocities(self, v: Vec) -> None:
         """The velocity servos' targets [rad/s] for the next physics step(s), all 13 joints."""
         c = self._cid
+        vl = v.tolist()
         pybullet.setJointMotorControlArray(
             self.arm,
             self._arm_joints,
             pybullet.VELOCITY_CONTROL,
-            targetVelocities=v[:6].tolist(),
+            targetVelocities=vl[:6],
             forces=self._force6,
             physicsClientId=c,
         )
@@ -609,7 +618,7 @@ class Plant:
             self.rss_base,
             self._crank_joints,
             pybullet.VELOCITY_CONTROL,
-            targetVelocities=v[6:12].tolist(),
+            targetVelocities=vl[6:12],
             forces=self._force6,
             physicsClientId=c,
         )
@@ -617,7 +626,7 @@ class Plant:
             self.platform,
             self._stage_joint,
             pybullet.VELOCITY_CONTROL,
-            targetVelocity=float(v[12]),
+            targetVelocity=vl[12],
             force=self.config.motor_force,
             physicsClientId=c,
         )

@@ -268,13 +268,7 @@ class ClosedLoop:
         )
         self.plant.command(cmd.u_arm / dt, cmd.u_cranks / dt, cmd.u_stage / dt)
         lim = self.plant.step(self._expose, only_after=self.observer.exposure_substep)
-        self._last_limited = bool(
-            lim.arm_speed.any()
-            or lim.arm_position.any()
-            or lim.crank_speed.any()
-            or lim.crank_position.any()
-            or lim.stage
-        )
+        self._last_limited = lim.clamped
         self.k += 1
         return sample
 
