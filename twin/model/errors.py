@@ -26,6 +26,7 @@ __all__ = [
     "shown",
     "shown_path",
     "overlong_number",
+    "line_column",
 ]
 
 
@@ -55,6 +56,11 @@ def shown_path(path: object, max_len: int = 80) -> str:
     return f"'{body}'"
 
 
+def line_column(text: str, pos: int) -> tuple[int, int]:
+    """The 1-based line and column of offset pos in text (for a message about a file)."""
+    return text.count("\n", 0, pos) + 1, pos - text.rfind("\n", 0, pos)
+
+
 def overlong_number(text: str) -> str:
     """Where the first integer too long for Python to read is in a text file (the JSON and TOML
     readers raise a bare ValueError on one, with no position): 'line L, column C: a number of N
@@ -63,8 +69,8 @@ def overlong_number(text: str) -> str:
     m = re.search(rf"\d{{{limit + 1},}}", text)
     where = ""
     if m is not None:
-        line = text.count("\n", 0, m.start()) + 1
-        where = f"line {line}, column {m.start() - text.rfind(chr(10), 0, m.start())}: "
+        line, column = line_column(text, m.start())
+        where = f"line {line}, column {column}: "
     digits = f"{len(m.group())} digits" if m is not None else f"over {limit} digits"
     return f"{where}a number of {digits}, more than can be read and far outside any range"
 

@@ -43,7 +43,14 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from twin.model.errors import ScenarioError, TwinError, overlong_number, shown, shown_path
+from twin.model.errors import (
+    ScenarioError,
+    TwinError,
+    line_column,
+    overlong_number,
+    shown,
+    shown_path,
+)
 from twin.model.ranges import finite_number
 from twin.model.timing import PHYSICS_STEP_MS
 from twin.run.cli import build_parser, option_message, scenario_from_args
@@ -337,9 +344,7 @@ def _unclosed(text: str) -> tuple[int, int] | None:
         i += 1
     if not opened:
         return None
-    pos = opened[-1][0]
-    line = text.count("\n", 0, pos) + 1
-    return line, pos - (text.rfind("\n", 0, pos) + 1) + 1
+    return line_column(text, opened[-1][0])
 
 
 def toml_problem(message: str, text: str) -> str:
