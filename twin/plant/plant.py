@@ -179,7 +179,7 @@ class LimitFlags(NamedTuple):
     """Stage speed or position limit active."""
     leader_blocked: bool
     """The cranks asked for a pose with no assembly; they were held."""
-    clamped: bool = False
+    clamped: bool
     """Any speed or position limit active: of the arm, the cranks or the stage."""
 
 
@@ -473,7 +473,7 @@ class Plant:
         self.time_s = 0.0
         self.steps = 0
         no = np.zeros(6, bool)
-        self.last_limits = LimitFlags(no, no, no, no, False, False)
+        self.last_limits = LimitFlags(no, no, no, no, False, False, False)
         self._place_leader()
 
     def command(self, qd_arm: ArrayLike, qd_cranks: ArrayLike, thetad: float) -> None:
