@@ -3,6 +3,7 @@ scheduler` and `dask worker` on 127.0.0.1) gives the same numbers as on a local 
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
@@ -37,8 +38,22 @@ def _wait_for_worker(address: str, timeout_s: float) -> None:
         c.wait_for_workers(1, timeout=timeout_s)
 
 
+def _worker_settings(address: str) -> list[tuple[bool, str | None]]:
+    """Each worker's profiler setting and MALLOC_TRIM_THRESHOLD_ (None where unset)."""
+    import dask
+    from distributed import Client
+
+    def settings() -> tuple[bool, str | None]:
+        profile = dask.config.get("distributed.worker.profile.enabled")
+        return bool(profile), os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+    with Client(address, timeout=30) as c:
+        return list(c.run(settings).values())
+
+
 def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path) -> None:
-    """Scheduler and worker started as a user would; the study's results equal a local run's."""
+    """Scheduler and worker started as the README says (with examples/dask's worker settings);
+    the worker runs with them, and the study's results equal a local run's."""
     (tmp_path / "s.toml").write_text(STUDY)
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
@@ -68,11 +83,13 @@ def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path)
                     "127.0.0.1",
                 ],
                 cwd=tmp_path,  # the worker needs only the installed project, not this folder
+                env={**os.environ, "DASK_CONFIG": str(ROOT / "examples" / "dask")},
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
             )
         )
         _wait_for_worker(address, 60)
+        assert _worker_settings(address) == [(False, None)]
         r = run_app(
             "--study",
             str(tmp_path / "s.toml"),

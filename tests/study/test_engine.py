@@ -114,18 +114,26 @@ def test_an_interrupted_study_keeps_what_finished_and_one_worker_agrees(
     assert numbers(tmp_path) == numbers(two_workers)
 
 
-def test_the_local_workers_run_without_the_profiler_unless_the_dashboard_is_asked() -> None:
-    """Without --dashboard, the local cluster's workers have Dask's statistical profiler off."""
+def test_the_local_workers_run_without_the_profiler_or_the_malloc_trim_setting(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without --dashboard, the local cluster's workers have Dask's statistical profiler off, and
+    none of them has MALLOC_TRIM_THRESHOLD_ in its environment (unless the user's has it)."""
+    import os
+
     from twin.study.engine import WORKER_PROFILER, close_client, start_client
 
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     client, _ = start_client(1, None, dashboard=False)
     try:
         import dask
 
         seen = client.run(lambda: dask.config.get(WORKER_PROFILER))
+        trim = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
     finally:
         close_client(client)
     assert list(seen.values()) == [False]
+    assert list(trim.values()) == [None]
 
 
 def test_another_study_in_the_same_folder_says_so_and_leaves_only_its_own_plots(

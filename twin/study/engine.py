@@ -81,6 +81,14 @@ WORKER_PROFILER = "distributed.worker.profile.enabled"
 ``--dashboard``; a remote worker takes it from its environment, design.md §15)."""
 
 
+WORKER_MALLOC_TRIM = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+"""Dask's setting that makes a nanny start its worker with glibc's ``MALLOC_TRIM_THRESHOLD_`` set.
+Setting it at all fixes glibc's mmap threshold at 128 KiB, so every large array of a run is
+mapped afresh and faulted in page by page: 13,500 page faults and 8 % more time per run here.
+The local cluster leaves it unset (a value in the user's environment still passes through);
+a remote nanny takes Dask's setting unless told otherwise (README, design.md §15)."""
+
+
 LOCAL_START_ATTEMPTS = 3
 """Tries at starting the local cluster before the study gives up with a message."""
 
@@ -112,7 +120,8 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     # The workers' statistical profiler samples the running task's stack every 10 ms: it cost
     # a run 19 % of its time here (the same runs in a worker with and without it, and in the
     # client's process). It feeds only the dashboard's profile page, so it runs only with it.
-    with dask.config.set({WORKER_PROFILER: dashboard}):
+    # None: distributed leaves the variable out of the worker's environment.
+    with dask.config.set({WORKER_PROFILER: dashboard, WORKER_MALLOC_TRIM: None}):
         for attempt in range(LOCAL_START_ATTEMPTS):
             try:
                 cluster = LocalCluster(
