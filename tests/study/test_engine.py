@@ -13,6 +13,7 @@ import pytest
 
 from twin.run.machine import computed_on
 from twin.study.engine import run_study
+from twin.study.runs import METRIC_COLUMNS
 from twin.study.spec import RunTask, load_study
 
 STUDY = """\
@@ -112,6 +113,43 @@ def test_an_interrupted_study_keeps_what_finished_and_one_worker_agrees(
     res = run_study(load_study(study), tmp_path, workers=1, progress=False)
     assert res.computed == 7 and res.reused == 1
     assert numbers(tmp_path) == numbers(two_workers)
+
+
+def test_the_plots_drawn_on_the_workers_are_the_ones_drawn_here(
+    study: Path, two_workers: Path
+) -> None:
+    """Each PNG the study's workers drew equals, byte for byte, the figure drawn in this process
+    from results.csv."""
+    from twin.study.plots import draw, figures
+
+    with (two_workers / "results.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    todo = figures(load_study(study), rows)
+    assert [f.name for f in todo] == json.loads((two_workers / "study.json").read_text())["plots"]
+    for f in todo:
+        assert (two_workers / f.name).read_bytes() == draw(f), f.name
+
+
+def test_plots_are_drawn_here_when_the_cluster_cannot_draw_them(study: Path) -> None:
+    """A cluster whose workers fail at drawing (here, a client whose gather raises, as for a
+    worker without matplotlib): the figures are drawn in this process instead."""
+    from twin.study.engine import draw_on_cluster
+    from twin.study.plots import draw, figures
+
+    class NoDrawing:
+        def submit(self, *a: Any, **k: Any) -> None:
+            return None
+
+        def gather(self, futures: Any) -> list[bytes]:
+            raise ModuleNotFoundError("No module named 'matplotlib'")
+
+    rows = [
+        {"point": "0", "calib_error": "0,0,0", "latency_ms": "0", "method": "pblf", "seed": "0"}
+        | {"status": "ok"}
+        | {c: "0.1" for c in METRIC_COLUMNS}
+    ]
+    todo = figures(load_study(study), rows)
+    assert draw_on_cluster(NoDrawing(), todo) == [draw(f) for f in todo]
 
 
 def test_the_local_workers_run_without_the_profiler_or_the_malloc_trim_setting(

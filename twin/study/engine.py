@@ -9,21 +9,25 @@ function of its scenario (design.md §15).
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import platform
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.model.errors import TwinError, shown_path
 from twin.study.results import previous_study, write_results
 from twin.study.spec import RunTask, StudySpec, study_tasks
 from twin.study.store import ResultStore
+
+if TYPE_CHECKING:
+    from twin.study.plots import Figure
 
 __all__ = [
     "StudyOutcome",
@@ -57,7 +61,7 @@ class StudyOutcome:
     interrupted: bool
     """Whether Ctrl-C stopped it before every run finished."""
     wall_s: float
-    """Wall time of the call [s]."""
+    """Wall time of the call [s]: the runs, the outputs written and the cluster closed."""
     sim_s: float
     """Simulated time of the runs computed by this call [s]."""
     engine: str
@@ -156,6 +160,54 @@ def close_client(client: Any) -> None:
         cluster.close()
 
 
+def _plot_count(spec: StudySpec) -> int:
+    """How many plots the study draws when a run finishes: one per swept option, one map per
+    pair of grid options."""
+    n = len(spec.grid)
+    return len(spec.swept) + n * (n - 1) // 2
+
+
+class _PlotWarmer:
+    """Readies workers for the plots while the study's last runs finish: once fewer runs are
+    left than there are workers, each worker that finishes a run (and so has nothing left to
+    do) imports matplotlib and draws a throwaway figure, up to one worker per plot."""
+
+    def __init__(self, client: Any, plots: int) -> None:
+        self._client = client
+        self._plots = plots
+        self._workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
+        self._warmed: set[str] = set()
+        self._futures: list[Any] = []  # held: Dask forgets a task whose futures are all gone
+
+    def finished(self, fut: Any, left: int) -> None:
+        """A run's future has finished with ``left`` runs still to come."""
+        if left >= self._workers or left == 0 or len(self._warmed) >= self._plots:
+            return
+        from twin.study.plots import warm
+
+        try:
+            where = {w for ws in self._client.who_has([fut]).values() for w in ws}
+        except Exception:  # noqa: BLE001 (an optimisation only: the plots are drawn regardless)
+            return
+        for w in where - self._warmed:
+            self._warmed.add(w)
+            self._futures.append(
+                self._client.submit(warm, key=f"warm-plots-{w}", workers=[w], pure=False)
+            )
+
+
+def draw_on_cluster(client: Any, todo: Sequence[Figure]) -> list[bytes]:
+    """The figures' PNGs, drawn side by side on the cluster's workers (here, one after another,
+    where the cluster cannot: a worker without matplotlib, or one that died)."""
+    from twin.study.plots import draw
+
+    futures = [client.submit(draw, f, key=f"plot-{f.name}", pure=False) for f in todo]
+    try:
+        return list(client.gather(futures))
+    except Exception:  # noqa: BLE001 (the plots are drawn here instead)
+        return [draw(f) for f in todo]
+
+
 def run_study(
     spec: StudySpec,
     out: Path,
@@ -180,63 +232,80 @@ def run_study(
             todo[t.key] = t
     reused = len({t.key for t in tasks}) - len(todo)
     computed, sim_s, interrupted, engine = 0, 0.0, False, "nothing to compute"
-    if todo:
-        client, engine = start_client(workers, scheduler, dashboard)
-        bar = tqdm(total=len(todo), unit="run", file=sys.stderr, disable=not progress)
-        from distributed import as_completed
+    client = None
+    try:
+        if todo:
+            client, engine = start_client(workers, scheduler, dashboard)
+            bar = tqdm(total=len(todo), unit="run", file=sys.stderr, disable=not progress)
+            from distributed import as_completed
 
-        futures = {}
-        try:
-            # Tasks of one course next to each other: a warm worker replans nothing.
-            for key, task in todo.items():
-                futures[client.submit(run_task, task, key=f"run-{key}", pure=False)] = task
-            for fut in as_completed(futures):
-                task = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as e:  # noqa: BLE001 (a worker died: record it, go on)
-                    row = {"status": f"worker failure: {type(e).__name__}: {e}"}
-                store.put(task.key, row)
-                computed += 1
-                sim_s += float(row.get("sim_s") or 0.0)
-                bar.update(1)
-                if on_result is not None:
-                    on_result(task, row)
-        except KeyboardInterrupt:
-            interrupted = True
-            client.cancel(list(futures))
-        finally:
-            bar.close()
-            close_client(client)
-    wall = time.perf_counter() - t0
-    previous = previous_study(out)
-    note = ""
-    if previous is not None and previous.get("study_text") != spec.text:
-        note = (
-            f"{out} held the results of a study with other contents (from "
-            f"{shown_path(previous.get('study_file'), 120)}); "
-            f"results.csv, study.json and the plots now describe {spec.path} (the runs stored "
-            "there are reused where their scenarios match)"
+            futures = {}
+            tail = _PlotWarmer(client, _plot_count(spec))
+            try:
+                # Tasks of one course next to each other: a warm worker replans nothing.
+                for key, task in todo.items():
+                    futures[client.submit(run_task, task, key=f"run-{key}", pure=False)] = task
+                for fut in as_completed(futures):
+                    task = futures[fut]
+                    try:
+                        row = fut.result()
+                    except Exception as e:  # noqa: BLE001 (a worker died: record it, go on)
+                        row = {"status": f"worker failure: {type(e).__name__}: {e}"}
+                    store.put(task.key, row)
+                    computed += 1
+                    sim_s += float(row.get("sim_s") or 0.0)
+                    bar.update(1)
+                    tail.finished(fut, len(futures) - computed)
+                    if on_result is not None:
+                        on_result(task, row)
+            except KeyboardInterrupt:
+                interrupted = True
+                client.cancel(list(futures))
+            finally:
+                bar.close()
+            if interrupted:
+                close_client(client)
+                client = None
+        previous = previous_study(out)
+        note = ""
+        if previous is not None and previous.get("study_text") != spec.text:
+            note = (
+                f"{out} held the results of a study with other contents (from "
+                f"{shown_path(previous.get('study_file'), 120)}); "
+                f"results.csv, study.json and the plots now describe {spec.path} (the runs "
+                "stored there are reused where their scenarios match)"
+            )
+            print(f"note: {note}", file=sys.stderr)
+
+        def timings() -> dict[str, Any]:
+            """study.json's timings, taken once the plots are written."""
+            wall = time.perf_counter() - t0
+            fast = computed and wall > 0
+            return {
+                "engine": engine,
+                "versions": _versions(),
+                "computed": computed,
+                "reused": reused,
+                "interrupted": interrupted,
+                "wall_s": round(wall, 3),
+                "sim_s_computed": round(sim_s, 3),
+                "aggregate_realtime_factor": round(sim_s / wall, 2) if fast else None,
+            }
+
+        written = write_results(
+            spec,
+            points,
+            tasks,
+            store,
+            out,
+            previous=previous,
+            meta=timings,
+            draw_all=None if client is None else functools.partial(draw_on_cluster, client),
         )
-        print(f"note: {note}", file=sys.stderr)
-    written = write_results(
-        spec,
-        points,
-        tasks,
-        store,
-        out,
-        previous=previous,
-        meta={
-            "engine": engine,
-            "versions": _versions(),
-            "computed": computed,
-            "reused": reused,
-            "interrupted": interrupted,
-            "wall_s": round(wall, 3),
-            "sim_s_computed": round(sim_s, 3),
-            "aggregate_realtime_factor": round(sim_s / wall, 2) if computed and wall > 0 else None,
-        },
-    )
+    finally:
+        if client is not None:
+            close_client(client)
+    wall_s = time.perf_counter() - t0
     if len(written.computed_on) > 1:
         mixed = (
             f"the runs were computed on {len(written.computed_on)} kinds of machine or library "
@@ -246,5 +315,5 @@ def run_study(
         print(f"note: {mixed}", file=sys.stderr)
         note = f"{note}; {mixed}" if note else mixed
     return StudyOutcome(
-        len(tasks), computed, reused, written.failed, interrupted, wall, sim_s, engine, note
+        len(tasks), computed, reused, written.failed, interrupted, wall_s, sim_s, engine, note
     )

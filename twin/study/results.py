@@ -13,12 +13,16 @@ import csv
 import json
 import math
 import re
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from twin.run.machine import machine_counts
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
+
+if TYPE_CHECKING:
+    from twin.study.plots import Figure
 
 __all__ = [
     "write_results",
@@ -76,12 +80,15 @@ def write_results(
     tasks: list[RunTask],
     store: ResultStore,
     out: Path,
-    meta: dict[str, Any],
+    meta: dict[str, Any] | Callable[[], dict[str, Any]],
     previous: dict[str, Any] | None = None,
+    draw_all: Callable[[Sequence[Figure]], list[bytes]] | None = None,
 ) -> Written:
-    """Write results.csv, study.json and the plots; the failed runs and where the runs were
-    computed. previous: the study.json that was there (``previous_study``): its plots that this
-    study does not draw are removed, so the folder shows one study only."""
+    """Write results.csv, the plots and study.json; the failed runs and where the runs were
+    computed. meta: study.json's further fields, or what makes them once the plots are written
+    (the study's timings). previous: the study.json that was there (``previous_study``): its
+    plots that this study does not draw are removed, so the folder shows one study only.
+    draw_all: draws the plots elsewhere (``write_plots``)."""
     by_id = {p.id: p for p in points}
     rows = []
     for t in tasks:
@@ -105,7 +112,7 @@ def write_results(
     computed_on = machine_counts(rows)
     from twin.study.plots import write_plots
 
-    plots = write_plots(spec, rows, out)
+    plots = write_plots(spec, rows, out, draw_all)
     old_plots = (previous or {}).get("plots")
     for name in old_plots if isinstance(old_plots, list) else []:
         if isinstance(name, str) and name not in plots and re.fullmatch(r"[\w.\-]+\.png", name):
@@ -122,7 +129,7 @@ def write_results(
         "seeds": list(spec.seeds),
         "plots": plots,
         "computed_on": computed_on,
-        **meta,
+        **(meta() if callable(meta) else meta),
     }
     (out / "study.json").write_text(json.dumps(doc, indent=1))
     return Written(failed, computed_on)
