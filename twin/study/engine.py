@@ -191,9 +191,7 @@ class _PlotWarmer:
             return
         for w in where - self._warmed:
             self._warmed.add(w)
-            self._futures.append(
-                self._client.submit(warm, key=f"warm-plots-{w}", workers=[w], pure=False)
-            )
+            self._futures.append(self._client.submit(warm, workers=[w], pure=False))
 
 
 def draw_on_cluster(client: Any, todo: Sequence[Figure]) -> list[bytes]:
@@ -201,7 +199,9 @@ def draw_on_cluster(client: Any, todo: Sequence[Figure]) -> list[bytes]:
     where the cluster cannot: a worker without matplotlib, or one that died)."""
     from twin.study.plots import draw
 
-    futures = [client.submit(draw, f, key=f"plot-{f.name}", pure=False) for f in todo]
+    # Dask's own keys (unique per call): another study's plot of the same name, on the same
+    # scheduler, is another task.
+    futures = [client.submit(draw, f, pure=False) for f in todo]
     try:
         return list(client.gather(futures))
     except Exception:  # noqa: BLE001 (the plots are drawn here instead)
