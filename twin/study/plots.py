@@ -136,7 +136,7 @@ def draw(figure: Figure) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if figure.name.startswith("map_"):
+    if len(figure.options) == 2:  # a map
         fig, dpi = _heat_map(figure, plt), 90
     else:
         fig, dpi = _metrics(figure, plt), 72
