@@ -11,6 +11,7 @@ from tests.bench import (
     bench_loop_floor,
     bench_loop_instructions,
     bench_sensing,
+    bench_study,
     bench_web,
 )
 
@@ -25,6 +26,7 @@ def main() -> None:
     bench_loop_instructions.main()
     bench_web.main()
     bench_latency.main()
+    bench_study.main()
 
 
 if __name__ == "__main__":
