@@ -156,7 +156,7 @@ def test_the_local_workers_run_without_the_profiler_or_the_malloc_trim_setting(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Without --dashboard, the local cluster's workers have Dask's statistical profiler off, and
-    none of them has MALLOC_TRIM_THRESHOLD_ in its environment (unless the user's has it)."""
+    none of them has MALLOC_TRIM_THRESHOLD_ in its environment."""
     import os
 
     from twin.study.engine import WORKER_PROFILER, close_client, start_client
