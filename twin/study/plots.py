@@ -27,7 +27,16 @@ import numpy as np
 from twin.control.registry import METHODS
 from twin.study.spec import StudySpec, option_label, written
 
-__all__ = ["Figure", "figures", "draw", "warm", "write_plots", "position_rmse", "axis_label"]
+__all__ = [
+    "Figure",
+    "figures",
+    "draw",
+    "warm",
+    "pyplot",
+    "write_plots",
+    "position_rmse",
+    "axis_label",
+]
 
 
 def position_rmse(row: dict[str, Any]) -> float:
@@ -114,13 +123,21 @@ def figures(spec: StudySpec, rows: list[dict[str, Any]]) -> list[Figure]:
     return out
 
 
-def warm() -> None:
-    """Import matplotlib and draw a throwaway figure (its fonts and caches loaded), so that the
-    first real ``draw`` in this process does not wait for them."""
+def pyplot() -> Any:
+    """matplotlib.pyplot on the file-only Agg backend, imported at the first call (matplotlib
+    takes half a second to import: only a process that draws pays for it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def warm() -> None:
+    """Import matplotlib and draw a throwaway figure (its fonts and caches loaded), so that the
+    first real ``draw`` in this process does not wait for them."""
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(2, 2))
     ax.plot([0, 1], [0, 1], "o-")
@@ -131,10 +148,7 @@ def warm() -> None:
 
 def draw(figure: Figure) -> bytes:
     """The figure's PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if len(figure.options) == 2:  # a map
         fig, dpi = _heat_map(figure, plt), 90

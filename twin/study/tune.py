@@ -645,11 +645,11 @@ def _write_outputs(
 
 
 def _plots(spec: TuneSpec, study: Any, trials: list[Any], out: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from optuna.trial import TrialState
+
+    from twin.study.plots import pyplot
+
+    plt = pyplot()
 
     label, direction, _ = OBJECTIVES[spec.objective]
     done = [t for t in trials if t.state == TrialState.COMPLETE]
