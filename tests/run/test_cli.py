@@ -214,8 +214,8 @@ def test_a_run_into_a_folder_with_another_run_s_csvs_says_so(tmp_path: Path) -> 
 
 
 def test_a_headless_run_of_a_course_the_cell_cannot_lay_warns(tmp_path: Path) -> None:
-    """The semicircle on the Y tube digs the head into the part: the run goes on (as the page's
-    does after its warning) but says so on stderr; the semicircle on its own D-prism does not."""
+    """The semicircle on the Y tube digs the head into the part: the run is made (as the page's
+    is after its warning) and says so on stderr; the semicircle on its own D-prism does not."""
     bad = run_app(
         "--headless", "--methods", "pblf", "--duration", "1", "--mandrel", "y_shape",
         "--out", str(tmp_path / "bad"),

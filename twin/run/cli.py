@@ -556,7 +556,7 @@ HEADLESS_CHECK_EVERY = 10
 def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
     """The warning for a plan that the nominal cell cannot follow (a head that digs into the
     part, an arm out of reach), from a check of every ``HEADLESS_CHECK_EVERY``-th sample: the
-    run goes on, as the page's Run does after its warning, but not without a word."""
+    run is made all the same, as the page's Run is after its warning, but not without a word."""
     pc = prep.planned
     mesh = pc.mandrel.mesh if pc.mandrel else None
     report = check_feasibility(
@@ -572,8 +572,8 @@ def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
         return ()
     return (
         f"the plan is NOT feasible: at t = {ff.t:.2f} s, {ff.kind.value}: {ff.detail} (every "
-        f"{HEADLESS_CHECK_EVERY}th sample checked; --plan-only writes the whole preview); the "
-        "run goes on, but its numbers are of a course the cell cannot lay",
+        f"{HEADLESS_CHECK_EVERY}th sample checked; --plan-only writes the whole preview): the "
+        "numbers below are of a course the cell cannot lay",
     )
 
 
@@ -584,15 +584,6 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
     _warn(prep.planned.warnings)
     for i, p in enumerate(preps[1:], start=2):
         _warn(tuple(f"ply course {i}: {w}" for w in p.planned.warnings))
-    _warn(_coarse_feasibility(prep))
-    checks = scenario_stability(sc, prep.nominal)
-    _warn(
-        tuple(
-            w
-            for m, d in checks.items()
-            if (w := stability_warning(METHODS[m].label, d, sc.timing.latency_ms)) is not None
-        )
-    )
     print(
         f"running {', '.join(sc.methods)} on {prep.planned.description} "
         f"({prep.course_samples} course samples)",
@@ -602,6 +593,18 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
     runs = run_ply(preps, progress=print_progress)
     more = list(zip(preps[1:], runs[1:], strict=True))
     summary = write_report(out, prep, runs[0], more, plotter=plotter)
+    # The plan's feasibility and the loops' stability change nothing of the run: they are
+    # checked while the helper process draws errors.png (0.1 s that were the run's start-up)
+    # and said just above the table whose numbers they qualify.
+    _warn(_coarse_feasibility(prep))
+    checks = scenario_stability(sc, prep.nominal)
+    _warn(
+        tuple(
+            w
+            for m, d in checks.items()
+            if (w := stability_warning(METHODS[m].label, d, sc.timing.latency_ms)) is not None
+        )
+    )
     return summary, sum(len(r) for r in runs)
 
 

@@ -10,13 +10,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ErrorCurves", "draw_errors", "helper"]
+__all__ = ["ErrorCurves", "draw_errors", "helper", "PNG_OPTIONS"]
 
 Vec = NDArray[np.float64]
+
+PNG_OPTIONS: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}}
+"""How the twin's figures are written (``savefig`` keywords): zlib's fastest level. The pixels
+are the same; errors.png takes 0.18 instead of 0.24 s to write and is about a quarter larger
+(260 against 210 kB), a study's 27-panel figure about 0.05 s less."""
 
 
 @dataclass(frozen=True)
@@ -85,7 +91,7 @@ class _ErrorFigure:
             self.axes[0].legend(loc="upper right", ncol=4),
             *(ax.axvspan(5.0, 25.0, color="0.93", zorder=0) for ax in self.axes),
         ]
-        self.fig.savefig(io.BytesIO(), format="png", dpi=90)
+        self.fig.savefig(io.BytesIO(), format="png", dpi=90, **PNG_OPTIONS)
         for artist in drawn:
             artist.remove()
 
@@ -104,7 +110,7 @@ class _ErrorFigure:
                 ax.relim()
                 ax.autoscale_view()
             axes[0].legend(loc="upper right", ncol=4)
-            self.fig.savefig(path, dpi=90)
+            self.fig.savefig(path, dpi=90, **PNG_OPTIONS)
         finally:
             self._plt.close(self.fig)
 

@@ -85,8 +85,8 @@ def stability_dict(checks: dict[str, DelayStability]) -> dict[str, Any]:
 
 
 def stability_warning(label: str, check: DelayStability, latency_ms: int) -> str | None:
-    """What a user is told before running a method whose loop is unstable (or at the edge of
-    stability) with this latency; None for a stable loop."""
+    """What a user is told of a method whose loop is unstable (or at the edge of stability)
+    with this latency; None for a stable loop."""
     if check.at_edge:
         return (
             f"{label}'s loop is at the EDGE of stability with {latency_ms} ms of latency "

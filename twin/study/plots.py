@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from twin.control.registry import METHODS
+from twin.run.error_figure import PNG_OPTIONS
 from twin.study.spec import StudySpec, option_label, written
 
 __all__ = [
@@ -142,7 +143,7 @@ def warm() -> None:
     fig, ax = plt.subplots(figsize=(2, 2))
     ax.plot([0, 1], [0, 1], "o-")
     ax.set_title("warm", fontsize=9)
-    fig.savefig(io.BytesIO(), dpi=72)
+    fig.savefig(io.BytesIO(), dpi=72, **PNG_OPTIONS)
     plt.close(fig)
 
 
@@ -155,7 +156,7 @@ def draw(figure: Figure) -> bytes:
     else:
         fig, dpi = _metrics(figure, plt), 72
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi)
+    fig.savefig(buf, dpi=dpi, **PNG_OPTIONS)
     plt.close(fig)
     return buf.getvalue()
 

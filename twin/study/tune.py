@@ -50,6 +50,7 @@ from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.model.ranges import finite_number
+from twin.run.error_figure import PNG_OPTIONS
 from twin.run.loop_stability import method_stability
 from twin.run.machine import machine_counts
 from twin.study.spec import (
@@ -671,7 +672,7 @@ def _plots(spec: TuneSpec, study: Any, trials: list[Any], out: Path) -> list[str
     if ax.get_legend_handles_labels()[0]:  # nothing complete or rejected: no legend
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "objective.png", dpi=90)
+    fig.savefig(out / "objective.png", dpi=90, **PNG_OPTIONS)
     plt.close(fig)
     names.append("objective.png")
     if len(done) >= 2 and len(spec.space) >= 1:
@@ -691,7 +692,7 @@ def _plots(spec: TuneSpec, study: Any, trials: list[Any], out: Path) -> list[str
             ax.set_xlabel("importance for the objective (PED-ANOVA) [-]")
             ax.set_title(f"Which gains matter ({len(done)} trials)")
             fig.tight_layout()
-            fig.savefig(out / "importance.png", dpi=90)
+            fig.savefig(out / "importance.png", dpi=90, **PNG_OPTIONS)
             plt.close(fig)
             names.append("importance.png")
     return names
