@@ -22,7 +22,7 @@ Vec = NDArray[np.float64]
 PNG_OPTIONS: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}}
 """How the twin's figures are written (``savefig`` keywords): zlib's fastest level. The pixels
 are the same; errors.png takes 0.18 instead of 0.24 s to write and is about a quarter larger
-(260 against 210 kB), a study's 27-panel figure about 0.05 s less."""
+(260 against 210 kB). A study's figures, mostly white, are written as fast either way."""
 
 
 @dataclass(frozen=True)
