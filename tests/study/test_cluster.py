@@ -51,9 +51,17 @@ def _worker_settings(address: str) -> list[tuple[bool, str | None]]:
         return list(c.run(settings).values())
 
 
+def _scheduler_saturation(address: str) -> float:
+    """The scheduler's worker-saturation setting (tasks handed a worker per thread)."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as c:
+        return float(c.run_on_scheduler(lambda dask_scheduler: dask_scheduler.WORKER_SATURATION))
+
+
 def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path) -> None:
-    """Scheduler and worker started as the README says (with examples/dask's worker settings);
-    the worker runs with them, and the study's results equal a local run's."""
+    """Scheduler and worker started as the README says (with examples/dask's settings); both
+    run with them, and the study's results equal a local run's."""
     (tmp_path / "s.toml").write_text(STUDY)
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
@@ -62,6 +70,7 @@ def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path)
         subprocess.Popen(
             [*dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
             cwd=ROOT,
+            env={**os.environ, "DASK_CONFIG": str(ROOT / "examples" / "dask")},
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -90,6 +99,7 @@ def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path)
         )
         _wait_for_worker(address, 60)
         assert _worker_settings(address) == [(False, None)]
+        assert _scheduler_saturation(address) == 1.0
         r = run_app(
             "--study",
             str(tmp_path / "s.toml"),

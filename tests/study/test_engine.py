@@ -155,8 +155,9 @@ def test_plots_are_drawn_here_when_the_cluster_cannot_draw_them(study: Path) -> 
 def test_the_local_workers_run_without_the_profiler_or_the_malloc_trim_setting(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """Without --dashboard, the local cluster's workers have Dask's statistical profiler off, and
-    none of them has MALLOC_TRIM_THRESHOLD_ in its environment."""
+    """Without --dashboard, the local cluster's workers have Dask's statistical profiler off,
+    none of them has MALLOC_TRIM_THRESHOLD_ in its environment, and its scheduler hands each
+    worker one task per thread."""
     import os
 
     from twin.study.engine import WORKER_PROFILER, close_client, start_client
@@ -168,10 +169,43 @@ def test_the_local_workers_run_without_the_profiler_or_the_malloc_trim_setting(
 
         seen = client.run(lambda: dask.config.get(WORKER_PROFILER))
         trim = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        saturation = client.run_on_scheduler(
+            lambda dask_scheduler: dask_scheduler.WORKER_SATURATION
+        )
     finally:
         close_client(client)
     assert list(seen.values()) == [False]
     assert list(trim.values()) == [None]
+    assert saturation == 1.0
+
+
+def test_the_plots_go_first_to_the_workers_that_have_matplotlib_loaded(study: Path) -> None:
+    """Two metrics figures and a map on a warmed worker and a cold one: a metrics figure each,
+    and the map to the warmed worker (which finishes its figure first); with both warmed, the
+    dearest figures are spread before the map; the placement depends on nothing else."""
+    from twin.study.engine import plot_workers
+    from twin.study.plots import figures
+
+    rows = [
+        {"point": "0", "calib_error": "0,0,0", "latency_ms": "0", "method": "pblf", "seed": "0"}
+        | {"status": "ok"}
+        | {c: "0.1" for c in METRIC_COLUMNS}
+    ]
+    todo = figures(load_study(study), rows)
+    assert [len(f.options) for f in todo] == [1, 1, 2]
+    assert plot_workers(todo, ["tcp://b", "tcp://a"], {"tcp://a"}) == [
+        "tcp://a",
+        "tcp://b",
+        "tcp://a",
+    ]
+    assert plot_workers(todo, ["tcp://a", "tcp://b"], {"tcp://b"}) == [
+        "tcp://b",
+        "tcp://a",
+        "tcp://b",
+    ]
+    both = plot_workers(todo, ["tcp://a", "tcp://b"], {"tcp://a", "tcp://b"})
+    assert both[0] != both[1]
+    assert plot_workers(todo, ["tcp://a"], set()) == ["tcp://a"] * 3
 
 
 def test_another_study_in_the_same_folder_says_so_and_leaves_only_its_own_plots(

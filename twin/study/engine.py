@@ -93,6 +93,14 @@ The local cluster leaves it unset (a value in the user's environment still passe
 a remote nanny takes Dask's setting unless told otherwise (README, design.md §15)."""
 
 
+SCHEDULER_SATURATION = "distributed.scheduler.worker-saturation"
+"""Dask's setting for how many tasks its scheduler hands a worker per thread ahead of time (1.1
+by default: a single-threaded worker holds a second run queued behind its running one). The
+local cluster takes 1.0, so a study's last two runs go to two workers instead of waiting one
+behind the other while the other worker idles (0.6 s of a study's tail, seen here); a remote
+scheduler takes it from examples/dask/scheduler.yaml (README, design.md §15)."""
+
+
 LOCAL_START_ATTEMPTS = 3
 """Tries at starting the local cluster before the study gives up with a message."""
 
@@ -125,7 +133,8 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     # a run 19 % of its time here (the same runs in a worker with and without it, and in the
     # client's process). It feeds only the dashboard's profile page, so it runs only with it.
     # None: distributed leaves the variable out of the worker's environment.
-    with dask.config.set({WORKER_PROFILER: dashboard, WORKER_MALLOC_TRIM: None}):
+    settings = {WORKER_PROFILER: dashboard, WORKER_MALLOC_TRIM: None, SCHEDULER_SATURATION: 1.0}
+    with dask.config.set(settings):
         for attempt in range(LOCAL_START_ATTEMPTS):
             try:
                 cluster = LocalCluster(
@@ -176,12 +185,13 @@ class _PlotWarmer:
         self._client = client
         self._plots = plots
         self._workers = len(client.scheduler_info(n_workers=-1).get("workers", {}))
-        self._warmed: set[str] = set()
+        self.warmed: set[str] = set()
+        """The workers asked to warm up (by address)."""
         self._futures: list[Any] = []  # held: Dask forgets a task whose futures are all gone
 
     def finished(self, fut: Any, left: int) -> None:
         """A run's future has finished with ``left`` runs still to come."""
-        if left >= self._workers or left == 0 or len(self._warmed) >= self._plots:
+        if left >= self._workers or left == 0 or len(self.warmed) >= self._plots:
             return
         from twin.study.plots import warm
 
@@ -189,19 +199,55 @@ class _PlotWarmer:
             where = {w for ws in self._client.who_has([fut]).values() for w in ws}
         except Exception:  # noqa: BLE001 (an optimisation only: the plots are drawn regardless)
             return
-        for w in where - self._warmed:
-            self._warmed.add(w)
+        for w in where - self.warmed:
+            self.warmed.add(w)
             self._futures.append(self._client.submit(warm, workers=[w], pure=False))
 
 
-def draw_on_cluster(client: Any, todo: Sequence[Figure]) -> list[bytes]:
+PLOT_WARM_UP_COST = 0.45
+"""matplotlib's import and first figure on a worker that has drawn nothing yet, in units of
+one metrics figure's drawing (about 0.5 against 1.1 s here)."""
+
+
+def _plot_cost(figure: Figure) -> float:
+    """A figure's drawing time in units of a metrics figure's (a map takes about a third)."""
+    return 1.0 if len(figure.options) == 1 else 0.33
+
+
+def plot_workers(todo: Sequence[Figure], workers: Sequence[str], warmed: set[str]) -> list[str]:
+    """The worker to draw each figure on: the dearest figures first, each to the worker that
+    would finish its share soonest (a worker not yet warmed starts behind by its warm-up)."""
+    load = {w: 0.0 if w in warmed else PLOT_WARM_UP_COST for w in sorted(workers)}
+    where = [""] * len(todo)
+    for i in sorted(range(len(todo)), key=lambda i: -_plot_cost(todo[i])):
+        w = min(load, key=lambda w: load[w])  # the first of equals: the same choice every time
+        where[i] = w
+        load[w] += _plot_cost(todo[i])
+    return where
+
+
+def draw_on_cluster(
+    client: Any, todo: Sequence[Figure], warmed: set[str] | None = None
+) -> list[bytes]:
     """The figures' PNGs, drawn side by side on the cluster's workers (here, one after another,
-    where the cluster cannot: a worker without matplotlib, or one that died)."""
+    where the cluster cannot: a worker without matplotlib, or one that died). warmed: the
+    workers that have matplotlib loaded already (``_PlotWarmer``)."""
     from twin.study.plots import draw
 
+    try:
+        workers = list(client.scheduler_info(n_workers=-1).get("workers", {}))
+    except Exception:  # noqa: BLE001 (the placement is an optimisation: Dask's own otherwise)
+        workers = []
+    where = plot_workers(todo, workers, warmed or set()) if workers else [""] * len(todo)
     # Dask's own keys (unique per call): another study's plot of the same name, on the same
-    # scheduler, is another task.
-    futures = [client.submit(draw, f, pure=False) for f in todo]
+    # scheduler, is another task. The placement is a wish (allow_other_workers): a figure whose
+    # worker has gone is drawn by another.
+    futures = [
+        client.submit(draw, f, pure=False, workers=[w], allow_other_workers=True)
+        if w
+        else client.submit(draw, f, pure=False)
+        for f, w in zip(todo, where, strict=True)
+    ]
     try:
         return list(client.gather(futures))
     except Exception:  # noqa: BLE001 (the plots are drawn here instead)
@@ -233,6 +279,7 @@ def run_study(
     reused = len({t.key for t in tasks}) - len(todo)
     computed, sim_s, interrupted, engine = 0, 0.0, False, "nothing to compute"
     client = None
+    warmed: set[str] = set()  # the workers readied for the plots
     try:
         if todo:
             client, engine = start_client(workers, scheduler, dashboard)
@@ -241,6 +288,7 @@ def run_study(
 
             futures = {}
             tail = _PlotWarmer(client, _plot_count(spec))
+            warmed = tail.warmed
             try:
                 # Tasks of one course next to each other: a warm worker replans nothing.
                 for key, task in todo.items():
@@ -300,7 +348,9 @@ def run_study(
             out,
             previous=previous,
             meta=timings,
-            draw_all=None if client is None else functools.partial(draw_on_cluster, client),
+            draw_all=None
+            if client is None
+            else functools.partial(draw_on_cluster, client, warmed=warmed),
         )
     finally:
         if client is not None:
