@@ -5,7 +5,10 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
+import numpy as np
 import pytest
 
 from tests.cli import run_app
@@ -96,3 +99,62 @@ def test_a_ply_writes_each_course_and_its_gaps(tmp_path: Path) -> None:
     assert 0 <= ply["within_gap_overlap_pct"] <= 100 and len(ply["per_course"]) == 2
     assert (tmp_path / "pblf_ff.csv").exists() and (tmp_path / "pblf_ff_course2.csv").exists()
     assert "ply: courses" in r.stdout
+
+
+def _course_on(mesh: object) -> SimpleNamespace:
+    """A prepared course as far as the surface index looks: its mandrel's mesh (or none)."""
+    return SimpleNamespace(
+        planned=SimpleNamespace(mandrel=None if mesh is None else SimpleNamespace(mesh=mesh))
+    )
+
+
+def test_the_surface_index_is_built_beside_the_run_once_per_mandrel(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The thread builds each mandrel's surface index once (two courses on one mandrel: one
+    index), and the report's ``surface_of`` then finds it made; no mandrel: no thread."""
+    import planner.surface as surface
+    from twin.model.triangles import TriangleArrays
+    from twin.run.report import index_surfaces_meanwhile
+
+    made: list[int] = []
+
+    class Counted(surface.Surface):
+        def __init__(self, *a: Any, **k: Any) -> None:
+            made.append(1)
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(surface, "Surface", Counted)
+    mesh = TriangleArrays(
+        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float) * 0.1,
+        np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]),
+    )
+    thread = index_surfaces_meanwhile([_course_on(mesh), _course_on(mesh)])
+    assert thread is not None
+    thread.join(timeout=30)
+    assert made == [1]
+    assert isinstance(surface.surface_of(mesh), Counted) and made == [1]
+    assert index_surfaces_meanwhile([_course_on(None)]) is None
+
+
+def test_a_mesh_the_index_cannot_use_fails_in_the_report_not_in_the_thread(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A mesh without faces: the thread ends quietly (no traceback from it); building the index
+    again, as the report does, raises the mesh error with its message."""
+    import threading
+
+    from planner.surface import surface_of
+    from twin.model.errors import MeshError
+    from twin.model.triangles import TriangleArrays
+    from twin.run.report import index_surfaces_meanwhile
+
+    raised: list[BaseException | None] = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: raised.append(args.exc_value))
+    empty = TriangleArrays(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+    thread = index_surfaces_meanwhile([_course_on(empty)])
+    assert thread is not None
+    thread.join(timeout=30)
+    assert raised == []
+    with pytest.raises(MeshError, match="no faces"):
+        surface_of(empty)

@@ -52,7 +52,12 @@ from twin.run.error_plot import ErrorPlotter
 from twin.run.experiment import processes_for
 from twin.run.loop_stability import scenario_stability, stability_warning
 from twin.run.ply import prepare_ply, run_ply
-from twin.run.report import plan_document, results_table, write_report
+from twin.run.report import (
+    index_surfaces_meanwhile,
+    plan_document,
+    results_table,
+    write_report,
+)
 from twin.run.scenario import (
     CALIB_AXES,
     MANDREL_UNITS,
@@ -590,7 +595,10 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
         file=sys.stderr,
         flush=True,
     )
+    index = index_surfaces_meanwhile(preps)  # the placement's, ready by the report
     runs = run_ply(preps, progress=print_progress)
+    if index is not None:
+        index.join()
     more = list(zip(preps[1:], runs[1:], strict=True))
     summary = write_report(out, prep, runs[0], more, plotter=plotter)
     # The plan's feasibility and the loops' stability change nothing of the run: they are
