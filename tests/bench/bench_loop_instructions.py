@@ -9,6 +9,12 @@ Per method and timing profile on the paper-sim semicircle: a child process build
 runs ``WARM`` samples uninstrumented, switches callgrind's instrumentation on for ``SAMPLES``
 samples (``callgrind_control -i on``) and off again; the collected count over ``SAMPLES`` is one
 line. Each child takes about 45 s (callgrind runs the instrumented part ~70x slower).
+
+Each line also splits the count (``callgrind_annotate --inclusive``): the instructions inside
+pybullet's physics steps (``stepSimulation``), inside its ray tests (``rayTestBatch``), inside its
+other calls (joint reads, motor commands, body placements), and the rest: our own Python, numpy,
+filterpy and the compiled modules. pybullet's API functions do not call one another, so their
+inclusive counts add up.
 """
 
 from __future__ import annotations
@@ -47,8 +53,23 @@ subprocess.run(["callgrind_control", "-i", "off", pid], check=True, capture_outp
 """
 
 
-def instructions(method: str, timing: str) -> float:
-    """Instructions per sample [millions] of one method and timing profile."""
+_PYBULLET_CALL = re.compile(r"^\s*([\d,]+) .*pybullet\.c:pybullet_(\w+) ", re.MULTILINE)
+"""A line of callgrind_annotate's inclusive listing for one of pybullet's API functions."""
+
+
+def split(annotated: str) -> dict[str, int]:
+    """Inclusive instructions of pybullet's physics steps, ray tests and other calls, from
+    ``callgrind_annotate --inclusive=yes`` output."""
+    out = {"step": 0, "rays": 0, "other": 0}
+    for count, name in _PYBULLET_CALL.findall(annotated):
+        kind = {"stepSimulation": "step", "rayTestBatch": "rays"}.get(name, "other")
+        out[kind] += int(count.replace(",", ""))
+    return out
+
+
+def instructions(method: str, timing: str) -> dict[str, float]:
+    """Instructions per sample [millions] of one method and timing profile: in all, and split
+    into pybullet's steps, rays, other calls and the rest."""
     with tempfile.TemporaryDirectory(prefix="bench_instr_") as tmp:
         cmd = [
             "valgrind",
@@ -64,10 +85,24 @@ def instructions(method: str, timing: str) -> float:
             str(SAMPLES),
         ]
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-    m = re.search(r"Collected : (\d+)", p.stderr)
-    if p.returncode != 0 or m is None:
-        raise RuntimeError(f"callgrind run failed: {p.stderr[-2000:]}")
-    return int(m.group(1)) / SAMPLES / 1e6
+        m = re.search(r"Collected : (\d+)", p.stderr)
+        if p.returncode != 0 or m is None:
+            raise RuntimeError(f"callgrind run failed: {p.stderr[-2000:]}")
+        listing = subprocess.run(
+            ["callgrind_annotate", "--inclusive=yes", "--threshold=100", f"{tmp}/cg.out"],
+            capture_output=True,
+            text=True,
+        ).stdout
+    total = int(m.group(1))
+    parts = split(listing)
+    per = {k: v / SAMPLES / 1e6 for k, v in parts.items()}
+    return {
+        "all": total / SAMPLES / 1e6,
+        "pybullet_step": per["step"],
+        "pybullet_rays": per["rays"],
+        "pybullet_other": per["other"],
+        "rest": (total - sum(parts.values())) / SAMPLES / 1e6,
+    }
 
 
 def main() -> None:
@@ -77,12 +112,14 @@ def main() -> None:
         return
     for timing in ("cell", "ideal"):
         for method in METHOD_KEYS:
+            n = instructions(method, timing)
             line = {
                 "bench": "loop_instructions",
                 "timing": timing,
                 "method": method,
                 "samples": SAMPLES,
-                "instructions_per_sample_M": round(instructions(method, timing), 3),
+                "instructions_per_sample_M": round(n["all"], 3),
+                "of_which_M": {k: round(v, 3) for k, v in n.items() if k != "all"},
             }
             print(json.dumps(line), flush=True)
 
