@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c
 	@# PYTHONDONTWRITEBYTECODE set never keeps: every process would compile every module again.
 	$(PY) -m compileall -q twin planner app.py
 	@# setup.py's C modules are optional: say which arithmetic this installation runs.
-	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s, twin.plant.plant as p, planner.surface as f; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}, drives {p.DRIVES_KERNEL}, surface search {f.SURFACE_KERNEL}')"
+	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s, twin.plant.plant as p, twin.plant.sight as v, planner.surface as f; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}, drives {p.DRIVES_KERNEL}, lines of sight {v.SIGHT_KERNEL}, surface search {f.SURFACE_KERNEL}')"
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -13,7 +13,7 @@ from twin.kinematics import serial
 from twin.kinematics.serial import arm_fk, arm_ik, arm_jacobian, check_joint_limits, manipulability
 from twin.model.cell import Cell
 from twin.model.errors import JointLimitError, WorkspaceError
-from twin.model.frames import R_to_rotvec, se3
+from twin.model.frames import R_to_rotvec, rotvec_to_R, se3
 from twin.plant.plant import Plant
 
 
@@ -142,7 +142,7 @@ def test_the_compiled_chain_and_ik_are_the_python_references(
     cell: Cell, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Over 200 random configurations (and an arm with a tilted joint axis), the compiled tip
-    pose and Jacobian are the Python ones to 1e-14, and the IK from a nearby start reaches the
+    pose, Jacobian and links' frames (from any base) are the Python ones to 1e-14, and the IK from a nearby start reaches the
     same solution (to 1e-12 rad) in the same number of iterations; an unreachable target fails in
     both with the same message."""
     import dataclasses
@@ -175,6 +175,17 @@ def test_the_compiled_chain_and_ik_are_the_python_references(
             np.testing.assert_allclose(T1, T2, rtol=0, atol=1e-14)
             np.testing.assert_allclose(J1, J2, rtol=0, atol=1e-14)
             np.testing.assert_allclose(*both(lambda a=a, q=q: arm_fk(a, head, q)), atol=1e-14)
+            base = se3(rotvec_to_R(rng.normal(0.0, 1.0, 3)), rng.normal(0.0, 1.0, 3))
+
+            def links(a: Any = a, q: np.ndarray = q, base: np.ndarray = base) -> np.ndarray:
+                out = np.empty((6, 12))
+                serial.link_frames_into(a, q, base, out)
+                return out
+
+            fast, ref = both(links)
+            np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+            want = np.array([base @ T for T in serial.link_frames(a, q)])[:, :3]
+            np.testing.assert_allclose(fast.reshape(6, 3, 4), want, rtol=0, atol=1e-14)
     for _ in range(50):
         q = home + rng.normal(0.0, 0.2, 6)
         target = arm_fk(arm, head, q)

@@ -8,7 +8,14 @@ import numpy as np
 import trimesh
 
 from twin.model.cell import nominal_cell
-from twin.plant.description import committed_parts, mesh_files, part_infos, urdfs
+from twin.plant.description import (
+    collision_hulls,
+    committed_hulls,
+    committed_parts,
+    mesh_files,
+    part_infos,
+    urdfs,
+)
 
 ASSETS = Path(__file__).resolve().parents[2] / "assets" / "robots"
 FIX = "regenerate them with `make assets` and commit"
@@ -57,3 +64,22 @@ def test_generated_meshes_are_watertight() -> None:
     """Every link mesh is a closed solid (so ray and contact queries see a surface)."""
     for name, mesh in mesh_files(nominal_cell()).items():
         assert mesh.is_watertight, name
+
+
+def test_committed_hulls_are_the_generated_ones() -> None:
+    """hulls.json, which plants read for the lines of sight, holds the convex hull of every
+    collision mesh (planes and bounding sphere to 10 nm), and each hull holds its mesh's
+    vertices with its sphere holding them too."""
+    committed = committed_hulls()
+    assert committed is not None, f"{ASSETS / 'hulls.json'} is missing; {FIX}"
+    generated = collision_hulls(nominal_cell())
+    assert sorted(committed) == sorted(generated), f"{ASSETS / 'hulls.json'} is stale; {FIX}"
+    meshes = mesh_files(nominal_cell())
+    for stem, hull in generated.items():
+        got = committed[stem]
+        assert got.planes.shape == hull.planes.shape, f"{stem}: stale; {FIX}"
+        np.testing.assert_allclose(got.planes, hull.planes, atol=1e-8, err_msg=f"{stem}; {FIX}")
+        np.testing.assert_allclose(got.sphere, hull.sphere, atol=1e-8, err_msg=f"{stem}; {FIX}")
+        v = np.asarray(meshes[stem].vertices)
+        assert (v @ got.planes[:, :3].T - got.planes[:, 3]).max() < 1e-8, stem
+        assert np.linalg.norm(v - got.sphere[:3], axis=1).max() <= got.sphere[3], stem

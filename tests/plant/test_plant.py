@@ -217,3 +217,18 @@ def test_a_plant_without_the_committed_assets_builds_its_parts_and_moves_the_sam
             states.append((p.arm_q(), p.crank_q(), p.T_pb_se()))
     for a, b in zip(*states, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_segments_through_the_fixed_bases_are_blocked(plant: Plant) -> None:
+    """The pedestal, the leader's base plate and the platform block every segment through
+    their middles, from 200 directions each (with a collision margin of exactly 0, pybullet's
+    ray test missed them in about nine of ten)."""
+    rng = np.random.default_rng(3)
+    c = plant._cid
+    for body in (plant.arm, plant.rss_base, plant.platform):
+        lo, hi = (np.array(v) for v in pybullet.getAABB(body, -1, physicsClientId=c))
+        m = 0.5 * (lo + hi)
+        d = rng.normal(size=(200, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        a, b = m + 2.0 * d, m - 2.0 * d + rng.normal(0.0, 0.002, (200, 3))
+        assert plant.ray_test(a, b).hit.all(), body

@@ -7,6 +7,9 @@
  *
  *   fk_jacobian(joints, head, q, T, J)
  *       T: the tip pose T_sb_se's top three rows (12); J: J_g,s (6 x 6, rows) or None.
+ *   links(joints, q, base, out)
+ *       out: the six links' frames base T_sb_li, top three rows each (6 x 12); base: top rows (12)
+ *       of the frame the chain hangs from (T_pb_sb for the links in F_pb).
  *   ik(joints, head, target, q, tol_m, tol_rad, max_iter, J) -> (status, iterations, residual)
  *       Damped Newton (Levenberg-Marquardt) from q (6, updated in place) to the tip pose target
  *       (top three rows, 12); status 0: converged, J then holds the Jacobian there; 1: a
@@ -36,9 +39,10 @@ static void compose(const Rows A, const Rows B, Rows out) {
     }
 }
 
-/* The tip's rows T and, when J is not NULL, the geometric Jacobian J[row][joint]. */
-static void chain(const double *joints, const double *head, const double *q, Rows T, double *J) {
-    Rows frames[6], cur = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}, tmp;
+/* The six links' frames from start (the base's rows): frames[i] := start T_sb_li. */
+static void walk(const double *joints, const double *q, const Rows start, Rows frames[6]) {
+    Rows cur, tmp;
+    memcpy(cur, start, sizeof(cur));
     for (int i = 0; i < 6; i++) {
         const double *jt = joints + JOINT_LEN * i;
         Rows O;
@@ -66,9 +70,15 @@ static void chain(const double *joints, const double *head, const double *q, Row
         }
         memcpy(frames[i], cur, sizeof(cur));
     }
-    Rows H;
+}
+
+/* The tip's rows T and, when J is not NULL, the geometric Jacobian J[row][joint]. */
+static void chain(const double *joints, const double *head, const double *q, Rows T, double *J) {
+    static const Rows identity = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}};
+    Rows frames[6], H;
+    walk(joints, q, identity, frames);
     memcpy(H, head, sizeof(H));
-    compose(cur, H, T);
+    compose(frames[5], H, T);
     if (J == NULL)
         return;
     double px = T[0][3], py = T[1][3], pz = T[2][3];
@@ -141,6 +151,28 @@ static PyObject *fk_jacobian(PyObject *self, PyObject *args) {
     chain(b[0].buf, b[1].buf, b[2].buf, T, n == 5 ? (double *)b[4].buf : NULL);
     memcpy(b[3].buf, T, sizeof(T));
     release_buffers(b, n);
+    Py_RETURN_NONE;
+}
+
+static PyObject *links(PyObject *self, PyObject *args) {
+    PyObject *o[4];
+    if (!PyArg_ParseTuple(args, "OOOO", &o[0], &o[1], &o[2], &o[3]))
+        return NULL;
+    const Py_ssize_t d = sizeof(double);
+    const BufferSpec spec[4] = {
+        {o[0], 6 * JOINT_LEN * d, 0, "joints"},
+        {o[1], 6 * d, 0, "q"},
+        {o[2], 12 * d, 0, "base"},
+        {o[3], 72 * d, 1, "out"},
+    };
+    Py_buffer b[4];
+    if (take_buffers(spec, b, 4))
+        return NULL;
+    Rows start, frames[6];
+    memcpy(start, b[2].buf, sizeof(start));
+    walk(b[0].buf, b[1].buf, start, frames);
+    memcpy(b[3].buf, frames, sizeof(frames));
+    release_buffers(b, 4);
     Py_RETURN_NONE;
 }
 
@@ -225,6 +257,7 @@ static PyObject *ik(PyObject *self, PyObject *args) {
 static PyMethodDef methods[] = {
     {"fk_jacobian", fk_jacobian, METH_VARARGS, "The arm's tip pose and Jacobian."},
     {"ik", ik, METH_VARARGS, "The arm's damped Newton IK."},
+    {"links", links, METH_VARARGS, "The six links' frames from a base frame."},
     {NULL, NULL, 0, NULL},
 };
 

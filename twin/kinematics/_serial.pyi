@@ -2,6 +2,7 @@
 from typing import Any
 
 def fk_jacobian(joints: Any, head: Any, q: Any, T: Any, J: Any | None) -> None: ...
+def links(joints: Any, q: Any, base: Any, out: Any) -> None: ...
 def ik(
     joints: Any,
     head: Any,

@@ -44,6 +44,8 @@ _use_compiled = True
 _PACKED: IdentityCache[tuple[Vec, Vec]] = IdentityCache(kept=8)
 """Arms' and heads' packed arrays for the compiled chain (a study's worker meets a new true arm
 per point)."""
+_JOINTS: IdentityCache[Vec] = IdentityCache(kept=8)
+"""Arms' packed joint arrays alone, for their links' frames."""
 Rows = list[list[float]]
 """A pose as the top three rows of its (4, 4) matrix, in Python floats (the last row is 0 0 0 1)."""
 
@@ -115,12 +117,29 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
     return [_matrix(T) for T in _chain(arm, q)]
 
 
-def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
-    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c)."""
-    joints = np.array(
+def link_frames_into(arm: SerialArm, q: ArrayLike, T_base: Vec, out: Vec) -> None:
+    """out (6, 12) := the top three rows of T_base @ T_sb_li for links 1..6 at joint angles
+    q (6,) [rad] (T_base (3, 4) or (4, 4): T_pb_sb gives the links in F_pb)."""
+    if _compiled is not None and _use_compiled:
+        joints = _JOINTS.get(_packed_rows, arm)
+        base = np.ascontiguousarray(np.asarray(T_base, dtype=float)[:3])
+        _compiled.links(joints, np.ascontiguousarray(q, dtype=float).reshape(6), base, out)
+        return
+    B = np.asarray(T_base, dtype=float)[:3].tolist()
+    for i, T in enumerate(_chain(arm, q)):
+        out[i] = np.array(_compose(B, T)).ravel()
+
+
+def _packed_rows(arm: SerialArm) -> Vec:
+    """The compiled chain's joint array (layout: twin/kinematics/_serial.c)."""
+    return np.array(
         [[*sum(j.origin_rows, []), *j.basis_axis, *(float(a) for a in j.axis)] for j in arm.joints]
     )
-    return joints, np.array(head.tip_rows)
+
+
+def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
+    """The compiled chain's joint and head arrays (layout: twin/kinematics/_serial.c)."""
+    return _packed_rows(arm), np.array(head.tip_rows)
 
 
 def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, J: Vec | None) -> Vec:

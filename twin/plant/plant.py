@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from twin.kinematics.rss import rod_frames, rss_fk, rss_ik
-from twin.kinematics.serial import arm_fk
+from twin.kinematics.serial import arm_fk, link_frames_into
 from twin.model.cell import Cell, nominal_cell
 from twin.model.cell_frames import T_pe_ref
 from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
@@ -52,7 +52,20 @@ from twin.model.frames import (
 from twin.model.timing import TimingProfile
 from twin.model.triangles import Triangles
 from twin.plant.bullet import pybullet
-from twin.plant.description import committed_parts, mesh_files, mesh_obj_text, part_infos, urdfs
+from twin.plant.description import (
+    Hull,
+    PartInfo,
+    collision_hulls,
+    collision_stems,
+    committed_hulls,
+    committed_parts,
+    crank_joint_frames,
+    mesh_files,
+    mesh_obj_text,
+    part_infos,
+    urdfs,
+)
+from twin.plant.sight import SIGHT_KERNEL, Piece, Sight, box_planes
 
 try:  # the dynamic drives' step compiled (setup.py builds it where a C compiler is)
     import twin.plant._drives as _drives
@@ -146,6 +159,22 @@ class RayHits:
         """(N,) name of the body hit ('' where nothing)."""
         return [self._names.get(i, str(i)) if i >= 0 else "" for i in self._ids.tolist()]
 
+
+# The lines of sight's frames (``Sight.frames``): the arm's base and links 1..6 (the head on
+# link 6), the six cranks, the leader's base, the platform, the stage (F_ref, the mandrel's frame
+# too) and the six rods.
+_F_ARM, _F_CRANKS, _F_LEADER_BASE, _F_PLATFORM, _F_STAGE, _F_RODS, _N_FRAMES = (
+    0,
+    7,
+    13,
+    14,
+    15,
+    16,
+    22,
+)
+
+COLLISION_MARGIN_M = 1e-6
+"""The robots' links' collision margin [m] (pybullet's default for meshes is about 1 mm)."""
 
 _ARM_LINKS = ("base", *(f"link{i}" for i in range(1, 7)), "head")
 """The arm's link names by pybullet link index + 1 (the base is -1)."""
@@ -290,11 +319,14 @@ class Plant:
         # Part shapes are nominal; the true cell moves the joints. The committed meshes serve
         # where they are; else they are built. Either way they are written beside the URDFs.
         committed = committed_parts()
+        hulls = committed_hulls() if committed is not None else None
         if committed is not None:
             infos, texts = committed
         else:
             parts = nominal_cell()
             infos, texts = part_infos(parts), _mesh_texts(parts)
+        self._infos: dict[str, PartInfo] = infos
+        self._hulls: dict[str, Hull] | None = hulls  # made when first needed where not committed
         for name, text in texts.items():
             (folder / f"{name}.obj").write_text(text)
         paths = {}
@@ -326,15 +358,18 @@ class Plant:
         c = self._cid
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
-                # pybullet's default 0.04 link damping would act as drag on the servos; a zero
+                # pybullet's default 0.04 link damping would act as drag on the servos; a 1 um
                 # collision margin keeps closest-point distances true (the default adds ~1 mm).
+                # Not 0: with a margin of exactly 0, pybullet's ray test passed through the
+                # fixed bases (the pedestal, the leader's base plate, the platform) in about nine
+                # lines of ten (tests/plant/test_plant.py).
                 pybullet.changeDynamics(
                     body,
                     link,
                     linearDamping=0.0,
                     angularDamping=0.0,
                     jointDamping=0.0,
-                    collisionMargin=0.0,
+                    collisionMargin=COLLISION_MARGIN_M,
                     physicsClientId=c,
                 )
         arm, lr, st = self.cell.arm, self.cell.leader, self.cell.stage
@@ -371,8 +406,49 @@ class Plant:
         self._bodies: list[int] = []
         for body in (self.arm, self.rss_base, self.platform, *self.rods):
             self._no_contact_response(body)
+        # Lines of sight (twin/plant/sight.py): the pieces' constant frames and what moves them.
+        self._obstacles: set[int] = set()  # bodies the pieces do not know: pybullet decides
+        self._mandrel_box: Piece | None = None
+        self._sight: Sight | None = None
+        self._T_pb_sb_rows = np.ascontiguousarray(self.cell.T_pb_sb[:3])
+        self._crank_origins = np.ascontiguousarray(
+            crank_joint_frames(self.cell.leader)[:, :3].reshape(6, 12)
+        )
+        self._rod_pq = np.zeros((6, 7))  # the rods' placed poses (position, quaternion xyzw)
+        self._T_pb_ref_placed = np.eye(4)  # F_ref where the stage and mandrel were placed
+        self._build_sight()
         if mandrel_mesh is not None:
             self.set_mandrel(mandrel_mesh)
+
+    def _build_sight(self) -> None:
+        """The lines of sight's pieces: every link's collision hulls on its frame, and a box
+        around the mandrel (only a bound: the mesh may be concave); None where not compiled."""
+        if SIGHT_KERNEL != "compiled":
+            return
+        if self._hulls is None:
+            self._hulls = collision_hulls(nominal_cell())
+        hulls, infos = self._hulls, self._infos
+
+        def on(part: str, frame: int) -> list[Piece]:
+            return [
+                Piece(frame, hulls[st].planes, hulls[st].sphere, True)
+                for st in collision_stems(infos[part])
+            ]
+
+        pieces = on("base", _F_ARM)
+        for i in range(1, 7):
+            pieces += on(f"link{i}", _F_ARM + i)
+        pieces += on("head", _F_ARM + 6)  # fixed to link 6 at its frame
+        pieces += on("rss_base", _F_LEADER_BASE)
+        for i in range(6):
+            pieces += on("crank", _F_CRANKS + i) + on("rod", _F_RODS + i)
+        pieces += on("platform", _F_PLATFORM) + on("stage", _F_STAGE)
+        if self._mandrel_box is not None:
+            pieces.append(self._mandrel_box)
+        sight = Sight(pieces, _N_FRAMES)
+        sight.frames[_F_ARM] = self._T_pb_sb_rows.ravel()
+        sight.frames[_F_LEADER_BASE] = np.eye(4)[:3].ravel()  # rss_base is loaded at F_pb
+        self._sight = sight
 
     def set_mandrel(self, mesh: Triangles, name: str = "mandrel") -> None:
         """Mount a mandrel (mesh in F_ref [m]) on the chuck, replacing the current one."""
@@ -397,6 +473,9 @@ class Plant:
         self._names[self.mandrel] = "mandrel"
         self._no_contact_response(self.mandrel)
         self._place_mandrel()
+        v = np.asarray(mesh.vertices, dtype=float)  # in F_ref, which the stage's frame is
+        self._mandrel_box = Piece(_F_STAGE, *box_planes(v.min(axis=0), v.max(axis=0)), False)
+        self._build_sight()
 
     def _no_contact_response(self, body: int) -> None:
         """Take a new body out of the dynamics' contact pairs with every body already there.
@@ -435,12 +514,14 @@ class Plant:
         )
         self._names[body] = name
         self._no_contact_response(body)
+        self._obstacles.add(body)
         return body
 
     def remove_body(self, body: int) -> None:
         """Remove a body added by ``add_obstacle_box``."""
         pybullet.removeBody(body, physicsClientId=self._cid)
         self._names.pop(body, None)
+        self._obstacles.discard(body)
         if body in self._bodies:
             self._bodies.remove(body)
 
@@ -663,10 +744,12 @@ class Plant:
         reset = pybullet.resetBasePositionAndOrientation
         rows = T.tolist()
         reset(self.platform, [r[3] for r in rows[:3]], quat_xyzw_from_rows(rows), physicsClientId=c)
-        for rod, frame in zip(self.rods, rod_frames(leader, self._qc, T).tolist(), strict=True):
+        self._rod_pq = rod_frames(leader, self._qc, T)
+        for rod, frame in zip(self.rods, self._rod_pq.tolist(), strict=True):
             reset(rod, frame[:3], frame[3:], physicsClientId=c)
+        self._T_pb_ref_placed = T_ref = T @ T_pe_ref(self.stage_theta())
         if self.mandrel is not None:
-            rows = (T @ T_pe_ref(self.stage_theta())).tolist()
+            rows = T_ref.tolist()
             reset(
                 self.mandrel, [r[3] for r in rows[:3]], quat_xyzw_from_rows(rows), physicsClientId=c
             )
@@ -823,6 +906,35 @@ class Plant:
                 physicsClientId=self._cid,
             )
         return RayHits(res, self._names)
+
+    def lines_blocked(self, from_pb: ArrayLike, to_pb: ArrayLike) -> NDArray[np.bool_]:
+        """(N,) whether something lies on each segment from_pb (N, 3) -> to_pb (N, 3) [m] in F_pb.
+
+        ``ray_test(from_pb, to_pb).hit``, with the segments the pieces' geometry decides (clear
+        of every piece, or through a link) left out of pybullet's query (twin/plant/sight.py);
+        with an obstacle in the cell, or without the compiled module, pybullet decides all.
+        """
+        sight = self._sight
+        if sight is None or self._obstacles:
+            return self.ray_test(from_pb, to_pb).hit
+        a = np.ascontiguousarray(from_pb, dtype=float).reshape(-1, 3)
+        b = np.ascontiguousarray(to_pb, dtype=float).reshape(-1, 3)
+        if a.shape != b.shape:
+            raise PlantError(f"lines_blocked: from {a.shape} and to {b.shape} differ")
+        self._ensure_placed()
+        fr = sight.frames
+        link_frames_into(
+            self.cell.arm, self.arm_q(), self._T_pb_sb_rows, fr[_F_ARM + 1 : _F_ARM + 7]
+        )
+        sight.turned(self._crank_origins, self.crank_q(), 0, fr[_F_CRANKS : _F_CRANKS + 6])
+        fr[_F_PLATFORM] = self._T_pb_pe[:3].ravel()
+        fr[_F_STAGE] = self._T_pb_ref_placed[:3].ravel()
+        sight.posed(self._rod_pq, fr[_F_RODS : _F_RODS + 6])
+        u = sight.classify(a, b)
+        blocked = sight.blocked[: len(a)].copy()
+        if u:
+            blocked[sight.undecided[:u]] = self.ray_test(sight.ua[:u], sight.ub[:u]).hit
+        return blocked
 
     def contacts(self, distance_m: float = 0.0) -> list[Contact]:
         """Closest-point pairs closer than distance_m [m] between the arm and everything else.

@@ -53,3 +53,8 @@ class PlantView(Protocol):
     def ray_test(self, from_pb: ArrayLike, to_pb: ArrayLike) -> RayHitsView:
         """Batched segments from_pb (N, 3) -> to_pb (N, 3) [m] in F_pb against every body."""
         ...
+
+    def lines_blocked(self, from_pb: ArrayLike, to_pb: ArrayLike) -> NDArray[np.bool_]:
+        """(N,) whether something lies on each segment: ``ray_test(from_pb, to_pb).hit``, which
+        a plant may answer more cheaply (the sensor asks only this)."""
+        ...

@@ -348,7 +348,7 @@ class PhotogrammetrySensor:
                 p_pb[None] - d / np.linalg.norm(d, axis=2, keepdims=True) * self.config.los_margin_m
             )
             fr = np.repeat(self._c_pb, len(idx), axis=0)
-            hits = plant.ray_test(fr, to.reshape(-1, 3)).hit
+            hits = plant.lines_blocked(fr, to.reshape(-1, 3))
             ok[idx[hits[: len(idx)] | hits[len(idx) :]]] = False
         sel = np.flatnonzero(ok)
         uv = np.stack([u[:, sel], v[:, sel]], axis=2)  # (2, m, 2) pixels of the visible points
@@ -377,7 +377,7 @@ class PhotogrammetrySensor:
         )  # fmt: skip
         blocked = self._none_blocked
         if m:
-            hits = plant.ray_test(self._from[: 2 * m], self._to[: 2 * m]).hit
+            hits = plant.lines_blocked(self._from[: 2 * m], self._to[: 2 * m])
             blocked = hits[:m] | hits[m:]
         k = m - int(np.count_nonzero(blocked))  # visible: seen by both cameras, unblocked
         sigma = self.config.sigma_px
