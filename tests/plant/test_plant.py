@@ -232,3 +232,72 @@ def test_segments_through_the_fixed_bases_are_blocked(plant: Plant) -> None:
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         a, b = m + 2.0 * d, m - 2.0 * d + rng.normal(0.0, 0.002, (200, 3))
         assert plant.ray_test(a, b).hit.all(), body
+
+
+@pytest.mark.parametrize("timing", ["ideal", "cell"])
+def test_kinematic_joint_motion_is_pybullets_motion_without_its_solver(
+    cell: Cell, timing: str
+) -> None:
+    """With ideal and with the cell's dynamic drives, 60 samples of changing commands (some into
+    the speed limits) move the joints kinematically (q + v h per physics step, exactly) to
+    within 1e-5 rad of where pybullet's velocity motors and solver take them (it trails the
+    rates by up to 1e-5 of them), the platform and tip with them; the clamping flags are the
+    same."""
+    from twin.model.timing import TIMING_PROFILES
+
+    mesh = builtin_mandrel("d_prism", cell).mesh
+    rng = np.random.default_rng(4)
+    cmds = [
+        (rng.normal(0.0, 0.08, 6), rng.normal(0.0, 0.3, 6), float(rng.normal(0.0, 0.3)))
+        for _ in range(60)
+    ]
+    cmds[10:25] = [(np.full(6, 20.0), np.zeros(6), 0.0)] * 15  # beyond every arm speed limit
+    runs = []
+    for motion in ("kinematic", "pybullet"):
+        config = PlantConfig(joint_motion=motion, drives=TIMING_PROFILES[timing])
+        with Plant(cell, mesh, config=config) as p:
+            q = np.concatenate([p.arm_q(), p.crank_q(), [p.stage_theta()]])
+            states, flags = [], []
+            for qd, cd, sd in cmds:
+                p.command(qd, cd, sd)
+                before = np.concatenate([p.arm_q(), p.crank_q(), [p.stage_theta()]])
+                flags.append(p.step())
+                q = np.concatenate([p.arm_q(), p.crank_q(), [p.stage_theta()]])
+                states.append((q, p.T_pb_pe(), p.T_pb_se()))
+                if motion == "kinematic" and timing == "ideal":
+                    v = np.concatenate([p.arm_qd(), [np.nan] * 7])[:6]
+                    h = p.config.physics_dt
+                    want = before[:6]
+                    for _ in range(p.config.substeps):
+                        want = want + v * h
+                    np.testing.assert_array_equal(q[:6], want)
+            runs.append((states, flags))
+    (kin, kin_flags), (bullet, bullet_flags) = runs
+    for (qa, Pa, Ta), (qb, Pb, Tb) in zip(kin, bullet, strict=True):
+        np.testing.assert_allclose(qa, qb, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(Pa, Pb, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-5)
+    assert [f.clamped for f in kin_flags] == [f.clamped for f in bullet_flags]
+    assert any(f.arm_speed.any() for f in kin_flags[10:])
+
+
+def test_pybullet_is_told_the_kinematic_joints_before_it_is_asked(plant: Plant) -> None:
+    """After kinematic steps, pybullet's own tip and stage frames are the plant's (to its
+    single-precision 1e-6) and its ray test meets the wrist where the plant has it."""
+    assert plant.config.joint_motion == "kinematic"
+    plant.command(np.full(6, 0.1), np.array([0.2, -0.1, 0.15, -0.2, 0.1, 0.05]), 0.4)
+    for _ in range(12):
+        plant.step()
+    np.testing.assert_allclose(plant.tip_link_T(), plant.T_pb_se(), atol=2e-6)
+    np.testing.assert_allclose(plant.stage_link_T(), plant.T_pb_ref(), atol=2e-6)
+    from twin.kinematics.serial import link_frames
+
+    wrist = (plant.cell.T_pb_sb @ link_frames(plant.cell.arm, plant.arm_q())[4])[:3, 3]
+    hits = plant.ray_test([wrist + [0.0, 0.0, 1.0]], [wrist])
+    assert hits.body == ["follower"]
+
+
+def test_an_unknown_joint_motion_is_refused() -> None:
+    """PlantConfig names its joint motions; another is a CellConfigError naming them."""
+    with pytest.raises(CellConfigError, match="kinematic, pybullet"):
+        PlantConfig(joint_motion="euler")

@@ -158,11 +158,11 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(
             str(tmp_path),
             "--methods",
             methods,
-            # A course four times as long (92 s): the loop outlasts the first progress line
+            # A course ten times as long (230 s): the loop outlasts the first progress line
             # (after 2 s of wall time) on a fast machine too, where the default course would end
             # before it.
             "--speed",
-            "5",
+            "2",
         ],
         cwd=ROOT,
         stderr=subprocess.PIPE,

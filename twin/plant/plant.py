@@ -92,6 +92,10 @@ _use_compiled = True
 compare the two)."""
 
 
+JOINT_MOTIONS = ("kinematic", "pybullet")
+"""``PlantConfig.joint_motion``'s choices."""
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """How the plant steps."""
@@ -102,11 +106,19 @@ class PlantConfig:
     """Physics steps per control interval (3 -> 10 ms steps); dt_phys = control_dt / substeps.
     The joints move at constant commanded rates within an interval and nothing collides
     dynamically, so more steps change nothing measurable (the tests hold 1e-5 rad either way)."""
+    joint_motion: str = "kinematic"
+    """How a physics step moves the joints at their servos' velocities v: ``kinematic``, each
+    joint q := q + v h (the servos are stiff, nothing pushes the bodies: design.md §5), pybullet
+    being told the joints' positions whenever it is asked about the bodies (ray tests, contacts,
+    a viewer's poses); or ``pybullet``, its velocity motors and multibody solver stepped (which
+    reach the commanded rates to about 1e-8 rad a step, at a third of a sample's cost)."""
     motor_force: float = 1.0e6
-    """Servo force/torque limit [N m]: stiff enough that joints move at the commanded speed."""
+    """Servo force/torque limit [N m] (``pybullet`` joint motion): stiff enough that joints move
+    at the commanded speed."""
     solver_iterations: int = 50
-    """Constraint solver iterations per physics step. With pybullet's defaults the wrist joints
-    trail their velocity command by up to 0.5 %; 50 iterations bring that below 1e-5."""
+    """Constraint solver iterations per physics step (``pybullet`` joint motion). With pybullet's
+    defaults the wrist joints trail their velocity command by up to 0.5 %; 50 iterations bring
+    that below 1e-5."""
     drives: TimingProfile = field(default_factory=TimingProfile)
     """Transport delay and drive response (the profile's measurement latency is the sensor's
     business, not the plant's). The default, ideal drives, follow each command at once."""
@@ -116,6 +128,10 @@ class PlantConfig:
             raise CellConfigError(f"plant: control_dt must be > 0 s, got {self.control_dt}")
         if not isinstance(self.substeps, int) or self.substeps < 1:
             raise CellConfigError(f"plant: substeps must be an integer >= 1, got {self.substeps}")
+        if self.joint_motion not in JOINT_MOTIONS:
+            raise CellConfigError(
+                f"plant: joint_motion {self.joint_motion!r}; choose one of {', '.join(JOINT_MOTIONS)}"
+            )
 
     @property
     def physics_dt(self) -> float:
@@ -278,6 +294,7 @@ class Plant:
     ) -> None:
         self.cell = cell
         self.config = config or PlantConfig()
+        self._kinematic = self.config.joint_motion == "kinematic"
         self._cid = pybullet.connect(pybullet.DIRECT)
         self._closed = False
         self._placed = False  # the leader's bodies stand where the last loop closure says
@@ -396,6 +413,12 @@ class Plant:
         self._cranks_read: Vec | None = None
         self._stage_read: float | None = None
         self._drive_consts: tuple[float, Vec, Vec] | None = None  # (h, gain, cap) of the drives
+        # Kinematic joint motion's state (PlantConfig.joint_motion): the 13 joints' positions
+        # [rad] (arm, cranks, stage; pybullet's until reset() sets them), their last velocities
+        # [rad/s], and whether pybullet has been told the positions since they moved.
+        self._q = np.zeros(13)
+        self._v_joints = np.zeros(13)
+        self._joints_told = True
         self._names = {
             self.arm: "follower",
             self.rss_base: "leader_base",
@@ -535,6 +558,9 @@ class Plant:
         c = self._cid
         qa = np.asarray(q_arm, dtype=float).reshape(6)
         qc = rss_ik(self.cell.leader, p_p)
+        self._q = np.concatenate([qa, qc, [float(theta)]])
+        self._v_joints = np.zeros(13)
+        self._joints_told = True  # set in pybullet just below
         for i in range(6):
             pybullet.resetJointState(self.arm, i, float(qa[i]), 0.0, physicsClientId=c)
             pybullet.resetJointState(self.rss_base, i, float(qc[i]), 0.0, physicsClientId=c)
@@ -598,9 +624,10 @@ class Plant:
             vs = np.minimum(np.maximum(v_cmd, -self._vmax), self._vmax)
             vp = np.minimum(np.maximum(vs, (self._lo - q) / dt), (self._hi - q) / dt)
             speed, pos = vs != v_cmd, np.abs(vp - vs) > 1e-15
-            self._set_velocities(vp)
+            if not self._kinematic:
+                self._set_velocities(vp)
             for j in range(n_sub):
-                self._step_physics()
+                self._step_physics(vp, None)
                 if after_substep is not None and j < n_sub - 1 and only_after in (None, j):
                     self._close_loops()
                     after_substep(j)
@@ -629,8 +656,9 @@ class Plant:
                     pos |= np.abs(vp - vs) > 1e-15
                     self._v_drive = vp
                     q = q + vp * h
-                self._set_velocities(vp)
-                self._step_physics()
+                if not self._kinematic:
+                    self._set_velocities(vp)
+                self._step_physics(vp, q)
                 self._substep += 1
                 if after_substep is not None and j < n_sub - 1 and only_after in (None, j):
                     self._close_loops()
@@ -649,10 +677,27 @@ class Plant:
         )
         return self.last_limits
 
-    def _step_physics(self) -> None:
-        """One pybullet step; the joint readings of the last state are stale from here."""
-        pybullet.stepSimulation(physicsClientId=self._cid)
+    def _step_physics(self, v: Vec, q_next: Vec | None) -> None:
+        """One physics step at the joints' velocities v (13,) [rad/s] (pybullet's motors were
+        given them): q_next (13,) [rad] where the drives have already moved the joints, else
+        q + v h; the joint readings of the last state are stale from here."""
+        if self._kinematic:
+            self._q = q_next.copy() if q_next is not None else self._q + v * self.config.physics_dt
+            self._v_joints = v.copy()
+            self._joints_told = False
+        else:
+            pybullet.stepSimulation(physicsClientId=self._cid)
         self._forget_joints()
+
+    def _tell_joints(self) -> None:
+        """Give pybullet the joints' positions (kinematic motion, before it is asked anything)."""
+        c = self._cid
+        q = self._q.tolist()
+        reset = pybullet.resetJointStatesMultiDof
+        reset(self.arm, self._arm_joints, [[x] for x in q[:6]], physicsClientId=c)
+        reset(self.rss_base, self._crank_joints, [[x] for x in q[6:12]], physicsClientId=c)
+        pybullet.resetJointState(self.platform, self._stage_joint, q[12], 0.0, physicsClientId=c)
+        self._joints_told = True
 
     def _forget_joints(self) -> None:
         """The joints moved (a physics step or a reset): read them from pybullet again."""
@@ -722,10 +767,14 @@ class Plant:
         except KinematicsError:
             # No assembly for these crank angles: the real mechanism would jam; hold the cranks.
             blocked = True
-            for i in range(6):
-                pybullet.resetJointState(
-                    self.rss_base, i, float(self._qc[i]), 0.0, physicsClientId=self._cid
-                )
+            if self._kinematic:
+                self._q[6:12] = self._qc
+                self._joints_told = False
+            else:
+                for i in range(6):
+                    pybullet.resetJointState(
+                        self.rss_base, i, float(self._qc[i]), 0.0, physicsClientId=self._cid
+                    )
             self._cranks_read = None
         self._placed = False
         return blocked
@@ -755,7 +804,10 @@ class Plant:
             )
 
     def _ensure_placed(self) -> None:
-        """The leader's bodies where the last loop closure put them (before pybullet reads them)."""
+        """The joints where they are and the leader's bodies where the last loop closure put them
+        (before pybullet reads them)."""
+        if not self._joints_told:
+            self._tell_joints()
         if not self._placed:
             self._place_leader()
 
@@ -774,36 +826,48 @@ class Plant:
     def arm_q(self) -> Vec:
         """Arm joint encoders (6,) [rad]."""
         if self._arm_read is None:
-            s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
-            self._arm_read = np.array([x[0] for x in s])
+            if self._kinematic:
+                self._arm_read = self._q[:6].copy()
+            else:
+                s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
+                self._arm_read = np.array([x[0] for x in s])
         return self._arm_read.copy()
 
     def arm_qd(self) -> Vec:
         """Arm joint velocities (6,) [rad/s]."""
+        if self._kinematic:
+            return self._v_joints[:6].copy()
         s = pybullet.getJointStates(self.arm, self._arm_joints, physicsClientId=self._cid)
         return np.array([x[1] for x in s])
 
     def crank_q(self) -> Vec:
         """Crank encoders (6,) [rad]."""
         if self._cranks_read is None:
-            s = pybullet.getJointStates(
-                self.rss_base, self._crank_joints, physicsClientId=self._cid
-            )
-            self._cranks_read = np.array([x[0] for x in s])
+            if self._kinematic:
+                self._cranks_read = self._q[6:12].copy()
+            else:
+                s = pybullet.getJointStates(
+                    self.rss_base, self._crank_joints, physicsClientId=self._cid
+                )
+                self._cranks_read = np.array([x[0] for x in s])
         return self._cranks_read.copy()
 
     def stage_theta(self) -> float:
         """True stage angle [rad] (unwrapped); the sensor layer adds encoder resolution and noise."""
         if self._stage_read is None:
-            self._stage_read = float(
-                pybullet.getJointState(self.platform, self._stage_joint, physicsClientId=self._cid)[
-                    0
-                ]
-            )
+            if self._kinematic:
+                self._stage_read = float(self._q[12])
+            else:
+                self._stage_read = float(
+                    pybullet.getJointState(
+                        self.platform, self._stage_joint, physicsClientId=self._cid
+                    )[0]
+                )
         return self._stage_read
 
     # ------------------------------------------------------------------ truth
     def _link_T(self, body: int, link: int) -> Vec:
+        self._ensure_placed()
         s = pybullet.getLinkState(
             body, link, computeForwardKinematics=True, physicsClientId=self._cid
         )
