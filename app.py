@@ -6,6 +6,7 @@ One simulation thread owns pybullet; the viser page only shows snapshots of it.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import threading
 import time
@@ -147,7 +148,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return tune_main(args) if args.tune else study_main(args)
     if args.headless:
-        return headless_main(argv)
+        code = headless_main(argv)
+        global _ENDED_HEADLESS
+        _ENDED_HEADLESS = True
+        return code
     beside = options_set(args, parser, [k for k in vars(args) if k not in WEB_OPTIONS])
     if beside:
         print(
@@ -187,5 +191,20 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+_ENDED_HEADLESS = False
+"""Set when ``main`` has ended a headless run: everything it writes is written and closed, its
+helper and worker processes are gone."""
+
+
+def _exit(code: int) -> None:
+    """Leave the process with code. After a headless run, without the interpreter's teardown
+    of every module and object (0.035 s of a 1.2 s run, which changes nothing it wrote)."""
+    if _ENDED_HEADLESS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _exit(main())

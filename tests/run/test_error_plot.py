@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from twin.run import error_plot
 from twin.run.build import prepare_scenario
 from twin.run.error_plot import ErrorPlotter, draw_errors, error_curves
 from twin.run.experiment import MethodRun, run_method
@@ -21,14 +22,34 @@ def results() -> dict[str, MethodRun]:
     return {m: run_method(prep, m) for m in sc.methods}
 
 
-def test_the_helper_draws_the_same_file(results: dict[str, MethodRun], tmp_path: Path) -> None:
-    """Helper and in-process drawing give byte-identical PNGs."""
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_the_helper_draws_the_same_file(
+    results: dict[str, MethodRun], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, start: str
+) -> None:
+    """Helper (forked or spawned) and in-process drawing give byte-identical PNGs."""
+    monkeypatch.setattr(error_plot, "_start_method", lambda: start)
     here = tmp_path / "here.png"
     draw_errors(here, error_curves(results))
     with ErrorPlotter(processes_busy=0) as plotter:
         assert plotter._proc is not None  # a helper was started
         plotter.draw(tmp_path / "helper.png", results)
     assert (tmp_path / "helper.png").read_bytes() == here.read_bytes()
+
+
+def test_the_helper_is_forked_only_while_no_other_thread_runs() -> None:
+    """A process of one thread forks its helper; beside another thread it spawns it."""
+    import threading
+
+    if threading.active_count() == 1:
+        assert error_plot._start_method() == "fork"
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert error_plot._start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
 
 
 def test_a_failure_in_the_helper_is_raised(results: dict[str, MethodRun], tmp_path: Path) -> None:

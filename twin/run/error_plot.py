@@ -2,10 +2,10 @@
 
 Drawing needs matplotlib, whose import (about 0.6 s) and drawing (about 0.65 s) were a sixth of a
 single headless run's wall time on the 2-core test machine. While one method runs on one core,
-the other is idle: ``ErrorPlotter`` starts a helper process at the start of the run that imports
-matplotlib there, builds the figure and draws it once with stand-in curves, and at the end hands
-it the curves (plain arrays, computed here) to draw while this process writes the CSVs and the
-summary. The warmed figure draws them in about half the time of a new one (0.23 against 0.48 s
+the other is idle: ``ErrorPlotter`` starts a helper process at the start of the run (forked where
+it can be, ``_start_method``) that imports matplotlib there, builds the figure and draws it once
+with stand-in curves, and at the end hands it the curves (plain arrays, computed here) to draw
+while this process writes the CSVs and the summary. The warmed figure draws them in about half the time of a new one (0.23 against 0.48 s
 here), byte for byte the same file. With no core to spare (several methods in parallel
 processes, or one core), the plot is drawn in this process, as it always was.
 
@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
+import threading
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from pathlib import Path
@@ -61,6 +63,16 @@ def error_curves(results: dict[str, MethodRun]) -> ErrorCurves:
     )
 
 
+def _start_method() -> str:
+    """How to start the helper: forked where this process runs no other thread yet (the fork
+    shares the modules already imported, so the helper is drawing 0.3 s sooner than a new
+    interpreter that imports numpy and the project again), else spawned (a fork copies only the
+    thread that forks, and a lock another thread held would stay held in the copy)."""
+    if "fork" in mp.get_all_start_methods() and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
+
+
 class ErrorPlotter:
     """Draws errors.png, in a helper process when a core is free for it (``processes_busy``
     is how many processes the run itself keeps busy). Use as a context manager: leaving it
@@ -71,9 +83,12 @@ class ErrorPlotter:
         self._conn: Connection | None = None
         self._sent = False
         if (os.cpu_count() or 1) > processes_busy:
-            ctx = mp.get_context("spawn")
+            fork = _start_method() == "fork"
+            ctx = mp.get_context("fork") if fork else mp.get_context("spawn")
             ours, theirs = ctx.Pipe()
             proc = ctx.Process(target=helper, args=(theirs,), daemon=True, name="errors.png")
+            sys.stdout.flush()  # a forked helper would write out what is still buffered again
+            sys.stderr.flush()
             with children_start_ignoring_sigint():  # the run ends the helper itself
                 try:
                     proc.start()

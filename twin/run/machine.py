@@ -91,7 +91,7 @@ def _versions() -> str:
 def computed_on() -> str:
     """One line naming this process's machine and numeric libraries, e.g. 'x86_64 AMD EPYC;
     OpenBLAS Haswell; numpy SIMD X86_V3; sensor arithmetic compiled; 6-RSS kinematics compiled; arm
-    kinematics compiled; surface search compiled; Python 3.11.7, afp-twin 0.1.0, ...'."""
+    kinematics compiled; surface search compiled; Python 3.11.7, afp-twin 0.2.0, ...'."""
     from planner.surface import SURFACE_KERNEL
     from twin.kinematics.rss import RSS_KERNEL
     from twin.kinematics.serial import SERIAL_KERNEL
