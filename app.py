@@ -114,12 +114,41 @@ ENGINE_OPTIONS = frozenset({"workers", "scheduler", "dashboard"})
 """The options of a study's or a tuning's engine; a headless run would ignore them."""
 
 
+def _plots_headless(argv: Sequence[str]) -> bool:
+    """Whether the command line asks, as written, for a headless run that draws errors.png (a
+    guess from the words alone, before any option is parsed: a wrong guess only starts, or does
+    not start, the plot's helper process early)."""
+    words = set(argv)
+    return "--headless" in words and not words & {
+        "--study",
+        "--tune",
+        "--plan-only",
+        "-h",
+        "--help",
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit code (0 ok, 2 bad input, 1 internal failure)."""
+    argv = sys.argv[1:] if argv is None else argv
+    helper = None
+    if _plots_headless(argv):
+        # Before the run's imports: forked now, the helper shares nothing but the interpreter and
+        # has matplotlib loaded by the time the run needs it (twin/run/plot_helper.py).
+        from twin.run.plot_helper import start_helper
+
+        helper = start_helper(fork_only=True)
+    try:
+        return _main(argv, helper)
+    finally:
+        if helper is not None:
+            helper.stop()  # done with, or never used (a bad option, an error)
+
+
+def _main(argv: list[str], helper: Any) -> int:
     from twin.run.cli import build_parser, options_set
     from twin.run.cli import main as headless_main
 
-    argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.study or args.tune or args.headless:
@@ -148,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return tune_main(args) if args.tune else study_main(args)
     if args.headless:
-        code = headless_main(argv)
+        code = headless_main(argv, helper)
         global _ENDED_HEADLESS
         _ENDED_HEADLESS = True
         return code

@@ -1,6 +1,9 @@
-"""app.py: the web twin refuses the options it would ignore, with one line, before serving."""
+"""app.py: the web twin refuses the options it would ignore, with one line, before serving; a
+headless run starts its plot helper early only when it will plot, and leaves none behind."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from tests.cli import assert_one_error_line, run_app
 
@@ -46,3 +49,40 @@ def test_engine_options_in_a_headless_run_and_an_off_step_controller_latency_are
     assert_one_error_line(r, "--dashboard, --workers: options of a study or a tuning's Dask engine")
     r = run_app("--headless", "--out", "somewhere", "--controller-latency-ms", "25")
     assert_one_error_line(r, "--controller-latency-ms must be a multiple of 10 ms")
+
+
+def test_the_plot_helper_is_started_early_only_for_a_headless_run_that_plots() -> None:
+    """The guess from the words of the command line: a headless run, not a study, a tuning, a
+    plan preview or a help text."""
+    from app import _plots_headless
+
+    assert _plots_headless(["--headless", "--out", "d", "--methods", "pblf"])
+    for words in (
+        ["--out", "d"],
+        ["--headless", "--out", "d", "--plan-only"],
+        ["--headless", "--help"],
+        ["--study", "s.toml", "--out", "d"],
+        ["--tune", "t.toml", "--out", "d"],
+    ):
+        assert not _plots_headless(words), words
+
+
+def test_a_refused_headless_run_leaves_no_helper_behind(tmp_path: Path) -> None:
+    """A headless run refused for a bad option after its helper was started: exit 2 with one
+    line, and no process of it left."""
+    import os
+    import uuid
+
+    marker = uuid.uuid4().hex
+    r = run_app(
+        "--headless", "--out", str(tmp_path), "--speed", "fast", env={"AFP_TEST_RUN": marker}
+    )
+    assert_one_error_line(r, "--speed")
+    left = []
+    for pid in (p for p in os.listdir("/proc") if p.isdigit()):
+        try:
+            if marker.encode() in Path(f"/proc/{pid}/environ").read_bytes():
+                left.append(pid)
+        except OSError:
+            continue
+    assert left == []

@@ -1,5 +1,6 @@
-"""errors.png drawn by the helper process is the same file as drawn in the run's own process; a
-failure in the helper reaches the run; leaving on an error stops the helper."""
+"""errors.png drawn by the helper process (forked or spawned, started by the run or before it) is
+the same file as drawn in the run's own process; a failure in the helper reaches the run; leaving
+on an error stops the helper."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.run import error_plot
+from twin.run import plot_helper
 from twin.run.build import prepare_scenario
 from twin.run.error_plot import ErrorPlotter, draw_errors, error_curves
 from twin.run.experiment import MethodRun, run_method
@@ -27,11 +28,11 @@ def test_the_helper_draws_the_same_file(
     results: dict[str, MethodRun], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, start: str
 ) -> None:
     """Helper (forked or spawned) and in-process drawing give byte-identical PNGs."""
-    monkeypatch.setattr(error_plot, "_start_method", lambda: start)
+    monkeypatch.setattr(plot_helper, "start_method", lambda: start)
     here = tmp_path / "here.png"
     draw_errors(here, error_curves(results))
     with ErrorPlotter(processes_busy=0) as plotter:
-        assert plotter._proc is not None  # a helper was started
+        assert plotter._helper is not None  # a helper was started
         plotter.draw(tmp_path / "helper.png", results)
     assert (tmp_path / "helper.png").read_bytes() == here.read_bytes()
 
@@ -41,12 +42,12 @@ def test_the_helper_is_forked_only_while_no_other_thread_runs() -> None:
     import threading
 
     if threading.active_count() == 1:
-        assert error_plot._start_method() == "fork"
+        assert plot_helper.start_method() == "fork"
     stop = threading.Event()
     other = threading.Thread(target=stop.wait, daemon=True)
     other.start()
     try:
-        assert error_plot._start_method() == "spawn"
+        assert plot_helper.start_method() == "spawn"
     finally:
         stop.set()
         other.join()
@@ -68,8 +69,8 @@ def test_a_failure_in_the_helper_is_raised(results: dict[str, MethodRun], tmp_pa
 def test_leaving_on_an_error_stops_the_helper() -> None:
     """An error inside the block ends the helper process at once."""
     plotter = ErrorPlotter(processes_busy=0)
-    proc = plotter._proc
-    assert proc is not None
+    assert plotter._helper is not None
+    proc = plotter._helper.proc
     with pytest.raises(KeyError), plotter:
         raise KeyError("the run failed")
     assert not proc.is_alive()
@@ -78,6 +79,25 @@ def test_leaving_on_an_error_stops_the_helper() -> None:
 def test_without_a_free_core_it_draws_here(results: dict[str, MethodRun], tmp_path: Path) -> None:
     """As many busy processes as cores: no helper, the file is drawn in this process."""
     with ErrorPlotter(processes_busy=10_000) as plotter:
-        assert plotter._proc is None
+        assert plotter._helper is None
         plotter.draw(tmp_path / "errors.png", results)
         assert (tmp_path / "errors.png").stat().st_size > 10_000
+
+
+def test_a_helper_started_early_is_used_or_stopped(
+    results: dict[str, MethodRun], tmp_path: Path
+) -> None:
+    """A helper started before the run draws its errors.png; one the run has no core for is
+    stopped at once; stopping it again changes nothing."""
+    early = plot_helper.start_helper()
+    assert early is not None
+    with ErrorPlotter(processes_busy=0, helper=early) as plotter:
+        assert plotter._helper is early
+        plotter.draw(tmp_path / "early.png", results)
+    assert (tmp_path / "early.png").stat().st_size > 10_000 and not early.proc.is_alive()
+    unused = plot_helper.start_helper()
+    assert unused is not None
+    with ErrorPlotter(processes_busy=10_000, helper=unused) as plotter:
+        assert plotter._helper is None
+    assert not unused.proc.is_alive()
+    unused.stop()

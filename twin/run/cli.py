@@ -51,6 +51,7 @@ from twin.run.course import load_course, plan_course
 from twin.run.error_plot import ErrorPlotter
 from twin.run.experiment import processes_for
 from twin.run.loop_stability import scenario_stability, stability_warning
+from twin.run.plot_helper import Helper
 from twin.run.ply import prepare_ply, run_ply
 from twin.run.report import (
     index_surfaces_meanwhile,
@@ -531,10 +532,11 @@ def print_progress(method: str, done: int, total: int) -> None:
     print(f"  {method}: {done}/{total} samples ({100 * done / total:.0f} %)", file=sys.stderr)
 
 
-def _run(sc: Scenario, out: Path) -> int:
-    """The headless run: prepare, run every method, write the report, print the table."""
+def _run(sc: Scenario, out: Path, helper: Helper | None = None) -> int:
+    """The headless run: prepare, run every method, write the report, print the table (helper:
+    errors.png's helper process, if the command started one)."""
     t0 = time.perf_counter()
-    with ErrorPlotter(processes_busy=processes_for(len(sc.methods))) as plotter:
+    with ErrorPlotter(processes_busy=processes_for(len(sc.methods)), helper=helper) as plotter:
         summary, n_csv = _run_and_report(sc, out, plotter)
     print(results_table(summary))
     print(
@@ -639,8 +641,9 @@ def _out_folder(given: str) -> Path:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Headless entry point (called by app.py when --headless is given)."""
+def main(argv: list[str] | None = None, helper: Helper | None = None) -> int:
+    """Headless entry point (called by app.py when --headless is given; helper: errors.png's
+    helper process, which the command started before it imported this module and stops after)."""
     args = build_parser().parse_args(argv)
     try:
         if not args.out:
@@ -648,7 +651,7 @@ def main(argv: list[str] | None = None) -> int:
         sc = scenario_from_args(args)
         _refuse_units_without_file(args, sc)
         out = _out_folder(args.out)
-        return _plan_only(sc, out) if args.plan_only else _run(sc, out)
+        return _plan_only(sc, out) if args.plan_only else _run(sc, out, helper)
     except ScenarioError as e:
         print(f"error: {option_message(e)}", file=sys.stderr)
     except CourseError as e:
