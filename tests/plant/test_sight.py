@@ -12,7 +12,7 @@ from twin.model.cell import Cell
 from twin.model.frames import R_from_quat_xyzw
 from twin.plant.bullet import pybullet
 from twin.plant.plant import _F_ARM, _F_CRANKS, _F_PLATFORM, _F_RODS, _F_STAGE, Plant
-from twin.plant.sight import SIGHT_KERNEL, Sight, box_planes
+from twin.plant.sight import SIGHT_KERNEL, Piece, Sight, box_planes
 
 pytestmark = pytest.mark.skipif(SIGHT_KERNEL != "compiled", reason="twin.plant._sight not built")
 
@@ -136,3 +136,45 @@ def test_box_planes_bound_the_box() -> None:
     assert np.all(side <= 1e-15) and np.all(np.isclose(side, 0.0).sum(axis=1) == 3)
     assert np.all(0.5 * (lo + hi) @ planes[:, :3].T - planes[:, 3] < 0)
     np.testing.assert_allclose(np.linalg.norm(corners - sphere[:3], axis=1), sphere[3])
+
+
+def test_pybullet_reaches_past_a_hull_by_less_than_the_margin(plant: Plant) -> None:
+    """Segments passing the faces of every solid piece 2.5 mm outside (and clear of every other
+    piece by the margin) hit nothing in pybullet, while at 1.5 mm it reports hits beyond the
+    links' hulls (its cast stops 1 mm short of a shape, and each link's hull keeps a 1 mm
+    margin): the 3 mm margin holds pybullet's answers with 0.5 mm to spare."""
+    plant.lines_blocked(np.zeros((1, 3)), np.ones((1, 3)))
+    sight = plant._sight
+    assert sight is not None
+    rows, planes = sight._pieces, sight._planes
+    pieces = [
+        Piece(int(r[0]), planes[int(r[1]) : int(r[1] + r[2])], r[4:8], bool(r[3])) for r in rows
+    ]
+    rng = np.random.default_rng(2)
+    kept, near_hits = 0, 0
+    for k, piece in enumerate(pieces):
+        if not piece.solid:
+            continue
+        others = Sight([p for i, p in enumerate(pieces) if i != k], len(sight.frames))
+        others.frames[:] = sight.frames
+        T = sight.frames[piece.frame].reshape(3, 4)
+        P = piece.planes
+        for f in np.repeat(rng.choice(len(P), min(25, len(P)), replace=False), 2):
+            n, d = P[f, :3], P[f, 3]
+            on_face = piece.sphere[:3] - (piece.sphere[:3] @ n - d) * n
+            if (P[:, :3] @ on_face - P[:, 3]).max() > 1e-9:
+                continue  # the face is not over the centre: its foot is off the hull
+            along = np.cross(n, rng.normal(size=3))
+            along /= np.linalg.norm(along)
+            for offset, far in ((0.0025, True), (0.0015, False)):
+                ends = [on_face + offset * n + s * 0.01 * along for s in (-1.0, 1.0)]
+                a, b = (np.array([T[:, :3] @ e + T[:, 3]]) for e in ends)
+                if others.classify(a, b) or others.blocked[0]:
+                    continue  # near another piece: not this piece's reach
+                hit = bool(plant.ray_test(a, b).hit[0])
+                if far:
+                    assert not hit, f"piece {k}: a hit 2.5 mm outside its face"
+                    kept += 1
+                else:
+                    near_hits += hit
+    assert kept > 200 and near_hits > 30

@@ -8,8 +8,9 @@ segment crosses without coming near the link. Here each segment is first clipped
 planes of every collision piece in its current frame (design.md §5), once pushed out by a margin
 and once pulled in by it:
 
-* a segment outside every pushed-out piece is clear: pybullet's cast reports a hit only within
-  its 1 mm stopping distance (plus a rod's 1 mm collision margin) of a hull;
+* a segment outside every pushed-out piece is clear: pybullet reports a hit at most 2 mm beyond
+  a link's hull (its cast stops 1 mm short of a shape, and the hull inside each link keeps a
+  1 mm margin), 1 mm beyond a fixed base's;
 * a segment that enters a pulled-in *solid* piece (one whose planes are the body's exact convex
   shape: every robot link) is blocked;
 * every other segment (within the margin of a surface, or near a piece that is only a bound, such
@@ -46,7 +47,7 @@ alone where that module was not built."""
 SIGHT_MARGIN_M = 0.003
 """How far outside every piece a segment must pass to be clear, and how deep into a solid piece
 to be blocked, without asking pybullet [m]: above the 2 mm within which pybullet reports a hit
-beyond a hull (tests/plant/test_sight.py measures it)."""
+beyond a link's hull (tests/plant/test_sight.py: none at 2.5 mm, many at 1.5 mm)."""
 
 
 class Piece(NamedTuple):
