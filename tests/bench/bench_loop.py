@@ -5,8 +5,9 @@ scenario, with the cell's timing and with the ideal one, it reports the wall tim
 split into physics (plant.step), sensing (the photogrammetry measurement), estimation (the rest of
 the sensing call: encoders, Kalman filters, derived poses), control (leader and follower laws) and
 the rest (recording the truth); the real-time factor; the ratio of the loop's cost to bare
-pybullet stepping of the same scene over the same simulated time; and the wall time of three
-methods run side by side in parallel processes (cell timing).
+pybullet stepping of the same scene over the same simulated time (a yardstick: the plant's
+default kinematic joint motion no longer steps pybullet at all, design.md §5); and the wall time
+of three methods run side by side in parallel processes (cell timing).
 """
 
 from __future__ import annotations
