@@ -12,9 +12,12 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from twin.model.errors import TwinError
+
+if TYPE_CHECKING:
+    from twin.run.plot_helper import Helper
 
 
 def build_twin(
@@ -145,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             helper.stop()  # done with, or never used (a bad option, an error)
 
 
-def _main(argv: list[str], helper: Any) -> int:
+def _main(argv: list[str], helper: Helper | None) -> int:
     from twin.run.cli import build_parser, options_set
     from twin.run.cli import main as headless_main
 

@@ -64,7 +64,8 @@ __all__ = [
 MESH_SECTIONS = 24
 """Facets around each cylinder (enough to look round, few enough to keep ray tests cheap)."""
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets" / "robots"
-"""The committed nominal descriptions (``make assets``): URDFs, ``meshes/`` and ``parts.json``."""
+"""The committed nominal descriptions (``make assets``): URDFs, ``meshes/``, ``parts.json`` and
+``hulls.json``."""
 PARTS_FILE = "parts.json"
 """File name, in ASSETS_DIR, of the committed ``PartInfo`` records."""
 HULLS_FILE = "hulls.json"

@@ -3,6 +3,10 @@
 The plant is the only code that holds the true cell. It takes joint velocity commands for the six
 arm joints, the six cranks and the stage, holds them over one control interval, clamps them to the
 speed and position limits and steps physics in ``substeps`` equal steps that divide the interval.
+A step moves each joint by its velocity (``PlantConfig.joint_motion``: kinematically by default,
+pybullet being told the joints before it is asked about the bodies; or by pybullet's velocity
+motors and solver), and pybullet answers what geometry is asked: ray tests and lines of sight
+(``lines_blocked``, twin/plant/sight.py), contacts, the viewer's part poses.
 
 **How the 6-RSS loops are closed.** The cranks are pybullet revolute joints driven by velocity
 servos; the platform (with the stage joint and chuck) is a separate fixed-base body that is placed,
@@ -376,7 +380,9 @@ class Plant:
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
                 # pybullet's default 0.04 link damping would act as drag on the servos; a 1 um
-                # collision margin keeps closest-point distances true (the default adds ~1 mm).
+                # collision margin keeps closest-point distances true (the default adds ~1 mm;
+                # on a link it is set on the link's compound shape, whose hull inside seems to
+                # keep the 1 mm: pybullet's rays reach 2 mm past a link, tests/plant/test_sight).
                 # Not 0: with a margin of exactly 0, pybullet's ray test passed through the
                 # fixed bases (the pedestal, the leader's base plate, the platform) in about nine
                 # lines of ten (tests/plant/test_plant.py).
@@ -678,9 +684,10 @@ class Plant:
         return self.last_limits
 
     def _step_physics(self, v: Vec, q_next: Vec | None) -> None:
-        """One physics step at the joints' velocities v (13,) [rad/s] (pybullet's motors were
-        given them): q_next (13,) [rad] where the drives have already moved the joints, else
-        q + v h; the joint readings of the last state are stale from here."""
+        """One physics step at the joints' velocities v (13,) [rad/s] (with ``pybullet`` joint
+        motion its motors have been given them): kinematically, the joints go to q_next (13,)
+        [rad] where the drives have already moved them, else to q + v h. The joint readings of
+        the last state are stale from here."""
         if self._kinematic:
             self._q = q_next.copy() if q_next is not None else self._q + v * self.config.physics_dt
             self._v_joints = v.copy()
