@@ -2,7 +2,7 @@
 
 The sensor asks, every exposure, whether anything lies on some forty segments from the two
 cameras to the reflectors (``Plant.lines_blocked``). pybullet answers by casting each segment
-against every body whose bounding box it crosses, by GJK against the links' convex hulls; that is
+against every body whose bounding box it crosses, by GJK against the links' convex hulls; that was
 a fifth of a sample's instructions on the semicircle, most of it spent on links whose boxes a
 segment crosses without coming near the link. Here each segment is first clipped against the face
 planes of every collision piece in its current frame (design.md §5), once pushed out by a margin
@@ -17,7 +17,7 @@ and once pulled in by it:
   as the mandrel's box: the mandrel is a concave mesh) goes to pybullet as before.
 
 So the answers are pybullet's (tests/plant/test_sight.py holds them to ``ray_test`` on many
-segments through and past every piece), at about a fifth of its cost. The pieces' frames come
+segments through and past every piece), at about a quarter of its cost, the clipping included. The pieces' frames come
 from the plant's own state (the arm's chain, the cranks' angles, the placed platform, stage and
 rods); the margin is far above their rounding against pybullet's. The compiled module
 (``twin/plant/_sight.c``) does the clipping; where it was not built, every segment goes to

@@ -5,9 +5,10 @@ single headless run's wall time on the 2-core test machine. While one method run
 the other is idle: a helper process (twin/run/plot_helper.py, started at the start of the command
 or, failing that, of the run) imports matplotlib there, builds the figure and draws it once with
 stand-in curves, and ``ErrorPlotter`` at the end hands it the curves (plain arrays, computed here)
-to draw while this process writes the CSVs and the summary. The warmed figure draws them in about half the time of a new one (0.23 against 0.48 s
-here), byte for byte the same file. With no core to spare (several methods in parallel
-processes, or one core), the plot is drawn in this process, as it always was.
+to draw while this process writes the CSVs and the summary. The warmed figure draws them in about
+half the time of a new one (0.23 against 0.48 s here), byte for byte the same file. With no core
+to spare (several methods in parallel processes, or one core), the plot is drawn in this process,
+as it always was.
 """
 
 from __future__ import annotations
