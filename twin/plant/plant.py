@@ -194,7 +194,8 @@ _F_ARM, _F_CRANKS, _F_LEADER_BASE, _F_PLATFORM, _F_STAGE, _F_RODS, _N_FRAMES = (
 )
 
 COLLISION_MARGIN_M = 1e-6
-"""The robots' links' collision margin [m] (pybullet's default for meshes is about 1 mm)."""
+"""The collision margin asked of the robots' links [m] (pybullet's default for meshes is 1 mm;
+it takes effect on the fixed bases only, design.md §5)."""
 
 _ARM_LINKS = ("base", *(f"link{i}" for i in range(1, 7)), "head")
 """The arm's link names by pybullet link index + 1 (the base is -1)."""
@@ -380,9 +381,9 @@ class Plant:
         for body in (self.arm, self.rss_base, self.platform):
             for link in range(-1, pybullet.getNumJoints(body, physicsClientId=c)):
                 # pybullet's default 0.04 link damping would act as drag on the servos; a 1 um
-                # collision margin keeps closest-point distances true (the default adds ~1 mm;
-                # on a link it is set on the link's compound shape, whose hull inside seems to
-                # keep the 1 mm: pybullet's rays reach 2 mm past a link, tests/plant/test_sight).
+                # collision margin keeps closest-point distances true (the default adds ~1 mm).
+                # pybullet applies it to the fixed bases only: the links keep their 1 mm, so
+                # their distances are 1 mm short and rays reach 2 mm past them (design.md §5).
                 # Not 0: with a margin of exactly 0, pybullet's ray test passed through the
                 # fixed bases (the pedestal, the leader's base plate, the platform) in about nine
                 # lines of ten (tests/plant/test_plant.py).

@@ -9,7 +9,7 @@ planes of every collision piece in its current frame (design.md §5), once pushe
 and once pulled in by it:
 
 * a segment outside every pushed-out piece is clear: pybullet reports a hit at most 2 mm beyond
-  a link's hull (its cast stops 1 mm short of a shape, and the hull inside each link keeps a
+  a link's hull (its cast stops 1 mm short of a shape, and each link's hull keeps pybullet's
   1 mm margin), 1 mm beyond a fixed base's;
 * a segment that enters a pulled-in *solid* piece (one whose planes are the body's exact convex
   shape: every robot link) is blocked;
