@@ -156,7 +156,8 @@ def test_the_leaders_bodies_stand_where_the_last_closure_put_them_when_read(plan
 
 
 def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
-    """With the D's round side towards the head, its fork (the roller is not a collision shape) is 60 mm away."""
+    """With the D's round side towards the head, its fork (the roller is not a collision shape) is
+    60 mm away: the shapes' own distance, pybullet's margins around them given back."""
     from planner.mandrels import DPrism
 
     p0 = DPrism(turn_deg=0.0).outline().p[0]
@@ -166,8 +167,9 @@ def test_contacts_report_head_to_mandrel_clearance(plant: Plant) -> None:
         c for c in plant.contacts(0.1) if c.body_a == "follower/head" and c.body_b == "mandrel"
     ]
     assert pairs
-    # Tip 40 mm from the round side; the fork ends one roller radius (20 mm) behind the tip.
-    assert min(c.distance for c in pairs) == pytest.approx(0.06, abs=0.002)
+    # Tip 40 mm from the round side; the fork ends one roller radius (20 mm) behind the tip (the
+    # round side's facets lie inside its circle, by at most 0.06 mm here).
+    assert min(c.distance for c in pairs) == pytest.approx(0.06, abs=0.0001)
     assert not [c for c in plant.contacts(0.0) if c.distance < 0]
 
 
@@ -301,3 +303,35 @@ def test_an_unknown_joint_motion_is_refused() -> None:
     """PlantConfig names its joint motions; another is a CellConfigError naming them."""
     with pytest.raises(CellConfigError, match="kinematic, pybullet"):
         PlantConfig(joint_motion="euler")
+
+
+def test_closest_distances_give_back_pybullets_margins(plant: Plant) -> None:
+    """A box 20 mm from a face of link 3 (whose hull keeps pybullet's 1 mm margin) and one 20 mm
+    from the pedestal (margin 1 um): pybullet measures 19 and 20 mm, the plant 20 mm for both."""
+    sight = plant._sight
+    assert sight is not None
+    plant.lines_blocked(np.zeros((1, 3)), np.ones((1, 3)))  # the pieces' frames current
+    for piece, link in ((3, 2), (0, -1)):  # link 3's hull; the pedestal's
+        row = sight._pieces[piece]
+        T = sight.frames[int(row[0])].reshape(3, 4)
+        P = sight._planes[int(row[1]) : int(row[1] + row[2])]
+        centre = row[4:7]
+        foot = next(
+            f
+            for f in (centre - (centre @ p[:3] - p[3]) * p[:3] for p in P)
+            if (P[:, :3] @ f - P[:, 3]).max() < 1e-9
+        )  # a face's point under the sphere's centre
+        n = P[(P[:, :3] @ foot - P[:, 3]).argmax(), :3]
+        z = T[:, :3] @ n
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        box_T = np.eye(4)
+        box_T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+        box_T[:3, 3] = T[:, :3] @ (foot + 0.025 * n) + T[:, 3]  # its face 20 mm off
+        box = plant.add_obstacle_box([0.005, 0.005, 0.005], box_T)
+        points = pybullet.getClosestPoints(plant.arm, box, 0.1, physicsClientId=plant._cid)
+        raw = min(p[8] for p in points)
+        given_back = min(plant._true_distance(box, p)[2] for p in points)
+        assert raw == pytest.approx(0.019 if link >= 0 else 0.020, abs=2e-5)
+        assert given_back == pytest.approx(0.020, abs=2e-5)
+        plant.remove_body(box)

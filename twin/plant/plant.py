@@ -438,6 +438,7 @@ class Plant:
             self._no_contact_response(body)
         # Lines of sight (twin/plant/sight.py): the pieces' constant frames and what moves them.
         self._obstacles: set[int] = set()  # bodies the pieces do not know: pybullet decides
+        self._margins: dict[tuple[int, int], float] = {}  # (body, link) -> collision margin [m]
         self._mandrel_box: Piece | None = None
         self._sight: Sight | None = None
         self._T_pb_sb_rows = np.ascontiguousarray(self.cell.T_pb_sb[:3])
@@ -483,6 +484,7 @@ class Plant:
     def set_mandrel(self, mesh: Triangles, name: str = "mandrel") -> None:
         """Mount a mandrel (mesh in F_ref [m]) on the chuck, replacing the current one."""
         c = self._cid
+        self._margins.clear()  # pybullet may give a new body a removed one's id
         if self.mandrel is not None:
             pybullet.removeBody(self.mandrel, physicsClientId=c)
             del self._names[self.mandrel]
@@ -552,6 +554,7 @@ class Plant:
         pybullet.removeBody(body, physicsClientId=self._cid)
         self._names.pop(body, None)
         self._obstacles.discard(body)
+        self._margins.clear()
         if body in self._bodies:
             self._bodies.remove(body)
 
@@ -1018,14 +1021,13 @@ class Plant:
         out = []
         for other, points in self._closest_points(distance_m):
             for pt in points:
-                out.append(
-                    Contact(
-                        self._follower_link(int(pt[3])),
-                        self._names[other],
-                        float(pt[8]),
-                        np.asarray(pt[5], dtype=float),
-                    )
-                )
+                la, ma, d = self._true_distance(other, pt)
+                if d > distance_m:
+                    continue
+                # pybullet's point lies on the arm link's margin; the link's own surface is ma
+                # further along the normal (which points from the other body to the arm).
+                on_arm = np.asarray(pt[5], dtype=float) + ma * np.asarray(pt[7], dtype=float)
+                out.append(Contact(self._follower_link(la), self._names[other], d, on_arm))
         return out
 
     def closest_distances(self, distance_m: float = 0.0) -> dict[tuple[str, str], float]:
@@ -1039,12 +1041,33 @@ class Plant:
         for other, points in self._closest_points(distance_m):
             least: dict[int, float] = {}
             for pt in points:
-                la, d = pt[3], pt[8]
-                if d < least.get(la, math.inf):
+                la, _, d = self._true_distance(other, pt)
+                if d <= distance_m and d < least.get(la, math.inf):
                     least[la] = d
             for la, d in least.items():
-                out[(self._follower_link(int(la)), self._names[other])] = float(d)
+                out[(self._follower_link(la), self._names[other])] = d
         return out
+
+    def _true_distance(self, other: int, pt: tuple[Any, ...]) -> tuple[int, float, float]:
+        """(arm link, its margin [m], the distance [m]) of one of pybullet's closest points
+        between the arm and another body, the shapes' margins given back: pybullet measures
+        between the margins around the two shapes (design.md §5)."""
+        la = int(pt[3])
+        ma = self._margin(self.arm, la)
+        return la, ma, float(pt[8]) + ma + self._margin(other, int(pt[4]))
+
+    def _margin(self, body: int, link: int) -> float:
+        """The collision margin pybullet keeps around a body's link [m]: 1 um on the fixed bases,
+        1 mm on the links, the rods and the mandrel, none on an obstacle box (a box's margin lies
+        inside it)."""
+        if body in self._obstacles:
+            return 0.0
+        key = (body, link)
+        m = self._margins.get(key)
+        if m is None:
+            m = float(pybullet.getDynamicsInfo(body, link, physicsClientId=self._cid)[-1])
+            self._margins[key] = m
+        return m
 
     def _closest_points(self, distance_m: float) -> list[tuple[int, tuple[Any, ...]]]:
         """pybullet's closest points between the arm and each other body, per body."""
