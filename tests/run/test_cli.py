@@ -224,3 +224,10 @@ def test_a_headless_run_of_a_course_the_cell_cannot_lay_warns(tmp_path: Path) ->
     assert "warning: the plan is NOT feasible: at t = 0.00 s, collision: head digs" in bad.stderr
     good = run_app("--headless", "--methods", "pblf", "--duration", "1", "--out", str(tmp_path))
     assert good.returncode == 0 and "NOT feasible" not in good.stderr, good.stderr
+
+
+def test_an_unknown_joint_motion_is_refused_with_one_line(tmp_path: Path) -> None:
+    """--joint-motion takes kinematic or pybullet; another word is one error line naming both."""
+    r = run_app("--headless", "--out", str(tmp_path), "--joint-motion", "euler")
+    assert_one_error_line(r, "--joint-motion")
+    assert "kinematic" in r.stderr and "pybullet" in r.stderr

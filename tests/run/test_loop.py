@@ -118,3 +118,28 @@ def test_runs_are_deterministic_for_a_seed() -> None:
     b, _ = run_method(prep, "sots")
     np.testing.assert_array_equal(a.p_rs_true, b.p_rs_true)
     np.testing.assert_array_equal(a.p_rs_meas, b.p_rs_meas)
+
+
+def test_the_scenarios_joint_motion_reaches_the_plant_and_moves_a_run_only_in_its_last_digits() -> (
+    None
+):
+    """A scenario's joint motion is its plant's; a short PBLF-FF run with pybullet's motors and
+    solver gives the kinematic run's relative errors to 1 um at every sample (the measurement's
+    noise is some 30 um) and its RMSE to 1e-3 of it; an unknown motion is refused, named."""
+    from twin.model.errors import ScenarioError
+    from twin.run.build import build_loop
+
+    runs = {}
+    for motion in ("kinematic", "pybullet"):
+        sc = Scenario(methods=("pblf_ff",), duration_s=1.5, joint_motion=motion)
+        prep = prepare_scenario(sc)
+        loop = build_loop(prep, "pblf_ff")
+        assert loop.plant.config.joint_motion == motion
+        loop.close()
+        runs[motion] = run_method(prep, "pblf_ff").record
+    a, b = (pose_error_mm_deg(r.p_rs_d, r.p_rs_true) for r in runs.values())
+    assert np.abs(a[:, :3] - b[:, :3]).max() < 1e-3
+    rms_a, rms_b = (np.sqrt(np.mean(e[:, :3] ** 2, axis=0)) for e in (a, b))
+    np.testing.assert_allclose(rms_a, rms_b, rtol=1e-3)
+    with pytest.raises(ScenarioError, match="joint_motion must be kinematic or pybullet"):
+        Scenario(joint_motion="euler")

@@ -33,15 +33,16 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 6
+    assert s["schema"] == SCHEMA == 7
     assert s["computed_on"] == computed_on()
     sc = s["scenario"]
     assert set(sc) == {
         "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",
-        "timing", "controller_latency_ms", "speed_mm_s", "tow", "ply", "dropout", "seed", "gains",
+        "timing", "joint_motion", "controller_latency_ms", "speed_mm_s", "tow", "ply", "dropout", "seed", "gains",
         "dt_s", "settle_s", "hold_s", "course_samples", "course_whole_samples", "duration_s", "steps",
     }  # fmt: skip
     assert sc["tow"]["tow_width_mm"] == 6.35 and sc["ply"] == 1
+    assert sc["joint_motion"] == "kinematic"
     assert sc["timing"]["profile"] == "ideal" and sc["timing"]["latency_ms"] == 0  # paper-sim's
     assert set(s["stability"]) == set(METHODS)
     for st in s["stability"].values():

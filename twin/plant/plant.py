@@ -45,7 +45,12 @@ from twin.kinematics.rss import rod_frames, rss_fk, rss_ik
 from twin.kinematics.serial import arm_fk, link_frames_into
 from twin.model.cell import Cell, nominal_cell
 from twin.model.cell_frames import T_pe_ref
-from twin.model.control_interval import CONTROL_DT, PHYSICS_SUBSTEPS
+from twin.model.control_interval import (
+    CONTROL_DT,
+    DEFAULT_JOINT_MOTION,
+    JOINT_MOTIONS,
+    PHYSICS_SUBSTEPS,
+)
 from twin.model.errors import CellConfigError, KinematicsError, PlantError
 from twin.model.frames import (
     R_from_quat_xyzw,
@@ -96,10 +101,6 @@ _use_compiled = True
 compare the two)."""
 
 
-JOINT_MOTIONS = ("kinematic", "pybullet")
-"""``PlantConfig.joint_motion``'s choices."""
-
-
 @dataclass(frozen=True)
 class PlantConfig:
     """How the plant steps."""
@@ -110,7 +111,7 @@ class PlantConfig:
     """Physics steps per control interval (3 -> 10 ms steps); dt_phys = control_dt / substeps.
     The joints move at constant commanded rates within an interval and nothing collides
     dynamically, so more steps change nothing measurable (the tests hold 1e-5 rad either way)."""
-    joint_motion: str = "kinematic"
+    joint_motion: str = DEFAULT_JOINT_MOTION
     """How a physics step moves the joints at their servos' velocities v: ``kinematic``, each
     joint q := q + v h (the servos are stiff, nothing pushes the bodies: design.md §5), pybullet
     being told the joints' positions whenever it is asked about the bodies (ray tests, contacts,

@@ -111,6 +111,6 @@ def build_loop(prep: Prepared, method: str) -> ClosedLoop:
         observer_cell=prep.nominal,
         mandrel_mesh=mandrel.mesh if mandrel else None,
         sensing=prep.sensing,
-        plant_config=PlantConfig(drives=sc.timing),
+        plant_config=PlantConfig(drives=sc.timing, joint_motion=sc.joint_motion),
         course_samples=prep.course_samples,
     )

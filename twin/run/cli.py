@@ -32,6 +32,7 @@ from twin.control.gains import GAIN_PRESETS
 from twin.control.gains_file import gains_option
 from twin.control.registry import METHOD_KEYS, METHODS
 from twin.model.cell import nominal_cell
+from twin.model.control_interval import JOINT_MOTIONS
 from twin.model.errors import CourseError, RangeError, ScenarioError, TwinError, shown
 from twin.model.ranges import NumberRange
 from twin.model.timing import (
@@ -106,6 +107,7 @@ FIELD_OPTIONS = {
     "seed": "--seed",
     "gains": "--gains",
     "duration_s": "--duration",
+    "joint_motion": "--joint-motion",
     "ply": "--ply",
     "tow": "--tow-width",
     **{f"{name}": f"--{name.rsplit('_', 1)[0].replace('_', '-')}" for name in TOW_OPTIONS},
@@ -319,6 +321,12 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument(
+        "--joint-motion",
+        choices=JOINT_MOTIONS,
+        help="how the plant's physics steps move the joints: kinematic (by their velocities; the "
+        "default) or pybullet (its velocity motors and solver, within 1e-5 rad of it)",
+    )
+    p.add_argument(
         "--ply",
         type=int,
         help=f"lay this many courses side by side, each one tow width across from the last, "
@@ -396,6 +404,8 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         fields["gains"] = gains_option(args.gains)
     if args.ply is not None:
         fields["ply"] = args.ply
+    if args.joint_motion is not None:
+        fields["joint_motion"] = args.joint_motion
     tow = {n: getattr(args, n.rsplit("_", 1)[0]) for n in TOW_OPTIONS}
     tow = {n: v for n, v in tow.items() if v is not None}
     sc = (

@@ -52,12 +52,12 @@ __all__ = [
 
 CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 """Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 6
+SCHEMA = 7
 """Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
 controllers' latency replace latency_samples, speed and per-method stability are added; 4: the
 tow, the ply and per-method placement and ply metrics are added; 5: the whole course's samples,
 so that a cut course says so; 6: computed_on, the machine and arithmetic the run's last digits
-depend on)."""
+depend on; 7: the scenario's joint motion)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -182,6 +182,7 @@ def summarize(
             "arm_error_mm": sc.arm_error_mm,
             "noise_scale": sc.noise_scale,
             "timing": sc.timing.as_dict(),
+            "joint_motion": sc.joint_motion,
             "controller_latency_ms": sc.assumed_latency_ms,
             "speed_mm_s": sc.speed_mm_s,
             "tow": sc.tow.as_dict(),

@@ -13,6 +13,7 @@ from typing import Any
 
 from twin.control.gains import Gains, gains_preset
 from twin.control.registry import METHOD_KEYS, method_info
+from twin.model.control_interval import DEFAULT_JOINT_MOTION, JOINT_MOTIONS
 from twin.model.errors import ScenarioError, shown
 from twin.model.injection import ARM_ERROR_MM, CALIB_SHIFT_MM, CALIB_TURN_DEG
 from twin.model.ranges import NumberRange
@@ -93,6 +94,9 @@ class Scenario:
     """The controller gains that run (a preset's, or edited)."""
     duration_s: float | None = _ranged(None, DURATION_RANGE)
     """Cut the course after this many seconds (None: the whole course)."""
+    joint_motion: str = DEFAULT_JOINT_MOTION
+    """How the plant's physics steps move the joints: ``kinematic`` (by their velocities) or
+    ``pybullet`` (its velocity motors and solver, within 1e-5 rad of it; design.md §5)."""
     settle_s: float = _ranged(3.0, SETTLE_RANGE)
     """Settle phase [s]."""
     hold_s: float = _ranged(3.0, HOLD_RANGE)
@@ -135,6 +139,11 @@ class Scenario:
             raise ScenarioError("ply", "ply: a ply is laid on a mandrel; choose one (or ply 1)")
         if not isinstance(self.tow, TowSpec):
             raise ScenarioError("tow", f"tow must be a TowSpec, got {type(self.tow).__name__}")
+        if self.joint_motion not in JOINT_MOTIONS:
+            raise ScenarioError(
+                "joint_motion",
+                f"joint_motion must be {' or '.join(JOINT_MOTIONS)}, got {shown(self.joint_motion)}",
+            )
         if not isinstance(self.timing, TimingProfile):
             raise ScenarioError(
                 "timing", f"timing must be a TimingProfile, got {type(self.timing).__name__}"
