@@ -19,10 +19,10 @@
  *       decide that the segment is blocked, else 0; and the u segments they leave undecided:
  *       their indices into undecided ((n) int64) and their ends into ua, ub ((n, 3) doubles,
  *       the first u rows), for pybullet to decide.
- *   turned(origins, q, k, out)
- *       out[i] := origins[i] Rot(e_k, q[i]), (c, 12) rows each, c from q's length: a revolute
+ *   turned(origins, q, k, c, out)
+ *       out[i] := origins[i] Rot(e_k, q[i]) for the c angles q, (c, 12) rows each: a revolute
  *       joint's child frame.
- *   posed(pq, out)
+ *   posed(pq, c, out)
  *       out[i] := the rows of the pose (position 3, quaternion x y z w) pq[i], (c, 7) -> (c, 12).
  *
  * Plain IEEE double arithmetic; the build turns floating-point contraction off.
@@ -166,25 +166,22 @@ static PyObject *classify(PyObject *self, PyObject *args) {
 static PyObject *turned(PyObject *self, PyObject *args) {
     PyObject *o[3];
     int k;
-    if (!PyArg_ParseTuple(args, "OOiO", &o[0], &o[1], &k, &o[2]))
+    Py_ssize_t c;
+    if (!PyArg_ParseTuple(args, "OOinO", &o[0], &o[1], &k, &c, &o[2]))
         return NULL;
-    if (k < 0 || k > 2) {
-        PyErr_SetString(PyExc_ValueError, "k: 0, 1 or 2");
+    if (k < 0 || k > 2 || c < 0) {
+        PyErr_SetString(PyExc_ValueError, "k: 0, 1 or 2; c: not negative");
         return NULL;
     }
     const Py_ssize_t d = sizeof(double);
-    Py_buffer q;
-    if (PyObject_GetBuffer(o[1], &q, PyBUF_C_CONTIGUOUS) != 0)
+    const BufferSpec spec[3] = {
+        {o[0], 12 * c * d, 0, "origins"}, {o[1], c * d, 0, "q"}, {o[2], 12 * c * d, 1, "out"},
+    };
+    Py_buffer buf[3];
+    if (take_buffers(spec, buf, 3))
         return NULL;
-    Py_ssize_t c = q.len / d;
-    const BufferSpec spec[2] = {{o[0], 12 * c * d, 0, "origins"}, {o[2], 12 * c * d, 1, "out"}};
-    Py_buffer buf[2];
-    if (take_buffers(spec, buf, 2)) {
-        PyBuffer_Release(&q);
-        return NULL;
-    }
-    const double *origins = buf[0].buf, *angles = q.buf;
-    double *out = buf[1].buf;
+    const double *origins = buf[0].buf, *angles = buf[1].buf;
+    double *out = buf[2].buf;
     /* Rot(e_k) mixes the columns i, j that follow k cyclically: i' = c i + s j, j' = c j - s i. */
     int ci = (k + 1) % 3, cj = (k + 2) % 3;
     for (Py_ssize_t m = 0; m < c; m++) {
@@ -198,33 +195,26 @@ static PyObject *turned(PyObject *self, PyObject *args) {
             T[4 * r + 3] = row[3];
         }
     }
-    release_buffers(buf, 2);
-    PyBuffer_Release(&q);
+    release_buffers(buf, 3);
     Py_RETURN_NONE;
 }
 
 static PyObject *posed(PyObject *self, PyObject *args) {
     PyObject *o[2];
-    if (!PyArg_ParseTuple(args, "OO", &o[0], &o[1]))
+    Py_ssize_t c;
+    if (!PyArg_ParseTuple(args, "OnO", &o[0], &c, &o[1]))
         return NULL;
+    if (c < 0) {
+        PyErr_SetString(PyExc_ValueError, "c: not negative");
+        return NULL;
+    }
     const Py_ssize_t d = sizeof(double);
-    Py_buffer pq;
-    if (PyObject_GetBuffer(o[0], &pq, PyBUF_C_CONTIGUOUS) != 0)
+    const BufferSpec spec[2] = {{o[0], 7 * c * d, 0, "pq"}, {o[1], 12 * c * d, 1, "out"}};
+    Py_buffer buf[2];
+    if (take_buffers(spec, buf, 2))
         return NULL;
-    Py_ssize_t c = pq.len / (7 * d);
-    Py_buffer out;
-    if (PyObject_GetBuffer(o[1], &out, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) != 0) {
-        PyBuffer_Release(&pq);
-        return NULL;
-    }
-    if (out.len < 12 * c * d) {
-        PyErr_Format(PyExc_ValueError, "out: %zd bytes, need %zd", out.len, 12 * c * d);
-        PyBuffer_Release(&out);
-        PyBuffer_Release(&pq);
-        return NULL;
-    }
-    const double *src = pq.buf;
-    double *dst = out.buf;
+    const double *src = buf[0].buf;
+    double *dst = buf[1].buf;
     for (Py_ssize_t m = 0; m < c; m++) {
         const double *p = src + 7 * m;
         double x = p[3], y = p[4], z = p[5], w = p[6];
@@ -244,8 +234,7 @@ static PyObject *posed(PyObject *self, PyObject *args) {
         T[10] = 1.0 - s * (x * x + y * y);
         T[11] = p[2];
     }
-    PyBuffer_Release(&out);
-    PyBuffer_Release(&pq);
+    release_buffers(buf, 2);
     Py_RETURN_NONE;
 }
 

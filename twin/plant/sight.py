@@ -120,10 +120,10 @@ class Sight:
     def turned(origins: Vec, q: Vec, axis: int, out: Vec) -> None:
         """out[i] := origins[i] Rot(e_axis, q[i]): (c, 12) frames' rows, c angles [rad]."""
         assert _sight is not None
-        _sight.turned(origins, q, axis, out)
+        _sight.turned(origins, q, axis, len(q), out)
 
     @staticmethod
     def posed(pq: Vec, out: Vec) -> None:
         """out[i] := the rows of the pose pq[i] (position [m], quaternion x y z w): (c, 7) -> (c, 12)."""
         assert _sight is not None
-        _sight.posed(pq, out)
+        _sight.posed(pq, len(pq), out)
