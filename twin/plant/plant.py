@@ -448,9 +448,10 @@ class Plant:
         )
         self._rod_pq = np.zeros((6, 7))  # the rods' placed poses (position, quaternion xyzw)
         self._T_pb_ref_placed = np.eye(4)  # F_ref where the stage and mandrel were placed
-        self._build_sight()
         if mandrel_mesh is not None:
-            self.set_mandrel(mandrel_mesh)
+            self.set_mandrel(mandrel_mesh)  # which builds the pieces with the mandrel's
+        else:
+            self._build_sight()
 
     def _build_sight(self) -> None:
         """The lines of sight's pieces: every link's collision hulls on its frame, and a box
