@@ -247,3 +247,99 @@ def test_a_study_opens_on_the_page_and_a_wrong_folder_is_refused(tmp_path: Path)
             assert page.get_by_text(re.compile(r"4 point\(s\), 8 run\(s\)")).first.is_visible()
         finally:
             browser.close()
+
+
+def _edit_doc(out: Path, **fields: Any) -> None:
+    import json
+
+    doc = json.loads((out / "study.json").read_text())
+    (out / "study.json").write_text(json.dumps(doc | fields))
+
+
+def test_values_of_study_json_that_are_markup_are_refused_never_rendered(tmp_path: Path) -> None:
+    """A study.json whose wall_s (or engine, seeds) is markup is refused by field; the summary
+    shows counts and times only as numbers, so no value from the folder reaches the page as
+    HTML or as an image the server would read."""
+    out = _results(tmp_path)
+    good = (out / "study.json").read_text()
+    view, said = _view(tmp_path)
+    for field, value in (
+        ("wall_s", '<iframe srcdoc="<script>parent.alert(12)</script>"></iframe>'),
+        ("wall_s", f"![x]({tmp_path / 'outside.png'})"),
+        ("interrupted", "<b>yes</b>"),
+        ("seeds", ["<img src=x onerror=alert(1)>"]),
+    ):
+        (out / "study.json").write_text(good)
+        _edit_doc(out, **{field: value})
+        assert not view.open_folder(str(out))
+        assert said[-1][0] == "Study not opened"
+        assert f"study.json, field {field}: must be" in said[-1][1]
+    # study_markdown on its own (given any dict) shows a non-number as '?', text as text.
+    (tmp_path / "again").mkdir()
+    doc, rows = read_results(_results(tmp_path / "again"))
+    doc |= {"wall_s": "<iframe srcdoc=x>", "points": "![x](/etc/x.png)", "engine": "<b>e</b>"}
+    text = study_markdown(doc, rows)
+    assert "<iframe" not in text and "![" not in text and "<b>" not in text
+    assert "**: ? point(s)" in text and "; ? s of wall time" in text and "&lt;b&gt;e" in text
+
+
+def test_links_inside_a_results_folder_to_files_outside_the_root_are_not_read(
+    tmp_path: Path,
+) -> None:
+    """study.json, results.csv or a plot that is a link to a file outside the Studies root is
+    refused with the file named; a link that stays inside the root is read."""
+    root, elsewhere = tmp_path / "root", tmp_path / "elsewhere"
+    root.mkdir()
+    elsewhere.mkdir()
+    outside = _results(elsewhere)
+    for name in ("study.json", "results.csv"):
+        (root / name.replace(".", "_")).mkdir()
+        out = _results(root / name.replace(".", "_"))
+        (out / name).unlink()
+        (out / name).symlink_to(outside / name)
+        view, said = _view(root)
+        assert not view.open_folder(str(out))
+        assert said[-1][0] == "Study not opened"
+        assert f"{out}: {name} leads to {outside / name}, outside {root}" in said[-1][1]
+    (root / "plot").mkdir()
+    out = _results(root / "plot")
+    first = read_results(out)[0]["plots"][0]
+    (out / first).unlink()
+    (out / first).symlink_to(outside / first)
+    view, said = _view(root)
+    assert view.open_folder(str(out))
+    assert said[-1][0] == "Study opened, its plot not shown" and "outside" in said[-1][1]
+    assert view.image.visible is False
+    # Inside the root a link is followed: the same plot linked from a sibling folder shows.
+    (out / first).unlink()
+    (out / first).symlink_to(root / "study_json" / "out" / first)
+    assert view.open_folder(str(out)) and said[-1][0] == "Study opened" and view.image.visible
+
+
+def test_a_plot_of_too_many_pixels_is_refused_before_it_is_decoded(tmp_path: Path) -> None:
+    """A small PNG that claims 12,000 x 12,000 px is refused from its header, quickly."""
+    import time
+
+    from PIL import Image
+
+    out = _results(tmp_path)
+    first = read_results(out)[0]["plots"][0]
+    Image.new("1", (12_000, 12_000)).save(out / first)  # 1 bit per pixel: a small file
+    assert (out / first).stat().st_size < 1 << 20
+    view, said = _view(tmp_path)
+    t0 = time.perf_counter()
+    assert view.open_folder(str(out))
+    assert time.perf_counter() - t0 < 2.0
+    assert said[-1][0] == "Study opened, its plot not shown"
+    assert "12000 x 12000 px is larger than the 25,000,000 px" in said[-1][1]
+
+
+@pytest.mark.parametrize(
+    "text", ["x" * 5_000, "out\0/x", "~nosuchuser_afp/x", "a/" + "b" * 300 + "/c"]
+)
+def test_a_path_that_cannot_be_a_folder_gets_a_message_at_once(tmp_path: Path, text: str) -> None:
+    """A path far too long, with a NUL, through an unknown user's home or with a name longer than
+    the file system allows: one 'Study not opened' message, no exception."""
+    view, said = _view(tmp_path)
+    assert not view.open_folder(text)
+    assert len(said) == 1 and said[0][0] == "Study not opened"

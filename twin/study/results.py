@@ -10,6 +10,7 @@ lies on a mandrel, the ply's when it has more than one course, ``sim_s``, ``wall
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import re
@@ -17,6 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from twin.files import NotTextError, UntrustedFileError, read_text
 from twin.run.machine import machine_counts
 from twin.study.spec import Point, RunTask, StudySpec, written
 from twin.study.store import ResultStore
@@ -146,16 +148,36 @@ _DOC_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
     "study_file": (str, "a path"),
 }
 """study.json fields the reader shows, and what each must be."""
+_OPTIONAL_FIELDS: dict[str, tuple[type | tuple[type, ...], str]] = {
+    "wall_s": ((int, float), "a number of seconds"),
+    "engine": (str, "text"),
+    "interrupted": (bool, "true or false"),
+    "seeds": (list, "a list of whole numbers"),
+}
+"""study.json fields the reader shows when present (an older study may lack them)."""
+
+STUDY_JSON_CAP_BYTES = 16 << 20
+"""The largest study.json read (its study file's text included)."""
+RESULTS_CSV_CAP_BYTES = 256 << 20
+"""The largest results.csv read (a million rows of a few hundred bytes)."""
 
 
-def read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
+def read_results(
+    folder: Path, root: Path | None = None
+) -> tuple[dict[str, Any], list[dict[str, str]]]:
     """A results folder's study.json and results.csv rows. ``FileNotFoundError`` when one is
     missing; ``ValueError`` naming the file (and line, field or column) and the fix when one is
-    not what a study writes; other ``OSError`` as raised."""
+    not what a study writes, is not a regular file, is too large, or (through a link) lies
+    outside ``root`` (by default the folder itself); other ``OSError`` as raised."""
+    root = folder if root is None else root
     try:
-        doc = json.loads((folder / "study.json").read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
+        doc = json.loads(
+            read_text(folder / "study.json", STUDY_JSON_CAP_BYTES, root=root, name="study.json")
+        )
+    except NotTextError:
         raise ValueError(f"study.json is not UTF-8 text; {_RERUN}") from None
+    except UntrustedFileError as e:
+        raise ValueError(str(e)) from None
     except json.JSONDecodeError as e:
         raise ValueError(
             f"study.json, line {e.lineno}, column {e.colno}: not valid JSON ({e.msg}); {_RERUN}"
@@ -168,18 +190,35 @@ def read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, str]]]:
         v = doc.get(field)
         if not isinstance(v, kind) or isinstance(v, bool):
             raise ValueError(f"study.json, field {field}: must be {what}; {_RERUN}")
+    for field, (kind, what) in _OPTIONAL_FIELDS.items():
+        v = doc.get(field)
+        if v is not None and (
+            not isinstance(v, kind) or (isinstance(v, bool) and kind is not bool)
+        ):
+            raise ValueError(f"study.json, field {field}: must be {what}; {_RERUN}")
     if not all(isinstance(x, str) for x in doc["swept"] + doc["plots"]):
         raise ValueError(f"study.json, fields swept and plots: must hold names (text); {_RERUN}")
-    rows = _read_rows(folder / "results.csv")
+    seeds = doc.get("seeds")
+    if seeds is not None and not all(isinstance(x, int) and not isinstance(x, bool) for x in seeds):
+        raise ValueError(
+            f"study.json, field seeds: must be {_OPTIONAL_FIELDS['seeds'][1]}; {_RERUN}"
+        )
+    rows = _read_rows(folder / "results.csv", root)
     return doc, rows
 
 
-def _read_rows(path: Path) -> list[dict[str, str]]:
+def _read_rows(path: Path, root: Path) -> list[dict[str, str]]:
     """results.csv's rows, checked: the columns a study writes, one field per column, numbers
     where a finished run has metrics."""
     need = ("point", "method", "status", *(f"rmse_{a}" for a in ("x_mm", "y_mm", "z_mm")))
     try:
-        with path.open(newline="", encoding="utf-8") as f:
+        text = read_text(path, RESULTS_CSV_CAP_BYTES, root=root, name=path.name)
+    except NotTextError:
+        raise ValueError(f"results.csv is not UTF-8 text; {_RERUN}") from None
+    except UntrustedFileError as e:
+        raise ValueError(str(e)) from None
+    try:
+        with io.StringIO(text, newline="") as f:
             reader = csv.DictReader(f)
             header = reader.fieldnames or []
             missing = [c for c in need if c not in header]
@@ -206,8 +245,6 @@ def _read_rows(path: Path) -> list[dict[str, str]]:
                                 f"number; {_RERUN}"
                             ) from None
                 rows.append(row)
-    except UnicodeDecodeError:
-        raise ValueError(f"results.csv is not UTF-8 text; {_RERUN}") from None
     except csv.Error as e:
         raise ValueError(f"results.csv cannot be read as CSV ({e}); {_RERUN}") from None
     return rows

@@ -4,15 +4,20 @@ A study runs from the command line (``python app.py --study FILE.toml --out DIR`
 §15); here the user names DIR, and the folder shows what the study holds (points, runs, failures,
 where it ran), each method's mean and worst course RMSE of the position, and any of its plots.
 Only the files the study itself lists are read: study.json, results.csv and the PNGs named in
-study.json. Nothing here touches the simulation. User text in the folder's markdown goes through
+study.json, each as an untrusted file (``twin.files``): a regular file, inside the Studies root
+with every link followed, within its size cap; a plot's pixels are counted from its header before
+it is decoded. Every value read from the folder is data, shown as text or as a number after
+parsing, never as markup. Nothing here touches the simulation. User text in the folder's markdown goes through
 ``plain``; notifications are plain text already (the panel makes them one line), so their text
 is given as it is.
 """
 
 from __future__ import annotations
 
+import io
 import math
 import re
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -20,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from twin.control.registry import METHODS
+from twin.files import UntrustedFileError, read_bytes
 from twin.study.plots import position_rmse
 from twin.study.results import read_results
 from twin.web.plain_text import one_line, plain
@@ -32,6 +38,11 @@ _EMPTY = (
     "folder here ({root})."
 )
 _NO_PLOT = "(no plot)"
+_PATH_MAX_CHARS = 1024
+PLOT_CAP_BYTES = 32 << 20
+"""The largest plot file opened."""
+PLOT_CAP_PIXELS = 25_000_000
+"""The most pixels a plot may have (a study draws about 1 M); checked before decoding."""
 _PLOT_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
 
 Notify = Callable[[Any, str, str, bool], None]
@@ -49,6 +60,19 @@ def plot_label(name: str) -> str:
     return name
 
 
+def _count(v: Any) -> str:
+    """A count read from study.json, as digits; '?' for anything else (it is data, never text
+    put into the page)."""
+    return str(v) if isinstance(v, int) and not isinstance(v, bool) else "?"
+
+
+def _seconds(v: Any) -> str:
+    """A duration read from study.json, as a number; '?' for anything else."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        return "?"
+    return f"{v:.6g}"
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -58,17 +82,20 @@ def _float(text: str) -> float:
 
 def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
     """What the study holds, and each method's course RMSE of the position (the mean of its x, y
-    and z RMSEs; mean over the finished runs and the worst point), as markdown with every user
-    text made plain."""
+    and z RMSEs; mean over the finished runs and the worst point), as markdown. Every value read
+    from the folder is data: counts and times are shown as numbers after parsing (anything else
+    as '?'), text goes through ``plain``."""
     swept = ", ".join(plain(str(s), 60) for s in doc.get("swept", [])) or "nothing"
     lines = [
-        f"**{plain(Path(str(doc.get('study_file', '?'))).name, 80)}**: {doc.get('points')} "
-        f"point(s), {doc.get('runs')} run(s), {doc.get('finished')} finished, "
-        f"{doc.get('failed')} failed; swept: {swept}.",
-        f"Ran on: {plain(str(doc.get('engine', '?')), 120)}; {doc.get('wall_s')} s of wall time"
+        f"**{plain(Path(str(doc.get('study_file', '?'))).name, 80)}**: "
+        f"{_count(doc.get('points'))} point(s), {_count(doc.get('runs'))} run(s), "
+        f"{_count(doc.get('finished'))} finished, {_count(doc.get('failed'))} failed; "
+        f"swept: {swept}.",
+        f"Ran on: {plain(str(doc.get('engine', '?')), 120)}; {_seconds(doc.get('wall_s'))} s of "
+        "wall time"
         + (
             " (interrupted: run the same command again to finish)."
-            if doc.get("interrupted")
+            if doc.get("interrupted") is True
             else "."
         ),
     ]
@@ -95,7 +122,7 @@ def study_markdown(doc: dict[str, Any], rows: list[dict[str, str]]) -> str:
         """The point's id with its swept values (and the seed when there are several)."""
         vals = [f"{k} {r[k]}" for k in swept_names if k in r]
         if several_seeds and "seed" in r:
-            vals.append(f"seed {r['seed']}")
+            vals.append(f"seed {r['seed']}")  # made plain with the rest below
         return plain(str(r.get("point", "?")), 12) + (
             f" ({plain(', '.join(vals), 120)})" if vals else ""
         )
@@ -177,7 +204,23 @@ class StudiesView:
         if not text.strip():
             self._not_opened(client, "give a results folder (a study's --out DIR)")
             return False
-        folder = (self.root / Path(text.strip()).expanduser()).resolve()
+        if len(text) > _PATH_MAX_CHARS or "\0" in text:
+            self._not_opened(
+                client,
+                f"{one_line(text.strip(), 80)} is not a folder name (longer than "
+                f"{_PATH_MAX_CHARS} characters or holding a NUL); give the --out folder's path",
+            )
+            return False
+        try:
+            folder = (self.root / Path(text.strip()).expanduser()).resolve()
+        except (OSError, RuntimeError, ValueError) as e:
+            # ~nosuchuser, a loop of links, a name the system refuses
+            self._not_opened(
+                client,
+                f"{one_line(text.strip(), 120)} cannot be followed to a folder "
+                f"({one_line(str(e), 120)}); give the --out folder's path",
+            )
+            return False
         if not folder.is_relative_to(self.root):
             # Refused before any look at the path: the page learns nothing about what lies
             # outside the root (whether it exists, is a file, holds a study).
@@ -189,17 +232,18 @@ class StudiesView:
             )
             return False
         problem = ""
-        if folder.is_file():
-            problem = (
-                f"is a file; give the folder that holds it ({one_line(str(folder.parent), 120)})"
-            )
-        elif not folder.exists():
-            problem = "does not exist on the machine serving this page"
+        try:
+            if folder.is_file():
+                problem = f"is a file; give the folder that holds it ({one_line(str(folder.parent), 120)})"
+            elif not folder.is_dir():
+                problem = "does not exist on the machine serving this page"
+        except OSError as e:  # a name too long for the file system, say
+            problem = f"cannot be looked at ({one_line(e.strerror or str(e), 80)})"
         if problem:
             self._not_opened(client, f"{one_line(str(folder), 120)} {problem}")
             return False
         try:
-            doc, rows = read_results(folder)
+            doc, rows = read_results(folder, self.root)
         except FileNotFoundError as e:
             name = Path(str(e.filename)).name if e.filename else "study.json"
             self._not_opened(
@@ -209,7 +253,7 @@ class StudiesView:
             )
             return False
         except (OSError, ValueError) as e:
-            self._not_opened(client, f"{one_line(str(folder), 120)}: {one_line(str(e), 240)}")
+            self._not_opened(client, f"{one_line(str(folder), 120)}: {one_line(str(e), 400)}")
             return False
         plots = [p for p in doc.get("plots", []) if isinstance(p, str) and _PLOT_NAME.match(p)]
         self._folder = folder
@@ -248,11 +292,24 @@ class StudiesView:
         from PIL import Image
 
         try:
-            with Image.open(self._folder / name) as im:
+            data = read_bytes(self._folder / name, PLOT_CAP_BYTES, root=self.root, name=name)
+            with warnings.catch_warnings():  # the pixel count is checked here, below
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                im = Image.open(io.BytesIO(data))
+            with im:
+                w, h = im.size  # from the header: nothing is decoded yet
+                if w * h > PLOT_CAP_PIXELS:
+                    raise ValueError(
+                        f"{w} x {h} px is larger than the {PLOT_CAP_PIXELS:,} px a study's "
+                        "plot may have; open it from the results folder instead"
+                    )
                 arr = np.asarray(im.convert("RGB"))
         except FileNotFoundError:
             self._image_shown(False)
             return f"{one_line(name, 80)} is not in the folder (deleted or not written)"
+        except UntrustedFileError as e:  # a link out of the root, a FIFO, too large
+            self._image_shown(False)
+            return one_line(str(e), 300)
         except (OSError, ValueError, Image.DecompressionBombError) as e:
             self._image_shown(False)
             return f"{one_line(name, 80)} cannot be read as an image: {one_line(str(e), 160)}"
