@@ -1,8 +1,9 @@
 """Gains files: a tuning's ``gains.json`` (or one written by hand), read into a ``Gains``.
 
-The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields) to numbers; the
-gains it leaves out keep the values of its ``base`` preset (``sim`` when it names none); its
-``method``, when given, must name a method (the one the gains were tuned for), and its ``kind``,
+The file is a JSON object whose ``gains`` maps gain names (the ``Gains`` fields: every registered
+method's gains) to numbers; the gains it leaves out keep the values of its ``base`` preset (``sim``
+when it names none); its ``method``, when given, must name a registered method (the one the gains
+were tuned for), and its ``kind``,
 when given, must be ``afp-twin gains`` (another kind of JSON file is refused). Anything else in
 it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here.
 Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and column (or
@@ -17,8 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from twin.control.gains import GAIN_PRESETS, GAIN_RANGE, Gains, gain_names
-from twin.control.registry import METHOD_KEYS
+from twin.control.gains import GAIN_PRESETS, Gains, gain_names, gain_spec
+from twin.control.registry import method_keys
 from twin.model.errors import ScenarioError, overlong_number, shown
 from twin.model.ranges import finite_number
 
@@ -89,10 +90,11 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
             f"base {shown(base)} is not a preset; use one of {', '.join(GAIN_PRESETS)}",
         )
     method = doc.get("method")
-    if method is not None and (not isinstance(method, str) or method not in METHOD_KEYS):
+    keys = method_keys()
+    if method is not None and (not isinstance(method, str) or method not in keys):
         raise fail(
             _line_of_key(text, "method"),
-            f"method {shown(method)} is not a method; use one of {', '.join(METHOD_KEYS)} "
+            f"method {shown(method)} is not a method; use one of {', '.join(keys)} "
             "(the method the gains were tuned for) or leave it out",
         )
     names = gain_names()
@@ -103,8 +105,9 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
             raise fail(where, f"unknown gain; the gains are {' '.join(names)}")
         if not finite_number(v):
             raise fail(where, f"{shown(v)} is not a finite number")
-        if not GAIN_RANGE.contains(float(v)):
-            raise fail(where, f"{shown(v)} is not {GAIN_RANGE.text()}; choose a gain there")
+        rng = gain_spec(k).range
+        if not rng.contains(float(v)):
+            raise fail(where, f"{shown(v)} is not {rng.text()}; choose a gain there")
         values[k] = float(v)
     return LoadedGains(replace(GAIN_PRESETS[base], **values), doc)
 

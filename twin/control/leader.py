@@ -3,7 +3,9 @@
 Eq. 26: q_d,p = InvK(p_d,p(k));  Eq. 27: q_p = InvK(p_p(k)) from the *measured* platform pose;
 Eq. 28: e_p = q_d,p - q_p,  u_p = k_p1 e_p(k) + k_p2 (e_p(k) - e_p(k-1)).
 The stage tracks theta_d with the same gains on the filtered encoder angle. The same leader runs
-in every method (SOTS only shifts its set-point).
+in every method (SOTS only shifts its set-point), so its gains are declared here
+(``LEADER_GAINS``) and every method lists them, with the law's form in the delay check's linear
+loop (``leader_pd_loop``).
 """
 
 from __future__ import annotations
@@ -13,14 +15,24 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from twin.control.gains import Gains
+from twin.control.gains import Gains, GainSpec
+from twin.control.loop_model import LoopView
 from twin.kinematics.rss import rss_ik
 from twin.model.cell import ParallelRobot
 from twin.model.errors import KinematicsError
 
-__all__ = ["LeaderCommand", "LeaderPD"]
+__all__ = ["LeaderCommand", "LeaderPD", "LEADER_GAINS", "LEADER_PD_MEMORY", "leader_pd_loop"]
 
 Vec = NDArray[np.float64]
+
+LEADER_GAINS = (
+    GainSpec("k_p1", "Leader PD proportional gain (Eq. 28).", {"sim": 0.35, "exp": 0.40}),
+    GainSpec("k_p2", "Leader PD derivative gain (Eq. 28).", {"sim": 0.07, "exp": 0.06}),
+)
+"""The leader PD's gains, read by every method."""
+LEADER_PD_MEMORY = "e_p_prev"
+"""The leader PD's memory in the linear loop: e_p(k-1) (a method's ``LoopModel.memory`` lists
+it when its law calls ``leader_pd_loop``)."""
 
 
 class LeaderCommand(NamedTuple):
@@ -86,3 +98,12 @@ class LeaderPD:
         de_s = 0.0 if self._e_stage_prev is None else e_s - self._e_stage_prev
         self._e_stage_prev = e_s
         return LeaderCommand(u, g.k_p1 * e_s + g.k_p2 * de_s, q_p)
+
+
+def leader_pd_loop(view: LoopView, e: Vec) -> Vec:
+    """Eq. 28 on one axis of the delay check's linear loop, for the leader's error e (set-point
+    minus the pose the law takes as measured): the leader's command."""
+    g = view.gains
+    de = e - view.recall(LEADER_PD_MEMORY)
+    view.store(LEADER_PD_MEMORY, e)
+    return g.k_p1 * e + g.k_p2 * de  # Eq. 28

@@ -3,8 +3,10 @@
 Every sample the loop hands a method the ``Observation`` (measurements, estimates and encoders:
 nothing of the true cell) and the plan's ``SetPoint``; the method answers one ``Command`` for both
 robots. A method is built from the *nominal* cell and a gain set, and keeps whatever state its
-laws need between samples (previous errors). The loop never asks which method it runs
-(design.md §9, §13; adding one is a module and a registry entry).
+laws need between samples (previous errors). The loop never asks which method it runs. Its
+``MethodInfo`` is all the rest of the twin knows of it: how the faces show it, the gains it reads
+and its loop for the delay check (design.md §9, §13; adding a method is its module and
+``twin.control.registry.register_method``).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.control.gains import Gains
+from twin.control.gains import Gains, GainSpec
+from twin.control.loop_model import LoopModel
 from twin.model.cell import Cell
 from twin.sensing.observer import Observation
 
@@ -91,10 +94,12 @@ class Method(Protocol):
 
 @dataclass(frozen=True)
 class MethodInfo:
-    """A method as the faces show it, and how to build it (one registry entry)."""
+    """A method as the rest of the twin knows it: how the faces show it, how to build it, the
+    gains it reads and its loop for the delay check (one registry entry, declared in the method's
+    own module)."""
 
     key: str
-    """Identifier in options, files and columns (``pblf``)."""
+    """Identifier in options, files and columns (``pblf``): lower case letters, digits and ``_``."""
     label: str
     """Name on screens and in legends (``PBLF``)."""
     color: str
@@ -104,6 +109,19 @@ class MethodInfo:
     build: Callable[[Cell, Gains, LoopTiming], Method]
     """Constructor from the nominal cell, a gain set and the loop timing the controller is
     configured for (a method that compensates no delay ignores it)."""
-    gains: tuple[str, ...] = ()
-    """The ``Gains`` fields its laws read (the leader's PD included); the others do nothing to it
-    (a tuning of another gain is refused)."""
+    gain_specs: tuple[GainSpec, ...]
+    """Every gain its laws read (the leader's PD included), as their modules declare them; the
+    registry makes each a field of ``Gains``. A gain shared with another method is the same
+    declaration (the leader's come from ``twin.control.leader``)."""
+    loop: LoopModel
+    """Its law in the linear loop model of the delay check (``twin.control.delay_stability``)."""
+    pbpt_follower: bool = False
+    """Its follower is PBPT's law (Eq. 32-37), so the delay-free check of
+    ``twin.control.stability`` (the law's own error recursion) speaks of it: the page shows that
+    check's verdict when it runs (PBLF, PBLF-FF)."""
+
+    @property
+    def gains(self) -> tuple[str, ...]:
+        """The names of the ``Gains`` fields its laws read; the others do nothing to it (a tuning
+        of another gain is refused)."""
+        return tuple(s.name for s in self.gain_specs)

@@ -5,6 +5,8 @@ trajectory, the leader's *desired* trajectory and the *nominal* calibration
 (``twin.model.cell_frames.follower_setpoint``); feedback from the arm's encoders (FK):
 e_s = p_d,s - p_s, u_s2 = inv(J_rob) (k_s3 e_s(k) + k_s4 (e_s(k) - e_s(k-1)))  (Eq. 52),
 with J_rob the Euler-rate Jacobian of the head tip in F_sb. As printed, Eq. 52 has no feedforward.
+The law's gains (``NONC_GAINS``), its form in the delay check's linear loop (``nonc_loop``) and the
+method's registry entry (``NONC_INFO``) are declared here.
 """
 
 from __future__ import annotations
@@ -12,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.control.gains import Gains
-from twin.control.leader import LeaderPD
-from twin.control.method import Command, FollowerCommand, LoopTiming, SetPoint
+from twin.control.gains import Gains, GainSpec
+from twin.control.leader import LEADER_GAINS, LEADER_PD_MEMORY, LeaderPD, leader_pd_loop
+from twin.control.loop_model import LoopModel, LoopView
+from twin.control.method import Command, FollowerCommand, LoopTiming, MethodInfo, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.cell_frames import follower_setpoint
@@ -23,9 +26,17 @@ from twin.model.lapack import solve
 from twin.model.pose_error import pose_error
 from twin.sensing.observer import Observation
 
-__all__ = ["J_rob", "NonCFollower", "NonC"]
+__all__ = ["J_rob", "NonCFollower", "NonC", "NONC_GAINS", "NONC_MEMORY", "nonc_loop", "NONC_INFO"]
 
 Vec = NDArray[np.float64]
+
+NONC_GAINS = (
+    GainSpec("k_s3", "Non-C follower proportional gain (Eq. 52).", {"sim": 0.30, "exp": 0.37}),
+    GainSpec("k_s4", "Non-C follower derivative gain (Eq. 52).", {"sim": 0.05, "exp": 0.06}),
+)
+"""The Non-C follower's gains (the paper's Sec. 4 values), read by Non-C and SOTS."""
+NONC_MEMORY = "e_s_prev"
+"""The Non-C law's memory in the linear loop: e_s(k-1)."""
 
 
 def J_rob(Jg: Vec, p_s: Vec) -> Vec:
@@ -72,3 +83,31 @@ class NonC:
         lead = self.leader.step(sp.p_dp, sp.theta_d, obs.p_p, obs.q_cranks, obs.theta)
         fol = self.follower.step(obs.q_arm, T_sb_se_d)
         return Command(fol.u, lead.u_cranks, lead.u_stage, sp.p_dp, fol.damped)
+
+
+def nonc_loop(view: LoopView, e: Vec) -> Vec:
+    """Eq. 52 on one axis of the delay check's linear loop, for the error e the law acts on
+    (J_rob cancels): u = k_s3 e + k_s4 (e - e_prev)."""
+    g = view.gains
+    u = g.k_s3 * e + g.k_s4 * (e - view.recall(NONC_MEMORY))  # Eq. 52
+    view.store(NONC_MEMORY, e)
+    return u
+
+
+def _nonc_loop(view: LoopView) -> tuple[Vec, Vec]:
+    """Non-C in the linear loop: the leader's PD on what the sensor saw, the follower on its own
+    encoders (no latency)."""
+    u_l = leader_pd_loop(view, -view.leader_seen)
+    return nonc_loop(view, -view.encoders("arm")), u_l
+
+
+NONC_INFO = MethodInfo(
+    "nonc",
+    "Non-C",
+    "#2ca02c",
+    "no coordination: offline follower plan through the nominal calibration (Eq. 52)",
+    NonC,
+    LEADER_GAINS + NONC_GAINS,
+    LoopModel(_nonc_loop, memory=(NONC_MEMORY, LEADER_PD_MEMORY)),
+)
+"""Non-C's registry entry."""

@@ -12,7 +12,9 @@ Per sample, from the measurement only (never the serial base calibration; design
 * Eq. 37: u_s(k) = k_s1 s(k) + inv(J_w) (k_s2 e_r(k) + p^d(k+1) - p^d(k)).
 
 ``PBPTFollower`` holds the law; its two options are what PBLF-FF (``twin.control.pblf_ff``) adds.
-Near a singular J_w a damped inverse is used and reported; the law never emits NaN.
+Near a singular J_w a damped inverse is used and reported; the law never emits NaN. The law's gains
+(``PBPT_GAINS``) and its form in the delay check's linear loop (``pbpt_loop``) are declared here,
+with the method's registry entry (``PBLF_INFO``).
 """
 
 from __future__ import annotations
@@ -20,9 +22,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.control.gains import Gains
-from twin.control.leader import LeaderPD
-from twin.control.method import Command, FollowerCommand, LoopTiming, SetPoint
+from twin.control.gains import Gains, GainSpec
+from twin.control.leader import LEADER_GAINS, LEADER_PD_MEMORY, LeaderPD, leader_pd_loop
+from twin.control.loop_model import LoopModel, LoopView
+from twin.control.method import Command, FollowerCommand, LoopTiming, MethodInfo, SetPoint
 from twin.kinematics.serial import arm_fk_and_jacobian
 from twin.model.cell import Cell
 from twin.model.frames import T_ra, damped_inverse, pose_from_T, se3_inv
@@ -30,9 +33,24 @@ from twin.model.lapack import solve
 from twin.model.pose_error import pose_error
 from twin.sensing.observer import Observation
 
-__all__ = ["J_w", "PBPTFollower", "Pblf"]
+__all__ = ["J_w", "PBPTFollower", "Pblf", "PBPT_GAINS", "PBPT_MEMORY", "pbpt_loop", "PBLF_INFO"]
 
 Vec = NDArray[np.float64]
+
+PBPT_GAINS = (
+    GainSpec(
+        "k_s1", "Follower PBPT gain on the sliding variable s (Eq. 37).", {"sim": 0.23, "exp": 0.37}
+    ),
+    GainSpec("k_s2", "Follower PBPT proportional gain (Eq. 37).", {"sim": 0.05, "exp": 0.05}),
+    GainSpec(
+        "lam",
+        "lambda of the sliding variable s = J^-1 (lambda e + e - e_prev) (Eq. 36).",
+        {"sim": 0.10, "exp": 0.12},
+    ),
+)
+"""The PBPT follower's gains (the paper's Sec. 4 values), read by PBLF and PBLF-FF."""
+PBPT_MEMORY = "e_r_prev"
+"""The PBPT law's memory in the linear loop: e_r(k-1)."""
 
 
 def J_w(cell: Cell, q_s: Vec, R_ref_se: Vec, p_rs: Vec) -> Vec:
@@ -122,3 +140,32 @@ class Pblf:
         lead = self.leader.step(sp.p_dp, sp.theta_d, obs.p_p, obs.q_cranks, obs.theta)
         fol = self.follower.step(obs.q_arm, obs.T_ref_se, obs.p_rs, sp.p_rs_d, sp.p_rs_d_next)
         return Command(fol.u, lead.u_cranks, lead.u_stage, sp.p_dp, fol.damped)
+
+
+def pbpt_loop(view: LoopView, e: Vec) -> Vec:
+    """Eq. 36-37 on one axis of the delay check's linear loop, for the relative error e the law
+    acts on: J_w cancels (every task term goes through its inverse) and the plan's feedforward is
+    0 about a still plan, so u = k_s1 (lambda e + e - e_prev) + k_s2 e."""
+    g = view.gains
+    s = g.lam * e + e - view.recall(PBPT_MEMORY)  # Eq. 36
+    view.store(PBPT_MEMORY, e)
+    return g.k_s1 * s + g.k_s2 * e  # Eq. 37
+
+
+def _pblf_loop(view: LoopView) -> tuple[Vec, Vec]:
+    """PBLF in the linear loop: the leader's PD and PBPT on what the sensor saw (Eq. 28, 35-37)."""
+    u_l = leader_pd_loop(view, -view.leader_seen)
+    return pbpt_loop(view, -view.relative_seen), u_l  # Eq. 35: e_r = 0 - p_r,s
+
+
+PBLF_INFO = MethodInfo(
+    "pblf",
+    "PBLF",
+    "#1f77b4",
+    "the published law: leader PD, follower tracks the measured relative pose (Eq. 26-37)",
+    Pblf,
+    LEADER_GAINS + PBPT_GAINS,
+    LoopModel(_pblf_loop, memory=(PBPT_MEMORY, LEADER_PD_MEMORY)),
+    pbpt_follower=True,
+)
+"""PBLF's registry entry."""

@@ -33,6 +33,7 @@ Jacobian is taken at that configuration, the frame increment D from there, and e
 the plan d ahead. The law then acts on the error it will see when its command takes effect.
 
 With no latency and no drive delay configured, this is exactly the frame-feedforward law above.
+PBLF-FF reads PBLF's gains; its registry entry is ``PBLF_FF_INFO``.
 """
 
 from __future__ import annotations
@@ -43,9 +44,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from twin.control.gains import Gains
-from twin.control.leader import LeaderPD
-from twin.control.method import Command, LoopTiming, SetPoint
-from twin.control.pblf import PBPTFollower
+from twin.control.leader import LEADER_GAINS, LEADER_PD_MEMORY, LeaderPD, leader_pd_loop
+from twin.control.loop_model import LoopModel, LoopView
+from twin.control.method import Command, LoopTiming, MethodInfo, SetPoint
+from twin.control.pblf import PBPT_GAINS, PBPT_MEMORY, PBPTFollower, pbpt_loop
 from twin.kinematics.rss import rss_fk, rss_ik
 from twin.kinematics.serial import arm_fk
 from twin.model.cell import Cell
@@ -55,7 +57,7 @@ from twin.model.errors import KinematicsError
 from twin.model.frames import T_from_pose, pose_from_T, se3_inv
 from twin.sensing.observer import Observation
 
-__all__ = ["frame_increment", "EncoderHistory", "PblfFF"]
+__all__ = ["frame_increment", "EncoderHistory", "PblfFF", "PBLF_FF_INFO"]
 
 Vec = NDArray[np.float64]
 
@@ -208,3 +210,29 @@ class PblfFF:
         self._arm_transit.push(fol.u)
         self._leader_transit.push(np.concatenate([lead.u_cranks, [lead.u_stage]]))
         return Command(fol.u, lead.u_cranks, lead.u_stage, sp_l.p_dp, fol.damped)
+
+
+def _pblf_ff_loop(view: LoopView) -> tuple[Vec, Vec]:
+    """PBLF-FF in the linear loop: the measurement carried forward by the encoders over the
+    latency it is configured for and over the commands still in the drives, and the frame
+    feedforward, which cancels the leader's own step (the follower adds -u_l)."""
+    L = view.assumed_latency_ms
+    y_l = view.encoders("leader") + view.in_transit("leader")
+    u_l = leader_pd_loop(view, -(view.leader_seen + y_l - view.encoders_ago("leader", L)))
+    y_f = view.encoders("arm") + view.in_transit("arm")
+    then = view.encoders_ago("arm", L) + view.encoders_ago("leader", L)
+    rel_now = view.relative_seen + (y_f + y_l) - then
+    return pbpt_loop(view, -rel_now) - u_l, u_l
+
+
+PBLF_FF_INFO = MethodInfo(
+    "pblf_ff",
+    "PBLF-FF",
+    "#ff7f0e",
+    "ours: PBLF plus a calibration-free feedforward of the mandrel frame's own motion",
+    PblfFF,
+    LEADER_GAINS + PBPT_GAINS,
+    LoopModel(_pblf_ff_loop, memory=(PBPT_MEMORY, LEADER_PD_MEMORY), matched_latency=True),
+    pbpt_follower=True,
+)
+"""PBLF-FF's registry entry."""

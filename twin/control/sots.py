@@ -4,7 +4,8 @@ The method's own paper (Zhang, Xie & Hoa 2018) is not available to us; this buil
 paper says of it: the offline plans of both robots as in Non-C, plus an online synchronisation
 that measures the relative error with the sensor and splits a proportional correction (no
 integral action) between the two set-points: the follower's moves by w_f e_rel, the leader's by
--w_l e_rel (position), so the residual settles near e_cal / (1 + w_f + w_l).
+-w_l e_rel (position), so the residual settles near e_cal / (1 + w_f + w_l). The two weights
+(``SOTS_GAINS``) and the method's registry entry (``SOTS_INFO``) are declared here.
 """
 
 from __future__ import annotations
@@ -14,19 +15,35 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.control.gains import Gains
-from twin.control.leader import LeaderPD
-from twin.control.method import Command, LoopTiming, SetPoint
-from twin.control.nonc import NonCFollower
+from twin.control.gains import Gains, GainSpec
+from twin.control.leader import LEADER_GAINS, LEADER_PD_MEMORY, LeaderPD, leader_pd_loop
+from twin.control.loop_model import LoopModel, LoopView
+from twin.control.method import Command, LoopTiming, MethodInfo, SetPoint
+from twin.control.nonc import NONC_GAINS, NONC_MEMORY, NonCFollower, nonc_loop
 from twin.model.cell import Cell
 from twin.model.cell_frames import T_pe_ref, follower_setpoint
 from twin.model.frames import T_from_pose, T_ra, pose_from_T, rotvec_to_R, se3, se3_inv
 from twin.model.pose_error import pose_error
 from twin.sensing.observer import Observation
 
-__all__ = ["SotsOffsets", "sots_offsets", "Sots"]
+__all__ = ["SotsOffsets", "sots_offsets", "Sots", "SOTS_GAINS", "SOTS_INFO"]
 
 Vec = NDArray[np.float64]
+
+SOTS_GAINS = (
+    GainSpec(
+        "sots_w_f",
+        "SOTS reconstruction: share of the measured relative error moved into the follower's "
+        "set-point.",
+        {"sim": 0.8, "exp": 0.8},
+    ),
+    GainSpec(
+        "sots_w_l",
+        "SOTS reconstruction: share moved (opposite way) into the leader's set-point.",
+        {"sim": 0.3, "exp": 0.3},
+    ),
+)
+"""SOTS's two weights (ours: the paper gives none), the same in both presets."""
 
 
 class SotsOffsets(NamedTuple):
@@ -79,3 +96,25 @@ class Sots:
         lead = self.leader.step(off.p_dp, sp.theta_d, obs.p_p, obs.q_cranks, obs.theta)
         fol = self.follower.step(obs.q_arm, off.T_sb_se_d)
         return Command(fol.u, lead.u_cranks, lead.u_stage, off.p_dp, fol.damped)
+
+
+def _sots_loop(view: LoopView) -> tuple[Vec, Vec]:
+    """SOTS in the linear loop: both set-points shifted by the measured relative error, the
+    leader's in position only."""
+    g = view.gains
+    w_l = 0.0 if view.angular else g.sots_w_l
+    e_rel = -view.relative_seen
+    u_l = leader_pd_loop(view, w_l * e_rel - view.leader_seen)
+    return nonc_loop(view, g.sots_w_f * e_rel - view.encoders("arm")), u_l
+
+
+SOTS_INFO = MethodInfo(
+    "sots",
+    "SOTS (reconstruction)",
+    "#d62728",
+    "our reconstruction of semi-offline synchronisation: Non-C plus a split sensor correction",
+    Sots,
+    LEADER_GAINS + NONC_GAINS + SOTS_GAINS,
+    LoopModel(_sots_loop, memory=(NONC_MEMORY, LEADER_PD_MEMORY)),
+)
+"""SOTS's registry entry."""
