@@ -1,6 +1,6 @@
 """twin/control/delay_stability.py: the spectral radius taken block by block (strongly connected
 components) is that of the whole matrix, for delay-line matrices and for every loop map the
-latency-margin search builds."""
+latency-margin search builds; each built-in method's verdict is the one recorded."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from twin.control import delay_stability as ds
+from twin.control.gains import GAIN_PRESETS
 from twin.model.timing import TIMING_PROFILES
 from twin.run.loop_stability import method_stability
 from twin.run.scenario import Scenario
@@ -103,3 +104,36 @@ def test_every_loop_map_of_the_margin_search_has_the_same_radius(
     finally:
         method_stability.cache_clear()
     assert len(diffs) > 600 and max(diffs) < 1e-12
+
+
+RECORDED = {
+    # method, preset, timing: stable, spectral radius, latency margin [ms]
+    ("pblf", "sim", "ideal"): (True, 0.9416577007831031, 70),
+    ("pblf", "sim", "cell"): (True, 0.9523013480891953, 50),
+    ("pblf", "exp", "ideal"): (True, 0.9328682208294876, 50),
+    ("pblf", "exp", "cell"): (True, 0.9733566557917186, 40),
+    ("pblf_ff", "sim", "ideal"): (True, 0.9416577007831031, None),
+    ("pblf_ff", "sim", "cell"): (True, 0.9420860697170896, None),
+    ("pblf_ff", "exp", "ideal"): (True, 0.9328682208294876, None),
+    ("pblf_ff", "exp", "cell"): (True, 0.9333831690575519, None),
+    ("nonc", "sim", "ideal"): (True, 0.8045174189611337, 70),
+    ("nonc", "sim", "cell"): (True, 0.9523013480891953, 50),
+    ("nonc", "exp", "ideal"): (True, 0.8126449023505612, 50),
+    ("nonc", "exp", "cell"): (True, 0.9733566557917186, 40),
+    ("sots", "sim", "ideal"): (True, 0.8045174189611337, 50),
+    ("sots", "sim", "cell"): (True, 0.978841300114012, 30),
+    ("sots", "exp", "ideal"): (True, 0.8126449023505612, 50),
+    ("sots", "exp", "cell"): (False, 1.0004291312561822, 20),
+}
+"""The verdicts of the delay check as it was when it branched on the method's key (commit
+25c2073), before each method brought its own law: the same arithmetic gives the same numbers."""
+
+
+@pytest.mark.parametrize(("method", "preset", "timing"), sorted(RECORDED))
+def test_each_method_s_verdict_is_the_one_recorded(method: str, preset: str, timing: str) -> None:
+    """Each built-in method, gain preset and timing profile: the verdict and the latency margin
+    recorded, the radius to 1e-12."""
+    r = method_stability(method, GAIN_PRESETS[preset], TIMING_PROFILES[timing])
+    stable, radius, margin = RECORDED[method, preset, timing]
+    assert (r.stable, r.latency_margin_ms) == (stable, margin)
+    assert r.spectral_radius == pytest.approx(radius, rel=1e-12)
