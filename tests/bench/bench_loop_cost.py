@@ -59,7 +59,7 @@ def _step_first(self):
         sys.stderr.flush()
     return _step(self)
 loop.ClosedLoop.step = _step_first
-sys.argv = ["app.py", "--headless", "--out", sys.argv[1], "--methods", "pblf"]
+sys.argv = ["app.py", "run", "--out", sys.argv[1], "--methods", "pblf"]
 import app
 sys.exit(app.main())
 """
@@ -96,7 +96,7 @@ def startup(out: Path) -> tuple[float, float]:
 def end_to_end(out: Path) -> float:
     """Wall time [s] of one whole ``app.py --headless --out DIR --methods pblf`` process."""
     t0 = time.perf_counter()
-    cmd = [sys.executable, "app.py", "--headless", "--out", str(out), "--methods", "pblf"]
+    cmd = [sys.executable, "app.py", "run", "--out", str(out), "--methods", "pblf"]
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
     return time.perf_counter() - t0
 

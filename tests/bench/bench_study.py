@@ -36,7 +36,7 @@ STUDY = ROOT / "examples" / "robustness_study.toml"
 def one_study(out: Path) -> dict[str, float]:
     """Run the study into out (a new folder); its timings [s] and simulated seconds."""
     t0 = time.perf_counter()
-    cmd = [sys.executable, "app.py", "--study", str(STUDY), "--out", str(out)]
+    cmd = [sys.executable, "app.py", "study", str(STUDY), "--out", str(out)]
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
     whole = time.perf_counter() - t0
     doc = json.loads((out / "study.json").read_text())

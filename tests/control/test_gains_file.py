@@ -64,7 +64,7 @@ def test_the_headless_mode_reports_the_file_gains_it_ran(tmp_path: Path) -> None
     p = tmp_path / "gains.json"
     p.write_text(json.dumps({"gains": {"k_s1": 0.45, "lam": 0.2}}))
     r = run_app(
-        "--headless",
+        "run",
         "--out",
         str(tmp_path / "o"),
         "--methods",
@@ -78,6 +78,6 @@ def test_the_headless_mode_reports_the_file_gains_it_ran(tmp_path: Path) -> None
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["scenario"]["gains"]["values"]["k_s1"] == 0.45
     assert summary["scenario"]["gains"]["preset"] is None
-    r = run_app("--headless", "--out", str(tmp_path / "o"), "--gains", str(tmp_path / "no.json"))
+    r = run_app("run", "--out", str(tmp_path / "o"), "--gains", str(tmp_path / "no.json"))
     assert_one_error_line(r, "--gains: ")
     assert "cannot read the gains file" in r.stderr

@@ -19,5 +19,5 @@ def test_a_tow_wider_than_its_roller_is_refused_with_both_widths() -> None:
 
 
 def test_the_command_line_refuses_it_in_one_line() -> None:
-    r = run_app("--headless", "--out", "unused", "--tow-width", "50")
+    r = run_app("run", "--out", "unused", "--tow-width", "50")
     assert_one_error_line(r, "--tow-width 50 mm is wider than the 12.7 mm roller")

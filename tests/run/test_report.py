@@ -14,6 +14,7 @@ import pytest
 from tests.cli import run_app
 from twin.control.registry import METHODS
 from twin.run.machine import computed_on
+from twin.run.options import options
 from twin.run.report import CSV_COLUMNS, SCHEMA
 
 AXES = {"x_mm", "y_mm", "z_mm", "gamma_deg", "beta_deg", "alpha_deg"}
@@ -24,7 +25,7 @@ STATS = {"mae", "rmse", "std", "max_abs", "steady"}
 def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     r = run_app(
-        "--headless", "--preset", "paper-sim", "--duration", "1.5", "--seed", "2", "--out", str(out)
+        "run", "--preset", "paper-sim", "--duration", "1.5", "--seed", "2", "--out", str(out)
     )
     assert r.returncode == 0, r.stderr
     return out
@@ -33,15 +34,16 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_summary_json_matches_the_schema(report: Path) -> None:
     """Every key of summary.json is there, with the per-axis metrics of every method."""
     s = json.loads((report / "summary.json").read_text())
-    assert s["schema"] == SCHEMA == 7
+    assert s["schema"] == SCHEMA == 8
     assert s["computed_on"] == computed_on()
     sc = s["scenario"]
-    assert set(sc) == {
-        "preset", "trajectory", "mandrel", "methods", "calib_error", "arm_error_mm", "noise_scale",
-        "timing", "joint_motion", "controller_latency_ms", "speed_mm_s", "tow", "ply", "dropout", "seed", "gains",
-        "dt_s", "settle_s", "hold_s", "course_samples", "course_whole_samples", "duration_s", "steps",
+    saved = {o.name for o in options() if o.saved}
+    assert set(sc) == saved | {
+        "course", "mandrel_name", "controller_latency_ms", "dt_s", "course_samples",
+        "course_whole_samples", "duration_s", "steps",
     }  # fmt: skip
-    assert sc["tow"]["tow_width_mm"] == 6.35 and sc["ply"] == 1
+    assert {"arm_error", "tow_width", "timing", "gains", "settle", "hold"} <= saved
+    assert sc["tow_width"] == 6.35 and sc["ply"] == 1 and sc["course"] == "semicircle"
     assert sc["joint_motion"] == "kinematic"
     assert sc["timing"]["profile"] == "ideal" and sc["timing"]["latency_ms"] == 0  # paper-sim's
     assert set(s["stability"]) == set(METHODS)
@@ -53,7 +55,7 @@ def test_summary_json_matches_the_schema(report: Path) -> None:
     assert sc["course_whole_samples"] > 51  # the run's --duration cut the course
     assert sc["preset"] == "paper-sim" and sc["dt_s"] == 0.03 and sc["seed"] == 2
     assert set(sc["calib_error"]) == {"x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"}
-    assert sc["duration_s"] == pytest.approx(sc["settle_s"] + 1.5 + 0.03 + sc["hold_s"], abs=0.031)
+    assert sc["duration_s"] == pytest.approx(sc["settle"] + 1.5 + 0.03 + sc["hold"], abs=0.031)
     assert set(s["methods"]) == set(METHODS)
     for key, m in s["methods"].items():
         assert m["label"] == METHODS[key].label
@@ -90,7 +92,7 @@ def test_csv_and_plot_are_written(report: Path) -> None:
 def test_a_ply_writes_each_course_and_its_gaps(tmp_path: Path) -> None:
     """--ply 2 runs two courses: a CSV per method and course, and the ply's gap figures."""
     r = run_app(
-        "--headless", "--preset", "paper-sim", "--methods", "pblf_ff", "--ply", "2",
+        "run", "--preset", "paper-sim", "--methods", "pblf_ff", "--ply", "2",
         "--duration", "2", "--out", str(tmp_path),
     )  # fmt: skip
     assert r.returncode == 0, r.stderr

@@ -101,7 +101,7 @@ def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path)
         assert _worker_settings(address) == [(False, None)]
         assert _scheduler_saturation(address) == 1.0
         r = run_app(
-            "--study",
+            "study",
             str(tmp_path / "s.toml"),
             "--out",
             str(tmp_path / "remote"),
@@ -119,7 +119,7 @@ def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path)
             except subprocess.TimeoutExpired:
                 p.kill()
     r = run_app(
-        "--study", str(tmp_path / "s.toml"), "--out", str(tmp_path / "local"), "--workers", "1"
+        "study", str(tmp_path / "s.toml"), "--out", str(tmp_path / "local"), "--workers", "1"
     )
     assert r.returncode == 0, r.stderr
     assert numbers(tmp_path / "remote") == numbers(tmp_path / "local")
@@ -130,7 +130,7 @@ def test_an_unreachable_scheduler_is_one_clear_error(tmp_path: Path) -> None:
     """No scheduler at the address: exit 2, one line saying how to start one."""
     (tmp_path / "s.toml").write_text(STUDY)
     r = run_app(
-        "--study",
+        "study",
         str(tmp_path / "s.toml"),
         "--out",
         str(tmp_path / "o"),

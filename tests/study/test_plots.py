@@ -1,5 +1,5 @@
 """twin/study/plots.py: a study's plots name the methods as the web page does and label every
-x axis with the swept option and its unit, taken from the command line's help."""
+x axis with the swept option and its unit, taken from the option table."""
 
 from __future__ import annotations
 
@@ -11,17 +11,14 @@ import pytest
 
 from twin.control.registry import METHODS
 from twin.model.pose_error import AXES
-from twin.run.cli import build_parser
+from twin.run.options import options
 from twin.study.plots import axis_label, write_plots
-from twin.study.spec import _study_options, option_label, study_from_text
+from twin.study.spec import option_label, study_from_text
 
 
-def test_option_labels_carry_the_command_line_s_units() -> None:
-    """The unit of an option's axis is the one its --help gives."""
-    assert option_label("latency_ms") == (
-        "photogrammetry latency, exposure to controller [ms]",
-        "ms",
-    )
+def test_option_labels_carry_the_option_table_s_units() -> None:
+    """The label and unit of an option's axis are its entry's in the option table."""
+    assert option_label("latency_ms") == ("Measurement latency", "ms")
     assert option_label("calib_error")[1] == "mm, deg"
     assert option_label("speed")[1] == "mm/s"
     assert axis_label("noise_scale") == "noise_scale [-]"
@@ -30,12 +27,8 @@ def test_option_labels_carry_the_command_line_s_units() -> None:
 
 def test_every_real_valued_study_option_has_a_unit() -> None:
     """No swept real number is plotted without its unit ('-' for a ratio)."""
-    bare = [
-        k
-        for k, a in _study_options(build_parser()).items()
-        if a.type is float and not option_label(k)[1]
-    ]
-    assert bare == []
+    bare = [o.name for o in options() if o.kind == "number" and not option_label(o.name)[1]]
+    assert bare == [] and len([o for o in options() if o.kind == "number"]) > 15
 
 
 def _rows() -> list[dict[str, Any]]:

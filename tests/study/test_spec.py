@@ -93,11 +93,11 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
         ),
         (
             "[grid]\nlatency_ms = [0, 25]\n",
-            "line 2, key grid.latency_ms: point 1 (latency_ms = 25): --latency-ms",
+            "line 2, key grid.latency_ms: value 25: latency_ms must be a multiple of 10 ms",
         ),
         (
             "[grid]\narm_error = [0, 9]\n",
-            "line 2, key grid.arm_error: point 1 (arm_error = 9): --arm-error must be",
+            "line 2, key grid.arm_error: value 9: arm_error must be in [0, 5] mm, got 9",
         ),
         (
             "[grid]\nlatency_ms = 30\n",
@@ -106,7 +106,7 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
         ("[base]\nseed = 3\n", "line 2, key base.seed: list the seeds at the top"),
         ("seeds = [1, 1]\n", "line 1, key seeds: a seed is listed twice"),
         ('[grid]\nmethods = ["pblf"]\n', "key grid.methods: every point runs every method"),
-        ('[base]\nmethods = ["pblf", "foo"]\n', "--methods"),
+        ('[base]\nmethods = ["pblf", "foo"]\n', "methods has an unknown name 'foo'"),
         (
             "[random]\nn = 3\narm_error = [1, 0]\n",
             "line 3, key random.arm_error: a random option maps to [low, high]",
@@ -121,16 +121,18 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
         ),
         ('[base]\nm = [1, "]"\n', "opens at line 2, column 5; close the list with ]"),
         ('[base]\nx = """abc\n', "opens at line 2, column 5; close the string with its quote"),
-        ("[base]\nspeed = true\n", "key base.speed: value true: true/false is not a value"),
-        ("[base]\nmethods = []\n", "key base.methods: value []: an empty list; give at least one"),
-        ("[base]\nspeed = 1979-05-27\n", "key base.speed: value 1979-05-27: date is not a value"),
+        ("[base]\nspeed = true\n", "key base.speed: value true: speed takes a number, got true"),
+        ("[base]\nmethods = []\n", "key base.methods: value []: methods takes at least one name"),
+        (
+            "[base]\nspeed = 1979-05-27\n",
+            "key base.speed: value 1979-05-27: speed takes a number, got a date",
+        ),
         ('[base]\nout = "x"\n', "key base.out: unknown option"),
         ("", "the file sets nothing"),
-        ("[base]\nduration = 1\n[base.timing]\nlatency_ms = 30\n", "line 3, key base.timing"),
         ("[grid]\nlatency_ms = [0, 30, 0]\n", "key grid.latency_ms: a value is listed twice"),
         (
             "[random]\nn = 1\narm_error = [0, 50]\n",
-            "line 3, key random.arm_error: [low, high] reaches 50.0: --arm-error must be in",
+            "line 3, key random.arm_error: [low, high] reaches 50.0: arm_error must be in",
         ),
         (
             "[random]\nn = 1\nlatency_ms = [-100, 10]\n",
@@ -181,7 +183,7 @@ def test_deep_nesting_is_one_study_error(tmp_path: Path) -> None:
     stops it ('nested too deeply'), or, where the interpreter's recursion limit lets the reader
     through, the value check does."""
     path = _write(tmp_path, "[grid]\nlatency_ms = " + "[" * 3000 + "0" + "]" * 3000 + "\n")
-    with pytest.raises(StudyError, match="nested too deeply|a list must hold numbers or names"):
+    with pytest.raises(StudyError, match="nested too deeply|latency_ms takes a number, got a list"):
         study_tasks(load_study(path))
 
 
@@ -194,13 +196,24 @@ def test_a_byte_order_mark_is_not_an_error(tmp_path: Path) -> None:
 def test_the_command_line_refuses_a_bad_study_in_one_line(tmp_path: Path) -> None:
     """app.py --study with a bad file exits 2 with one error line and no traceback."""
     path = _write(tmp_path, "[grid]\nlatency_ms = [0, 25]\n")
-    r = run_app("--study", str(path), "--out", str(tmp_path / "o"))
+    r = run_app("study", str(path), "--out", str(tmp_path / "o"))
     assert_one_error_line(r, "line 2, key grid.latency_ms")
-    r = run_app("--study", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
+    r = run_app("study", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
     assert_one_error_line(r, "cannot read the study file")
     (tmp_path / "a_file").write_text("x")
-    r = run_app("--study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "a_file"))
+    r = run_app("study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "a_file"))
     assert_one_error_line(r, "a_file: is a file; give a folder")
+
+
+def test_every_bad_key_of_a_study_file_is_said_at_once(tmp_path: Path) -> None:
+    """Two unknown options and a bad value: one StudyError names all three at their lines."""
+    path = _write(tmp_path, "[base]\nlatecy_ms = 3\nspeed = 500\n[grid]\nfoo = [1]\n")
+    with pytest.raises(StudyError) as e:
+        study_tasks(load_study(path))
+    text = str(e.value)
+    assert text.startswith(f"{path}, line 2, key base.latecy_ms: unknown option"), text
+    assert "; line 5, key grid.foo: unknown option" in text
+    assert "; line 3, key base.speed: value 500: speed must be in [1, 100] mm/s" in text
 
 
 @pytest.mark.parametrize("value", ["3", "0"])
@@ -208,7 +221,7 @@ def test_run_options_beside_a_study_are_refused_not_ignored(tmp_path: Path, valu
     """--seed on the command line with --study would be ignored: it is refused instead, also
     when its value is 0 (once taken for 'not given')."""
     path = _write(tmp_path, GOOD)
-    r = run_app("--study", str(path), "--out", str(tmp_path / "o"), "--seed", value)
+    r = run_app("study", str(path), "--out", str(tmp_path / "o"), "--seed", value)
     assert_one_error_line(r, "--seed: a study's runs take their options from the file's [base]")
 
 
@@ -217,7 +230,7 @@ def test_a_study_whose_every_run_failed_exits_3_and_one_that_kept_some_exits_0(
 ) -> None:
     """A study where nothing was computed well tells scripts so (exit 3 and a line saying where
     the reasons are); a study with some failed runs is done (exit 0), as documented."""
-    from twin.run.cli import build_parser
+    from twin.commands import build_parser
     from twin.study import cli, engine
 
     def outcome(failed: int) -> Any:
@@ -227,7 +240,7 @@ def test_a_study_whose_every_run_failed_exits_3_and_one_that_kept_some_exits_0(
         return run
 
     args = build_parser().parse_args(
-        ["--study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "o"), "--workers", "1"]
+        ["study", str(_write(tmp_path, GOOD)), "--out", str(tmp_path / "o"), "--workers", "1"]
     )
     monkeypatch.setattr(engine, "run_study", outcome(4))
     assert cli.main(args) == cli.ALL_FAILED == 3

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from planner.surface import surface_of
-from twin.control.gains import preset_name
 from twin.control.registry import METHODS
 from twin.model.control_interval import CONTROL_DT
 from twin.model.pose_error import AXES, MM_DEG, pose_error_mm_deg
@@ -33,6 +32,7 @@ from twin.run.loop import Record
 from twin.run.loop_stability import scenario_stability, stability_dict
 from twin.run.machine import computed_on
 from twin.run.metrics import error_stats, phase_masks, reduction_pct
+from twin.run.options import scenario_values
 from twin.run.phases import PHASES
 from twin.run.placement import QUANTITIES, Placement, placement, ply_gaps
 
@@ -50,14 +50,14 @@ __all__ = [
     "results_table",
 ]
 
-CALIB_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
-"""Keys of the serial-base error in summary.json (the scenario's dx, dy, dz, rx, ry, rz)."""
-SCHEMA = 7
+SCHEMA = 8
 """Version of summary.json (2: the gains recorded by value; 3: the timing profile and the
 controllers' latency replace latency_samples, speed and per-method stability are added; 4: the
 tow, the ply and per-method placement and ply metrics are added; 5: the whole course's samples,
 so that a cut course says so; 6: computed_on, the machine and arithmetic the run's last digits
-depend on; 7: the scenario's joint motion)."""
+depend on; 7: the scenario's joint motion; 8: the scenario block holds every option of the option
+table by its name (``arm_error``, ``tow_width``, ...; twin.run.options), and the course's and
+mandrel's names as ``course`` and ``mandrel_name``)."""
 
 CSV_COLUMNS = (
     ["t_s", "phase"]
@@ -174,25 +174,12 @@ def summarize(
     return {
         "schema": SCHEMA,
         "scenario": {
-            "preset": sc.preset,
-            "trajectory": planned.trajectory.name,
-            "mandrel": planned.mandrel.name if planned.mandrel else None,
+            **scenario_values(sc, reported=True),
             "methods": list(results),
-            "calib_error": dict(zip(CALIB_KEYS, map(float, sc.calib_error_mm_deg), strict=True)),
-            "arm_error_mm": sc.arm_error_mm,
-            "noise_scale": sc.noise_scale,
-            "timing": sc.timing.as_dict(),
-            "joint_motion": sc.joint_motion,
+            "course": planned.trajectory.name,
+            "mandrel_name": planned.mandrel.name if planned.mandrel else None,
             "controller_latency_ms": sc.assumed_latency_ms,
-            "speed_mm_s": sc.speed_mm_s,
-            "tow": sc.tow.as_dict(),
-            "ply": sc.ply,
-            "dropout": sc.dropout,
-            "seed": sc.seed,
-            "gains": {"preset": preset_name(sc.gains), "values": sc.gains.as_dict()},
             "dt_s": CONTROL_DT,
-            "settle_s": sc.settle_s,
-            "hold_s": sc.hold_s,
             "course_samples": prep.course_samples,
             "course_whole_samples": len(planned.trajectory),
             "duration_s": duration,

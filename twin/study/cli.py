@@ -1,4 +1,5 @@
-"""``python app.py --study FILE.toml --out DIR [--workers N] [--scheduler ADDR] [--dashboard]``.
+"""``app.py study FILE.toml --out DIR [--workers N | --scheduler ADDR] [--dashboard]``, and
+``app.py tune`` with the same options.
 
 Exit codes as for a headless run: 0 done (failed runs are recorded in results.csv and counted in
 the last line, they do not fail the study), 2 bad input (one ``error:`` line: the study file,
@@ -20,34 +21,18 @@ from twin.run.cli import refuse_file_as_out
 __all__ = ["main", "tune_main"]
 
 
-def _no_run_options(args: argparse.Namespace, what: str) -> None:
-    """Run options on the command line beside --study/--tune would be ignored: refuse them."""
-    from twin.run.cli import options_set
-    from twin.study.spec import _quiet_parser, _study_options
-
-    parser = _quiet_parser()
-    given = options_set(args, parser, _study_options(parser))
-    if given or args.headless or args.plan_only:
-        names = ", ".join(given) or "--headless/--plan-only"
-        raise TwinError(
-            f"{names}: a {what}'s runs take their options from the file's [base] and [grid]; "
-            "move them there"
-        )
-
-
 def _front(args: argparse.Namespace, what: str, out_holds: str) -> Path:
     """The options a study and a tuning share, checked; the output folder."""
     from twin.study.engine import WORKERS_MAX
 
-    flag = "--study" if what == "study" else "--tune"
+    command = "study" if what == "study" else "tune"
     if not args.out:
-        raise TwinError(f"{flag} needs --out DIR (the folder for {out_holds})")
+        raise TwinError(f"app.py {command} needs --out DIR (the folder for {out_holds})")
     out = refuse_file_as_out(args.out)
     if args.workers is not None and not 1 <= args.workers <= WORKERS_MAX:
         raise TwinError(f"--workers must be in [1, {WORKERS_MAX}], got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise TwinError("--workers sizes a local cluster; a --scheduler's cluster has its own")
-    _no_run_options(args, what)
     return out
 
 
@@ -96,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
 
     def body() -> int:
         out = _front(args, "study", "the results")
-        spec = load_study(args.study)
+        spec = load_study(args.file)
         res = run_study(
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )
@@ -124,9 +109,7 @@ def tune_main(args: argparse.Namespace) -> int:
 
     def body() -> int:
         out = _front(args, "tuning", "gains.json and the trials")
-        if args.study:
-            raise TwinError("give --study or --tune, not both")
-        spec = load_tune(args.tune)
+        spec = load_tune(args.file)
         res = run_tune(
             spec, out, workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard
         )

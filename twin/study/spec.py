@@ -28,33 +28,25 @@ runs; a bad one is refused with the file, line, key and the fix (``StudyError``)
 
 from __future__ import annotations
 
-import argparse
 import functools
 import hashlib
 import itertools
 import json
 import math
-import re
 import sys
-import tomllib
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
-from twin.model.errors import (
-    ScenarioError,
-    TwinError,
-    line_column,
-    overlong_number,
-    shown,
-    shown_path,
-)
+from twin.model.errors import ScenarioError, TwinError, shown, shown_path
 from twin.model.ranges import finite_number
-from twin.model.timing import PHYSICS_STEP_MS
-from twin.run.cli import build_parser, option_message, scenario_from_args
+from twin.run.option import Option
+from twin.run.options import option, options, scenario_from_values, spelled
 from twin.run.scenario import Scenario
+from twin.run.scenario_file import known_keys_hint, names_file
+from twin.run.toml_text import FileSpot, parse_toml, read_toml_text
 
 __all__ = [
     "StudyError",
@@ -69,6 +61,7 @@ __all__ = [
     "written",
     "read_text",
     "names_file",
+    "FileSpot",
     "file_digest",
     "option_label",
 ]
@@ -76,34 +69,11 @@ __all__ = [
 MAX_RUNS = 100_000
 """Runs one study may ask for (points x methods x seeds)."""
 
-_NOT_STUDY_OPTIONS = frozenset(
-    {
-        "out",
-        "study",
-        "tune",
-        "headless",
-        "plan_only",
-        "host",
-        "port",
-        "allow_origin",
-        "studies_root",
-        "workers",
-        "scheduler",
-        "dashboard",
-        "help",
-    }
-)
-"""Options of the command line that are not a run's settings."""
 
-_STEPS: dict[str, float] = {
-    "latency_ms": PHYSICS_STEP_MS,
-    "transport_ms": PHYSICS_STEP_MS,
-    "controller_latency_ms": PHYSICS_STEP_MS,
-    "latency": 1,
-    "ply": 1,
-    "seed": 1,
-}
-"""Options whose values come in steps: random draws pick among the multiples of the step."""
+def _step(opt: Option) -> float | None:
+    """The step a swept option's values come in (random draws pick among its multiples)."""
+    return opt.multiple_of or (1 if opt.kind == "integer" else None)
+
 
 _TOP_KEYS = frozenset({"seeds", "base", "grid", "random"})
 
@@ -165,110 +135,15 @@ class RunTask:
     """Hash of the complete scenario: where its result is stored."""
 
 
-def _line_of(text: str, table: str | None, key: str) -> int | None:
-    """The line (from 1) where ``key`` is set inside ``[table]`` (None: the top level)."""
-    current: str | None = None
-    pattern = re.compile(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=")
-    full = key if table is None else f"{table}.{key}"
-    as_table = None  # the line of a [table.key] header: the key written as a table of its own
-    for i, line in enumerate(text.splitlines(), start=1):
-        head = re.match(r"^\s*\[([^\[\]]+)\]\s*(#.*)?$", line)
-        if head:
-            current = head.group(1).strip()
-            if as_table is None and current.replace(" ", "") == full:
-                as_table = i
-            continue
-        if current == table and pattern.match(line):
-            return i
-    return as_table
-
-
-class _Where:
-    """Builds messages that point into the study file."""
-
-    def __init__(self, path: Path, text: str) -> None:
-        self.path, self.text = path, text
-
-    def fail(self, table: str | None, key: str | None, message: str) -> NoReturn:
-        where = str(self.path)
-        if key is not None:
-            line = _line_of(self.text, table, key)
-            if line is None and table is None:
-                line = _line_of(self.text, key, key)
-            full = key if table is None else f"{table}.{key}"
-            where += f", line {line}, key {full}" if line else f", key {full}"
-        elif table is not None:
-            line = next(
-                (
-                    i
-                    for i, s in enumerate(self.text.splitlines(), 1)
-                    if re.match(rf"^\s*\[{re.escape(table)}\]", s)
-                ),
-                None,
-            )
-            where += f", line {line}, [{table}]" if line else f", [{table}]"
-        raise StudyError(f"{where}: {message}")
-
-
-def _quiet_parser() -> argparse.ArgumentParser:
-    """The command line's parser, raising instead of exiting."""
-    p = build_parser()
-
-    def error(message: str) -> NoReturn:
-        raise ScenarioError("", message)
-
-    p.error = error  # type: ignore[method-assign]
-    return p
-
-
-def _study_options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
-    """Run options by their study key (long name, dashes as underscores)."""
-    out = {}
-    for action in parser._actions:  # noqa: SLF001 (argparse keeps its actions here)
-        longs = [s for s in action.option_strings if s.startswith("--")]
-        if not longs:
-            continue
-        key = longs[0][2:].replace("-", "_")
-        if key in _NOT_STUDY_OPTIONS or action.nargs == 0:
-            continue
-        out[key] = action
-    return out
-
-
-_LABEL_ENDS = (", in [", ", in (", ", [", " (", ", an integer", ": ", ", a multiple")
-"""Where an option's help stops naming the quantity and starts giving its range or notes."""
-
-
 @functools.cache
 def option_label(key: str) -> tuple[str, str]:
-    """A study option's (description, unit) for plot axes, from the command line's help: the
-    help up to its range or notes (``photogrammetry latency, exposure to controller [ms]``) and
-    the unit in its last brackets (``ms``; '' when the help names none)."""
-    action = _study_options(build_parser()).get(key)
-    text = (action.help or key) if action is not None else key
-    cut = min((i for i in (text.find(e) for e in _LABEL_ENDS) if i > 0), default=len(text))
-    text = text[:cut]
-    units = re.findall(r" \[([^\]]*)\]$", text)
-    return text, units[0] if units else ""
-
-
-def _as_text(key: str, value: Any) -> str:
-    """A study value as the command line would take it."""
-    if isinstance(value, bool):
-        raise ValueError("true/false is not a value of this option")
-    if isinstance(value, list):
-        if not value:
-            raise ValueError("an empty list; give at least one value")
-        if not all(isinstance(v, int | float | str) and not isinstance(v, bool) for v in value):
-            raise ValueError("a list must hold numbers or names")
-        return ",".join(_as_text(key, v) for v in value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise ValueError(f"{value} is not a finite number")
-        return repr(value)
-    if isinstance(value, int | str):
-        return str(value)
-    raise ValueError(f"{type(value).__name__} is not a value of this option")
+    """A study option's (label, unit) for plot axes, from the option table
+    (``('Measurement latency', 'ms')``; the key itself for an unknown one)."""
+    try:
+        o = option(key)
+    except KeyError:
+        return key, ""
+    return o.label, o.unit
 
 
 def _as_toml(value: Any) -> str:
@@ -292,77 +167,7 @@ def written(value: Any) -> str:
 
 def read_text(path: str | Path) -> str:
     """A study or tuning file's text (``StudyError`` if it cannot be read)."""
-    p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise StudyError(f"{p}: cannot read the study file ({e.strerror})") from None
-    if len(raw) > 1_000_000:
-        raise StudyError(f"{p}: a study file over 1 MB is not a study file")
-    try:
-        text = raw.decode("utf-8-sig")  # a byte-order mark, as some editors write, is dropped
-    except UnicodeDecodeError as e:
-        raise StudyError(f"{p}: not UTF-8 text (byte {e.start}); save it as UTF-8") from None
-    return text
-
-
-_TOML_FIXES = {
-    "Unclosed array": "close the list with ]",
-    "Unclosed inline table": "close the inline table with }",
-    "Unterminated string": "close the string with its quote",
-}
-"""A fix for the TOML errors whose cure is plain, by the start of tomllib's message."""
-
-
-def _unclosed(text: str) -> tuple[int, int] | None:
-    """(line, column), 1-based, where the construct open at the end of text began: the last
-    unclosed [ or { of a value, or an unterminated string (comments and strings skipped)."""
-    opened: list[tuple[int, str]] = []
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if c == "#":
-            while i < n and text[i] != "\n":
-                i += 1
-            continue
-        if c in "\"'":
-            quote = c * 3 if text.startswith(c * 3, i) else c
-            start, i = i, i + len(quote)
-            while i < n and not text.startswith(quote, i):
-                if quote == c and text[i] == "\n":
-                    break  # a one-line string ends at its line (tomllib says so, with a line)
-                i += 2 if (c == '"' and text[i] == "\\") else 1
-            if i >= n:
-                opened.append((start, quote))
-                break
-            i += len(quote)
-            continue
-        if c in "[{":
-            opened.append((i, c))
-        elif c in "]}" and opened:
-            opened.pop()
-        i += 1
-    if not opened:
-        return None
-    return line_column(text, opened[-1][0])
-
-
-def toml_problem(message: str, text: str) -> str:
-    """tomllib's message for text, with a line and column where it gives none (an error at the
-    end of the document: where the unclosed list, table or string began) and the fix where it is
-    plain."""
-    fix = next((f for k, f in _TOML_FIXES.items() if message.startswith(k)), "fix the file there")
-    if "(at end of document)" in message:
-        where = _unclosed(text)
-        if where is not None:
-            what = message.replace(" (at end of document)", "")
-            return (
-                f"{what}: the file ends inside what opens at line {where[0]}, column {where[1]}; "
-                f"{fix}"
-            )
-        lines = text.count("\n") + 1
-        return f"{message.replace('(at end of document)', f'(at the end, line {lines})')}; {fix}"
-    return f"{message}; {fix}"
+    return read_toml_text(path, "study file", StudyError)
 
 
 def load_study(path: str | Path) -> StudySpec:
@@ -372,29 +177,22 @@ def load_study(path: str | Path) -> StudySpec:
 
 def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset()) -> StudySpec:
     """A study from its text (path: where it came from, for messages and relative paths).
-    tables: further top-level tables the caller reads itself (a tuning's [tune])."""
-    w = _Where(path, text)
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise StudyError(f"{path}: not valid TOML: {toml_problem(str(e), text)}") from None
-    except RecursionError:
-        raise StudyError(f"{path}: nested too deeply to be a study file; fix the file") from None
-    except ValueError:  # an integer too long to convert (not a TOMLDecodeError)
-        raise StudyError(f"{path}, {overlong_number(text)}; fix the file") from None
+    tables: further top-level tables the caller reads itself (a tuning's [tune]). Unknown
+    options and bad values are all said at once; a file whose shape is wrong, at its first
+    problem."""
+    w = FileSpot(path, text, StudyError)
+    doc = parse_toml(text, path, "study file", StudyError)
     if not doc:
         raise StudyError(
-            f"{path}: the file sets nothing; give at least [base] or [grid] (see the README's "
-            "Studies section)"
+            f"{path}: the file sets nothing; give at least [base] or [grid] (see the user "
+            "guide's Studies page)"
         )
     for k in doc:
         if k not in _TOP_KEYS | tables:
-            known = ", ".join(
-                ["seeds", "[base]", "[grid]", "[random]", *(f"[{t}]" for t in tables)]
-            )
-            w.fail(None, k, f"unknown key; the file may have {known}")
-    parser = _quiet_parser()
-    options = _study_options(parser)
+            keys = ", ".join(["seeds", "[base]", "[grid]", "[random]", *(f"[{t}]" for t in tables)])
+            w.fail(None, k, f"unknown key; the file may have {keys}")
+    known = {o.name: o for o in options()}
+    problems: list[str] = []
 
     def table(name: str) -> dict[str, Any]:
         t = doc.get(name, {})
@@ -405,8 +203,8 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
     base, grid, rnd = table("base"), table("grid"), table("random")
     for name, t in (("base", base), ("grid", grid)):
         for k in t:
-            if k not in options:
-                w.fail(name, k, f"unknown option; {_suggest(k, options)}")
+            if k not in known:
+                problems.append(w.message(name, k, f"unknown option; {known_keys_hint(k)}"))
     for k in ("seed",):
         if k in base or k in grid or k in rnd:
             where = "base" if k in base else "grid" if k in grid else None
@@ -449,11 +247,12 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
         for k, v in rnd.items():
             if k in ("n", "seed"):
                 continue
-            if k not in options:
-                w.fail("random", k, f"unknown option; {_suggest(k, options)}")
+            if k not in known:
+                problems.append(w.message("random", k, f"unknown option; {known_keys_hint(k)}"))
+                continue
             if k in base or k in grid:
                 w.fail("random", k, "is set in [base] or [grid] too; keep it in one place")
-            if options[k].type not in (int, float):
+            if known[k].kind not in ("number", "integer"):
                 w.fail(
                     "random",
                     k,
@@ -467,11 +266,12 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
                 or v[0] > v[1]
             ):
                 w.fail("random", k, "a random option maps to [low, high], two numbers, low <= high")
-            if k in _STEPS and math.floor(v[1] / _STEPS[k]) < math.ceil(v[0] / _STEPS[k]):
-                w.fail("random", k, f"takes multiples of {_STEPS[k]:g}; [low, high] holds none")
-            _check_random_range(w, parser, k, float(v[0]), float(v[1]))
+            step = _step(known[k])
+            if step is not None and math.floor(v[1] / step) < math.ceil(v[0] / step):
+                w.fail("random", k, f"takes multiples of {step:g}; [low, high] holds none")
+            problems += _random_range_problems(w, known[k], float(v[0]), float(v[1]))
             ranges[k] = (float(v[0]), float(v[1]))
-        if not ranges:
+        if not ranges and not problems:
             w.fail(None, "random", "[random] draws no option: add one, e.g. arm_error = [0, 1]")
     methods = base.get("methods")
     n_methods = len(methods) if isinstance(methods, list) and methods else len(Scenario().methods)
@@ -482,53 +282,51 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
     # message can name the key; then the combinations as whole scenarios, in study_tasks).
     for name, t in (("base", base), ("grid", grid)):
         for k, v in t.items():
+            if k not in known:
+                continue
             for value in v if name == "grid" else [v]:
-                _check_value(w, parser, name, k, value)
+                problem = _value_problem(w, known[k], name, value)
+                if problem:
+                    problems.append(problem)
+                    break
+    if problems:  # the file named once, then each problem at its line
+        rest = [m.removeprefix(f"{path}, ") for m in problems[1:]]
+        raise StudyError("; ".join([problems[0], *rest]))
     return spec
 
 
-def _suggest(key: str, options: dict[str, Any]) -> str:
-    import difflib
-
-    close = difflib.get_close_matches(key, list(options), n=1)
-    hint = f"did you mean {close[0]}? " if close else ""
-    return (
-        f"{hint}options are the command line's long names with underscores (python app.py --help)"
-    )
-
-
-def _check_random_range(
-    w: _Where, parser: argparse.ArgumentParser, key: str, lo: float, hi: float
-) -> None:
+def _random_range_problems(w: FileSpot, opt: Option, lo: float, hi: float) -> list[str]:
     """Both extreme draws of a [random] option must be values the option takes (its range), so
     that whether the file is accepted does not depend on the draw."""
-    step = _STEPS.get(key)
+    step = _step(opt)
     ends: list[Any] = [lo, hi]
     if step is not None:
         ends = [math.ceil(lo / step) * step, math.floor(hi / step) * step]
         if float(step).is_integer():
             ends = [int(e) for e in ends]
     for end in ends:
-        _check_value(w, parser, "random", key, end)
         try:
-            scenario_from_args(
-                parser.parse_args(["--headless", f"--{key.replace('_', '-')}={_as_text(key, end)}"])
-            )
+            scenario_from_values({opt.name: end})
         except ScenarioError as e:
-            w.fail("random", key, f"[low, high] reaches {shown(end)}: {option_message(e)}")
+            return [
+                w.message(
+                    "random",
+                    opt.name,
+                    f"[low, high] reaches {shown(end)}: {spelled(e, lambda o: o.name)}",
+                )
+            ]
+    return []
 
 
-def _check_value(
-    w: _Where, parser: argparse.ArgumentParser, table: str, key: str, value: Any
-) -> None:
+def _value_problem(w: FileSpot, opt: Option, table: str, value: Any) -> str:
+    """'' when the option takes the value; else the message at its line."""
     try:
-        text = _as_text(key, value)
-    except ValueError as e:
-        w.fail(table, key, f"value {_as_toml(value)}: {e}")
-    try:
-        parser.parse_args([f"--{key.replace('_', '-')}={text}"])
+        opt.parse(value)
     except ScenarioError as e:
-        w.fail(table, key, f"value {_as_toml(value)}: {e}")
+        return w.message(
+            table, opt.name, f"value {_as_toml(value)}: {spelled(e, lambda o: o.name)}"
+        )
+    return ""
 
 
 def _draws(spec: StudySpec) -> list[dict[str, Any]]:
@@ -540,7 +338,7 @@ def _draws(spec: StudySpec) -> list[dict[str, Any]]:
     for _ in range(spec.random_n):
         d: dict[str, Any] = {}
         for k, (lo, hi) in spec.random.items():
-            step = _STEPS.get(k)
+            step = _step(option(k))
             if step is None:
                 d[k] = float(rng.uniform(lo, hi))
             else:
@@ -579,8 +377,7 @@ CHECK_NOTE_POINTS = 5000
 
 def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
     """Every point and every run of the study, each run with its complete scenario."""
-    w = _Where(spec.path, spec.text)
-    parser = _quiet_parser()
+    w = FileSpot(spec.path, spec.text, StudyError)
     points = _points(spec)
     if len(points) * len(spec.seeds) > MAX_RUNS:
         w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
@@ -593,12 +390,9 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
             flush=True,
         )
     for pt in points:
-        options = _resolve_paths(spec, spec.base | pt.values)
-        argv = ["--headless"]
-        for k, v in options.items():
-            argv.append(f"--{k.replace('_', '-')}={_as_text(k, v)}")
+        values = _resolve_paths(spec, spec.base | pt.values)
         try:
-            sc = scenario_from_args(parser.parse_args(argv))
+            sc = scenario_from_values(values)
         except ScenarioError as e:
             culprit = _culprit(e, spec, pt)
             table = (
@@ -608,12 +402,12 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
             w.fail(
                 table,
                 culprit,
-                f"point {pt.id} ({detail or 'the base'}): {option_message(e)}",
+                f"point {pt.id} ({detail or 'the base'}): {spelled(e, lambda o: o.name)}",
             )
         except TwinError as e:
             w.fail(None, None, f"point {pt.id}: {e}")
         for k in ("trajectory", "mandrel"):
-            v = options.get(k)
+            v = values.get(k)
             if isinstance(v, str) and v != str(getattr(sc, k)):
                 continue
             if isinstance(v, str) and names_file(v) and not Path(v).is_file():
@@ -633,7 +427,7 @@ def study_tasks(spec: StudySpec) -> tuple[list[Point], list[RunTask]]:
                 try:
                     one = replace(sc, methods=(m,), seed=seed)
                 except ScenarioError as e:
-                    w.fail(None, "seeds", option_message(e))
+                    w.fail(None, "seeds", spelled(e, lambda o: o.name))
                 k = scenario_key(one)
                 tasks.append(RunTask(pt.id, m, seed, one, k))
         if len(tasks) > MAX_RUNS:
@@ -659,7 +453,10 @@ def _file_problem(sc: Scenario, which: str, stamp: tuple[int, int]) -> str:
 
 
 def _culprit(e: ScenarioError, spec: StudySpec, pt: Point) -> str | None:
-    """The study key a scenario error is about (best guess from the field's name)."""
+    """The study key a scenario error is about: the option it names, or the best guess from a
+    field's name."""
+    if e.field in pt.values or e.field in spec.base:
+        return e.field
     field = e.field.removesuffix("_mm").removesuffix("_ms").removesuffix("_mm_deg")
     for k in [*pt.values, *spec.base]:
         if k == e.field or k.startswith(field) or field.startswith(k):
@@ -675,12 +472,6 @@ def _project_version() -> str:
         return version("afp-twin")
     except PackageNotFoundError:  # run from a source tree that was never installed
         return "source"
-
-
-def names_file(value: str) -> bool:
-    """Whether a course, mandrel or gains value is a file path rather than a built-in name
-    (built-in names have neither a slash nor a dot)."""
-    return "/" in value or "." in value
 
 
 _DIGESTS: dict[tuple[str, int, int, int], str] = {}

@@ -54,9 +54,10 @@ from twin.run.error_figure import PNG_OPTIONS
 from twin.run.loop_stability import method_stability
 from twin.run.machine import machine_counts
 from twin.study.spec import (
+    FileSpot,
     RunTask,
+    StudyError,
     StudySpec,
-    _Where,
     read_text,
     scenario_key,
     study_from_text,
@@ -137,7 +138,7 @@ def tune_from_text(text: str, path: Path) -> TuneSpec:
     """A tuning from its text."""
     import tomllib
 
-    w = _Where(path, text)
+    w = FileSpot(path, text, StudyError)
     spec = study_from_text(text, path, frozenset({"tune"}))
     doc = tomllib.loads(text)
     if spec.random_n:

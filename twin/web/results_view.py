@@ -60,8 +60,9 @@ def _what_ran(summary: dict[str, Any]) -> str:
     sc = summary["scenario"]
     dt = float(sc["dt_s"])
     n, whole = int(sc["course_samples"]), int(sc.get("course_whole_samples", sc["course_samples"]))
-    course = plain(str(sc["trajectory"]), 80)  # a file's name when uploaded
-    on = f" on {plain(str(sc['mandrel']), 80)}" if sc.get("mandrel") else ""
+    course = plain(str(sc.get("course", sc["trajectory"])), 80)  # a file's name when uploaded
+    mandrel = sc.get("mandrel_name", sc.get("mandrel"))
+    on = f" on {plain(str(mandrel), 80)}" if mandrel and mandrel != "none" else ""
     ply = int(sc.get("ply", 1))
     what = f"a ply of {ply} courses of {course}{on}" if ply > 1 else course + on
     if n < whole:
@@ -124,13 +125,13 @@ def results_markdown(summary: dict[str, Any]) -> str:
             lines += ["", _PBLF_BEHIND]
     placed = {m: d.get("placement") for m, d in summary["methods"].items() if d.get("placement")}
     if placed:
-        tow = summary["scenario"].get("tow", {})
+        tow = summary["scenario"]  # the tow options by name (summary.json schema 8)
         lines += [
             "",
-            f"**The tow as laid** ({tow.get('tow_width_mm', 0):g} mm tow; within tolerance = "
-            f"lateral within +-{tow.get('lateral_tol_mm', 0):g} mm, normal within the "
-            f"+-{tow.get('compaction_stroke_mm', 0) / 2:g} mm the stroke absorbs, fiber angle "
-            f"+-{tow.get('fiber_angle_tol_deg', 0):g} deg, tilt +-{tow.get('tilt_tol_deg', 0):g} "
+            f"**The tow as laid** ({tow.get('tow_width', 0):g} mm tow; within tolerance = "
+            f"lateral within +-{tow.get('lateral_tol', 0):g} mm, normal within the "
+            f"+-{tow.get('compaction_stroke', 0) / 2:g} mm the stroke absorbs, fiber angle "
+            f"+-{tow.get('fiber_angle_tol', 0):g} deg, tilt +-{tow.get('tilt_tol', 0):g} "
             "deg; share of the course length" + ("; the first course" if ply > 1 else "") + "):",
             "",
             *_by_method(
