@@ -4,18 +4,25 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# The compiled kernels' C sources and headers, from their one list (twin/native/registry.py),
+# which setup.py builds: editing any of them reinstalls.
+KERNEL_FILES := $(shell $(PYTHON) twin/native/registry.py)
+ifeq ($(KERNEL_FILES),)
+$(error $(PYTHON) twin/native/registry.py listed no kernel sources: is $(PYTHON) there?)
+endif
 
 .PHONY: run test lint bench assets clean
 
-$(STAMP): pyproject.toml setup.py twin/sensing/_measure.c twin/kinematics/_rss.c twin/kinematics/_serial.c twin/plant/_drives.c planner/_surface.c twin/kinematics/_small.h twin/_buffers.h
+$(STAMP): pyproject.toml setup.py twin/native/registry.py $(KERNEL_FILES)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
 	@# An editable install leaves the project's bytecode to the first import, which a machine with
 	@# PYTHONDONTWRITEBYTECODE set never keeps: every process would compile every module again.
 	$(PY) -m compileall -q twin planner app.py
-	@# setup.py's C modules are optional: say which arithmetic this installation runs.
-	@$(PY) -c "import twin.sensing.sensor as m, twin.kinematics.rss as r, twin.kinematics.serial as s, twin.plant.plant as p, twin.plant.sight as v, planner.surface as f; print(f'arithmetic: sensor {m.SENSOR_KERNEL}, 6-RSS kinematics {r.RSS_KERNEL}, arm kinematics {s.SERIAL_KERNEL}, drives {p.DRIVES_KERNEL}, lines of sight {v.SIGHT_KERNEL}, surface search {f.SURFACE_KERNEL}')"
+	@# setup.py's C modules are optional: say which arithmetic this installation runs (a warning
+	@# names any kernel that was not built and what runs instead).
+	@$(PY) -m twin.native
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -39,4 +46,6 @@ assets: $(STAMP)
 	$(PY) assets/generate.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build twin/sensing/_measure.*.so twin/kinematics/_rss.*.so twin/kinematics/_serial.*.so twin/plant/_drives.*.so planner/_surface.*.so
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build
+	@# Every built kernel, of the list or left from an older one.
+	find twin planner -name '*.so' -type f -print -delete

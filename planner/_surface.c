@@ -14,7 +14,9 @@
  *       (n_listed, int64): the faces of cell (x dims[1] + y) dims[2] + z are cell_faces[start[c]
  *       : start[c + 1]], in increasing order; tie [m]: distances within it of the least count as
  *       tied; stamp (nf, int64): scratch, all -1 on entry. Writes per point the nearest point,
- *       the signed distance and the face (the least index among exactly equal distances).
+ *       the signed distance and the face (the least index among exactly equal distances):
+ *       out_points (n x 3), out_distance (n), out_face (n, int64). Every array is C-contiguous
+ *       and of exactly these shapes (twin/_buffers.h checks them: TypeError otherwise).
  *
  * Per point the cells are visited in rings of growing Chebyshev distance around the point's
  * cell. A face not listed in the rings visited so far has its box outside them, so it lies at
@@ -137,17 +139,22 @@ static PyObject *closest(PyObject *self, PyObject *args) {
                           &o[5], &o[6], &n_cells, &o[7], &n_listed, &tie, &o[8], &o[9], &o[10],
                           &o[11]))
         return NULL;
-    const Py_ssize_t d = sizeof(double), w = sizeof(i64);
     const BufferSpec spec[12] = {
-        {o[0], n * 3 * d, 0, "points"},       {o[1], nf * 9 * d, 0, "tri"},
-        {o[2], nf * 6 * d, 0, "box"},         {o[3], nf * 3 * d, 0, "normals"},
-        {o[4], 4 * d, 0, "grid"},             {o[5], 3 * w, 0, "dims"},
-        {o[6], (n_cells + 1) * w, 0, "start"}, {o[7], n_listed * w, 0, "cell_faces"},
-        {o[8], nf * w, 1, "stamp"},           {o[9], n * 3 * d, 1, "out_points"},
-        {o[10], n * d, 1, "out_distance"},    {o[11], n * w, 1, "out_face"},
+        {o[0], "points", 'd', 'r', 2, {n, 3}},
+        {o[1], "tri", 'd', 'r', 2, {nf, 9}},
+        {o[2], "box", 'd', 'r', 2, {nf, 6}},
+        {o[3], "normals", 'd', 'r', 2, {nf, 3}},
+        {o[4], "grid", 'd', 'r', 1, {4}},
+        {o[5], "dims", 'q', 'r', 1, {3}},
+        {o[6], "start", 'q', 'r', 1, {n_cells + 1}},
+        {o[7], "cell_faces", 'q', 'r', 1, {n_listed}},
+        {o[8], "stamp", 'q', 'w', 1, {nf}},
+        {o[9], "out_points", 'd', 'w', 2, {n, 3}},
+        {o[10], "out_distance", 'd', 'w', 1, {n}},
+        {o[11], "out_face", 'q', 'w', 1, {n}},
     };
     Py_buffer b[12];
-    if (take_buffers(spec, b, 12))
+    if (take_buffers("closest", spec, b, 12))
         return NULL;
     const double *grid = b[4].buf;
     const i64 *dims = b[5].buf;

@@ -26,16 +26,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from twin.model.errors import MeshError
 from twin.model.identity_cache import IdentityCache
-
-try:  # the compiled search of ``Surface.closest`` (setup.py builds it where a C compiler is)
-    import planner._surface as _compiled
-except ImportError:  # pragma: no cover - built without it: the numpy reference runs
-    _compiled = None  # type: ignore[assignment]
+from twin.native import kernel
 
 if TYPE_CHECKING:
     from planner.triangles import Triangles
 
-__all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of", "SURFACE_KERNEL"]
+__all__ = ["Surface", "Closest", "closest_on_triangles", "surface_of"]
 
 Vec = NDArray[np.float64]
 MAX_EDGE_M = 0.03
@@ -54,10 +50,11 @@ _CELLS_PER_FACE = 2
 _LISTED_PER_FACE = 16
 """And it lists each face in at most this many cells on average: where a mesh of fine detail
 would list its larger faces in hundreds of cells each, the cells are made larger."""
-SURFACE_KERNEL = "compiled" if _compiled is not None else "numpy"
-"""Which search ``Surface.closest`` runs: the compiled grid search (planner/_surface.c) or, where
-it was not built, the numpy reference of this file. The two give the same distances, faces and
-points to rounding (tests/planner/test_surface.py)."""
+_KERNEL = kernel("surface")
+"""The search ``Surface.closest`` runs: the compiled grid search (planner/_surface.c) or, where it
+was not built or ``AFP_TWIN_REFERENCE`` chooses it, the numpy reference of this file
+(twin.native). The two give the same distances, faces and points to rounding
+(tests/planner/test_surface.py)."""
 
 
 class Closest(NamedTuple):
@@ -219,10 +216,12 @@ class Surface:
         self._lo, self._hi = tri.min(axis=1), tri.max(axis=1)
         """(F, 3) each face's axis-aligned bounding box [m]."""
         self._tree: Any = None  # the reference's k-d tree of the centroids, made when first asked
+        self._tri = np.ascontiguousarray(tri.reshape(-1, 9))
+        self._box = np.ascontiguousarray(np.hstack([self._lo, self._hi]))
+        # The compiled search's grid, made here where it runs (report.py builds the surface in a
+        # thread beside the loop), else at its first compiled query.
         self._grid: _Grid | None = None
-        if _compiled is not None:
-            self._tri = np.ascontiguousarray(tri.reshape(-1, 9))
-            self._box = np.ascontiguousarray(np.hstack([self._lo, self._hi]))
+        if _KERNEL.module is not None:
             self._grid = _Grid.of(self._lo, self._hi)
 
     def closest(self, points: ArrayLike) -> Closest:
@@ -232,14 +231,17 @@ class Surface:
         p = np.asarray(points, float).reshape(-1, 3)
         if not np.isfinite(p).all():
             raise MeshError("surface: a query point is not finite (NaN or inf)")
-        if self._grid is None or len(p) == 0:
+        compiled = _KERNEL.module
+        if compiled is None or len(p) == 0:
             return self.closest_reference(p)
+        if self._grid is None:
+            self._grid = _Grid.of(self._lo, self._hi)
         g = self._grid
         q = np.empty((len(p), 3))
         d = np.empty(len(p))
         face = np.empty(len(p), np.int64)
         stamp = np.full(len(self._box), -1, np.int64)
-        _compiled.closest(
+        compiled.closest(
             np.ascontiguousarray(p), len(p), len(self._box), self._tri, self._box,
             self.face_normals, g.origin_h, g.dims, g.start, len(g.start) - 1, g.faces,
             len(g.faces), _TIE_M, stamp, q, d, face,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 
 import numpy as np
@@ -12,6 +13,7 @@ from twin.kinematics.rss import leg_points, rss_fk, rss_ik
 from twin.model.cell import Cell, ParallelRobot
 from twin.model.errors import JointLimitError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T
+from twin.native import kernel
 
 
 def test_ik_then_fk_round_trip_over_the_workspace_box(cell: Cell) -> None:
@@ -80,10 +82,8 @@ def test_home_is_an_assembled_regular_pose(cell: Cell) -> None:
     )
 
 
-@pytest.mark.skipif(rss.RSS_KERNEL != "compiled", reason="the compiled module was not built")
-def test_the_compiled_iteration_is_the_python_reference(
-    cell: Cell, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.mark.skipif(kernel("rss").compiled is None, reason="the compiled module was not built")
+def test_the_compiled_iteration_is_the_python_reference(cell: Cell) -> None:
     """Over 200 random crank sets near home, from guesses a step away (as the plant closes its
     loops) and from home, the compiled Newton iteration gives the Python one's pose to 1e-14 m and
     rad; crank angles with no assembly fail in both with the same error."""
@@ -96,36 +96,33 @@ def test_the_compiled_iteration_is_the_python_reference(
         near = T_from_pose(p + rng.normal(0.0, 1e-3, 6))
         for guess in (near, home, None):
             fast = rss_fk(lr, q, guess)
-            monkeypatch.setattr(rss, "_use_compiled", False)
-            ref = rss_fk(lr, q, guess)
-            monkeypatch.setattr(rss, "_use_compiled", True)
+            with kernel("rss").reference():
+                ref = rss_fk(lr, q, guess)
             np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
     messages = []
-    for compiled in (True, False):
-        monkeypatch.setattr(rss, "_use_compiled", compiled)
-        with pytest.raises(WorkspaceError) as e:
+    for chosen in (contextlib.nullcontext(), kernel("rss").reference()):
+        with chosen, pytest.raises(WorkspaceError) as e:
             rss_fk(lr, np.array([1.4, -1.4, 1.4, -1.4, 1.4, -1.4]))
         messages.append(str(e.value))
     assert messages[0] == messages[1]
 
 
-def _both(monkeypatch: pytest.MonkeyPatch, f, *args, **kwargs) -> tuple[object, object]:  # type: ignore[no-untyped-def]
+def _both(f, *args, **kwargs) -> tuple[object, object]:  # type: ignore[no-untyped-def]
     """f's answers (or raised errors' type and message) with the compiled kinematics, then with
     the Python reference."""
     out = []
-    for compiled in (True, False):
-        monkeypatch.setattr(rss, "_use_compiled", compiled)
-        try:
-            out.append(f(*args, **kwargs))
-        except (WorkspaceError, JointLimitError) as e:
-            out.append((type(e), str(e)))
-    monkeypatch.setattr(rss, "_use_compiled", True)
+    for chosen in (contextlib.nullcontext(), kernel("rss").reference()):
+        with chosen:
+            try:
+                out.append(f(*args, **kwargs))
+            except (WorkspaceError, JointLimitError) as e:
+                out.append((type(e), str(e)))
     return out[0], out[1]
 
 
-@pytest.mark.skipif(rss.RSS_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(kernel("rss").compiled is None, reason="the compiled module was not built")
 def test_the_compiled_ik_and_rod_frames_are_the_python_reference(
-    cell: Cell, monkeypatch: pytest.MonkeyPatch
+    cell: Cell,
 ) -> None:
     """Over 300 random poses about home (some beyond the workspace) the compiled leg IK gives the
     Python one's crank angles to 1e-14 rad, or the same error, with and without the limit check;
@@ -137,17 +134,17 @@ def test_the_compiled_ik_and_rod_frames_are_the_python_reference(
     for _ in range(300):
         p = lr.home_pose + rng.normal(0.0, [0.05, 0.05, 0.08, 0.1, 0.2, 0.2])
         for robot, check in ((tight, True), (lr, True), (lr, False)):
-            fast, ref = _both(monkeypatch, rss_ik, robot, p, check_limits=check)
+            fast, ref = _both(rss_ik, robot, p, check_limits=check)
             if isinstance(ref, tuple):
                 errors.add(ref[0])
                 assert fast == ref
             else:
                 np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
         if not isinstance(ref, tuple):  # the nominal leader reaches p: its rods
-            fast, ref = _both(monkeypatch, rss.rod_frames, lr, ref, T_from_pose(p))
+            fast, ref = _both(rss.rod_frames, lr, ref, T_from_pose(p))
             np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
             frames += 1
     assert errors == {WorkspaceError, JointLimitError}  # both failures were met
     assert frames > 200
-    fast, ref = _both(monkeypatch, rss_ik, lr, [np.nan, 0, 0.5, 0, 0, 0])
+    fast, ref = _both(rss_ik, lr, [np.nan, 0, 0.5, 0, 0, 0])
     assert fast == ref and ref[0] is WorkspaceError  # type: ignore[index]

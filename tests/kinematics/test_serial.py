@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from typing import Any
 
@@ -14,6 +15,7 @@ from twin.kinematics.serial import arm_fk, arm_ik, arm_jacobian, check_joint_lim
 from twin.model.cell import Cell
 from twin.model.errors import JointLimitError, WorkspaceError
 from twin.model.frames import R_to_rotvec, rotvec_to_R, se3
+from twin.native import kernel
 from twin.plant.plant import Plant
 
 
@@ -137,10 +139,8 @@ def test_a_joint_about_a_tilted_axis_composes_as_the_rotation_about_it(cell: Cel
         np.testing.assert_allclose(w, J[3:, i], atol=1e-6)
 
 
-@pytest.mark.skipif(serial.SERIAL_KERNEL != "compiled", reason="the compiled module was not built")
-def test_the_compiled_chain_and_ik_are_the_python_references(
-    cell: Cell, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.mark.skipif(kernel("serial").compiled is None, reason="the compiled module was not built")
+def test_the_compiled_chain_and_ik_are_the_python_references(cell: Cell) -> None:
     """Over 200 random configurations (and an arm with a tilted joint axis), the compiled tip
     pose, Jacobian and links' frames (from any base) are the Python ones to 1e-14, and the IK from a nearby start reaches the
     same solution (to 1e-12 rad) in the same number of iterations; an unreachable target fails in
@@ -161,11 +161,8 @@ def test_the_compiled_chain_and_ik_are_the_python_references(
     def both(f: Callable[[], Any]) -> tuple[Any, Any]:
         """f with the compiled chain, then with the Python one."""
         fast = f()
-        monkeypatch.setattr(serial, "_use_compiled", False)
-        try:
+        with kernel("serial").reference():
             return fast, f()
-        finally:
-            monkeypatch.setattr(serial, "_use_compiled", True)
 
     home = np.array(arm.home_q)
     for a in (arm, tilted):
@@ -196,9 +193,8 @@ def test_the_compiled_chain_and_ik_are_the_python_references(
         assert r1.manipulability == pytest.approx(r2.manipulability, rel=1e-9)
     far = se3(np.eye(3), [5.0, 0.0, 0.5])
     messages = []
-    for compiled in (True, False):
-        monkeypatch.setattr(serial, "_use_compiled", compiled)
-        with pytest.raises(WorkspaceError) as e:
+    for chosen in (contextlib.nullcontext(), kernel("serial").reference()):
+        with chosen, pytest.raises(WorkspaceError) as e:
             arm_ik(arm, head, far, home)
         messages.append(str(e.value))
     assert messages[0] == messages[1]

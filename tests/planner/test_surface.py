@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from planner.surface import SURFACE_KERNEL, Surface, closest_on_triangles, surface_of
+from planner.surface import Surface, closest_on_triangles, surface_of
 from twin.model.errors import MeshError
+from twin.native import kernel
 
 
 def _brute(mesh: trimesh.Trimesh, p: np.ndarray) -> np.ndarray:
@@ -86,7 +87,7 @@ def test_a_query_point_that_is_not_finite_is_refused() -> None:
         s.closest(np.array([[0.0, np.nan, 0.0]]))
 
 
-@pytest.mark.skipif(SURFACE_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(kernel("surface").compiled is None, reason="the compiled module was not built")
 @pytest.mark.parametrize("name", ["d_prism", "y_shape"])
 def test_the_compiled_search_gives_the_references_answers(name: str) -> None:
     """On a built-in mandrel, for points within 5 mm and within 5 cm of its surface, points out of
@@ -123,7 +124,7 @@ def test_the_compiled_search_gives_the_references_answers(name: str) -> None:
     assert len(s.closest(np.zeros((0, 3))).distance) == 0
 
 
-@pytest.mark.skipif(SURFACE_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(kernel("surface").compiled is None, reason="the compiled module was not built")
 def test_a_mesh_of_fine_detail_and_large_faces_keeps_the_grid_small() -> None:
     """A finely divided sphere beside a large box, where a grid of the sphere's face size would
     list each of the box's faces in hundreds of cells: the grid keeps within its bounds on cells

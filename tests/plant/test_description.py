@@ -9,6 +9,7 @@ import trimesh
 
 from twin.model.cell import nominal_cell
 from twin.plant.description import (
+    ASSETS_DIR,
     collision_hulls,
     committed_hulls,
     committed_parts,
@@ -17,7 +18,8 @@ from twin.plant.description import (
     urdfs,
 )
 
-ASSETS = Path(__file__).resolve().parents[2] / "assets" / "robots"
+ASSETS = Path(str(ASSETS_DIR))
+"""The folder the plant reads (package data: twin/assets/robots)."""
 FIX = "regenerate them with `make assets` and commit"
 
 

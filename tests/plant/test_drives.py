@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Iterator
 
@@ -11,7 +12,7 @@ import pytest
 from twin.model.cell import Cell
 from twin.model.control_interval import CONTROL_DT, PHYSICS_DT
 from twin.model.timing import TIMING_PROFILES, DriveResponse, TimingProfile
-from twin.plant import plant as plant_module
+from twin.native import kernel
 from twin.plant.plant import Plant, PlantConfig
 
 TAU_S = 0.020
@@ -99,12 +100,8 @@ def test_ideal_timing_keeps_the_drives_exact(cell: Cell) -> None:
         p.close()
 
 
-@pytest.mark.skipif(
-    plant_module.DRIVES_KERNEL != "compiled", reason="the compiled step was not built"
-)
-def test_the_compiled_drive_step_is_the_numpy_reference(
-    cell: Cell, monkeypatch: pytest.MonkeyPatch
-) -> None:
+@pytest.mark.skipif(kernel("drives").compiled is None, reason="the compiled step was not built")
+def test_the_compiled_drive_step_is_the_numpy_reference(cell: Cell) -> None:
     """Under the cell's drives, with commands that hit the speed, acceleration and position
     limits, the compiled drive step and the numpy one move two plants identically: the same
     drive velocities, joint angles and clamping flags, bit for bit, over 80 intervals (2.4 s)."""
@@ -119,10 +116,12 @@ def test_the_compiled_drive_step_is_the_numpy_reference(
             v = 10.0 * signs if k < 30 else rng.normal(0.0, 0.3, 13)
             qd_arm, qd_cranks, thetad = v[:6], v[6:12], float(v[12])
             flags = []
-            for compiled, p in zip((True, False), plants, strict=True):
-                monkeypatch.setattr(plant_module, "_use_compiled", compiled)
-                p.command(qd_arm, qd_cranks, thetad)
-                flags.append(p.step())
+            for chosen, p in zip(
+                (contextlib.nullcontext(), kernel("drives").reference()), plants, strict=True
+            ):
+                with chosen:
+                    p.command(qd_arm, qd_cranks, thetad)
+                    flags.append(p.step())
             a, b = plants
             assert np.array_equal(a._v_drive, b._v_drive)
             assert np.array_equal(a.arm_q(), b.arm_q()) and np.array_equal(a.crank_q(), b.crank_q())

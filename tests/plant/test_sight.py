@@ -10,11 +10,14 @@ import pytest
 from planner.mandrels import builtin_mandrel
 from twin.model.cell import Cell
 from twin.model.frames import R_from_quat_xyzw
+from twin.native import kernel
 from twin.plant.bullet import pybullet
 from twin.plant.plant import _F_ARM, _F_CRANKS, _F_PLATFORM, _F_RODS, _F_STAGE, Plant
-from twin.plant.sight import SIGHT_KERNEL, Piece, Sight, box_planes
+from twin.plant.sight import Piece, Sight, box_planes
 
-pytestmark = pytest.mark.skipif(SIGHT_KERNEL != "compiled", reason="twin.plant._sight not built")
+pytestmark = pytest.mark.skipif(
+    kernel("sight").compiled is None, reason="twin.plant._sight not built"
+)
 
 
 def _configurations(cell: Cell) -> Iterator[tuple[np.ndarray, np.ndarray, float]]:

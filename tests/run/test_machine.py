@@ -12,11 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.surface import SURFACE_KERNEL
-from twin.kinematics.rss import RSS_KERNEL
-from twin.kinematics.serial import SERIAL_KERNEL
+from twin.native import kernel
 from twin.run.machine import blas_core, computed_on
-from twin.sensing.sensor import SENSOR_KERNEL
 
 
 def test_the_line_names_the_cpu_the_kernel_and_the_versions() -> None:
@@ -25,10 +22,12 @@ def test_the_line_names_the_cpu_the_kernel_and_the_versions() -> None:
     assert line.startswith(platform.machine())
     assert f"OpenBLAS {blas_core()}" in line
     assert "numpy SIMD " in line
+    runs = {name: kernel(name).runs for name in ("sensor", "rss", "serial", "surface")}
     assert (
-        f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS kinematics {RSS_KERNEL}; "
-        f"arm kinematics {SERIAL_KERNEL}; surface search {SURFACE_KERNEL};" in line
+        f"sensor arithmetic {runs['sensor']}; 6-RSS kinematics {runs['rss']}; "
+        f"arm kinematics {runs['serial']}; surface search {runs['surface']};" in line
     )
+    assert "drives" not in line and "lines of sight" not in line  # their references are exact
     assert f"numpy {np.__version__}" in line and "pybullet " in line and "afp-twin " in line
 
 

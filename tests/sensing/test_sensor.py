@@ -12,9 +12,9 @@ from scipy.spatial.transform import Rotation
 from twin.model.cell import Cell, Reflector, SensorBar
 from twin.model.errors import CellConfigError, TwinError
 from twin.model.frames import se3, se3_inv, transform_points
+from twin.native import kernel
 from twin.plant.plant import Plant
 from twin.sensing.sensor import (
-    SENSOR_KERNEL,
     Measurement,
     PhotogrammetrySensor,
     SensorConfig,
@@ -211,7 +211,7 @@ def _same_measurement(a: Measurement, b: Measurement) -> None:
         assert oa.rms_residual_m == pytest.approx(ob.rms_residual_m, rel=1e-9, abs=1e-16)
 
 
-@pytest.mark.skipif(SENSOR_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(kernel("sensor").compiled is None, reason="the compiled module was not built")
 @pytest.mark.parametrize("noise_scale", [3.0, 0.0])
 def test_the_compiled_measurement_is_the_numpy_reference(
     plant: Plant, cell: Cell, noise_scale: float
@@ -222,24 +222,30 @@ def test_the_compiled_measurement_is_the_numpy_reference(
     the same visibility and reasons."""
     cfg = SensorConfig(noise_scale=noise_scale, dropout_prob=0.2, reflector_error_m=2e-5, seed=4)
     fast, ref = PhotogrammetrySensor(cell, cfg), PhotogrammetrySensor(cell, cfg)
-    ref._use_compiled = False
+
+    def both() -> tuple[Measurement, Measurement]:
+        """The compiled measurement, then the reference's (each sensor draws its own noise)."""
+        a = fast.measure(plant)
+        with kernel("sensor").reference():
+            return a, ref.measure(plant)
+
     rng = np.random.default_rng(0)
     q0 = plant.arm_q()
     hidden = 0
     for _ in range(40):
         plant.reset(q0 + rng.normal(0.0, 0.08, 6), cell.leader.home_pose, rng.uniform(-3, 3))
-        a, b = fast.measure(plant), ref.measure(plant)
+        a, b = both()
         _same_measurement(a, b)
         hidden += int((~a.head.visible).sum())
     assert hidden > 0
     # A wall before the bar: both objects drop out, with the same reasons.
     plant.add_obstacle_box([1.0, 1.0, 0.01], cell.sensor.T_pb_ps @ se3(np.eye(3), [0.0, 0.0, 0.5]))
-    a, b = fast.measure(plant), ref.measure(plant)
+    a, b = both()
     _same_measurement(a, b)
     assert a.head.reason == "0 reflectors visible (< 4)"
 
 
-@pytest.mark.skipif(SENSOR_KERNEL != "compiled", reason="the compiled module was not built")
+@pytest.mark.skipif(kernel("sensor").compiled is None, reason="the compiled module was not built")
 def test_the_compiled_rigid_fit_is_kabsch() -> None:
     """On 500 random point sets (4 to 30 points, some nearly planar, some so noisy that the SVD
     needs its reflection fix) the compiled fit (Horn's quaternion method) gives kabsch's pose to

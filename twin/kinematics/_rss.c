@@ -11,7 +11,8 @@
  * directions in F_pb, platform joints in F_pe [m].
  *
  *   fk(geometry, q, guess, tol_m, max_iter, out) -> status
- *       q (6) [rad]; guess and out: the top three rows of T_pb_pe (12). status 0: converged (out
+ *       q (6) [rad]; guess (3 x 4): the top three rows of T_pb_pe; out (4 x 4): the pose, of
+ *       which the top three rows are written. status 0: converged (out
  *       holds the pose); 1: the loop Jacobian is singular; 2: a Newton step is not finite; 3: no
  *       convergence within max_iter. rss.py raises the same errors for them as its own loop does.
  *   ik(geometry, pose, branch, margin, lo, hi, check_limits, q) -> status
@@ -20,10 +21,12 @@
  *       singular (stretched or folded) configuration; 2: a crank angle lies outside [lo, hi]
  *       (only when check_limits). rss.py's own path then raises the error that names the leg.
  *   rods(geometry, q, T, out)
- *       T: the top three rows of T_pb_pe (12); out (6 x 7): each rod's crank tip [m] and
+ *       T (3 x 4): the top three rows of T_pb_pe; out (6 x 7): each rod's crank tip [m] and
  *       orientation quaternion [x, y, z, w] in F_pb (z along the rod, as rss.rod_frames).
  *
- * Plain IEEE double arithmetic; the build turns floating-point contraction off.
+ * Every array is a C-contiguous float64 array of the shape above (twin/_buffers.h checks them and
+ * raises TypeError for a wrong one). Plain IEEE double arithmetic; the build turns floating-point
+ * contraction off.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -62,13 +65,14 @@ static PyObject *fk(PyObject *self, PyObject *args) {
     int max_iter;
     if (!PyArg_ParseTuple(args, "OOOdiO", &o_geo, &o_q, &o_guess, &tol, &max_iter, &o_out))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[4] = {
-        {o_geo, 56 * d, 0, "geometry"}, {o_q, 6 * d, 0, "q"},
-        {o_guess, 12 * d, 0, "guess"},  {o_out, 12 * d, 1, "out"},
+        {o_geo, "geometry", 'd', 'r', 1, {56}},
+        {o_q, "q", 'd', 'r', 1, {6}},
+        {o_guess, "guess", 'd', 'r', 2, {3, 4}},
+        {o_out, "out", 'd', 'w', 2, {4, 4}},
     };
     Py_buffer b[4];
-    if (take_buffers(spec, b, 4))
+    if (take_buffers("fk", spec, b, 4))
         return NULL;
     int status = 3;
     {
@@ -176,11 +180,13 @@ static PyObject *ik(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOddddpO", &o_geo, &o_pose, &branch, &margin, &lo, &hi,
                           &check_limits, &o_q))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[3] = {
-        {o_geo, 56 * d, 0, "geometry"}, {o_pose, 6 * d, 0, "pose"}, {o_q, 6 * d, 1, "q"}};
+        {o_geo, "geometry", 'd', 'r', 1, {56}},
+        {o_pose, "pose", 'd', 'r', 1, {6}},
+        {o_q, "q", 'd', 'w', 1, {6}},
+    };
     Py_buffer b[3];
-    if (take_buffers(spec, b, 3))
+    if (take_buffers("ik", spec, b, 3))
         return NULL;
     int status = 0;
     {
@@ -255,13 +261,14 @@ static PyObject *rods(PyObject *self, PyObject *args) {
     PyObject *o_geo, *o_q, *o_T, *o_out;
     if (!PyArg_ParseTuple(args, "OOOO", &o_geo, &o_q, &o_T, &o_out))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[4] = {
-        {o_geo, 56 * d, 0, "geometry"}, {o_q, 6 * d, 0, "q"},
-        {o_T, 12 * d, 0, "T"},          {o_out, 42 * d, 1, "out"},
+        {o_geo, "geometry", 'd', 'r', 1, {56}},
+        {o_q, "q", 'd', 'r', 1, {6}},
+        {o_T, "T", 'd', 'r', 2, {3, 4}},
+        {o_out, "out", 'd', 'w', 2, {6, 7}},
     };
     Py_buffer b[4];
-    if (take_buffers(spec, b, 4))
+    if (take_buffers("rods", spec, b, 4))
         return NULL;
     {
         const double *G = b[0].buf, *q = b[1].buf, *T = b[2].buf;

@@ -6,18 +6,19 @@
  * course (most of a headless run's planning).
  *
  *   fk_jacobian(joints, head, q, T, J)
- *       T: the tip pose T_sb_se's top three rows (12); J: J_g,s (6 x 6, rows) or None.
+ *       T (4 x 4): the tip pose T_sb_se, of which the top three rows are written; J: J_g,s (6 x 6)
+ *       or None.
  *   links(joints, q, base, out)
- *       out: the six links' frames base T_sb_li, top three rows each (6 x 12); base: top rows (12)
- *       of the frame the chain hangs from (T_pb_sb for the links in F_pb).
+ *       out: the six links' frames base T_sb_li, top three rows each (6 x 12); base: top rows
+ *       (3 x 4) of the frame the chain hangs from (T_pb_sb for the links in F_pb).
  *   ik(joints, head, target, q, tol_m, tol_rad, max_iter, J) -> (status, iterations, residual)
  *       Damped Newton (Levenberg-Marquardt) from q (6, updated in place) to the tip pose target
- *       (top three rows, 12); status 0: converged, J then holds the Jacobian there; 1: a
+ *       (top three rows, 3 x 4); status 0: converged, J then holds the Jacobian there; 1: a
  *       singular step system; 3: not converged within max_iter (residual: the last error norm).
  *
- * joints: per joint its T_parent_joint's top rows (12), then k and sign (the axis is sign e_k;
- * k = -1 for another axis), then the axis (3): 17 doubles a joint, six joints. head: the tip's
- * T_l6_se top rows (12). Plain IEEE double arithmetic; the build turns contraction off.
+ * joints (6 x 17): per joint its T_parent_joint's top rows (12), then k and sign (the axis is
+ * sign e_k; k = -1 for another axis), then the axis (3). head (3 x 4): the tip's T_l6_se top
+ * rows. All are C-contiguous float64 arrays of these shapes (twin/_buffers.h checks them). Plain IEEE double arithmetic; the build turns contraction off.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -138,14 +139,16 @@ static PyObject *fk_jacobian(PyObject *self, PyObject *args) {
     PyObject *o[5];
     if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4]))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[5] = {
-        {o[0], 6 * JOINT_LEN * d, 0, "joints"}, {o[1], 12 * d, 0, "head"}, {o[2], 6 * d, 0, "q"},
-        {o[3], 12 * d, 1, "T"},                 {o[4], 36 * d, 1, "J"},
+        {o[0], "joints", 'd', 'r', 2, {6, JOINT_LEN}},
+        {o[1], "head", 'd', 'r', 2, {3, 4}},
+        {o[2], "q", 'd', 'r', 1, {6}},
+        {o[3], "T", 'd', 'w', 2, {4, 4}},
+        {o[4], "J", 'd', 'w', 2, {6, 6}},
     };
     int n = o[4] != Py_None ? 5 : 4; /* J is optional */
     Py_buffer b[5];
-    if (take_buffers(spec, b, n))
+    if (take_buffers("fk_jacobian", spec, b, n))
         return NULL;
     Rows T;
     chain(b[0].buf, b[1].buf, b[2].buf, T, n == 5 ? (double *)b[4].buf : NULL);
@@ -158,15 +161,14 @@ static PyObject *links(PyObject *self, PyObject *args) {
     PyObject *o[4];
     if (!PyArg_ParseTuple(args, "OOOO", &o[0], &o[1], &o[2], &o[3]))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[4] = {
-        {o[0], 6 * JOINT_LEN * d, 0, "joints"},
-        {o[1], 6 * d, 0, "q"},
-        {o[2], 12 * d, 0, "base"},
-        {o[3], 72 * d, 1, "out"},
+        {o[0], "joints", 'd', 'r', 2, {6, JOINT_LEN}},
+        {o[1], "q", 'd', 'r', 1, {6}},
+        {o[2], "base", 'd', 'r', 2, {3, 4}},
+        {o[3], "out", 'd', 'w', 2, {6, 12}},
     };
     Py_buffer b[4];
-    if (take_buffers(spec, b, 4))
+    if (take_buffers("links", spec, b, 4))
         return NULL;
     Rows start, frames[6];
     memcpy(start, b[2].buf, sizeof(start));
@@ -183,14 +185,15 @@ static PyObject *ik(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOddiO", &o[0], &o[1], &o[2], &o[3], &tol_m, &tol_rad,
                           &max_iter, &o[4]))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[5] = {
-        {o[0], 6 * JOINT_LEN * d, 0, "joints"}, {o[1], 12 * d, 0, "head"},
-        {o[2], 12 * d, 0, "target"},            {o[3], 6 * d, 1, "q"},
-        {o[4], 36 * d, 1, "J"},
+        {o[0], "joints", 'd', 'r', 2, {6, JOINT_LEN}},
+        {o[1], "head", 'd', 'r', 2, {3, 4}},
+        {o[2], "target", 'd', 'r', 2, {3, 4}},
+        {o[3], "q", 'd', 'w', 1, {6}},
+        {o[4], "J", 'd', 'w', 2, {6, 6}},
     };
     Py_buffer b[5];
-    if (take_buffers(spec, b, 5))
+    if (take_buffers("ik", spec, b, 5))
         return NULL;
     PyObject *result;
     {

@@ -23,6 +23,7 @@ starting from the previous solution; the Jacobian row of leg i is [(P_i - C_i)^T
 from __future__ import annotations
 
 import math
+from types import ModuleType
 from typing import NamedTuple, NoReturn
 
 import numpy as np
@@ -33,11 +34,7 @@ from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import T_from_pose, pose_from_T, quat_xyzw_from_rows, rotvec_to_R, se3
 from twin.model.identity_cache import IdentityCache
 from twin.model.lapack import solve
-
-try:  # the kinematics compiled (setup.py builds them where a C compiler is)
-    import twin.kinematics._rss as _compiled
-except ImportError:  # pragma: no cover - built without it: the Python kinematics run
-    _compiled = None  # type: ignore[assignment]
+from twin.native import kernel
 
 __all__ = [
     "LegPoints",
@@ -48,17 +45,16 @@ __all__ = [
     "crank_tips",
     "rod_frames",
     "rss_jacobian_cond",
-    "RSS_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
 _E_Z = np.array([0.0, 0.0, 1.0])
 _E_Z.flags.writeable = False
 """The crank plane's vertical, F_pb's z axis."""
-RSS_KERNEL = "compiled" if _compiled is not None else "python"
-"""Which arithmetic ``rss_fk``, ``rss_ik`` and ``rod_frames`` run: the compiled one
-(twin/kinematics/_rss.c) or, where it was not built, the Python reference of this file; they
-agree to rounding (tested)."""
+_KERNEL = kernel("rss")
+"""The arithmetic of ``rss_fk``, ``rss_ik`` and ``rod_frames``: the compiled one
+(twin/kinematics/_rss.c) or, where it was not built or ``AFP_TWIN_REFERENCE`` chooses it, the
+Python reference of this file (twin.native); they agree to rounding (tested)."""
 _GEOMETRY: IdentityCache[Vec] = IdentityCache(kept=8)
 """Leaders' packed geometry for the compiled kinematics (a study's worker meets a new true leader
 per point)."""
@@ -101,13 +97,14 @@ def rss_ik(robot: ParallelRobot, p_p: ArrayLike, *, check_limits: bool = True) -
     (or whose rod would pass too close to the crank line, a near-singular leg), and
     ``JointLimitError`` naming the leg and the limit when ``check_limits``.
     """
-    if _compiled is not None and _use_compiled:
+    compiled = _KERNEL.module
+    if compiled is not None:
         pose = np.ascontiguousarray(p_p, dtype=float).reshape(6)
         q = np.empty(6)
         lo, hi = robot.crank_limits_rad
         geo = _GEOMETRY.get(_packed_geometry, robot)
         margin = robot.singular_margin
-        if _compiled.ik(geo, pose, robot.branch, margin, lo, hi, check_limits, q) == 0:
+        if compiled.ik(geo, pose, robot.branch, margin, lo, hi, check_limits, q) == 0:
             return q
         # A leg failed: the Python path below names it in its error.
     T_pb_pe = T_from_pose(p_p)
@@ -144,10 +141,11 @@ def rod_frames(robot: ParallelRobot, q: ArrayLike, T_pb_pe: ArrayLike) -> Vec:
     within 26 deg of e_y, e_x) x z, normalised; y = z x x. The plant places the rods' bodies so.
     """
     T = np.asarray(T_pb_pe, dtype=float)
-    if _compiled is not None and _use_compiled:
+    compiled = _KERNEL.module
+    if compiled is not None:
         out = np.empty((6, 7))
         qv = np.ascontiguousarray(q, dtype=float).reshape(6)
-        _compiled.rods(_GEOMETRY.get(_packed_geometry, robot), qv, np.ascontiguousarray(T[:3]), out)
+        compiled.rods(_GEOMETRY.get(_packed_geometry, robot), qv, np.ascontiguousarray(T[:3]), out)
         return out
     out = np.empty((6, 7))
     for i, (tip, top) in enumerate(
@@ -224,8 +222,9 @@ def rss_fk(
         if T_guess_pb_pe is None
         else np.asarray(T_guess_pb_pe, dtype=float)
     )
-    if _compiled is not None and _use_compiled:
-        return _rss_fk_compiled(robot, q, T, tol_m, max_iter)
+    compiled = _KERNEL.module
+    if compiled is not None:
+        return _rss_fk_compiled(compiled, robot, q, T, tol_m, max_iter)
     Cq = crank_tips(robot, q)
     R, t = T[:3, :3], T[:3, 3]
     J = np.empty((6, 6))
@@ -273,11 +272,6 @@ def _fk_failure(status: int, q: ArrayLike) -> SingularityError | WorkspaceError:
     )
 
 
-_use_compiled = True
-"""Whether ``rss_fk``, ``rss_ik`` and ``rod_frames`` run the compiled kinematics where they were
-built (tests turn it off to compare the two)."""
-
-
 def _packed_geometry(robot: ParallelRobot) -> Vec:
     """The compiled kinematics' geometry array (layout: twin/kinematics/_rss.c)."""
     return np.concatenate(
@@ -291,15 +285,14 @@ def _packed_geometry(robot: ParallelRobot) -> Vec:
 
 
 def _rss_fk_compiled(
-    robot: ParallelRobot, q: ArrayLike, T: Vec, tol_m: float, max_iter: int
+    compiled: ModuleType, robot: ParallelRobot, q: ArrayLike, T: Vec, tol_m: float, max_iter: int
 ) -> Vec:
     """``rss_fk``'s iteration in the compiled module, with the same errors."""
-    assert _compiled is not None
     geo = _GEOMETRY.get(_packed_geometry, robot)
     qv = np.ascontiguousarray(q, dtype=float).reshape(6)
     out = np.empty((4, 4))
     out[3] = (0.0, 0.0, 0.0, 1.0)
-    status = _compiled.fk(geo, qv, np.ascontiguousarray(T[:3]), tol_m, max_iter, out)
+    status = compiled.fk(geo, qv, np.ascontiguousarray(T[:3]), tol_m, max_iter, out)
     if status != 0:
         raise _fk_failure(status, qv)
     return out

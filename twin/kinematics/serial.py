@@ -7,6 +7,7 @@ is the frame of joint i after its rotation, F_se is the head tip (``Head.T_l6_se
 from __future__ import annotations
 
 import math
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -17,11 +18,7 @@ from twin.model.errors import JointLimitError, SingularityError, WorkspaceError
 from twin.model.frames import R_to_rotvec, rotvec_to_R
 from twin.model.identity_cache import IdentityCache
 from twin.model.lapack import solve
-
-try:  # the chain and the IK iteration compiled (setup.py builds it where a C compiler is)
-    import twin.kinematics._serial as _compiled
-except ImportError:  # pragma: no cover - built without it: the Python chain runs
-    _compiled = None  # type: ignore[assignment]
+from twin.native import kernel
 
 __all__ = [
     "link_frames",
@@ -32,15 +29,13 @@ __all__ = [
     "check_joint_limits",
     "ArmIkResult",
     "arm_ik",
-    "SERIAL_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
-SERIAL_KERNEL = "compiled" if _compiled is not None else "python"
-"""Which chain and IK iteration run: the compiled ones (twin/kinematics/_serial.c) or, where they
-were not built, the Python references of this file; they agree to rounding (tested)."""
-_use_compiled = True
-"""Whether the compiled chain runs where it was built (tests turn it off to compare the two)."""
+_KERNEL = kernel("serial")
+"""The chain and IK iteration: the compiled ones (twin/kinematics/_serial.c) or, where they were
+not built or ``AFP_TWIN_REFERENCE`` chooses them, the Python references of this file
+(twin.native); they agree to rounding (tested)."""
 _PACKED: IdentityCache[tuple[Vec, Vec]] = IdentityCache(kept=8)
 """Arms' and heads' packed arrays for the compiled chain (a study's worker meets a new true arm
 per point)."""
@@ -120,10 +115,11 @@ def link_frames(arm: SerialArm, q: ArrayLike) -> list[Vec]:
 def link_frames_into(arm: SerialArm, q: ArrayLike, T_base: Vec, out: Vec) -> None:
     """out (6, 12) := the top three rows of T_base @ T_sb_li for links 1..6 at joint angles
     q (6,) [rad] (T_base (3, 4) or (4, 4): T_pb_sb gives the links in F_pb)."""
-    if _compiled is not None and _use_compiled:
+    compiled = _KERNEL.module
+    if compiled is not None:
         joints = _JOINTS.get(_packed_rows, arm)
         base = np.ascontiguousarray(np.asarray(T_base, dtype=float)[:3])
-        _compiled.links(joints, np.ascontiguousarray(q, dtype=float).reshape(6), base, out)
+        compiled.links(joints, np.ascontiguousarray(q, dtype=float).reshape(6), base, out)
         return
     B = np.asarray(T_base, dtype=float)[:3].tolist()
     for i, T in enumerate(_chain(arm, q)):
@@ -142,20 +138,22 @@ def _packed(arm: SerialArm, head: Head) -> tuple[Vec, Vec]:
     return _packed_rows(arm), np.array(head.tip_rows)
 
 
-def _compiled_fk(arm: SerialArm, head: Head, q: ArrayLike, J: Vec | None) -> Vec:
+def _compiled_fk(
+    compiled: ModuleType, arm: SerialArm, head: Head, q: ArrayLike, J: Vec | None
+) -> Vec:
     """T_sb_se (4, 4) from the compiled chain, and J_g,s written into J (6, 6) when given."""
-    assert _compiled is not None
     joints, tip = _PACKED.get(_packed, arm, head)
     T = np.empty((4, 4))
     T[3] = (0.0, 0.0, 0.0, 1.0)
-    _compiled.fk_jacobian(joints, tip, np.ascontiguousarray(q, dtype=float).reshape(6), T, J)
+    compiled.fk_jacobian(joints, tip, np.ascontiguousarray(q, dtype=float).reshape(6), T, J)
     return T
 
 
 def arm_fk(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
     """Head tip pose T_sb_se (4, 4) for joint angles q (6,) [rad]."""
-    if _compiled is not None and _use_compiled:
-        return _compiled_fk(arm, head, q, None)
+    compiled = _KERNEL.module
+    if compiled is not None:
+        return _compiled_fk(compiled, arm, head, q, None)
     return _matrix(_compose(_chain(arm, q)[-1], head.tip_rows))
 
 
@@ -169,9 +167,10 @@ def arm_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> Vec:
 
 def arm_fk_and_jacobian(arm: SerialArm, head: Head, q: ArrayLike) -> tuple[Vec, Vec]:
     """T_sb_se (4, 4) and J_g,s (6, 6) from one pass over the links (the control path needs both)."""
-    if _compiled is not None and _use_compiled:
+    compiled = _KERNEL.module
+    if compiled is not None:
         J = np.empty((6, 6))
-        return _compiled_fk(arm, head, q, J), J
+        return _compiled_fk(compiled, arm, head, q, J), J
     frames = _chain(arm, q)
     T_tip = _compose(frames[-1], head.tip_rows)
     px, py, pz = T_tip[0][3], T_tip[1][3], T_tip[2][3]
@@ -235,10 +234,11 @@ def arm_ik(
     """
     target = np.asarray(T_sb_se, dtype=float)
     q = np.asarray(q0, dtype=float).reshape(6).copy()
-    if _compiled is not None and _use_compiled:
+    compiled = _KERNEL.module
+    if compiled is not None:
         joints, tip = _PACKED.get(_packed, arm, head)
         J = np.empty((6, 6))
-        status, it, err_norm = _compiled.ik(
+        status, it, err_norm = compiled.ik(
             joints, tip, np.ascontiguousarray(target[:3]), q, tol_m, tol_rad, max_iter, J
         )
         if status == 1:

@@ -6,7 +6,8 @@
  * sample takes three such steps of 13 joints, some 25 small array operations each in numpy.
  *
  *   drive_step(target, drive, gain, cap, vmax, lo, hi, q, h, speed, pos)
- *       all (13) doubles but speed and pos, (13) bytes (numpy bools). For each joint: the drive's
+ *       all C-contiguous float64 arrays of shape (13,) but speed and pos, bool (or uint8) arrays
+ *       of shape (13,); twin/_buffers.h checks each and raises TypeError for a wrong one. For each joint: the drive's
  *       velocity follows the target through its lag gain, its change capped at cap; then it is
  *       clamped to the speed limit vmax and so that the joint stays in [lo, hi] over the step of
  *       h [s]. drive := the clamped velocity, q := q + drive h; speed, pos |= whether the speed
@@ -30,15 +31,15 @@ static PyObject *drive_step(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOOOOOOdOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
                           &o[7], &h, &o[8], &o[9]))
         return NULL;
-    const Py_ssize_t d = 13 * sizeof(double);
     const BufferSpec spec[10] = {
-        {o[0], d, 0, "target"}, {o[1], d, 1, "drive"}, {o[2], d, 0, "gain"},
-        {o[3], d, 0, "cap"},    {o[4], d, 0, "vmax"},  {o[5], d, 0, "lo"},
-        {o[6], d, 0, "hi"},     {o[7], d, 1, "q"},     {o[8], 13, 1, "speed"},
-        {o[9], 13, 1, "pos"},
+        {o[0], "target", 'd', 'r', 1, {13}}, {o[1], "drive", 'd', 'w', 1, {13}},
+        {o[2], "gain", 'd', 'r', 1, {13}},   {o[3], "cap", 'd', 'r', 1, {13}},
+        {o[4], "vmax", 'd', 'r', 1, {13}},   {o[5], "lo", 'd', 'r', 1, {13}},
+        {o[6], "hi", 'd', 'r', 1, {13}},     {o[7], "q", 'd', 'w', 1, {13}},
+        {o[8], "speed", '?', 'w', 1, {13}},  {o[9], "pos", '?', 'w', 1, {13}},
     };
     Py_buffer b[10];
-    if (take_buffers(spec, b, 10))
+    if (take_buffers("drive_step", spec, b, 10))
         return NULL;
     {
         const double *target = b[0].buf, *gain = b[2].buf, *cap = b[3].buf, *vmax = b[4].buf;

@@ -15,17 +15,19 @@
  *       the body's exact convex shape; 0: a bound around it), then a bounding sphere in the
  *       piece's frame (centre 3, radius); p is taken from the buffer's length;
  *       frames: (f, 12) the top three rows of T_pb_frame;
- *       a, b: (n, 3) the segments' ends in F_pb. Writes blocked: (n) bytes, 1 where the pieces
- *       decide that the segment is blocked, else 0; and the u segments they leave undecided:
- *       their indices into undecided ((n) int64) and their ends into ua, ub ((n, 3) doubles,
- *       the first u rows), for pybullet to decide.
+ *       a, b: (n, 3) the segments' ends in F_pb. Writes blocked: (at least n) bools, 1 where
+ *       the pieces decide that the segment is blocked, else 0; and the u segments they leave
+ *       undecided: their indices into undecided ((at least n) int64) and their ends into ua, ub
+ *       ((at least n, 3) doubles, the first u rows), for pybullet to decide.
  *   turned(origins, q, k, c, out)
  *       out[i] := origins[i] Rot(e_k, q[i]) for the c angles q, (c, 12) rows each: a revolute
  *       joint's child frame.
  *   posed(pq, c, out)
  *       out[i] := the rows of the pose (position 3, quaternion x y z w) pq[i], (c, 7) -> (c, 12).
  *
- * Plain IEEE double arithmetic; the build turns floating-point contraction off.
+ * Every array is C-contiguous, float64 but where said, of the shapes above (twin/_buffers.h checks
+ * them and raises TypeError for a wrong one). Plain IEEE double arithmetic; the build turns
+ * floating-point contraction off.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -104,22 +106,28 @@ static PyObject *classify(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "n: not negative");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
+    /* blocked, undecided, ua and ub are reused buffers with a capacity: at least n rows. */
     const BufferSpec spec[9] = {
-        {o[0], 0, 0, "planes"},        {o[1], 0, 0, "pieces"},      {o[2], 0, 0, "frames"},
-        {o[3], 3 * n * d, 0, "a"},     {o[4], 3 * n * d, 0, "b"},   {o[5], n, 1, "blocked"},
-        {o[6], n * 8, 1, "undecided"}, {o[7], 3 * n * d, 1, "ua"}, {o[8], 3 * n * d, 1, "ub"},
+        {o[0], "planes", 'd', 'r', 2, {ANY, 4}},
+        {o[1], "pieces", 'd', 'r', 2, {ANY, PIECE_LEN}},
+        {o[2], "frames", 'd', 'r', 2, {ANY, 12}},
+        {o[3], "a", 'd', 'r', 2, {n, 3}},
+        {o[4], "b", 'd', 'r', 2, {n, 3}},
+        {o[5], "blocked", '?', 'w', 0, {n}},
+        {o[6], "undecided", 'q', 'w', 0, {n}},
+        {o[7], "ua", 'd', 'w', 0, {3 * n}},
+        {o[8], "ub", 'd', 'w', 0, {3 * n}},
     };
     Py_buffer buf[9];
-    if (take_buffers(spec, buf, 9))
+    if (take_buffers("classify", spec, buf, 9))
         return NULL;
     const double *planes = buf[0].buf, *pieces = buf[1].buf, *frames = buf[2].buf;
     const double *a = buf[3].buf, *b = buf[4].buf;
     char *blocked = buf[5].buf;
     int64_t *undecided_at = buf[6].buf;
     double *ua = buf[7].buf, *ub = buf[8].buf;
-    Py_ssize_t n_planes = buf[0].len / (4 * d), n_pieces = buf[1].len / (PIECE_LEN * d);
-    Py_ssize_t n_frames = buf[2].len / (12 * d);
+    Py_ssize_t n_planes = buf[0].shape[0], n_pieces = buf[1].shape[0];
+    Py_ssize_t n_frames = buf[2].shape[0];
     if (n_pieces > MAX_PIECES) {
         release_buffers(buf, 9);
         PyErr_Format(PyExc_ValueError, "%zd pieces: at most %d", n_pieces, MAX_PIECES);
@@ -173,12 +181,13 @@ static PyObject *turned(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "k: 0, 1 or 2; c: not negative");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[3] = {
-        {o[0], 12 * c * d, 0, "origins"}, {o[1], c * d, 0, "q"}, {o[2], 12 * c * d, 1, "out"},
+        {o[0], "origins", 'd', 'r', 2, {c, 12}},
+        {o[1], "q", 'd', 'r', 1, {c}},
+        {o[2], "out", 'd', 'w', 2, {c, 12}},
     };
     Py_buffer buf[3];
-    if (take_buffers(spec, buf, 3))
+    if (take_buffers("turned", spec, buf, 3))
         return NULL;
     const double *origins = buf[0].buf, *angles = buf[1].buf;
     double *out = buf[2].buf;
@@ -208,10 +217,12 @@ static PyObject *posed(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "c: not negative");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
-    const BufferSpec spec[2] = {{o[0], 7 * c * d, 0, "pq"}, {o[1], 12 * c * d, 1, "out"}};
+    const BufferSpec spec[2] = {
+        {o[0], "pq", 'd', 'r', 2, {c, 7}},
+        {o[1], "out", 'd', 'w', 2, {c, 12}},
+    };
     Py_buffer buf[2];
-    if (take_buffers(spec, buf, 2))
+    if (take_buffers("posed", spec, buf, 2))
         return NULL;
     const double *src = buf[0].buf;
     double *dst = buf[1].buf;

@@ -1,7 +1,7 @@
 """Robot descriptions generated from the cell: link meshes (trimesh) and URDF text.
 
-The same functions build the committed nominal assets (``make assets``, i.e. assets/generate.py,
-checked for staleness by the tests) and, at plant start-up, the true cell's URDFs in a temporary
+The same functions build the committed nominal assets (twin/assets/robots: ``make assets``, i.e.
+assets/generate.py, checked for staleness by the tests) and, at plant start-up, the true cell's URDFs in a temporary
 folder (the true arm differs from the nominal by the injected kinematic error). Link shapes are
 nominal in every plant, so a plant takes them from the committed assets (``committed_parts``: the
 meshes and ``parts.json``, what a URDF says of each part besides its mesh) and builds them with
@@ -25,6 +25,7 @@ import functools
 import json
 import math
 from dataclasses import dataclass, replace
+from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -63,9 +64,9 @@ __all__ = [
 
 MESH_SECTIONS = 24
 """Facets around each cylinder (enough to look round, few enough to keep ray tests cheap)."""
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets" / "robots"
+ASSETS_DIR = files("twin") / "assets" / "robots"
 """The committed nominal descriptions (``make assets``): URDFs, ``meshes/``, ``parts.json`` and
-``hulls.json``."""
+``hulls.json``; package data (twin/assets/robots), so found wherever the package is installed."""
 PARTS_FILE = "parts.json"
 """File name, in ASSETS_DIR, of the committed ``PartInfo`` records."""
 HULLS_FILE = "hulls.json"
@@ -505,7 +506,7 @@ def _parts_json(infos: dict[str, PartInfo]) -> str:
 def committed_parts() -> tuple[dict[str, PartInfo], dict[str, str]] | None:
     """The nominal cell's parts as committed (``make assets``): their ``PartInfo`` records and the
     OBJ texts of their meshes by file stem, read once; None when the assets are not there (a copy
-    of the package without the repository's assets folder) or not whole.
+    of the package without its data) or not whole.
     tests/plant/test_description.py keeps them current."""
     try:
         rows = json.loads((ASSETS_DIR / PARTS_FILE).read_text())

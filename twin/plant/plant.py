@@ -60,6 +60,7 @@ from twin.model.frames import (
 )
 from twin.model.timing import TimingProfile
 from twin.model.triangles import Triangles
+from twin.native import kernel
 from twin.plant.bullet import pybullet
 from twin.plant.description import (
     Hull,
@@ -74,15 +75,9 @@ from twin.plant.description import (
     part_infos,
     urdfs,
 )
-from twin.plant.sight import SIGHT_KERNEL, Piece, Sight, box_planes
-
-try:  # the dynamic drives' step compiled (setup.py builds it where a C compiler is)
-    import twin.plant._drives as _drives
-except ImportError:  # pragma: no cover - built without it: the numpy step runs
-    _drives = None  # type: ignore[assignment]
+from twin.plant.sight import Piece, Sight, box_planes
 
 __all__ = [
-    "DRIVES_KERNEL",
     "PlantConfig",
     "TruthFrames",
     "RayHits",
@@ -93,12 +88,10 @@ __all__ = [
 ]
 
 Vec = NDArray[np.float64]
-DRIVES_KERNEL = "compiled" if _drives is not None else "numpy"
-"""Which arithmetic the dynamic drives' steps run: the compiled one (twin/plant/_drives.c) or,
-where it was not built, the numpy reference of ``Plant.step``; they agree bit for bit (tested)."""
-_use_compiled = True
-"""Whether ``Plant.step`` runs the compiled drive step where it was built (tests turn it off to
-compare the two)."""
+_DRIVES = kernel("drives")
+"""The dynamic drives' step: the compiled one (twin/plant/_drives.c) or, where it was not built
+or ``AFP_TWIN_REFERENCE`` chooses it, the numpy reference of ``Plant.step`` (twin.native); they
+agree bit for bit (tested)."""
 
 
 @dataclass(frozen=True)
@@ -456,7 +449,7 @@ class Plant:
     def _build_sight(self) -> None:
         """The lines of sight's pieces: every link's collision hulls on its frame, and a box
         around the mandrel (only a bound: the mesh may be concave); None where not compiled."""
-        if SIGHT_KERNEL != "compiled":
+        if not Sight.compiled():
             return
         if self._hulls is None:
             self._hulls = collision_hulls(nominal_cell())
@@ -647,15 +640,14 @@ class Plant:
             h = self.config.physics_dt
             d = self.config.drives
             self._in_transit.append((self._substep + round(d.transport_ms * 1e-3 / h), v_cmd))
-            compiled = _drives is not None and _use_compiled
-            if compiled:
+            compiled = _DRIVES.module
+            if compiled is not None:
                 gain, cap = self._drive_gain_cap(h)  # the drives' own array is stepped in place
             for j in range(n_sub):
                 while self._in_transit and self._in_transit[0][0] <= self._substep:
                     self._v_target = self._in_transit.popleft()[1]
-                if compiled:
-                    assert _drives is not None
-                    _drives.drive_step(
+                if compiled is not None:
+                    compiled.drive_step(
                         self._v_target, self._v_drive, gain, cap, self._vmax, self._lo,
                         self._hi, q, h, speed, pos,
                     )  # fmt: skip
@@ -992,7 +984,7 @@ class Plant:
         with an obstacle in the cell, or without the compiled module, pybullet decides all.
         """
         sight = self._sight
-        if sight is None or self._obstacles:
+        if sight is None or self._obstacles or not Sight.compiled():
             return self.ray_test(from_pb, to_pb).hit
         a = np.ascontiguousarray(from_pb, dtype=float).reshape(-1, 3)
         b = np.ascontiguousarray(to_pb, dtype=float).reshape(-1, 3)

@@ -27,23 +27,21 @@ pybullet.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-try:  # the clipping compiled (setup.py builds it where a C compiler is)
-    import twin.plant._sight as _sight
-except ImportError:  # pragma: no cover - built without it: pybullet decides every segment
-    _sight = None  # type: ignore[assignment]
+from twin.native import kernel
 
-__all__ = ["SIGHT_KERNEL", "SIGHT_MARGIN_M", "Piece", "Sight", "box_planes"]
+__all__ = ["SIGHT_MARGIN_M", "Piece", "Sight", "box_planes"]
 
 Vec = NDArray[np.float64]
 
-SIGHT_KERNEL = "compiled" if _sight is not None else "pybullet"
-"""Who decides the lines of sight: the compiled pieces first (twin/plant/_sight.c), or pybullet
-alone where that module was not built."""
+_KERNEL = kernel("sight")
+"""The clipping (twin/plant/_sight.c); where it was not built or ``AFP_TWIN_REFERENCE`` chooses
+the reference, pybullet decides every line of sight alone (twin.native)."""
 SIGHT_MARGIN_M = 0.003
 """How far outside every piece a segment must pass to be clear, and how deep into a solid piece
 to be blocked, without asking pybullet [m]: above the 2 mm within which pybullet reports a hit
@@ -76,8 +74,8 @@ class Sight:
     """The pieces of a cell's bodies and their current frames; ``classify`` sorts segments."""
 
     def __init__(self, pieces: Sequence[Piece], n_frames: int, margin_m: float = SIGHT_MARGIN_M):
-        if _sight is None:  # pragma: no cover - the plant builds a Sight only where compiled
-            raise RuntimeError("twin.plant._sight was not compiled")
+        if _KERNEL.compiled is None:  # pragma: no cover - the plant builds one only where built
+            raise RuntimeError(f"{_KERNEL.spec.module} was not built: {_KERNEL.why}")
         self.frames: Vec = np.zeros((n_frames, 12))
         """(f, 12) the top three rows of each frame's T_pb_frame; the owner keeps them current."""
         self.margin_m = margin_m
@@ -91,20 +89,32 @@ class Sight:
         self._pieces = np.ascontiguousarray(np.array(rows, dtype=float).reshape(-1, 8))
         self._grow(128)  # the sensor's two cameras' segments to 58 reflectors fit
 
+    @staticmethod
+    def compiled() -> bool:
+        """Whether the compiled clipping runs now (else pybullet decides every segment)."""
+        return _KERNEL.module is not None
+
     def classify(self, a: Vec, b: Vec) -> int:
         """Sorts the segments a -> b (N, 3) [m] in F_pb (C-contiguous float64); returns u, the
         count of those left undecided. Then ``blocked[:N]`` says which the pieces block, and
         ``undecided[:u]``, ``ua[:u]``, ``ub[:u]`` are the others' indices and ends (the buffers
         are reused by the next call)."""
-        assert _sight is not None
         n = len(a)
         if n > len(self.blocked):
             self._grow(n)
-        u: int = _sight.classify(
+        u: int = self._module().classify(
             self._planes, self._pieces, self.frames, a, b, n, self.margin_m,
             self.blocked, self.undecided, self.ua, self.ub,
         )  # fmt: skip
         return u
+
+    @staticmethod
+    def _module() -> ModuleType:
+        """The compiled module (the callers ask only where it runs)."""
+        m = _KERNEL.module
+        if m is None:
+            raise RuntimeError("the compiled lines of sight do not run here: pybullet decides")
+        return m
 
     def _grow(self, n: int) -> None:
         self.blocked: NDArray[np.bool_] = np.zeros(n, bool)
@@ -119,11 +129,9 @@ class Sight:
     @staticmethod
     def turned(origins: Vec, q: Vec, axis: int, out: Vec) -> None:
         """out[i] := origins[i] Rot(e_axis, q[i]): (c, 12) frames' rows, c angles [rad]."""
-        assert _sight is not None
-        _sight.turned(origins, q, axis, len(q), out)
+        Sight._module().turned(origins, q, axis, len(q), out)
 
     @staticmethod
     def posed(pq: Vec, out: Vec) -> None:
         """out[i] := the rows of the pose pq[i] (position [m], quaternion x y z w): (c, 7) -> (c, 12)."""
-        assert _sight is not None
-        _sight.posed(pq, len(pq), out)
+        Sight._module().posed(pq, len(pq), out)

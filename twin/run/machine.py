@@ -8,10 +8,10 @@ moved a 3 s PBLF run's course RMSEs by 2e-13 to 2e-11 (relative). numpy's SIMD l
 library versions can play the same part (turning numpy's AVX2 loops off changed nothing in that
 run; other versions were not tried). The sensor's arithmetic and the two robots' kinematics are
 more, and so is the placement's surface search: compiled where setup.py could build them, numpy's
-and Python's elsewhere (``SENSOR_KERNEL``, ``RSS_KERNEL``, ``SERIAL_KERNEL``, ``SURFACE_KERNEL``;
-each pair agrees to rounding). ``computed_on`` names all of them in one line, which a study stores
-with each run so study.json can say where its numbers came from. (The compiled drive step,
-``DRIVES_KERNEL``, gives its reference's numbers bit for bit, so the line leaves it out.)
+and Python's elsewhere or where ``AFP_TWIN_REFERENCE`` chooses them (twin.native; each pair
+agrees to rounding). ``computed_on`` names all of them in one line, which a study stores with
+each run so study.json can say where its numbers came from. (The kernels whose references give
+their numbers bit for bit, the drives' step and the lines of sight, are left out.)
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from collections.abc import Iterable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
+
+from twin.native import kernels
 
 __all__ = ["computed_on", "blas_core", "machine_counts"]
 
@@ -92,16 +94,10 @@ def computed_on() -> str:
     """One line naming this process's machine and numeric libraries, e.g. 'x86_64 AMD EPYC;
     OpenBLAS Haswell; numpy SIMD X86_V3; sensor arithmetic compiled; 6-RSS kinematics compiled; arm
     kinematics compiled; surface search compiled; Python 3.11.7, afp-twin 0.2.0, ...'."""
-    from planner.surface import SURFACE_KERNEL
-    from twin.kinematics.rss import RSS_KERNEL
-    from twin.kinematics.serial import SERIAL_KERNEL
-    from twin.sensing.sensor import SENSOR_KERNEL
-
+    arithmetic = "".join(f"{k.spec.label} {k.runs}; " for k in kernels() if not k.spec.exact)
     return (
         f"{platform.machine()} {_cpu_model()}; OpenBLAS {blas_core()}; numpy SIMD {_simd()}; "
-        f"sensor arithmetic {SENSOR_KERNEL}; 6-RSS kinematics {RSS_KERNEL}; "
-        f"arm kinematics {SERIAL_KERNEL}; surface search {SURFACE_KERNEL}; "
-        f"Python {platform.python_version()}, {_versions()}"
+        f"{arithmetic}Python {platform.python_version()}, {_versions()}"
     )
 
 

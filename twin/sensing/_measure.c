@@ -25,8 +25,9 @@
  *       reference's Kabsch SVD with its reflection fix gives, to rounding; then t = cb - R ca.
  *       T (16) is the fitted pose T_ps_obj; the RMS is over rows [lo, hi) of model and tri.
  *
- * Arguments are C-contiguous float64 buffers (ok: uint8), laid out as sensor.py packs them. The
- * arithmetic is plain IEEE double; the build turns floating-point contraction off, so every
+ * Arguments are C-contiguous float64 arrays (ok and blocked: bool or uint8) of the shapes above,
+ * laid out as sensor.py packs them; twin/_buffers.h checks each one's type, shape and contiguity
+ * and raises TypeError for a wrong one. The arithmetic is plain IEEE double; the build turns floating-point contraction off, so every
  * machine rounds the same way.
  */
 #define PY_SSIZE_T_CLEAN
@@ -54,15 +55,22 @@ static PyObject *geometry(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOnnOOOOO", &o_par, &o_obj, &o_pose, &n, &n_p, &o_pts, &o_uv,
                           &o_ok, &o_from, &o_to))
         return NULL;
-    const Py_ssize_t d = sizeof(double);
+    if (n_p < 0 || n_p > n) {
+        PyErr_SetString(PyExc_ValueError, "geometry: n_platform outside [0, n]");
+        return NULL;
+    }
     const BufferSpec spec[8] = {
-        {o_par, P_LEN * d, 0, "params"},    {o_obj, n * 6 * d, 0, "objects"},
-        {o_pose, 24 * d, 0, "poses"},       {o_pts, n * 3 * d, 1, "pts"},
-        {o_uv, 4 * n * d, 1, "uv"},         {o_ok, n, 1, "ok"},
-        {o_from, 2 * n * 3 * d, 1, "ray_from"}, {o_to, 2 * n * 3 * d, 1, "ray_to"},
+        {o_par, "params", 'd', 'r', 1, {P_LEN}},
+        {o_obj, "objects", 'd', 'r', 2, {n, 6}},
+        {o_pose, "poses", 'd', 'r', 2, {2, 12}},
+        {o_pts, "pts", 'd', 'w', 2, {n, 3}},
+        {o_uv, "uv", 'd', 'w', 3, {2, n, 2}},
+        {o_ok, "ok", '?', 'w', 1, {n}},
+        {o_from, "ray_from", 'd', 'w', 2, {2 * n, 3}},
+        {o_to, "ray_to", 'd', 'w', 2, {2 * n, 3}},
     };
     Py_buffer b[8];
-    if (take_buffers(spec, b, 8))
+    if (take_buffers("geometry", spec, b, 8))
         return NULL;
     PyObject *result;
     {
@@ -146,18 +154,18 @@ static PyObject *select_visible(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "select: m or n_platform outside [0, n]");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
+    /* uv, model and noise are checked for their k visible reflectors below, once k is known. */
     const BufferSpec spec[7] = {
-        {o_ok, n, 1, "ok"},
-        {o_blocked, m, 0, "blocked"},
-        {o_uv_all, 4 * n * d, 0, "uv_all"},
-        {o_noise, 0, 0, "noise"},
-        {o_model_all, 3 * n * d, 0, "model_all"},
-        {o_uv, 0, 1, "uv"},
-        {o_model, 0, 1, "model"},
+        {o_ok, "ok", '?', 'w', 1, {n}},
+        {o_blocked, "blocked", '?', 'r', 1, {m}},
+        {o_uv_all, "uv_all", 'd', 'r', 3, {2, n, 2}},
+        {o_noise, "noise", 'd', 'r', 0, {0}},
+        {o_model_all, "model_all", 'd', 'r', 2, {n, 3}},
+        {o_uv, "uv", 'd', 'w', 0, {0}},
+        {o_model, "model", 'd', 'w', 0, {0}},
     };
     Py_buffer b[7];
-    if (take_buffers(spec, b, 7))
+    if (take_buffers("select", spec, b, 7))
         return NULL;
     char *ok = b[0].buf;
     const char *blocked = b[1].buf;
@@ -170,9 +178,13 @@ static PyObject *select_visible(PyObject *self, PyObject *args) {
             if (ok[i])
                 k++;
         }
-    if (b[5].len < 4 * k * d || b[6].len < 3 * k * d || (noisy && b[3].len < 4 * k * d)) {
+    const Py_ssize_t d = sizeof(double);
+    if (b[5].len < 4 * k * d || b[6].len < 3 * k * d || (noisy && b[3].len != 4 * k * d)) {
         release_buffers(b, 7);
-        PyErr_SetString(PyExc_ValueError, "select: uv, model or noise too short for the visible");
+        PyErr_Format(PyExc_TypeError,
+                     "select: for the %zd visible reflectors, uv needs at least %zd float64s, "
+                     "model at least %zd and noise (where noisy) exactly %zd",
+                     k, 4 * k, 3 * k, 4 * k);
         return NULL;
     }
     const double *uv_all = b[2].buf, *noise = b[3].buf, *model_all = b[4].buf;
@@ -205,14 +217,16 @@ static PyObject *triangulate(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "split outside [0, m]");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
+    /* uv, model and tri are the reused buffers of select: at least their first m rows. */
     const BufferSpec spec[5] = {
-        {o_cam, 42 * d, 0, "cams"},     {o_uv, 4 * m * d, 0, "uv"},
-        {o_model, 3 * m * d, 0, "model"}, {o_tri, 3 * m * d, 1, "tri"},
-        {o_mom, 30 * d, 1, "moments"},
+        {o_cam, "cams", 'd', 'r', 1, {42}},
+        {o_uv, "uv", 'd', 'r', 0, {4 * m}},
+        {o_model, "model", 'd', 'r', 0, {3 * m}},
+        {o_tri, "tri", 'd', 'w', 0, {3 * m}},
+        {o_mom, "moments", 'd', 'w', 2, {2, 15}},
     };
     Py_buffer b[5];
-    if (take_buffers(spec, b, 5))
+    if (take_buffers("triangulate", spec, b, 5))
         return NULL;
     {
         const double *C = b[0].buf, *uv = b[1].buf, *model = b[2].buf;
@@ -333,15 +347,14 @@ static PyObject *fit(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "need o in {0, 1} and 0 <= lo < hi");
         return NULL;
     }
-    const Py_ssize_t d = sizeof(double);
     const BufferSpec spec[4] = {
-        {o_mom, 30 * d, 0, "moments"},
-        {o_model, 3 * hi * d, 0, "model"},
-        {o_tri, 3 * hi * d, 0, "tri"},
-        {o_T, 16 * d, 1, "T"},
+        {o_mom, "moments", 'd', 'r', 2, {2, 15}},
+        {o_model, "model", 'd', 'r', 0, {3 * hi}},
+        {o_tri, "tri", 'd', 'r', 0, {3 * hi}},
+        {o_T, "T", 'd', 'w', 2, {4, 4}},
     };
     Py_buffer b[4];
-    if (take_buffers(spec, b, 4))
+    if (take_buffers("fit", spec, b, 4))
         return NULL;
     PyObject *result;
     {

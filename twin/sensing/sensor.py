@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -34,12 +35,8 @@ from twin.model.errors import CellConfigError
 from twin.model.frames import se3_inv, transform_points, wrap_angle
 from twin.model.lapack import svd
 from twin.model.ranges import NumberRange
+from twin.native import kernel
 from twin.sensing.plant_view import PlantView
-
-try:  # the compiled arithmetic of ``measure`` (setup.py builds it where a C compiler is)
-    import twin.sensing._measure as _compiled
-except ImportError:  # pragma: no cover - built without it: the numpy reference runs
-    _compiled = None  # type: ignore[assignment]
 
 __all__ = [
     "NOISE_SCALE_RANGE",
@@ -51,7 +48,6 @@ __all__ = [
     "kabsch",
     "kabsch_many",
     "OBJECTS",
-    "SENSOR_KERNEL",
 ]
 
 Vec = NDArray[np.float64]
@@ -61,10 +57,11 @@ NOISE_SCALE_RANGE = NumberRange(0.0, 100.0)
 """Accepted noise scale [-]: 100 is 2 px of noise, a badly focused camera; beyond, no fit holds."""
 DROPOUT_RANGE = NumberRange(0.0, 0.95)
 """Accepted probability of losing an object's measurement per sample [-]."""
-SENSOR_KERNEL = "compiled" if _compiled is not None else "numpy"
-"""Which arithmetic ``measure`` runs: the compiled module (twin/sensing/_measure.c) or, where it
-was not built, the numpy reference of this file. The two agree to rounding (measured poses to
-1e-12, tested), so a seed's run repeats to the last digit only where the same one runs."""
+_KERNEL = kernel("sensor")
+"""The arithmetic of ``measure``: the compiled module (twin/sensing/_measure.c) or, where it was
+not built or ``AFP_TWIN_REFERENCE`` chooses it, the numpy reference of this file (twin.native).
+The two agree to rounding (measured poses to 1e-12, tested), so a seed's run repeats to the last
+digit only where the same one runs."""
 
 
 @dataclass(frozen=True)
@@ -246,7 +243,6 @@ class PhotogrammetrySensor:
         self._f = np.array([[c[0].fx, c[0].fy, c[0].cx, c[0].cy] for c in self._cams])
         self._size = np.array([[c[0].width, c[0].height] for c in self._cams], dtype=float)
         self._check_geometry()
-        self._use_compiled = _compiled is not None
         self._pack_compiled()
 
     def _pack_compiled(self) -> None:
@@ -327,8 +323,9 @@ class PhotogrammetrySensor:
         T_ps_pb = self.T_ps_pb
         T_pe = T_ps_pb @ plant.T_pb_pe()
         T_se = T_ps_pb @ plant.T_pb_se()
-        if self._use_compiled:
-            return self._drop(self._measure_compiled(plant, T_pe, T_se))
+        compiled = _KERNEL.module
+        if compiled is not None:
+            return self._drop(self._measure_compiled(compiled, plant, T_pe, T_se))
         op, oh = self._objects["platform"], self._objects["head"]
         # True reflectors and their facing directions in F_ps, both objects stacked: (n, 3).
         pts = np.vstack(
@@ -362,16 +359,17 @@ class PhotogrammetrySensor:
         m = Measurement(*self._fit_both((op, oh), (ok[:n_p], ok[n_p:]), (tri[:n_p], tri[n_p:])))
         return self._drop(m)
 
-    def _measure_compiled(self, plant: PlantView, T_pe: Vec, T_se: Vec) -> Measurement:
+    def _measure_compiled(
+        self, compiled: ModuleType, plant: PlantView, T_pe: Vec, T_se: Vec
+    ) -> Measurement:
         """``measure``'s steps with the compiled arithmetic: the same draws of the same random
         numbers in the same order; the rigid fits by Horn's quaternion method, which gives the
         rotation of the reference's SVD to rounding (twin/sensing/_measure.c)."""
-        assert _compiled is not None
         n_p = len(self._objects["platform"].model)
         n = len(self._stacked)
         self._poses[0] = T_pe[:3].ravel()
         self._poses[1] = T_se[:3].ravel()
-        m = _compiled.geometry(
+        m = compiled.geometry(
             self._params, self._stacked, self._poses, n, n_p, self._pts, self._uv, self._ok,
             self._from, self._to,
         )  # fmt: skip
@@ -383,10 +381,10 @@ class PhotogrammetrySensor:
         sigma = self.config.sigma_px
         noise = self._rng.normal(0.0, sigma, (2, k, 2)) if sigma > 0 else self._uv
         uv, model, tri = self._uv_vis, self._model_vis, self._tri_vis
-        split = _compiled.select(
+        split = compiled.select(
             self._ok, n, n_p, m, blocked, self._uv, sigma > 0, noise, self._model_all, uv, model
         )  # the visible ones in order, platform's first; ok := visible
-        _compiled.triangulate(self._tri_cams, uv, model, k, split, tri, self._moments)
+        compiled.triangulate(self._tri_cams, uv, model, k, split, tri, self._moments)
         ok = self._ok.view(bool)
         k_min = self.config.min_reflectors
         out = []
@@ -395,7 +393,7 @@ class PhotogrammetrySensor:
                 out.append(ObjectMeasurement(None, vis.copy(), math.nan, _too_few(hi - lo, k_min)))
                 continue
             T = np.empty((4, 4))
-            rms = _compiled.fit(self._moments, i, model, tri, lo, hi, T)
+            rms = compiled.fit(self._moments, i, model, tri, lo, hi, T)
             out.append(ObjectMeasurement(T, vis.copy(), rms, ""))
         return Measurement(*out)
 
