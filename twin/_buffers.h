@@ -9,8 +9,9 @@
  *     drive_step: target needs a C-contiguous float64 array of shape (13,); got int64 of shape (13,)
  *
  * rather than being read as other numbers (an int64 array read as doubles gives 5e-324).
- * The checks are a few comparisons per argument: tens of nanoseconds a call
- * (tests/native/test_buffers.py measures them against a call's cost).
+ * The exporter (numpy) checks contiguity and writability as it hands the buffer over; the type
+ * and shape are a few comparisons more. All told some 15 ns an argument (design.md, "Compiled
+ * arithmetic", has the measurement).
  */
 #ifndef TWIN_BUFFERS_H
 #define TWIN_BUFFERS_H
@@ -109,26 +110,19 @@ static void needs(const BufferSpec *s, char *out, size_t size) {
         snprintf(out + w, size - w, ")");
 }
 
-/* The reason a taken buffer does not fit its spec, or NULL where it fits. */
-static const char *misfit(const BufferSpec *s, const Py_buffer *v) {
+/* Whether a taken buffer has the spec's element type and shape. */
+static int fits(const BufferSpec *s, const Py_buffer *v) {
     char t = buffer_type(v);
     if (!(t == s->type || (s->type == '?' && t == 'B')))
-        return "";
-    if (s->ndim == 0) {
-        if (v->len / v->itemsize < s->shape[0])
-            return "";
-    } else {
-        if (v->ndim != s->ndim)
-            return "";
-        for (int k = 0; k < s->ndim; k++)
-            if (s->shape[k] != ANY && v->shape[k] != s->shape[k])
-                return "";
-    }
-    if (!PyBuffer_IsContiguous(v, 'C'))
-        return ", not C-contiguous";
-    if (s->access == 'w' && v->readonly)
-        return ", read-only";
-    return NULL;
+        return 0;
+    if (s->ndim == 0)
+        return v->len / v->itemsize >= s->shape[0];
+    if (v->ndim != s->ndim)
+        return 0;
+    for (int k = 0; k < s->ndim; k++)
+        if (s->shape[k] != ANY && v->shape[k] != s->shape[k])
+            return 0;
+    return 1;
 }
 
 static void release_buffers(Py_buffer *b, int n) {
@@ -136,13 +130,34 @@ static void release_buffers(Py_buffer *b, int n) {
         PyBuffer_Release(&b[k]);
 }
 
+/* Raises the TypeError for the taken buffer v that does not fit the spec s of the function fn. */
+static void refuse(const char *fn, const BufferSpec *s, const Py_buffer *v) {
+    char need[160], got[160];
+    const char *why = !fits(s, v)                       ? ""
+                      : !PyBuffer_IsContiguous(v, 'C')  ? ", not C-contiguous"
+                      : s->access == 'w' && v->readonly ? ", read-only"
+                                                        : ", refused by its exporter";
+    needs(s, need, sizeof(need));
+    describe(v, got, sizeof(got));
+    PyErr_Format(PyExc_TypeError, "%s: %s needs %s; got %s%s", fn, s->what, need, got, why);
+}
+
 /* Takes the n buffers of spec into b for the function fn; on a misfit releases those taken,
  * raises TypeError and returns -1 (else 0). */
 static int take_buffers(const char *fn, const BufferSpec *spec, Py_buffer *b, int n) {
     for (int k = 0; k < n; k++) {
         const BufferSpec *s = &spec[k];
-        char need[160], got[160];
+        /* The exporter checks contiguity and writability itself; where it refuses, the buffer is
+         * taken again as it is, to say what is wrong with it. */
+        int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (s->access == 'w' ? PyBUF_WRITABLE : 0);
+        if (PyObject_GetBuffer(s->obj, &b[k], flags) == 0 && fits(s, &b[k]))
+            continue;
+        if (PyErr_Occurred())
+            PyErr_Clear();
+        else
+            PyBuffer_Release(&b[k]);
         if (PyObject_GetBuffer(s->obj, &b[k], PyBUF_RECORDS_RO) != 0) {
+            char need[160];
             PyErr_Clear();
             needs(s, need, sizeof(need));
             PyErr_Format(PyExc_TypeError, "%s: %s needs %s; got %.80s, which is not an array",
@@ -150,14 +165,9 @@ static int take_buffers(const char *fn, const BufferSpec *spec, Py_buffer *b, in
             release_buffers(b, k);
             return -1;
         }
-        const char *why = misfit(s, &b[k]);
-        if (why != NULL) {
-            needs(s, need, sizeof(need));
-            describe(&b[k], got, sizeof(got));
-            PyErr_Format(PyExc_TypeError, "%s: %s needs %s; got %s%s", fn, s->what, need, got, why);
-            release_buffers(b, k + 1);
-            return -1;
-        }
+        refuse(fn, s, &b[k]);
+        release_buffers(b, k + 1);
+        return -1;
     }
     return 0;
 }

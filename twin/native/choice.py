@@ -19,7 +19,7 @@ import importlib.machinery
 import importlib.util
 import os
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
@@ -33,7 +33,9 @@ __all__ = [
     "kernel",
     "kernels",
     "arithmetic",
+    "load",
     "not_built",
+    "not_built_warning",
 ]
 
 ENV = "AFP_TWIN_REFERENCE"
@@ -118,8 +120,19 @@ def not_built() -> list[KernelSpec]:
     return [k for k in KERNELS if not _built(k)]
 
 
+def not_built_warning(missing: Sequence[KernelSpec]) -> str:
+    """The warning's text for kernels without their compiled module."""
+    what = "; ".join(f"{k.label} ({k.source}): {k.instead}" for k in missing)
+    return (
+        f"afp-twin was installed without {len(missing)} of its {len(KERNELS)} compiled kernels "
+        f"(no C compiler at install?), so their references run instead, slower, with the same "
+        f"results to rounding: {what}. Reinstall where a C compiler is (Debian: apt-get install "
+        f"gcc python3-dev), or set {ENV}=all to run every reference without this warning."
+    )
+
+
 def _warn_once(chosen: set[str]) -> None:
-    """One warning per process naming the kernels not built, unless their references were
+    """One warning per process naming the kernels not built, but those whose references were
     chosen on purpose."""
     global _warned
     if _warned:
@@ -127,15 +140,27 @@ def _warn_once(chosen: set[str]) -> None:
     _warned = True
     missing = [k for k in not_built() if k.name not in chosen]
     if missing:
-        what = "; ".join(f"{k.label} ({k.source}): {k.instead}" for k in missing)
-        warnings.warn(
-            f"afp-twin was installed without {len(missing)} of its {len(KERNELS)} compiled "
-            f"kernels (no C compiler at install?), so their references run instead, slower, "
-            f"with the same results to rounding: {what}. Reinstall where a C compiler is "
-            f"(Debian: apt-get install gcc), or set {ENV}=all to run every reference quietly.",
-            KernelWarning,
-            stacklevel=3,
-        )
+        warnings.warn(not_built_warning(missing), KernelWarning, stacklevel=3)
+
+
+def load(spec: KernelSpec, chosen: set[str]) -> Kernel:
+    """A kernel's module imported, or the reason its reference runs (``chosen``: the names
+    whose references were chosen)."""
+    compiled: ModuleType | None = None
+    why = f"{ENV} chose the reference" if spec.name in chosen else ""
+    try:
+        compiled = importlib.import_module(spec.module)
+    except ImportError as e:
+        if not why:
+            why = f"not built ({e})"
+        if _built(spec):  # there but broken: the not-built warning does not name it
+            warnings.warn(
+                f"afp-twin: {spec.module} is installed but does not load ({e}); "
+                f"{spec.instead} runs instead",
+                KernelWarning,
+                stacklevel=3,
+            )
+    return Kernel(spec, compiled, why)
 
 
 def kernel(name: str) -> Kernel:
@@ -147,21 +172,7 @@ def kernel(name: str) -> Kernel:
     spec = _BY_NAME[name]
     chosen = _chosen_references()
     _warn_once(chosen)
-    compiled: ModuleType | None = None
-    why = f"{ENV} chose the reference" if name in chosen else ""
-    try:
-        compiled = importlib.import_module(spec.module)
-    except ImportError as e:
-        if not why:
-            why = f"not built ({e})"
-            if _built(spec):  # there but broken: the warning above did not name it
-                warnings.warn(
-                    f"afp-twin: {spec.module} is installed but does not load ({e}); "
-                    f"{spec.instead} runs instead",
-                    KernelWarning,
-                    stacklevel=2,
-                )
-    k = _LOADED[name] = Kernel(spec, compiled, why)
+    k = _LOADED[name] = load(spec, chosen)
     return k
 
 

@@ -169,24 +169,35 @@ static PyObject *select_visible(PyObject *self, PyObject *args) {
         return NULL;
     char *ok = b[0].buf;
     const char *blocked = b[1].buf;
+    /* The candidates (ok, in order) whose line of sight is clear: k of them, counted first so
+     * that nothing is written before the buffers for them are checked. */
     Py_ssize_t j = 0, k = 0;
+    for (Py_ssize_t i = 0; i < n; i++)
+        if (ok[i]) {
+            if (!(j < m && blocked[j]))
+                k++;
+            j++;
+        }
+    /* The k visible reflectors' pixels and model points, and their noise where it is added. */
+    const BufferSpec visible[3] = {
+        {o_uv, "uv", 'd', 'w', 0, {4 * k}},
+        {o_model, "model", 'd', 'w', 0, {3 * k}},
+        {o_noise, "noise", 'd', 'r', 0, {4 * k}},
+    };
+    const int at[3] = {5, 6, 3};
+    for (int j = 0; j < (noisy ? 3 : 2); j++)
+        if (!fits(&visible[j], &b[at[j]])) {
+            refuse("select", &visible[j], &b[at[j]]);
+            release_buffers(b, 7);
+            return NULL;
+        }
+    j = 0;
     for (Py_ssize_t i = 0; i < n; i++)
         if (ok[i]) {
             if (j < m && blocked[j])
                 ok[i] = 0;
             j++;
-            if (ok[i])
-                k++;
         }
-    const Py_ssize_t d = sizeof(double);
-    if (b[5].len < 4 * k * d || b[6].len < 3 * k * d || (noisy && b[3].len != 4 * k * d)) {
-        release_buffers(b, 7);
-        PyErr_Format(PyExc_TypeError,
-                     "select: for the %zd visible reflectors, uv needs at least %zd float64s, "
-                     "model at least %zd and noise (where noisy) exactly %zd",
-                     k, 4 * k, 3 * k, 4 * k);
-        return NULL;
-    }
     const double *uv_all = b[2].buf, *noise = b[3].buf, *model_all = b[4].buf;
     double *uv = b[5].buf, *model = b[6].buf;
     Py_ssize_t t = 0, split = 0;
