@@ -59,6 +59,7 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     import app
+    from twin.web.session_commands import PreviewCmd
 
     server, session = app.build_twin("127.0.0.1", 0)
     url = f"http://127.0.0.1:{server.get_port()}"
@@ -91,7 +92,7 @@ def main() -> None:
             _fold(page, "Run")
             _fold(page, "Plan preview")
             k = len(session.latest.planned.trajectory) // 2  # type: ignore[union-attr]
-            session.post("preview", k)
+            session.post(PreviewCmd(k))
             time.sleep(3)
             page.screenshot(path=str(DOCS / "plan_preview.png"))
             _fold(page, "Plan preview")

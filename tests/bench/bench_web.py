@@ -18,6 +18,7 @@ def main(seconds: float = 15.0, pages: int = 3) -> None:
     from playwright.sync_api import sync_playwright
 
     import app
+    from twin.web.session_commands import RunCmd
 
     server, session = app.build_twin("127.0.0.1", 0)
     url = f"http://127.0.0.1:{server.get_port()}"
@@ -33,7 +34,7 @@ def main(seconds: float = 15.0, pages: int = 3) -> None:
             while session.status.startswith(("loading", "planning")) and time.time() < deadline:
                 time.sleep(0.2)
             time.sleep(3.0)
-            session.post("run")
+            session.post(RunCmd())
             time.sleep(2.0)
             t0, sim0, ticks0 = time.perf_counter(), session.sim_time, session.scene_ticks
             time.sleep(seconds)

@@ -9,6 +9,7 @@ from contextlib import contextmanager
 from twin.model.cell import nominal_cell
 from twin.run import Scenario, prepare_scenario, run_methods, summarize
 from twin.web.session import Session, Settings
+from twin.web.session_commands import PauseCmd, PlayPlanCmd, ResetCmd, RunCmd, StepCmd
 
 
 def _wait(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
@@ -28,19 +29,19 @@ def test_run_pause_step_play_and_reset() -> None:
     try:
         assert _wait(lambda: s.status.startswith("ready"), 120)
         s.settings.speed = "as fast as possible"
-        s.post("run")
+        s.post(RunCmd())
         assert _wait(lambda: len(s.samples.get("pblf", [])) > 20)
-        s.post("pause")
+        s.post(PauseCmd())
         assert _wait(lambda: s.status.startswith("paused"))
         n = len(s.samples["pblf"])
         time.sleep(0.3)
         assert len(s.samples["pblf"]) == n
-        s.post("step")
+        s.post(StepCmd())
         assert _wait(lambda: len(s.samples["pblf"]) == n + 1)
-        s.post("play_plan")
+        s.post(PlayPlanCmd())
         assert _wait(lambda: s.preview_k > 5)
         assert s.status.startswith("plan preview")
-        s.post("reset")
+        s.post(ResetCmd())
         assert _wait(lambda: s.status.startswith("ready") and not s.samples["pblf"])
         assert scenes and not s.errors
     finally:
@@ -55,7 +56,7 @@ def _finished(sc: Scenario, method: str) -> Iterator[Session]:
     s.start()
     try:
         assert _wait(lambda: s.status.startswith("ready"), 120)
-        s.post("run")
+        s.post(RunCmd())
         assert _wait(lambda: s.summary is not None, 120)
         yield s
     finally:
@@ -66,7 +67,7 @@ def test_a_step_after_the_end_says_the_finished_run_was_cleared() -> None:
     """Step on a finished run starts a new one, and the status says the old results went."""
     sc = Scenario.from_preset("paper-sim", duration_s=0.3, settle_s=0.0, hold_s=1.0)
     with _finished(sc, "pblf") as s:
-        s.post("step")
+        s.post(StepCmd())
         assert _wait(lambda: s.status.startswith("stepped"))
         assert s.status.endswith(
             " s (a new run: the finished run's plots and results were cleared)"
@@ -102,7 +103,7 @@ def test_a_ply_runs_course_after_course_and_matches_the_command_line() -> None:
     try:
         assert _wait(lambda: s.status.startswith("ready") and "ply of 2" in s.status, 180)
         assert len(s.latest.ply_planned) == 1
-        s.post("run")
+        s.post(RunCmd())
         assert _wait(lambda: s.course_i == 1, 120)
         assert _wait(lambda: s.summary is not None, 120)
         web = s.summary

@@ -81,7 +81,12 @@ class Option:
     """The Scenario field it sets (dotted into a part: ``tow.tow_width_mm``), so an error a
     scenario raises about that field is said as this option's."""
     zero_means: str = ""
-    """A page field shows an unset value as 0 with this meaning ('the whole course')."""
+    """A page field shows an unset value as 0 with this meaning ('the whole course'); 0 typed
+    there unsets it."""
+    page_unset: float | None = None
+    """What a page field shows while the scenario sets none (the course's own speed, say)."""
+    part_steps: tuple[float, ...] = ()
+    """The page's increments of a vector's parts, in order."""
 
     @property
     def flag(self) -> str:

@@ -50,6 +50,7 @@ from twin.run.option_values import (
 )
 from twin.run.scenario import (
     CALIB_AXES,
+    DEFAULT_SPEED_MM_S,
     DURATION_RANGE,
     MANDREL_UNITS,
     PLY_RANGE,
@@ -181,6 +182,7 @@ def _table() -> list[Option]:
             step=1.0,
             page=True,
             field="speed_mm_s",
+            page_unset=DEFAULT_SPEED_MM_S,
         ),
         Option(
             "duration",
@@ -220,6 +222,7 @@ def _table() -> list[Option]:
             ),
             unit="mm, deg",
             metavar="DX,DY,DZ[,RX,RY,RZ]",
+            part_steps=(0.5, 0.5, 0.5, 0.05, 0.05, 0.05),
             page=True,
             report=lambda sc: dict(
                 zip(_CALIB_KEYS, map(float, sc.calib_error_mm_deg), strict=True)
@@ -272,7 +275,7 @@ def _table() -> list[Option]:
             "tow",
             "integer",
             *plain_field("ply"),
-            unit="courses",
+            metavar="N",
             range=PLY_RANGE,
             page=True,
             field="ply",

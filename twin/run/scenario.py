@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from planner.courses import PAPER_SPEED
 from twin.control.gains import Gains, gains_preset
 from twin.control.registry import METHOD_KEYS, method_info
 from twin.model.control_interval import DEFAULT_JOINT_MOTION, JOINT_MOTIONS
@@ -31,6 +32,7 @@ __all__ = [
     "field_range",
     "MANDREL_UNITS",
     "SPEED_RANGE",
+    "DEFAULT_SPEED_MM_S",
     "DEFAULT_TIMING",
     "PLY_RANGE",
 ]
@@ -45,6 +47,8 @@ MANDREL_UNITS = ("mm", "m")
 """Length units a mandrel file may be in."""
 SPEED_RANGE = NumberRange(1.0, 100.0, "mm/s")
 """Accepted course speed of built-in and section courses (100 mm/s: the trajectory limit)."""
+DEFAULT_SPEED_MM_S = PAPER_SPEED * 1e3
+"""The speed of a built-in or section course while the scenario sets none [mm/s]."""
 PLY_RANGE = NumberRange(1, 20, "courses", integer=True)
 """Courses of a ply (design.md §8)."""
 DEFAULT_TIMING = "cell"

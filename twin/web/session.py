@@ -15,10 +15,8 @@ from __future__ import annotations
 import json
 import math
 import queue
-import sys
 import threading
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -26,159 +24,55 @@ from typing import Any
 import numpy as np
 
 from planner.mandrels import Mandrel
-from planner.ply import ply_courses
 from planner.surface import surface_of
 from planner.trajectory import RelativeTrajectory
 from twin.control.registry import METHOD_KEYS
 from twin.model.cell import Cell
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
-from twin.model.frames import T_from_pose
 from twin.model.pose_error import pose_error_mm_deg
 from twin.model.timing import timing_profile
 from twin.run.build import Prepared, build_loop, prepare
 from twin.run.course import (
-    Course,
     PlannedCourse,
-    plan_course,
-    scenario_mandrel,
-    scenario_trajectory,
 )
 from twin.run.experiment import MethodRun
 from twin.run.loop import ClosedLoop, Record, Sample
-from twin.run.phases import COURSE
-from twin.run.placement import QUANTITIES, CourseFrame, Deviations, gaps_between, tolerances
+from twin.run.placement import CourseFrame
 from twin.run.report import method_placements, runs_zip, summarize
 from twin.run.scenario import DEFAULT_TIMING, Scenario
 from twin.sensing.sensor import OBJECTS
+from twin.web.bug_log import BUG_LOG_MARK, log_bug
+from twin.web.laid_tow import LaidTowView
+from twin.web.plan_job import PlanJob
 from twin.web.results_view import cut_phrase
-from twin.web.snapshot import (
-    GapMarks,
-    LaidPath,
-    LaidTow,
-    PanelSnapshot,
-    PlacementPlot,
-    PlotData,
-    SceneSnapshot,
-    TowRibbon,
+from twin.web.session_commands import (
+    STOPS_PLAYING,
+    WAITS_FOR_PLANNING,
+    Command,
+    LoadMandrelCmd,
+    LoadTrajectoryCmd,
+    NoopCmd,
+    PauseCmd,
+    PlayPlanCmd,
+    PreviewCmd,
+    ReloadBuiltinCmd,
+    ResetCmd,
+    RunCmd,
+    SettingsCmd,
+    StepCmd,
+    StopPlanCmd,
 )
+from twin.web.snapshot import PanelSnapshot, PlacementPlot, PlotData, SceneSnapshot
 
-__all__ = ["COMPARE", "Settings", "Session", "SPEEDS", "PlanJob"]
+__all__ = ["COMPARE", "Settings", "Session", "SPEEDS", "PlanJob", "BUG_LOG_MARK"]
 
 SPEEDS = {"real time": 1.0, "x5": 5.0, "as fast as possible": math.inf}
 """Simulation speed choices: simulated seconds per wall second."""
 BUFFER = 2000
 """Samples kept in the rolling plot buffers (60 s)."""
-LAID_EVERY = 10
-"""The laid course is re-made every this many samples while running."""
 COMPARE = "compare"
 """The method setting that runs every method side by side."""
-
-
-class _SupersededError(Exception):
-    """Raised inside a planning job's progress callback when the job was cancelled."""
-
-
-class PlanJob:
-    """Loading and planning one course in a thread of its own, so the simulation never waits.
-
-    The job owns the pybullet client of its feasibility preview; the simulation thread keeps
-    its own plants. ``cancel()`` stops it at its next progress call (every 200 samples).
-    """
-
-    def __init__(
-        self,
-        cell: Cell,
-        scenario: Scenario,
-        traj: RelativeTrajectory | None,
-        mandrel: Mandrel | None,
-    ) -> None:
-        self._cell = cell
-        self._sc = scenario
-        self._traj = traj
-        self._mandrel = mandrel
-        self._cancel = threading.Event()
-        self.stage = "loading the course"
-        """What the job is doing now."""
-        self.fraction = 0.0
-        """How far into that stage [0, 1]."""
-        self.result: PlannedCourse | None = None
-        """The planned course, once done."""
-        self.ply: list[PlannedCourse] = []
-        """A ply's further courses, planned (empty for ply 1), once done."""
-        self.error: str | None = None
-        """Why it failed (a domain error's message), once done."""
-        self.done = threading.Event()
-        self.note = ""
-        """Said after the progress in the status line (why a command waits)."""
-        self._thread = threading.Thread(target=self._run, name="planning", daemon=True)
-        self._thread.start()
-
-    def cancel(self) -> None:
-        """Stop at the next progress call; the result is dropped."""
-        self._cancel.set()
-
-    @property
-    def cancelled(self) -> bool:
-        """cancel() was called."""
-        return self._cancel.is_set()
-
-    def join(self, timeout: float | None = None) -> None:
-        """Wait for the thread to end."""
-        self._thread.join(timeout)
-
-    def _progress(self, stage: str, fraction: float) -> None:
-        if self._cancel.is_set():
-            raise _SupersededError
-        self.stage, self.fraction = stage, fraction
-
-    def _run(self) -> None:
-        try:
-            mandrel = self._mandrel
-            warnings: tuple[str, ...] = ()
-            if mandrel is None:
-                mandrel, warnings = scenario_mandrel(self._sc, self._cell)
-            traj = self._traj if self._traj is not None else scenario_trajectory(self._sc)
-            course = Course(traj, mandrel, warnings)
-            self._progress("arm path", 0.0)
-            first = plan_course(self._cell, course, preview=True, progress=self._progress)
-            n = self._sc.ply
-            if n > 1 and mandrel is not None:
-                self._progress(f"ply: offsetting {n - 1} course(s)", 0.0)
-                trajs = ply_courses(
-                    traj, surface_of(mandrel.mesh), n, self._sc.tow.tow_width_mm * 1e-3
-                )
-                for i, t in enumerate(trajs[1:], start=2):
-
-                    def step(stage: str, f: float, i: int = i) -> None:
-                        self._progress(f"ply course {i} of {n}: {stage}", f)
-
-                    self.ply.append(
-                        plan_course(self._cell, Course(t, mandrel, warnings), progress=step)
-                    )
-            if mandrel is not None:
-                surface_of(mandrel.mesh)  # built here, not on the simulation thread at Reset
-            self.result = first
-        except _SupersededError:
-            pass
-        except TwinError as e:
-            self.error = str(e)
-        except Exception as e:  # a bug: say so on the page rather than leave it planning
-            self.error = f"internal error while planning ({type(e).__name__}: {e})"
-            log_bug("planning", e)
-        finally:
-            self.done.set()
-
-
-BUG_LOG_MARK = "failed (a bug; please report it)"
-"""In the server's log line of a failure that is ours, not the user's (the browser tests look
-for it)."""
-
-
-def log_bug(what: str, e: Exception) -> None:
-    """Write a failure of ours to the server's log (stderr) with its traceback."""
-    trace = "".join(traceback.format_exception(e))
-    print(f"twin: {what} {BUG_LOG_MARK}:\n{trace}", file=sys.stderr, flush=True)
 
 
 def page_scenario() -> Scenario:
@@ -202,7 +96,7 @@ class Settings:
 
 
 class Session:
-    """One simulation for all pages. ``start()`` launches the thread; ``post(cmd, arg)`` commands it."""
+    """One simulation for all pages. ``start()`` launches the thread; ``post(cmd)`` commands it."""
 
     def __init__(
         self,
@@ -214,7 +108,7 @@ class Session:
         self.cell = cell
         self.settings = settings or Settings()
         self.lock = threading.Lock()
-        self._cmds: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._cmds: queue.Queue[Command] = queue.Queue()
         self._on_scene = on_scene
         self._on_panel = on_panel
         self._stop = threading.Event()
@@ -231,13 +125,8 @@ class Session:
         """The course of the ply being laid (0: the first)."""
         self.done_courses: list[tuple[Prepared, dict[str, MethodRun]]] = []
         """The ply's courses laid so far, with every method's record."""
-        self._frame: CourseFrame | None = None
-        self._ribbons_done: list[TowRibbon] = []
-        self._marks: GapMarks | None = None
-        self._devs: list[Deviations] = []
-        self._devs_n = 0
-        self._tow_method: str | None = None
-        self._tow: LaidTow | None = None
+        self.laid = LaidTowView()
+        """The tow laid so far, as the scene and the placement plot show it."""
         self.loops: dict[str, ClosedLoop] = {}
         self.samples: dict[str, list[Sample]] = {}
         self.running = False
@@ -248,20 +137,15 @@ class Session:
         self.preview_k = 0
         self._previewed = False  # a plan preview posed the plant: the next run starts afresh
         self.playing_plan = False  # the plan preview is playing, one sample per control interval
-        self._laid: LaidPath | None = None
-        self._laid_n = -1
-        self._laid_for: str | None = None
-        """The method whose samples the laid path and tow were made from."""
-        self._laid_version = 0
         self.errors: list[str] = []
         self._built = (self.settings.scenario, self.settings.method)
         self.latest = self._panel_snapshot()
         """The last panel snapshot (replaced, never changed: safe to read from any thread)."""
 
     # ------------------------------------------------------------------ GUI side
-    def post(self, cmd: str, arg: Any = None) -> None:
-        """Queue a command for the simulation thread ('run', 'pause', 'step', 'reset', ...)."""
-        self._cmds.put((cmd, arg))
+    def post(self, cmd: Command) -> None:
+        """Queue a command for the simulation thread (``twin.web.session_commands``)."""
+        self._cmds.put(cmd)
 
     def start(self) -> None:
         """Start the simulation thread."""
@@ -270,7 +154,7 @@ class Session:
     def stop(self) -> None:
         """Stop the thread (joins it) and release the plants."""
         self._stop.set()
-        self.post("noop")
+        self.post(NoopCmd())
         self.thread.join(timeout=10)
 
     @property
@@ -372,84 +256,88 @@ class Session:
 
     def _handle_commands(self, block: bool) -> None:
         try:
-            cmd, arg = self._cmds.get(timeout=0.1) if block else self._cmds.get_nowait()
+            cmd = self._cmds.get(timeout=0.1) if block else self._cmds.get_nowait()
         except queue.Empty:
             return
         while True:
-            self._apply(cmd, arg)
+            self._apply(cmd)
             try:
-                cmd, arg = self._cmds.get_nowait()
+                cmd = self._cmds.get_nowait()
             except queue.Empty:
                 return
 
-    def _apply(self, cmd: str, arg: Any) -> None:
-        if cmd in ("run", "step", "reset", "pause", "settings", "trajectory", "mandrel", "builtin"):
+    def _apply(self, cmd: Command) -> None:
+        if isinstance(cmd, STOPS_PLAYING):
             self.playing_plan = False
-        if self.planning is not None and cmd in ("run", "step", "preview", "play_plan"):
+        if self.planning is not None and isinstance(cmd, WAITS_FOR_PLANNING):
             # The page shows the course being planned: running the old one would mislead.
             self.planning.note = " (Run waits for the new course: click it again when ready)"
             self.status = self._planning_status()
             return
-        if cmd == "run":
-            if self.finished or not self.loops or self._previewed:
-                self._reset()
-            self.running = bool(self.loops)
-        elif cmd == "pause":
-            if self.running:
+        match cmd:
+            case RunCmd():
+                if self.finished or not self.loops or self._previewed:
+                    self._reset()
+                self.running = bool(self.loops)
+            case PauseCmd():
+                if self.running:
+                    self.running = False
+                    self.status = f"paused at t = {self.sim_time:.2f} s"
+            case StepCmd():
                 self.running = False
-                self.status = f"paused at t = {self.sim_time:.2f} s"
-        elif cmd == "step":
-            self.running = False
-            cleared = ""
-            if self.finished or not self.loops or self._previewed:
-                if self.finished:
-                    cleared = " (a new run: the finished run's plots and results were cleared)"
-                self._reset()
-            if self.loops:
-                self._step_all()
-                if self.finished:
-                    self._finish()
-                self.status = f"stepped to t = {self.sim_time:.2f} s{cleared}"
-        elif cmd in ("reset", "settings"):
-            # A new scenario, method or gains: stop, rebuild the loops (the course stays).
-            # Reset also cancels a course being planned: the loaded course stays.
-            had_run = bool(self.samples) and any(self.samples.values())
-            was_running = self.running
-            self.running = False
-            if cmd == "reset":
-                self._cancel_planning()
-            if self.planning is None:
-                news = ""
-                if had_run:
-                    cleared = (
-                        "the run was stopped, its plots and results cleared"
-                        if was_running
-                        else "the last run's plots and results were cleared"
-                    )
-                    news = f"{arg or 'reset'}: {cleared}"
-                self._reset(news)
-        elif cmd == "trajectory":
-            self.running = False
-            self._load(arg, self.planned.mandrel if self.planned else None)
-        elif cmd == "mandrel":
-            self.running = False
-            self._load(self.planned.trajectory if self.planned else None, arg)
-        elif cmd == "builtin":
-            self.running = False
-            self._load(None, None)
-        elif cmd == "preview":
-            self.playing_plan = False
-            self.preview_k = int(arg)
-            self._pose_preview()
-        elif cmd == "play_plan":
-            # From where the scrubber is (from the start if it is at the end).
-            self.running = False
-            self.playing_plan = True
-            n = len(self.planned.trajectory) if self.planned else 0
-            k = int(arg) if arg is not None else self.preview_k
-            self.preview_k = 0 if k >= n - 1 else max(0, k)
-        elif cmd == "stop_plan":
-            self.playing_plan = False
+                cleared = ""
+                if self.finished or not self.loops or self._previewed:
+                    if self.finished:
+                        cleared = " (a new run: the finished run's plots and results were cleared)"
+                    self._reset()
+                if self.loops:
+                    self._step_all()
+                    if self.finished:
+                        self._finish()
+                    self.status = f"stepped to t = {self.sim_time:.2f} s{cleared}"
+            case ResetCmd() | SettingsCmd():
+                # A new scenario, method or gains: stop, rebuild the loops (the course stays).
+                # Reset also cancels a course being planned: the loaded course stays.
+                had_run = bool(self.samples) and any(self.samples.values())
+                was_running = self.running
+                self.running = False
+                if isinstance(cmd, ResetCmd):
+                    self._cancel_planning()
+                if self.planning is None:
+                    news = ""
+                    if had_run:
+                        cleared = (
+                            "the run was stopped, its plots and results cleared"
+                            if was_running
+                            else "the last run's plots and results were cleared"
+                        )
+                        said = cmd.news if isinstance(cmd, SettingsCmd) else ""
+                        news = f"{said or 'reset'}: {cleared}"
+                    self._reset(news)
+            case LoadTrajectoryCmd(trajectory=traj):
+                self.running = False
+                self._load(traj, self.planned.mandrel if self.planned else None)
+            case LoadMandrelCmd(mandrel=mandrel):
+                self.running = False
+                self._load(self.planned.trajectory if self.planned else None, mandrel)
+            case ReloadBuiltinCmd():
+                self.running = False
+                self._load(None, None)
+            case PreviewCmd(k=k):
+                self.playing_plan = False
+                self.preview_k = int(k)
+                self._pose_preview()
+            case PlayPlanCmd(k=k):
+                # From where the scrubber is (from the start if it is at the end).
+                self.running = False
+                self.playing_plan = True
+                n = len(self.planned.trajectory) if self.planned else 0
+                at = int(k) if k is not None else self.preview_k
+                self.preview_k = 0 if at >= n - 1 else max(0, at)
+            case StopPlanCmd():
+                self.playing_plan = False
+            case NoopCmd():
+                pass
 
     # ------------------------------------------------------------------ scenario
     def _load(self, traj: RelativeTrajectory | None, mandrel: Mandrel | None) -> None:
@@ -514,9 +402,7 @@ class Session:
         self.downloads = {}
         self.course_i = 0
         self.done_courses = []
-        self._ribbons_done = []
-        self._marks = None
-        self._set_laid(None)
+        self.laid.reset()
         if self.planned is None:
             return
         with self.lock:
@@ -570,11 +456,11 @@ class Session:
             return False
         self.course_i = i
         mandrel = planned.mandrel
-        self._frame = None
+        frame = None
         if mandrel is not None:
             desired = planned.trajectory.poses[: self.prep.course_samples]
-            self._frame = CourseFrame(desired, surface_of(mandrel.mesh), sc.tow, CONTROL_DT)
-        self._devs, self._devs_n = [], 0
+            frame = CourseFrame(desired, surface_of(mandrel.mesh), sc.tow, CONTROL_DT)
+        self.laid.start_course(frame)
         return True
 
     def _step_all(self) -> None:
@@ -600,9 +486,7 @@ class Session:
         assert self.prep is not None
         self._update_laid(force=True)  # this course's tow in full, before it joins the done ones
         self.done_courses.append((self.prep, self._course_results()))
-        if self._tow is not None and self._tow.ribbons:
-            self._ribbons_done = list(self._tow.ribbons)
-            self._update_marks()
+        self.laid.finish_course(self._built[0].tow)
         if not self._build_course(self.course_i + 1):
             self.running = False
             self.finished = False
@@ -661,117 +545,19 @@ class Session:
         )
 
     # ------------------------------------------------------------------ snapshots
-    def _set_laid(self, laid: LaidPath | None) -> None:
-        self._laid = laid
-        if laid is None and not self.done_courses:
-            self._tow = None
-            self._tow_method = None
-        self._laid_version += 1
-        self._laid_n = -1 if laid is None else self._laid_n
-
-    def _ribbon(self, frame: CourseFrame, devs: list[Deviations]) -> TowRibbon | None:
-        if not devs:
-            return None
-        return TowRibbon(
-            np.concatenate([d.laid_ref for d in devs]),
-            np.concatenate([d.across_ref for d in devs]),
-            np.concatenate([d.normal_ref for d in devs]),
-            {q: np.concatenate([d.values[q] for d in devs]) for q in QUANTITIES},
-        )
-
-    def _redo_done_ribbons(self) -> None:
-        """The finished courses' ribbons for the method now shown (Compare's choice changed)."""
-        self._ribbons_done = []
-        for prep, results in self.done_courses:
-            run = results.get(self.shown)
-            mandrel = prep.planned.mandrel
-            if run is None or mandrel is None:
-                continue
-            rec = run.record
-            k = np.flatnonzero(rec.phase == COURSE)
-            frame = CourseFrame(
-                prep.planned.trajectory.poses[: prep.course_samples],
-                surface_of(mandrel.mesh),
-                prep.scenario.tow,
-                CONTROL_DT,
-            )
-            rib = self._ribbon(frame, [frame.deviations(np.arange(len(k)), rec.p_rs_true[k])])
-            if rib is not None:
-                self._ribbons_done.append(rib)
-        self._update_marks()
-
-    def _update_marks(self) -> None:
-        """Gaps and overlaps beyond tolerance between the finished neighbouring courses."""
-        sc = self._built[0]
-        w = sc.tow.tow_width_mm * 1e-3
-        starts, ends, gap = [], [], []
-        for A, B in zip(self._ribbons_done[:-1], self._ribbons_done[1:], strict=False):
-            g, Q = gaps_between(A.laid_ref, A.across_ref, A.normal_ref, B.laid_ref, B.normal_ref, w)
-            bad = np.isfinite(g) & ((g > sc.tow.gap_tol_mm) | (g < -sc.tow.overlap_tol_mm))
-            # From A's edge to B's facing edge, across the gap (or the doubled strip).
-            edge_a = A.laid_ref[bad] + 0.5 * w * A.across_ref[bad]
-            edge_b = Q[bad] - 0.5 * w * A.across_ref[bad]
-            starts.append(edge_a)
-            ends.append(edge_b)
-            gap.append(g[bad] > 0)
-        self._marks = None
-        if starts and sum(len(x) for x in starts):
-            self._marks = GapMarks(np.vstack(starts), np.vstack(ends), np.concatenate(gap))
-
-    def _update_tow(self, course: list[Sample]) -> None:
-        """Place the shown method's new course samples on the part; the tow snapshot."""
-        frame = self._frame
-        if frame is None:
-            self._tow = None
-            return
-        if self._tow_method != self.shown:
-            self._tow_method = self.shown
-            self._devs, self._devs_n = [], 0
-            self._redo_done_ribbons()
-        n = min(len(course), len(frame))
-        if n > self._devs_n:
-            j = np.arange(self._devs_n, n)
-            poses = np.array([course[i].p_rs_true for i in j])
-            self._devs.append(frame.deviations(j, poses))
-            self._devs_n = n
-        current = self._ribbon(frame, self._devs)
-        ribbons = (*self._ribbons_done, *([current] if current is not None else []))
-        sc = self._built[0]
-        self._tow = LaidTow(
-            tuple(ribbons), tolerances(sc.tow), sc.tow.tow_width_mm * 1e-3, self._marks
+    def _update_laid(self, force: bool = False) -> None:
+        self.laid.update(
+            self.samples.get(self.shown, []),
+            self.shown,
+            self.running,
+            self.done_courses,
+            self._built[0].tow,
+            force,
         )
 
     def placement_plot(self) -> PlacementPlot | None:
         """The shown method's deviations along the course being laid."""
-        if self._frame is None or not self._devs:
-            return None
-        arc = np.concatenate([d.arc_mm for d in self._devs])
-        values = {q: np.concatenate([d.values[q] for d in self._devs]) for q in QUANTITIES}
-        return PlacementPlot(
-            arc, values, tolerances(self._built[0].tow), self.course_i + 1, self._tow_method or ""
-        )
-
-    def _update_laid(self, force: bool = False) -> None:
-        samples = self.samples.get(self.shown, [])
-        n = len(samples)
-        # Another method shown (Compare's choice): its own tow, whatever its sample count.
-        force = force or self._laid_for != self.shown
-        if not force and (n == self._laid_n or (self.running and n % LAID_EVERY)):
-            return
-        self._laid_n = n
-        self._laid_for = self.shown
-        course = [x for x in samples if x.phase >= COURSE]
-        self._update_tow([x for x in course if x.phase == COURSE])
-        if len(course) < 2:
-            if self._laid is not None or self._tow is not None:
-                self._set_laid(None)
-            return
-        pts = np.array([T_from_pose(x.p_rs_true)[:3, 3] for x in course])
-        e = pose_error_mm_deg(
-            np.array([x.p_rs_d for x in course]), np.array([x.p_rs_true for x in course])
-        )
-        self._set_laid(LaidPath(pts, np.linalg.norm(e[:, :3], axis=1)))
-        self._laid_n = n
+        return self.laid.placement_plot(self._built[0].tow, self.course_i + 1)
 
     def scene_snapshot(self) -> SceneSnapshot | None:
         """The shown cell as it is now (None before a run is built)."""
@@ -797,9 +583,9 @@ class Session:
             reflectors,
             seen,
             ghosts,
-            self._laid,
-            self._laid_version,
-            self._tow,
+            self.laid.laid,
+            self.laid.version,
+            self.laid.tow,
         )
 
     def plot_data(self) -> PlotData | None:

@@ -1,0 +1,227 @@
+"""The web twin's control panel: its folders, and the copy of the session's snapshots into them.
+
+Callbacks only validate input and post commands to the ``Session``; what the panel shows comes
+from the ``PanelSnapshot`` and ``SceneSnapshot`` values the session publishes (design.md §14).
+Each folder is a class of its own module; the fields of scenario options come from the option
+table (``twin.run.options``) through one ``ApplyFolder``, which refuses a value outside its range
+on Apply with a notification and shows the values in use again: the page never shows a setting
+that is not the one running.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import viser
+
+from twin.control.gains import preset_name
+from twin.model.cell import Cell
+from twin.run.scenario import Scenario
+from twin.web.panel.context import PanelContext
+from twin.web.panel.course_folder import CourseFolder
+from twin.web.panel.gains_folder import GainsFolder
+from twin.web.panel.option_folders import ErrorsFolder, TimingFolder, TowFolder
+from twin.web.panel.plan_folder import PlanFolder
+from twin.web.panel.plots import PlotsFolder
+from twin.web.panel.run_folder import RunFolder
+from twin.web.panel.view_folder import ViewFolder
+from twin.web.panel.words import top_speed_mm_s
+from twin.web.plain_text import plain
+from twin.web.results_view import results_markdown
+from twin.web.scene import CellScene
+from twin.web.session import COMPARE, Session
+from twin.web.snapshot import PanelSnapshot, SceneSnapshot
+from twin.web.studies_view import StudiesView
+from twin.web.upload_guard import UploadGuard
+
+__all__ = ["Panel", "STATUS_CHARS", "NO_RESULTS"]
+
+STATUS_CHARS = 160
+"""The status line is cut to this many characters (at most four lines at the panel's width):
+room for 'ready', the reason of the last change and most of the course's description."""
+NO_RESULTS = "Run a course to the end to see the results."
+
+
+class Panel:
+    """All GUI elements of the twin, and the two publish hooks the session calls."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        cell: Cell,
+        scene: CellScene,
+        defaults: Scenario,
+        studies_root: Path | None = None,
+        method: str = "pblf",
+    ) -> None:
+        """defaults: the scenario the session starts with (the widgets show its values);
+        studies_root: the folder the Studies folder opens results from (default: the working
+        folder); method: the method setting the session starts with."""
+        self.server = server
+        self.ctx = ctx = PanelContext(server, cell, scene)
+        self.scene = scene
+        gui = server.gui
+        gui.add_markdown(
+            "**AFP cell digital twin**: PBLF coordination (Zhang et al. 2023) in a simulated "
+            "two-robot cell. The simulation runs on the server; every page shows the same one "
+            "and shares this panel: a value typed on one page shows on the others, and Apply on "
+            "any page applies what the fields hold."
+        )
+        self.uploads = UploadGuard(server)
+        with gui.add_folder("Run"):
+            self.run = RunFolder(ctx, gui, method)
+        with gui.add_folder("Plots"):
+            self.plots = PlotsFolder(gui, self.run.labels)
+        with gui.add_folder("Results"):
+            self.results = gui.add_markdown(NO_RESULTS)
+            self.dl_summary = gui.add_button("Download summary.json", disabled=True)
+            self.dl_csv = gui.add_button("Download CSVs (zip)", disabled=True)
+        with gui.add_folder("Course and mandrel", expand_by_default=False):
+            self.course = CourseFolder(ctx, gui, defaults, self.uploads)
+        with gui.add_folder("Injected errors", expand_by_default=False):
+            self.errors = ErrorsFolder(ctx, gui, defaults)
+        with gui.add_folder("Tow and ply", expand_by_default=False):
+            self.tow = TowFolder(ctx, gui, defaults, self.plots)
+        with gui.add_folder("Timing", expand_by_default=False):
+            self.timing = TimingFolder(ctx, gui, defaults, lambda: self.gains.update_stability())
+        with gui.add_folder("Gains", expand_by_default=False):
+            self.gains = GainsFolder(ctx, gui, defaults.gains, self.run.labels)
+        with gui.add_folder("Plan preview", expand_by_default=False):
+            self.plan = PlanFolder(ctx, gui)
+        with gui.add_folder("Studies", expand_by_default=False):
+            self.studies = StudiesView(gui, ctx.notify, ctx.notify_others, studies_root)
+        with gui.add_folder("View", expand_by_default=False):
+            self.view = ViewFolder(ctx, gui)
+        self.run.on_method.append(lambda key: self.plots.set_compare(key == COMPARE))
+        self._shown_results: object = None
+        self._shown_plan: object = None
+        self._shown_ply: object = None
+        self._shown_settings: tuple[Scenario, str, object] | None = None
+
+    @property
+    def session(self) -> Session | None:
+        """The session the panel is bound to."""
+        return self.ctx.session
+
+    def bind(self, session: Session) -> None:
+        """Connect the callbacks to a session."""
+        self.ctx.session = s = session
+        self.run.bind(s)
+        self.course.bind(s)
+        self.gains.bind(s, self.uploads)
+        self.plan.bind(s)
+
+        @self.dl_summary.on_click
+        def _(event: viser.GuiEvent) -> None:
+            data = s.latest.downloads.get("summary.json")
+            if data and event.client is not None:
+                event.client.send_file_download("summary.json", data, save_immediately=True)
+
+        @self.dl_csv.on_click
+        def _(event: viser.GuiEvent) -> None:
+            data = s.latest.downloads.get("runs.zip")
+            if data and event.client is not None:
+                event.client.send_file_download("runs.zip", data, save_immediately=True)
+
+        self.gains.update_stability()
+
+    # ------------------------------------------------------------------ publish hooks (simulation thread)
+    def on_scene(self, snap: SceneSnapshot) -> None:
+        """Copy a scene snapshot into the 3D scene (called by the simulation thread)."""
+        self.scene.update(snap)
+
+    def on_panel(self, snap: PanelSnapshot) -> None:
+        """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""
+        n_plotted = 0 if snap.plots is None else len(snap.plots.t)
+        self.run.status.content = (
+            f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
+        )
+        self.plots.show(snap)
+        if snap.planned is not None and self._shown_plan is not snap.planned:
+            self._shown_plan = snap.planned
+            self.plan.show_plan(snap.planned)
+            with self.ctx.synced():
+                self.course.show_course(snap.planned)
+            self.ctx.close_planning_notes()
+            self.gains.update_stability()  # its lag is at the new course's speed
+        ply_key = (id(snap.planned), *(id(p) for p in snap.ply_planned))
+        if ply_key != self._shown_ply:
+            self._shown_ply = ply_key
+            courses = [] if snap.planned is None else [snap.planned, *snap.ply_planned]
+            self.scene.set_planned_tows(
+                [c.trajectory for c in courses if c.mandrel is not None],
+                snap.scenario.tow.tow_width_mm * 1e-3,
+            )
+        if snap.planned is not None:
+            self.plan.show_cursor(snap)
+        # The planned course by identity: its trajectories' arrays have no truth value.
+        shown = self._shown_settings
+        if (
+            shown is None
+            or (snap.scenario, snap.method) != shown[:2]
+            or snap.planned is not shown[2]
+        ):
+            self._shown_settings = (snap.scenario, snap.method, snap.planned)
+            self.run.scenario_line.content = self.scenario_markdown(snap)
+            self.ctx.mark_unapplied()  # applied on another page, or restored
+        if snap.summary is not None and self._shown_results is not snap.summary:
+            self._shown_results = snap.summary
+            self.results.content = results_markdown(snap.summary)
+            self.dl_summary.disabled = False
+            self.dl_csv.disabled = False
+        elif snap.summary is None and self._shown_results is not None:
+            self._shown_results = None
+            self.results.content = NO_RESULTS
+            self.dl_summary.disabled = True
+            self.dl_csv.disabled = True
+
+    def scenario_markdown(self, snap: PanelSnapshot) -> str:
+        """The line under Run: what the next run will be, folder by folder."""
+        sc = snap.scenario
+        c = sc.calib_error_mm_deg
+        if any(c):
+            err = (
+                f"serial base off by ({c[0]:g}, {c[1]:g}, {c[2]:g}) mm and "
+                f"({c[3]:g}, {c[4]:g}, {c[5]:g}) deg"
+            )
+        else:
+            err = "no base calibration error"
+        errors = [err]
+        if sc.arm_error_mm:
+            errors.append(f"arm error {sc.arm_error_mm:g} mm")
+        if sc.dropout:
+            errors.append(f"dropout {sc.dropout:g}")
+        if sc.noise_scale != 1.0:
+            errors.append(f"noise x{sc.noise_scale:g}")
+        t = sc.timing
+        timing = (
+            f"timing {t.name} ({t.latency_ms} ms latency, {t.transport_ms} ms transport)"
+            if t.name != "ideal"
+            else "ideal timing"
+        )
+        loaded = self.gains.file
+        gains = preset_name(sc.gains) or (
+            f"from {plain(loaded[0], 60)}"
+            if loaded is not None and loaded[1] == sc.gains
+            else "edited"
+        )
+        ld = snap.planned
+        # Each name cut on its own: a long course name must not push out the mandrel's.
+        course = (
+            f"{plain(ld.trajectory.name, 60)} on "
+            f"{plain(ld.mandrel.name if ld.mandrel else 'no mandrel', 40)} "
+            f"(up to {top_speed_mm_s(ld):.3g} mm/s)"
+            if ld
+            else "loading"
+        )
+        if sc.ply > 1:
+            course += f", a ply of {sc.ply} courses"
+        if sc.duration_s is not None:
+            course += f", {'each ' if sc.ply > 1 else ''}cut after {sc.duration_s:g} s"
+        preset = f"{sc.preset}: " if sc.preset else ""
+        return (
+            f"Scenario: {preset}{', '.join(errors)}; {timing}; gains {gains}; "
+            f"{self.run.labels[snap.method]}; course {course}; tow {sc.tow.tow_width_mm:g} mm. To "
+            "change it, use the folders Injected errors, Timing, Gains, Course and mandrel, and "
+            "Tow and ply."
+        )

@@ -1,0 +1,152 @@
+"""The Run folder: the method (or Compare), the simulation speed, Run / Pause / Step / Reset, the
+status line and the line that says what the next run will be.
+
+Run asks for a second click when the plan is not feasible or a loop would be unstable with the
+configured latency; Step asks for one when it would clear a finished run. The methods and their
+labels come from the registry when the panel is built (a method registered before appears).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from twin.control.registry import METHODS
+from twin.control.stability import stability_at_home
+from twin.run.loop_stability import method_stability, stability_warning
+from twin.web.panel.confirm import CONFIRM_S, ConfirmTwice
+from twin.web.panel.context import PanelContext, client_of
+from twin.web.session import COMPARE, SPEEDS, Session
+from twin.web.session_commands import PauseCmd, ResetCmd, RunCmd, SettingsCmd, StepCmd
+
+__all__ = ["RunFolder", "method_labels"]
+
+
+def method_labels() -> dict[str, str]:
+    """Every method setting's dropdown label: each registered method's, then Compare's."""
+    return {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
+
+
+class RunFolder:
+    """The Run folder's widgets (built inside it) and what they do."""
+
+    def __init__(self, ctx: PanelContext, gui: Any, method: str) -> None:
+        """method: the method setting the session starts with."""
+        self.ctx = ctx
+        self.labels = method_labels()
+        self.method = gui.add_dropdown(
+            "Method", list(self.labels.values()), initial_value=self.labels[method]
+        )
+        first = next(iter(METHODS))
+        self.compare_shown = gui.add_dropdown(
+            "Shown in Compare",
+            [self.labels[m] for m in METHODS],
+            initial_value=self.labels[method if method in METHODS else first],
+            visible=method == COMPARE,
+        )
+        self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="real time")
+        self.run = gui.add_button("Run", color="green")
+        self.pause = gui.add_button("Pause")
+        self.step = gui.add_button("Step")
+        self.reset = gui.add_button("Reset")
+        self.status = gui.add_markdown("status: loading")
+        self.scenario_line = gui.add_markdown("")
+        self._run_confirm = ConfirmTwice()
+        self._step_confirm = ConfirmTwice()
+        self.on_method: list[Any] = []
+        """Called with the new method setting when it changes (Compare's plot shows then)."""
+
+    def key(self, label: str) -> str:
+        """The method setting of a dropdown label."""
+        return next(k for k, v in self.labels.items() if v == label)
+
+    def bind(self, s: Session) -> None:
+        """Connect the callbacks to a session."""
+        ctx = self.ctx
+        self.pause.on_click(lambda _: s.post(PauseCmd()))
+        self.reset.on_click(lambda _: s.post(ResetCmd()))
+
+        @self.step.on_click
+        def _(event: Any) -> None:
+            # After a finished run, one sample more is a new run that clears the finished one:
+            # asked first, as Run asks before an unstable loop.
+            clears = s.finished and s.summary is not None
+            if not self._step_confirm.go("clears the run" if clears else ""):
+                ctx.notify(
+                    client_of(event),
+                    "Step starts a new run",
+                    "the finished run's plots, results and downloads will be cleared; click Step "
+                    f"again within {CONFIRM_S:.0f} s to start it",
+                    error=True,
+                )
+                return
+            s.post(StepCmd())
+
+        @self.run.on_click
+        def _(event: Any) -> None:
+            warning = self.run_warning(s)
+            if not self._run_confirm.go(warning):
+                ctx.notify(
+                    client_of(event),
+                    "Run warning",
+                    f"{warning} Click Run again within {CONFIRM_S:.0f} s to run anyway.",
+                    error=True,
+                )
+                return
+            s.post(RunCmd())
+
+        @self.method.on_update
+        def _(event: Any) -> None:
+            if ctx.syncing:
+                return
+            key = self.key(self.method.value)
+            with s.lock:
+                s.settings.method = key
+            self.compare_shown.visible = key == COMPARE
+            for fn in self.on_method:
+                fn(key)
+            s.post(SettingsCmd(f"method changed to {self.labels[key]}"))
+            client = client_of(event)
+            if client is not None:
+                ctx.notify_others(
+                    client, "Method chosen on another page", f"{self.labels[key]} runs next"
+                )
+
+        @self.compare_shown.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.compare_shown = self.key(self.compare_shown.value)
+
+        @self.speed.on_update
+        def _(_: Any) -> None:
+            with s.lock:
+                s.settings.speed = self.speed.value
+
+    def run_warning(self, s: Session) -> str:
+        """Why a Run should be confirmed ('' if it need not): a plan that is not feasible, or a
+        loop that is unstable (or at its edge) with these gains and the configured latency."""
+        out = []
+        ld = s.latest.planned
+        rep = ld.report if ld is not None else None
+        if rep is not None and not rep.feasible and rep.first_failure is not None:
+            ff = rep.first_failure
+            out.append(
+                f"The plan is NOT feasible (first at sample {ff.k}, t = {ff.t:.2f} s, "
+                f"{ff.kind.value}: {ff.detail})."
+            )
+        with s.lock:
+            method, sc = s.settings.method, s.settings.scenario
+        gains = sc.gains
+        runs = list(METHODS) if method == COMPARE else [method]
+        if any(METHODS[m].pbpt_follower for m in runs):
+            r = stability_at_home(self.ctx.cell, gains)
+            if not r.recursion_stable:
+                out.append(
+                    f"With these gains PBLF's loop is UNSTABLE (spectral radius "
+                    f"{r.spectral_radius:.2f} >= 1): its error will grow."
+                )
+        for m in runs:
+            d = method_stability(m, gains, sc.timing, sc.noise_scale, sc.assumed_latency_ms)
+            w = stability_warning(METHODS[m].label, d, sc.timing.latency_ms)
+            if w is not None:
+                out.append(w)
+        return " ".join(out)

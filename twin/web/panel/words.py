@@ -1,0 +1,69 @@
+"""What the panel says in words: the stability checks, latency margins, what a newly mounted
+mandrel keeps, a loaded file's dropdown entry."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from twin.control.delay_stability import DelayStability
+from twin.control.stability import StabilityReport
+from twin.run.course import PlannedCourse
+from twin.web.plain_text import one_line
+
+__all__ = ["top_speed_mm_s", "margin_words", "kept_words", "loaded_label", "stability_words"]
+
+
+def top_speed_mm_s(planned: PlannedCourse) -> float:
+    """The course's top speed [mm/s] (a built-in's or a cut's cruise speed): what runs, whatever
+    the speed field says (a file's times set its own; a cut keeps the speed it was cut at)."""
+    traj = planned.trajectory
+    return float(np.max(traj.speed())) * 1e3 if len(traj) > 1 else 0.0
+
+
+def margin_words(r: DelayStability) -> str:
+    """A latency margin as a reader takes it: the latency up to which the loop stays stable (not
+    headroom left over the latency set)."""
+    m = r.latency_margin_ms
+    if m is None:
+        return "stable at any latency up to 1 s"
+    if m == 0 and not r.stable:
+        return "unstable even without latency"
+    return f"{'' if r.stable else 'stable only '}up to {m} ms of latency"
+
+
+def kept_words(ld: PlannedCourse | None) -> str:
+    """What a newly mounted mandrel does with the course loaded before it."""
+    return f"the course {ld.trajectory.name} is kept on it" if ld else "no course yet"
+
+
+def loaded_label(name: str) -> str:
+    """A dropdown entry for an uploaded or cut file, short: a longer option pushes viser's
+    dropdown chevron out (it then looks like a text box)."""
+    return f"loaded: {one_line(name, 36)}"
+
+
+def stability_words(r: StabilityReport, speed_mm_s: float | None = None) -> str:
+    """The stability check in words a newcomer can read (PBLF's follower law at the arm's home);
+    the lag at the course's top speed (20 mm/s, the built-ins' default, before a course is
+    planned)."""
+    if r.recursion_stable:
+        verdict = (
+            f"**stable**: its error recursion's spectral radius is {r.spectral_radius:.3f} < 1"
+        )
+    else:
+        verdict = (
+            f"**UNSTABLE**: its error recursion's spectral radius is {r.spectral_radius:.3f} >= 1, "
+            "the error grows"
+        )
+    paper = (
+        "The paper's sufficient conditions (Eq. 45-51) hold too."
+        if r.paper_conditions_hold
+        else "The paper's sufficient conditions (Eq. 45-51) are not met here: they are stricter "
+        f"than needed (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}), so this is no fault."
+    )
+    v = 20.0 if speed_mm_s is None else speed_mm_s
+    return (
+        f"PBLF's follower law with these gains is {verdict}. {paper} Without PBLF-FF's "
+        f"feedforward the head lags {r.lag_per_speed_s * v:.1f} mm behind at {v:.3g} mm/s"
+        + (" (the course's top speed)." if speed_mm_s is not None else ".")
+    )
