@@ -11,7 +11,7 @@ ifeq ($(KERNEL_FILES),)
 $(error $(PYTHON) twin/native/registry.py listed no kernel sources: is $(PYTHON) there?)
 endif
 
-.PHONY: run test lint bench assets clean
+.PHONY: run test lint bench assets docs clean
 
 $(STAMP): pyproject.toml setup.py twin/native/registry.py $(KERNEL_FILES)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +34,7 @@ test: $(STAMP)
 	$(PY) -m mypy twin planner app.py
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest tests
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
 
 lint: $(STAMP)
 	$(PY) -m ruff check --fix twin planner tests app.py setup.py assets examples docs
@@ -41,6 +42,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m tests.bench.run_all
+
+# The documentation site into site/, the options page written from the option table first.
+docs: $(STAMP)
+	$(PY) -m docs.gen_options
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict
 
 assets: $(STAMP)
 	$(PY) assets/generate.py
