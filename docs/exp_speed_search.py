@@ -8,8 +8,8 @@ speeds, records PBLF's largest relative position error over the course (the larg
 x, y and z), and takes the speed at which that first crosses 1.8 mm, interpolated between the
 grid's points and rounded to 0.5 mm/s; if it never comes down to 1.8 mm, the grid speed where it is
 closest. Nothing else is tuned: the result is written into ``twin/run/scenario.py`` by hand, once,
-with this script's output beside it in the README. The same search with the ideal timing is
-printed for comparison (it does not set anything).
+with this script's output beside it in the user guide (docs/guide/command-line.md). The same
+search with the ideal timing is printed for comparison (it does not set anything).
 """
 
 from __future__ import annotations

@@ -60,8 +60,8 @@ def _scheduler_saturation(address: str) -> float:
 
 
 def test_a_study_on_a_running_dask_cluster_matches_the_local_one(tmp_path: Path) -> None:
-    """Scheduler and worker started as the README says (with examples/dask's settings); both
-    run with them, and the study's results equal a local run's."""
+    """Scheduler and worker started as docs/guide/studies.md says (with examples/dask's
+    settings); both run with them, and the study's results equal a local run's."""
     (tmp_path / "s.toml").write_text(STUDY)
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
