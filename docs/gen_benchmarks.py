@@ -144,6 +144,9 @@ def machine() -> dict[str, str]:
         "system": platform.platform(),
         "commit": (commit or "unknown") + (" with uncommitted changes" if dirty else ""),
         "computed on": computed_on(),
+        "load": "the system's load average over the last 1, 5 and 15 min when written: "
+        + ", ".join(f"{x:.1f}" for x in os.getloadavg())
+        + f" (on {os.cpu_count()} cores: more than that means the benchmarks shared them)",
     }
 
 

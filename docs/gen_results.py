@@ -179,6 +179,14 @@ def _reduction_table(s: dict[str, Any], paper: dict[str, tuple[str, ...]]) -> li
     return _table([*head, "RMSE position [%]", "RMSE orientation [%]"], rows)
 
 
+def _leader_table(s: dict[str, Any]) -> list[str]:
+    rows = []
+    for m in s["methods"]:
+        mae = dict(s["methods"][m]["leader"]["mae"])
+        rows.append([_label(s, m), *(num(mae[a]) for a in AXES)])
+    return _table(["leader's course MAE", *HEAD], rows)
+
+
 def _cell_table(s: dict[str, Any]) -> list[str]:
     rows = []
     for m in s["methods"]:
@@ -310,7 +318,9 @@ def render(runs: dict[str, dict[str, Any]]) -> str:
         "figure no longer matches them. Errors are desired minus true relative pose (the sign",
         "of the paper's Eq. 35), judged against the plant's truth; *steady* is the mean over",
         "the last second of the hold after the course, *course* the MAE or RMSE over the",
-        "course itself. The runs were computed on: " + f"`{sim['computed_on']}`.",
+        "course itself.",
+        "",
+        f"{COMPUTED_ON} `{sim['computed_on']}`.",
         "",
         "## The paper's simulation: `paper-sim`",
         "",
@@ -351,6 +361,11 @@ def render(runs: dict[str, dict[str, Any]]) -> str:
         "",
         *_steady_table(exp, {}),
         *_course_table(exp),
+        "The leader's own error (its plan minus the platform's true pose; the paper's Table 3",
+        "gives 0.5-0.8 mm for its experiment's leader, which our kinematically perfect 6-RSS",
+        "does not model):",
+        "",
+        *_leader_table(exp),
         "## The default run",
         "",
         _scenario_line(default, "default")
@@ -439,11 +454,19 @@ def with_headline(readme: str, runs: dict[str, dict[str, Any]]) -> str:
 
 # ---------------------------------------------------------------------------- checking
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
+COMPUTED_ON = "The runs were computed on:"
+"""The start of the line naming the machine and library versions, which a fresh run on another
+machine or installation changes without changing a figure: left out of the comparison."""
+
+
+def _compared(text: str) -> str:
+    return "\n".join(ln for ln in text.split("\n") if not ln.startswith(COMPUTED_ON))
 
 
 def differences(printed: str, fresh: str) -> list[str]:
     """Where printed text and freshly rendered text disagree: their words apart from the
     numbers, or a number off by more than one unit of its last printed digit."""
+    printed, fresh = _compared(printed), _compared(fresh)
     a, b = _NUMBER.split(printed), _NUMBER.split(fresh)
     if a != b:
         for i, (x, y) in enumerate(zip(a, b, strict=False)):

@@ -30,9 +30,12 @@ def test_the_readme_headline_table_matches_a_fresh_run(
 
 def test_the_comparison_catches_a_changed_figure(fresh_runs: dict[str, dict[str, Any]]) -> None:
     """The check is not vacuous: a figure moved by two units of its last digit is reported, one
-    moved by less than one unit is not."""
+    moved by less than one unit is not, nor another machine's name and library versions."""
     page = gen_results.render(fresh_runs)
     assert "| 62.15 |" in page
     assert gen_results.differences(page.replace("| 62.15 |", "| 62.17 |", 1), page) != []
     assert gen_results.differences(page.replace("| 62.15 |", "| 62.16 |", 1), page) == []
     assert gen_results.differences(page.replace("Non-C", "Non-D", 1), page) != []
+    machine = next(ln for ln in page.split("\n") if ln.startswith(gen_results.COMPUTED_ON))
+    other = page.replace(machine, f"{gen_results.COMPUTED_ON} `aarch64; numpy 9.1.2`.")
+    assert gen_results.differences(other, page) == []
