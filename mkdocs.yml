@@ -24,6 +24,7 @@ markdown_extensions:
       permalink: true
   - tables
   - admonition
+  - pymdownx.superfences
 nav:
   - Home: index.md
   - User guide:
