@@ -242,7 +242,7 @@ def _stability_table(runs: dict[str, dict[str, Any]]) -> list[str]:
                 + ("beyond 1 s" if margin is None else f"{margin} ms")
             )
         rows.append([_label(runs[names[0]], m), *cells])
-    return _table(["method", *(f"`{n}`" for n in names)], rows)
+    return _table(["verdict, spectral radius, latency margin", *(f"`{n}`" for n in names)], rows)
 
 
 def _latency_rows() -> list[dict[str, str]]:
