@@ -60,6 +60,7 @@ HEADERS = {
     "realtime_factor_simulated": "real-time factor, simulated [x]",
     "realtime_factor_whole_command": "real-time factor, whole command [x]",
     "realtime_factor_study": "real-time factor, study [x]",
+    "simulated_s_each": "simulated, each [s]",
 }
 """Column headers of keys whose unit is not in their name's ending."""
 
@@ -139,15 +140,22 @@ def machine() -> dict[str, str]:
     from twin.run.machine import computed_on
 
     return {
-        "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "started": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "CPU": f"{cpu}, {os.cpu_count()} cores" + (f", {memory}" if memory else ""),
         "system": platform.platform(),
         "commit": (commit or "unknown") + (" with uncommitted changes" if dirty else ""),
         "computed on": computed_on(),
-        "load": "the system's load average over the last 1, 5 and 15 min when written: "
-        + ", ".join(f"{x:.1f}" for x in os.getloadavg())
-        + f" (on {os.cpu_count()} cores: more than that means the benchmarks shared them)",
+        "load": load_text(),
     }
+
+
+def load_text() -> str:
+    """The system's load averages now, in words."""
+    return (
+        "load average over the last 1, 5 and 15 min "
+        + ", ".join(f"{x:.1f}" for x in os.getloadavg())
+        + f" (on {os.cpu_count()} cores: more than that means the benchmarks shared them)"
+    )
 
 
 def render(lines: Iterable[dict[str, Any]], where: dict[str, str]) -> str:

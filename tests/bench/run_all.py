@@ -60,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = sys.argv[1:] if argv is None else argv
     print(f"# {os.cpu_count()} CPUs", flush=True)
+    where = gen_benchmarks.machine()  # the commit measured, the date and load it started with
     lines: list[dict[str, Any]] = []
     failed = 0
     for name, run in BENCHMARKS:
@@ -75,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             tee.text.append(json.dumps(line) + "\n")
         lines += gen_benchmarks.read_lines("".join(tee.text))
     if "--no-page" not in args:
-        gen_benchmarks.write(lines)
+        where["load"] = f"at the start {where['load']}; at the end {gen_benchmarks.load_text()}"
+        gen_benchmarks.write(lines, where)
         print(f"wrote the current figures of {gen_benchmarks.PAGE}", file=sys.stderr)
     return 1 if failed else 0
 

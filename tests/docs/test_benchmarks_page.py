@@ -20,7 +20,7 @@ LINES = [
     {"bench": "latency_sweep", "margins_ms": {"pblf": 50, "pblf_ff": None}, "rmse_mm": {}},
     {"bench": "web", "failed": "RuntimeError: no Chromium"},
 ]  # fmt: skip
-WHERE = {"date": "2026-12-24 10:00 UTC", "CPU": "AMD EPYC, 2 cores"}
+WHERE = {"started": "2026-12-24 10:00 UTC", "CPU": "AMD EPYC, 2 cores"}
 
 
 def test_each_benchmark_gets_a_table_with_units_and_the_machine() -> None:
@@ -65,7 +65,7 @@ def test_make_bench_writes_the_page_and_names_a_failed_benchmark(
     page = tmp_path / "benchmarks.md"
     page.write_text(gen_benchmarks.PAGE.read_text())
     monkeypatch.setattr(gen_benchmarks, "PAGE", page)
-    monkeypatch.setattr(gen_benchmarks, "machine", lambda: WHERE)
+    monkeypatch.setattr(gen_benchmarks, "machine", lambda: dict(WHERE, load="low"))
 
     def fine() -> None:
         print('{"bench": "study", "whole_command_s": 15.1, "realtime_factor_study": 68.7}')
@@ -78,4 +78,5 @@ def test_make_bench_writes_the_page_and_names_a_failed_benchmark(
     current = section(page.read_text(), "current")
     assert "| 15.1 | 68.7 |" in current
     assert "Not measured: RuntimeError: no Chromium." in current
+    assert "**load**: at the start low; at the end load average" in current
     assert '"bench": "study"' in capsys.readouterr().out
