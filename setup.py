@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from setuptools import Extension, setup
+from setuptools import Extension, find_packages, setup
 from setuptools.command.build_ext import build_ext
 
 HERE = Path(__file__).resolve().parent
@@ -62,7 +62,21 @@ class BuildKernels(build_ext):
             raise  # setuptools skips an optional extension that fails, with its own message
 
 
+ASSET_FILES = [
+    "robots/*.urdf",
+    "robots/*.json",
+    "robots/meshes/*.obj",
+    "mandrels/*.stl",
+]
+"""The generated assets (``make assets``): the top-level folder assets/ is installed as the
+package ``twin.assets``, so the code finds them through importlib.resources wherever the twin is
+installed."""
+
 setup(
+    packages=[*find_packages(include=["twin", "twin.*", "planner", "planner.*"]), "twin.assets"],
+    package_dir={"twin.assets": "assets"},
+    package_data={"twin.assets": ASSET_FILES},
+    exclude_package_data={"twin.assets": ["generate.py"]},
     cmdclass={"build_ext": BuildKernels},
     ext_modules=[
         Extension(

@@ -1,7 +1,7 @@
 """Regenerate every committed asset from the code: ``python assets/generate.py`` (``make assets``).
 
-Writes the robot descriptions (``twin/assets/robots``: URDF + OBJ, from twin/model/cell.py) and
-the built-in mandrels (``twin/assets/mandrels/*.stl``, from planner/mandrels.py): package data,
+Writes the robot descriptions (``assets/robots``: URDF + OBJ, from twin/model/cell.py) and
+the built-in mandrels (``assets/mandrels/*.stl``, from planner/mandrels.py): package data,
 which a wheel carries and the code finds through the package (importlib.resources).
 tests/plant/test_description.py and tests/planner/test_mandrels.py fail when the committed files
 differ from what this writes.
@@ -17,12 +17,12 @@ from twin.model.cell import nominal_cell
 from twin.plant.description import write_assets
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "twin" / "assets"
-"""The checkout's package data folder, which this writes."""
+OUT = ROOT / "assets"
+"""The checkout's assets folder (installed as the package twin.assets), which this writes."""
 
 
 def main() -> int:
-    """Write all assets into twin/assets and list them."""
+    """Write all assets into assets/ and list them."""
     cell = nominal_cell()
     written = write_assets(cell, OUT / "robots")
     (OUT / "mandrels").mkdir(exist_ok=True)

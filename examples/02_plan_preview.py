@@ -4,7 +4,7 @@ Run: ``python examples/02_plan_preview.py [MESH.stl] [--units mm|m] [--height M]
 seconds). It loads the mesh, cuts a course round it with a horizontal plane at the given height
 in F_ref (default 0.255 m), plans it with OTP (Eq. 19-31) and runs the feasibility preview: can
 the nominal cell follow it, and if not, where and why (design.md §8). Without a file it uses the
-committed D-prism (twin/assets/mandrels/d_prism.stl, package data, in metres).
+committed D-prism (assets/mandrels/d_prism.stl, package data, in metres).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from planner.section_course import course_from_section
 from twin.model import nominal_cell
 from twin.run import Course, plan_course
 
-DEFAULT_MESH = files("twin") / "assets" / "mandrels" / "d_prism.stl"
+DEFAULT_MESH = files("twin.assets") / "mandrels" / "d_prism.stl"
 
 
 def main() -> None:

@@ -53,11 +53,11 @@ def test_unknown_mandrel_is_a_mesh_error(cell: Cell) -> None:
 
 @pytest.mark.parametrize("name", BUILTIN_MANDRELS)
 def test_committed_mandrel_meshes_are_not_stale(name: str, cell: Cell) -> None:
-    """twin/assets/mandrels/<name>.stl (package data) holds the mesh the code builds now
+    """assets/mandrels/<name>.stl (package data) holds the mesh the code builds now
     (regenerate: make assets)."""
     import trimesh
 
-    path = Path(str(files("twin") / "assets" / "mandrels" / f"{name}.stl"))
+    path = Path(str(files("twin.assets") / "mandrels" / f"{name}.stl"))
     assert path.exists(), f"{path} is missing; run `make assets` and commit"
     loaded = trimesh.load_mesh(path)
     built = as_trimesh(builtin_mandrel(name, cell).mesh)

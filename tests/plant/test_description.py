@@ -19,7 +19,7 @@ from twin.plant.description import (
 )
 
 ASSETS = Path(str(ASSETS_DIR))
-"""The folder the plant reads (package data: twin/assets/robots)."""
+"""The folder the plant reads (package data: assets/robots)."""
 FIX = "regenerate them with `make assets` and commit"
 
 

@@ -1,6 +1,6 @@
 """Robot descriptions generated from the cell: link meshes (trimesh) and URDF text.
 
-The same functions build the committed nominal assets (twin/assets/robots: ``make assets``, i.e.
+The same functions build the committed nominal assets (assets/robots: ``make assets``, i.e.
 assets/generate.py, checked for staleness by the tests) and, at plant start-up, the true cell's URDFs in a temporary
 folder (the true arm differs from the nominal by the injected kinematic error). Link shapes are
 nominal in every plant, so a plant takes them from the committed assets (``committed_parts``: the
@@ -64,9 +64,9 @@ __all__ = [
 
 MESH_SECTIONS = 24
 """Facets around each cylinder (enough to look round, few enough to keep ray tests cheap)."""
-ASSETS_DIR = files("twin") / "assets" / "robots"
+ASSETS_DIR = files("twin.assets") / "robots"
 """The committed nominal descriptions (``make assets``): URDFs, ``meshes/``, ``parts.json`` and
-``hulls.json``; package data (twin/assets/robots), so found wherever the package is installed."""
+``hulls.json``; package data (assets/robots), so found wherever the package is installed."""
 PARTS_FILE = "parts.json"
 """File name, in ASSETS_DIR, of the committed ``PartInfo`` records."""
 HULLS_FILE = "hulls.json"
