@@ -93,7 +93,7 @@ def test_engine_options_in_a_headless_run_and_an_off_step_controller_latency_are
     r = run_app("run", "--out", "somewhere", "--workers", "3", "--dashboard")
     assert_one_error_line(r, "--workers, --dashboard: options of a study or a tuning's Dask engine")
     r = run_app("run", "--out", "somewhere", "--controller-latency-ms", "25")
-    assert_one_error_line(r, "--controller-latency-ms must be a multiple of 10 ms")
+    assert_one_error_line(r, "--controller-latency-ms must be a multiple of the 10 ms physics step")
 
 
 def test_the_plot_helper_is_started_early_only_for_a_headless_run_that_plots() -> None:

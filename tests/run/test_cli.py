@@ -51,11 +51,11 @@ def test_plan_only_writes_plan_json(tmp_path: Path) -> None:
         (["--latency", "-2"], "--latency must be an integer in [0, 20] samples, got -2"),
         (
             ["--latency-ms", "45"],
-            "--latency-ms must be a multiple of 10 ms, got 45",
+            "--latency-ms must be a multiple of the 10 ms physics step, got 45",
         ),
         (["--latency-ms", "1e9"], "--latency-ms must be in [0, 600] ms, got 1e9"),
         (["--latency", "2", "--latency-ms", "60"], "give latency or latency_ms, not both"),
-        (["--transport-ms", "5"], "--transport-ms must be a multiple of 10 ms"),
+        (["--transport-ms", "5"], "--transport-ms must be a multiple of the 10 ms physics step"),
         (["--arm-tau-ms", "500"], "--arm-tau-ms must be in [0, 200] ms, got 500"),
         (["--accel-scale", "0"], "--accel-scale must be in (0, 100], got 0"),
         (["--accel-scale", "0.01"], "--accel-scale 0.01 takes the drives' acceleration caps to"),

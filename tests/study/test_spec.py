@@ -93,7 +93,7 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
         ),
         (
             "[grid]\nlatency_ms = [0, 25]\n",
-            "line 2, key grid.latency_ms: value 25: latency_ms must be a multiple of 10 ms",
+            "line 2, key grid.latency_ms: value 25: latency_ms must be a multiple of the 10 ms physics step, got 25",
         ),
         (
             "[grid]\narm_error = [0, 9]\n",

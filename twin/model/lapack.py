@@ -2,7 +2,7 @@
 
 numpy's ``np.linalg`` wraps each call in type and shape checks and an error-state context around
 its generalised ufuncs: for a 6 x 6 system that wrapping costs about three times the arithmetic
-(9 us against 2.4 us measured on the AMD machine of the README). A control sample solves or
+(9 us against 2.4 us measured on the AMD machine of docs/benchmarks.md). A control sample solves or
 decomposes about twenty such matrices (the 6-RSS Newton steps, the task Jacobians, the damped
 inverses, the rigid fits, the Kalman gains), so these functions call numpy's LAPACK ufuncs
 (``numpy.linalg._umath_linalg``: ``gesv`` for solve and inverse, ``gesdd`` for the SVD) without

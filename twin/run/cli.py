@@ -120,7 +120,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
         metavar = opt.metavar or (
             "{" + ",".join(opt.choices()) + "}"
             if opt.kind == "choice" and opt.choices is not None
-            else (opt.unit.upper().replace("/", "_") or ("N" if opt.kind == "integer" else "X"))
+            else (
+                opt.unit.strip("-").upper().replace("/", "_")
+                or ("N" if opt.kind == "integer" else "X")
+            )
         )
         groups.get(opt.group, p).add_argument(
             opt.flag, dest=opt.name, default=None, metavar=metavar, help=_help(opt)

@@ -62,6 +62,8 @@ class Option:
     """Accepted values of a number (each part's, for a vector, is in ``parts``)."""
     multiple_of: float | None = None
     """Values must be whole multiples of this (delays: the 10 ms physics step)."""
+    multiple_is: str = ""
+    """What that step is, for messages ('physics step')."""
     step: float | None = None
     """The increment of its page field (``multiple_of`` when that is set)."""
     choices: Callable[[], Sequence[str]] | None = None
@@ -117,6 +119,7 @@ class Option:
         text = self.range.text()
         if self.multiple_of and self.kind != "integer":
             text += f", a multiple of {self.multiple_of:g} {self.unit}".rstrip()
+            text += f" (the {self.multiple_is})" if self.multiple_is else ""
         return text
 
     def parse(self, raw: Any) -> Any:
@@ -157,9 +160,8 @@ def _number(opt: Option, raw: Any) -> float:
     if opt.range is not None and not opt.range.contains(v):
         raise RangeError(opt.name, opt.range.text(), _as_typed(raw))
     if opt.multiple_of and abs(v / opt.multiple_of - round(v / opt.multiple_of)) > 1e-9:
-        raise opt.fail(
-            f"must be a multiple of {opt.multiple_of:g} {opt.unit}, got {_as_typed(raw)}"
-        )
+        step = " ".join(w for w in ("the", f"{opt.multiple_of:g}", opt.unit, opt.multiple_is) if w)
+        raise opt.fail(f"must be a multiple of {step}, got {v:g}")
     return v
 
 

@@ -392,6 +392,7 @@ def _table() -> list[Option]:
             unit="ms",
             range=LATENCY_MS_RANGE,
             multiple_of=PHYSICS_STEP_MS,
+            multiple_is="physics step",
             page=True,
             saved=False,
             field="timing.latency_ms",
@@ -407,6 +408,7 @@ def _table() -> list[Option]:
             unit="ms",
             range=TRANSPORT_MS_RANGE,
             multiple_of=PHYSICS_STEP_MS,
+            multiple_is="physics step",
             page=True,
             saved=False,
             field="timing.transport_ms",
@@ -453,6 +455,7 @@ def _table() -> list[Option]:
             unit="ms",
             range=LATENCY_MS_RANGE,
             multiple_of=PHYSICS_STEP_MS,
+            multiple_is="physics step",
             field="controller_latency_ms",
         ),
     ]

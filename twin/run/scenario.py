@@ -189,9 +189,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gains": gains_preset("sim"),
         "timing": TIMING_PROFILES["ideal"],
     },
-    # Table 4's experiment: Y-shape, experiment gains, a real cell's errors and timing (see the
-    # README). The paper gives no speed; 2 mm/s is where the published PBLF's largest relative
-    # position error comes closest to the paper's 1.8 mm (python -m docs.exp_speed_search).
+    # Table 4's experiment: Y-shape, experiment gains, a real cell's errors and timing (see
+    # docs/results.md). The paper gives no speed; 2 mm/s is where the published PBLF's largest
+    # relative position error comes closest to the paper's 1.8 mm (python -m docs.exp_speed_search).
     "paper-exp": {
         "trajectory": "y_shape",
         "mandrel": "y_shape",

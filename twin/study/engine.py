@@ -90,7 +90,7 @@ WORKER_MALLOC_TRIM = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_
 Setting it at all fixes glibc's mmap threshold at 128 KiB, so every large array of a run is
 mapped afresh and faulted in page by page: 13,500 page faults and 8 % more time per run here.
 The local cluster leaves it unset (a value in the user's environment still passes through);
-a remote nanny takes Dask's setting unless told otherwise (README, design.md §15)."""
+a remote nanny takes Dask's setting unless told otherwise (docs/guide/studies.md, design.md §15)."""
 
 
 SCHEDULER_SATURATION = "distributed.scheduler.worker-saturation"
@@ -98,7 +98,7 @@ SCHEDULER_SATURATION = "distributed.scheduler.worker-saturation"
 by default: a single-threaded worker holds a second run queued behind its running one). The
 local cluster takes 1.0, so a study's last two runs go to two workers instead of waiting one
 behind the other while the other worker idles (0.6 s of a study's tail, seen here); a remote
-scheduler takes it from examples/dask/scheduler.yaml (README, design.md §15)."""
+scheduler takes it from examples/dask/scheduler.yaml (docs/guide/studies.md, design.md §15)."""
 
 
 LOCAL_START_ATTEMPTS = 3

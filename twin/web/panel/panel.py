@@ -24,6 +24,7 @@ from twin.web.panel.option_folders import ErrorsFolder, TimingFolder, TowFolder
 from twin.web.panel.plan_folder import PlanFolder
 from twin.web.panel.plots import PlotsFolder
 from twin.web.panel.run_folder import RunFolder
+from twin.web.panel.scenario_files import ScenarioFiles
 from twin.web.panel.view_folder import ViewFolder
 from twin.web.panel.words import top_speed_mm_s
 from twin.web.plain_text import plain
@@ -70,6 +71,7 @@ class Panel:
         self.uploads = UploadGuard(server)
         with gui.add_folder("Run"):
             self.run = RunFolder(ctx, gui, method)
+            self.files = ScenarioFiles(ctx, gui)
         with gui.add_folder("Plots"):
             self.plots = PlotsFolder(gui, self.run.labels)
         with gui.add_folder("Results"):
@@ -110,6 +112,7 @@ class Panel:
         self.course.bind(s)
         self.gains.bind(s, self.uploads)
         self.plan.bind(s)
+        self.files.bind(s, self.uploads, self.show_all)
 
         @self.dl_summary.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -124,6 +127,14 @@ class Panel:
                 event.client.send_file_download("runs.zip", data, save_immediately=True)
 
         self.gains.update_stability()
+
+    def show_all(self, sc: Scenario) -> None:
+        """Every folder's fields show the scenario (one loaded from a file)."""
+        for folder in (self.errors.fields, self.tow.fields, self.course.speed, self.course.length):
+            folder.show(sc)
+        self.timing.show(sc)
+        self.gains.show(sc.gains)
+        self.ctx.mark_unapplied()
 
     # ------------------------------------------------------------------ publish hooks (simulation thread)
     def on_scene(self, snap: SceneSnapshot) -> None:
