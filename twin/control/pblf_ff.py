@@ -12,7 +12,7 @@ frames:
 where q_c are the crank angles of the measured platform pose (Eq. 27) and u_p, u_theta the
 leader's commands. No term involves T_pb_sb. PBLF-FF also takes the follower's Jacobian at the
 middle of the interval (``PBPTFollower(midpoint=True)``): at the semicircle's fillets the
-start-of-interval Jacobian alone leaves a 1.5 mm lag (measured; docs/CHANGELOG.md, 0.1.0).
+start-of-interval Jacobian alone leaves a 1.5 mm lag (measured; design.md §9).
 
 **Measurement latency** (a Smith-predictor-like scheme, still free of the calibration). The
 controller is configured with the latency L (``LoopTiming.latency_s``), as a real one would be
