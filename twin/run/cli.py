@@ -109,8 +109,10 @@ class CommandParser(argparse.ArgumentParser):
 def _help(opt: Any) -> str:
     rng = opt.range_text()
     if rng:
-        return f"{opt.help}; {rng}"
-    return f"{opt.help} [{opt.unit}]" if opt.unit else opt.help
+        text = f"{opt.help}; {rng}"
+    else:
+        text = f"{opt.help} [{opt.unit}]" if opt.unit else opt.help
+    return text.replace("%", "%%")  # argparse formats help texts with %
 
 
 def add_scenario_options(p: argparse.ArgumentParser) -> None:

@@ -69,7 +69,7 @@ class CourseFolder:
             [option("speed")],
             sc,
             "Apply speed (re-plans a built-in course)",
-            "Course speed",
+            option("speed").label,
             self._speed_applied,
             shown_what="the field shows the speed",
         )
@@ -79,7 +79,7 @@ class CourseFolder:
             [option("duration")],
             sc,
             "Apply course length (resets the run)",
-            "Course length",
+            option("duration").label,
             self._length_applied,
             shown_what="the field shows the length",
         )
