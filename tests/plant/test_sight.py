@@ -12,7 +12,8 @@ from twin.model.cell import Cell
 from twin.model.frames import R_from_quat_xyzw
 from twin.native import kernel
 from twin.plant.bullet import pybullet
-from twin.plant.plant import _F_ARM, _F_CRANKS, _F_PLATFORM, _F_RODS, _F_STAGE, Plant
+from twin.plant.plant import Plant
+from twin.plant.rays import _F_ARM, _F_CRANKS, _F_PLATFORM, _F_RODS, _F_STAGE
 from twin.plant.sight import Piece, Sight, box_planes
 
 pytestmark = pytest.mark.skipif(

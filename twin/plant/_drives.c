@@ -1,6 +1,6 @@
-/* One physics step of the dynamic drives, compiled (twin/plant/plant.py, ``Plant.step``).
+/* One physics step of the dynamic drives, compiled (twin/plant/drives.py, ``Plant.step``).
  *
- * plant.py holds the same arithmetic in numpy and is the reference: tests/plant/test_plant.py
+ * drives.py holds the same arithmetic in numpy and is the reference: tests/plant/test_plant.py
  * checks that both give the same velocities, joint angles and clamping flags, bit for bit (the
  * operations are the same IEEE ones in the same order: differences, products, comparisons). A
  * sample takes three such steps of 13 joints, some 25 small array operations each in numpy.
