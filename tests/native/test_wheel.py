@@ -114,7 +114,7 @@ def test_the_wheel_runs_outside_the_checkout_with_its_kernels_and_assets(tmp_pat
         ), k
     for data in ("robots/parts.json", "robots/hulls.json", "robots/meshes/link1.obj",
                  "mandrels/d_prism.stl"):  # fmt: skip
-        assert f"assets/{data}" in names, data
+        assert f"twin/assets/{data}" in names, data  # the package twin.assets
     venv = _venv(tmp_path, wheel)
     cwd = _outside(tmp_path)
     r = subprocess.run(

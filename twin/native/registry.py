@@ -78,7 +78,7 @@ KERNELS: tuple[KernelSpec, ...] = (
         (BUFFERS_H,),
         "drives",
         "numpy",
-        "the numpy drive step of twin/plant/plant.py",
+        "the numpy drive step of twin/plant/drives.py",
         True,
     ),
     KernelSpec(
