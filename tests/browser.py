@@ -1,4 +1,7 @@
-"""Helpers for the browser tests: a real app.py server in a subprocess and Debian's Chromium."""
+"""Helpers for the browser tests: a real app.py server in a subprocess and Debian's Chromium.
+
+The fixtures built on them (one Chromium and one app.py per test file, pages closed after each
+test) are in tests/web/conftest.py."""
 
 from __future__ import annotations
 
@@ -30,6 +33,37 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-quic",
 ]
+
+
+LIVE = re.compile(r"^status: (ready|paused|finished|running)")
+"""The app's status line once the page is connected and the twin is not busy planning."""
+
+
+def launch_chromium(playwright: Any) -> Any:
+    """Debian's Chromium, headless, launched by a started Playwright (skipped when absent)."""
+    require_chromium()
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
+
+
+def page_at(
+    browser: Any,
+    url: str,
+    viewport: dict[str, int] | None = None,
+    ready: str | re.Pattern[str] | None = LIVE,
+    timeout: float = 120_000,
+) -> Any:
+    """A new page of ``browser`` (in a context of its own) at ``url``, returned once a text
+    matching ``ready`` shows (a regex, or a substring; None: at once after loading); ``viewport``
+    None is Playwright's 1280 x 720."""
+    page = browser.new_page(viewport=viewport)
+    try:
+        page.goto(url)
+        if ready is not None:
+            page.get_by_text(ready).first.wait_for(timeout=timeout)
+    except BaseException:
+        page.close()
+        raise
+    return page
 
 
 def require_chromium() -> None:

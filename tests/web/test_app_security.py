@@ -6,7 +6,7 @@ from __future__ import annotations
 import http.client
 import re
 import socket
-from collections.abc import Iterator
+from collections.abc import Callable
 from typing import Any
 from urllib.parse import urlparse
 
@@ -16,7 +16,7 @@ import websockets.sync.client
 import websockets.typing
 
 from planner.courses import semicircle
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, READY, app_server, require_chromium
+from tests.browser import READY
 from tests.web.test_origin_guard import SUBPROTOCOL
 
 pytestmark = pytest.mark.browser
@@ -25,18 +25,16 @@ HOSTILE = '<iframe srcdoc="&lt;script&gt;parent.__x=1&lt;&#47;script&gt;">.csv'
 """A legal file name that is a script as markup."""
 
 
-@pytest.fixture(scope="module")
-def twin() -> Iterator[tuple[str, Any]]:
-    """A running app.py and a Chromium."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
+@pytest.fixture
+def viewport() -> dict[str, int]:
+    """This file's window [px]."""
+    return {"width": 1100, "height": 760}
 
-    with app_server() as (url, _proc), sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            yield url, browser
-        finally:
-            browser.close()
+
+@pytest.fixture
+def page(open_page: Callable[..., Any], app_url: str) -> Any:
+    """A page on the file's app.py once its status is ready."""
+    return open_page(app_url, ready=re.compile(r"^status: ready"))
 
 
 def _csv_bytes() -> bytes:
@@ -56,12 +54,10 @@ def _no_injection(page: Any) -> None:
     assert page.locator("iframe").count() == 0
 
 
-def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(twin: tuple[str, Any]) -> None:
+def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(
+    page: Any, open_page: Callable[..., Any], app_url: str
+) -> None:
     """A trajectory uploaded under a script-bearing name loads, and every page shows the name."""
-    url, browser = twin
-    page = browser.new_page(viewport={"width": 1100, "height": 760})
-    page.goto(url)
-    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
     page.locator("input[type=file]").first.set_input_files(
         {"name": HOSTILE, "mimeType": "text/csv", "buffer": _csv_bytes()}
     )
@@ -70,16 +66,13 @@ def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(twin: tuple[st
         state="attached", timeout=120_000
     )
     _no_injection(page)
-    later = browser.new_page(viewport={"width": 900, "height": 600})
-    later.goto(url)
+    later = open_page(app_url, viewport={"width": 900, "height": 600}, ready=None)
     later.get_by_text(f"course: {HOSTILE} on d_prism", exact=False).wait_for(
         state="attached", timeout=60_000
     )
     later.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=60_000)
     _no_injection(later)
     _no_injection(page)
-    later.close()
-    page.close()
 
 
 def _ws_first_message(port: int, origin: str | None, host: str = "127.0.0.1") -> bytes | str:
@@ -95,10 +88,9 @@ def _ws_first_message(port: int, origin: str | None, host: str = "127.0.0.1") ->
         return ws.recv(timeout=10)
 
 
-def test_a_foreign_origin_is_refused_and_the_pages_own_connects(twin: tuple[str, Any]) -> None:
+def test_a_foreign_origin_is_refused_and_the_pages_own_connects(app_url: str) -> None:
     """The twin's websocket refuses Origin evil.example (403) and streams to its own origin."""
-    url, _ = twin
-    port = urlparse(url).port
+    port = urlparse(app_url).port
     assert port is not None
     with pytest.raises(websockets.exceptions.InvalidStatus) as refused:
         _ws_first_message(port, "http://evil.example")
@@ -106,9 +98,9 @@ def test_a_foreign_origin_is_refused_and_the_pages_own_connects(twin: tuple[str,
     assert _ws_first_message(port, f"http://127.0.0.1:{port}")
 
 
-def test_a_rebound_host_name_gets_403(twin: tuple[str, Any]) -> None:
+def test_a_rebound_host_name_gets_403(app_url: str) -> None:
     """GET / with Host evil.example (DNS rebinding) is refused; with the bound address it is served."""
-    port = urlparse(twin[0]).port
+    port = urlparse(app_url).port
     assert port is not None
     for host, status in ((f"evil.example:{port}", 403), (f"127.0.0.1:{port}", 200)):
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
@@ -121,12 +113,8 @@ def test_a_rebound_host_name_gets_403(twin: tuple[str, Any]) -> None:
             conn.close()
 
 
-def test_fifteen_bad_uploads_in_a_row_each_show_their_message(twin: tuple[str, Any]) -> None:
+def test_fifteen_bad_uploads_in_a_row_each_show_their_message(page: Any) -> None:
     """Each of 15 bad CSVs shows its own refusal, and only the latest one stays on the page."""
-    url, browser = twin
-    page = browser.new_page(viewport={"width": 1100, "height": 760})
-    page.goto(url)
-    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
     header = "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,60,0,255,0,0,0\n"
     for i in range(15):
         page.locator("input[type=file]").first.set_input_files(
@@ -141,7 +129,6 @@ def test_fifteen_bad_uploads_in_a_row_each_show_their_message(twin: tuple[str, A
         ).wait_for(timeout=30_000)
     page.wait_for_timeout(500)
     assert page.get_by_text("Trajectory refused", exact=True).count() == 1
-    page.close()
 
 
 def _long_csv(repeats: int) -> bytes:
@@ -156,13 +143,9 @@ def _long_csv(repeats: int) -> bytes:
     return ("\n".join(rows) + "\n").encode()
 
 
-def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[str, Any]) -> None:
+def test_a_long_course_plans_in_the_background_and_reset_cancels_it(page: Any) -> None:
     """A 15-lap course shows 'planning' with its progress while a job plans it (the page stays
     live); Reset cancels it and keeps the old course."""
-    url, browser = twin
-    page = browser.new_page(viewport={"width": 1100, "height": 760})
-    page.goto(url)
-    page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
     page.locator("input[type=file]").first.set_input_files(
         {"name": "long.csv", "mimeType": "text/csv", "buffer": _long_csv(15)}
     )
@@ -185,4 +168,3 @@ def test_a_long_course_plans_in_the_background_and_reset_cancels_it(twin: tuple[
     page.wait_for_timeout(1500)
     assert "long.csv" not in _status(page)
     assert page.get_by_text(re.compile(r"course: long\.csv")).count() == 0
-    page.close()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,40 +12,16 @@ import pytest
 from planner.courses import semicircle
 from planner.mandrels import as_trimesh, builtin_mandrel
 from planner.trajectory_io import save_csv
-from tests.browser import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    SCREENSHOTS,
-    app_server,
-    apply_course_length,
-    require_chromium,
-)
+from tests.browser import SCREENSHOTS, apply_course_length
 from twin.control.registry import METHODS
 
 pytestmark = pytest.mark.browser
 
 
-@pytest.fixture(scope="module")
-def twin() -> Iterator[tuple[str, Any]]:
-    """A running app.py and a Chromium."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with app_server() as (url, _proc), sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            yield url, browser
-        finally:
-            browser.close()
-
-
-def _page(browser: Any, url: str) -> Any:
-    page = browser.new_page(viewport={"width": 1100, "height": 760})
-    page.goto(url)
-    page.get_by_text(re.compile(r"^status: (ready|paused|finished|running)")).wait_for(
-        timeout=90_000
-    )
-    return page
+@pytest.fixture
+def viewport() -> dict[str, int]:
+    """This file's window [px]."""
+    return {"width": 1100, "height": 760}
 
 
 def _reset(page: Any) -> None:
@@ -67,52 +43,42 @@ def _choose(page: Any, current: str, option: str) -> None:
     page.get_by_role("option", name=option, exact=True).click()
 
 
-def test_run_starts_the_simulation_and_a_second_page_sees_it(twin: tuple[str, Any]) -> None:
+def test_run_starts_the_simulation_and_a_second_page_sees_it(
+    page: Any, open_page: Callable[..., Any], app_url: str
+) -> None:
     """Run on one page: the plots fill and sim time advances; a page opened mid-run (paused, so
     that a slow machine cannot finish the run first) shows the same run, and sees it go on when
     the first page resumes it."""
-    url, browser = twin
-    page = _page(browser, url)
-    second = None
-    try:
-        _reset(page)
-        page.get_by_role("button", name="Run", exact=True).click()
-        page.wait_for_function(
-            "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)",
-            timeout=60_000,
-        )
-        assert "running" in _status(page)
-        page.get_by_role("button", name="Pause", exact=True).click()
-        page.get_by_text(re.compile(r"status: paused")).wait_for(timeout=30_000)
-        paused = re.search(r"paused at t = [\d.]+ s", _status(page))
-        assert paused is not None
-        second = browser.new_page(viewport={"width": 900, "height": 600})
-        second.goto(url)
-        second.get_by_text(re.compile(re.escape(paused.group(0)))).wait_for(timeout=60_000)
-        n1, n2 = _plotted(page), _plotted(second)
-        assert n1 > 30 and n2 == n1
-        page.get_by_role("button", name="Run", exact=True).click()
-        second.get_by_text(re.compile(r"status: (running|finished)")).wait_for(timeout=60_000)
-        second.wait_for_function(
-            f"() => (m => m && +m[1] > {n1})"
-            "(/plotted samples: (\\d+)/.exec(document.body.innerText))",
-            timeout=60_000,
-        )
-        SCREENSHOTS.mkdir(exist_ok=True)
-        page.screenshot(path=str(SCREENSHOTS / "running.png"))
-        second.screenshot(path=str(SCREENSHOTS / "second_page.png"))
-    finally:
-        if second is not None:
-            second.close()
-        page.close()
+    _reset(page)
+    page.get_by_role("button", name="Run", exact=True).click()
+    page.wait_for_function(
+        "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)",
+        timeout=60_000,
+    )
+    assert "running" in _status(page)
+    page.get_by_role("button", name="Pause", exact=True).click()
+    page.get_by_text(re.compile(r"status: paused")).wait_for(timeout=30_000)
+    paused = re.search(r"paused at t = [\d.]+ s", _status(page))
+    assert paused is not None
+    second = open_page(app_url, viewport={"width": 900, "height": 600}, ready=None)
+    second.get_by_text(re.compile(re.escape(paused.group(0)))).wait_for(timeout=60_000)
+    n1, n2 = _plotted(page), _plotted(second)
+    assert n1 > 30 and n2 == n1
+    page.get_by_role("button", name="Run", exact=True).click()
+    second.get_by_text(re.compile(r"status: (running|finished)")).wait_for(timeout=60_000)
+    second.wait_for_function(
+        f"() => (m => m && +m[1] > {n1})(/plotted samples: (\\d+)/.exec(document.body.innerText))",
+        timeout=60_000,
+    )
+    SCREENSHOTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / "running.png"))
+    second.screenshot(path=str(SCREENSHOTS / "second_page.png"))
 
 
-def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) -> None:
+def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     """A bad CSV gives a notification with line and column and keeps the course; a good one loads;
     a long name is cut in the scenario line without losing the mandrel's name, and the uploaded
     course runs to its results."""
-    url, browser = twin
-    page = _page(browser, url)
     _reset(page)
     bad = tmp_path / "bad.csv"
     bad.write_text(
@@ -154,14 +120,11 @@ def test_good_and_bad_trajectory_uploads(twin: tuple[str, Any], tmp_path: Path) 
     page.get_by_text("PBLF MAE", exact=True).first.wait_for(state="attached", timeout=10_000)
     apply_course_length(page, 0)
     _choose(page, "as fast as possible", "real time")
-    page.close()
 
 
-def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any]) -> None:
+def test_compare_produces_a_results_table_with_every_method(page: Any) -> None:
     """Compare at full speed runs every method side by side (on the course's first 5 s) and ends
     with their results table; meanwhile the single-method plots name the method they show."""
-    url, browser = twin
-    page = _page(browser, url)
     _reset(page)
     page.get_by_text("Course and mandrel", exact=True).first.click()
     apply_course_length(page, 5)
@@ -183,11 +146,10 @@ def test_compare_produces_a_results_table_with_every_method(twin: tuple[str, Any
         state="attached", timeout=20_000
     )
     whose.wait_for(state="detached", timeout=20_000)
-    page.close()
 
 
 def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
-    twin: tuple[str, Any], tmp_path: Path
+    page: Any, tmp_path: Path
 ) -> None:
     """Upload a mandrel (the D-prism's own mesh, in mm): the course is kept on it; choose the
     built-in d_prism, then the upload again from the Mandrel dropdown: it is mounted again, with
@@ -198,8 +160,6 @@ def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
     mesh.apply_scale(1e3)  # metres -> the dropdown's default mm
     part = tmp_path / "my_part.stl"
     mesh.export(part)
-    url, browser = twin
-    page = _page(browser, url)
     page.get_by_text("Course and mandrel", exact=True).first.click()
     page.locator("input[type=file]").nth(1).set_input_files(str(part))
     page.get_by_text(re.compile(r"^my_part\.stl: \d+ triangles; the course .* is kept")).wait_for(
@@ -215,17 +175,13 @@ def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
     page.get_by_text(re.compile(r"status: ready.*: .* on my_part\.stl")).wait_for(timeout=120_000)
     _choose(page, "loaded: my_part.stl", "d_prism")
     page.get_by_text(re.compile(r"status: ready.*: .* on d_prism")).wait_for(timeout=120_000)
-    page.close()
 
 
-def test_bad_mandrel_upload_keeps_the_scenario(twin: tuple[str, Any], tmp_path: Path) -> None:
+def test_bad_mandrel_upload_keeps_the_scenario(page: Any, tmp_path: Path) -> None:
     """A garbage STL gives a notification naming the file and the mandrel on the chuck stays."""
-    url, browser = twin
-    page = _page(browser, url)
     bad = tmp_path / "part.stl"
     bad.write_bytes(b"solid nothing\nendsolid nothing\n")
     page.locator("input[type=file]").nth(1).set_input_files(str(bad))
     page.get_by_text("Mandrel refused").wait_for(timeout=30_000)
     page.get_by_text(re.compile(r"part.stl: no triangles in the file")).wait_for(timeout=10_000)
     assert page.get_by_text(re.compile(r"course: .* on d_prism")).count() == 1
-    page.close()

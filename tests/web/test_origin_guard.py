@@ -21,7 +21,6 @@ import websockets.typing
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, require_chromium
 from twin.web import origin_guard
 from twin.web.origin_guard import (
     LOGGER_NAME,
@@ -410,20 +409,6 @@ def test_the_hook_is_the_websockets_server_of_this_viser_server(
 
 
 # ---------------------------------------------------------------- a real browser
-
-
-@pytest.fixture(scope="module")
-def chromium() -> Iterator[Any]:
-    """Debian's Chromium driven by Playwright; closed afterwards."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
-        try:
-            yield browser
-        finally:
-            browser.close()
 
 
 @pytest.mark.browser

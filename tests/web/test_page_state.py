@@ -4,44 +4,20 @@ do. One test per fault found in a newcomer's pass through the page."""
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Callable
 from typing import Any
 
 import pytest
 
-from tests.browser import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    app_server,
-    apply_course_length,
-    require_chromium,
-    wait_status,
-)
+from tests.browser import apply_course_length, wait_status
 
 pytestmark = pytest.mark.browser
 
 
-@pytest.fixture(scope="module")
-def twin() -> Iterator[tuple[str, Any]]:
-    """A running app.py and a Chromium."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with app_server() as (url, _proc), sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            yield url, browser
-        finally:
-            browser.close()
-
-
-def _page(browser: Any, url: str) -> Any:
-    page = browser.new_page(viewport={"width": 1200, "height": 860})
-    page.goto(url)
-    page.get_by_text(re.compile(r"^status: (ready|paused|finished|running)")).wait_for(
-        timeout=120_000
-    )
-    return page
+@pytest.fixture
+def viewport() -> dict[str, int]:
+    """This file's window [px]."""
+    return {"width": 1200, "height": 860}
 
 
 def _status(page: Any) -> str:
@@ -76,11 +52,9 @@ def _refused(page: Any, field: str, value: str, button: str, notice: str, messag
     page.get_by_text(re.compile(message)).wait_for(timeout=10_000)
 
 
-def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
+def test_reset_clears_the_last_run_and_says_so(page: Any) -> None:
     """After a few seconds of a run, a new method stops and resets it: plots empty, and the status
     says why."""
-    url, browser = twin
-    page = _page(browser, url)
     page.get_by_role("button", name="Run", exact=True).click()
     page.wait_for_function(
         "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
@@ -93,7 +67,6 @@ def test_reset_clears_the_last_run_and_says_so(twin: tuple[str, Any]) -> None:
     assert "plotted samples: 0" in _status(page)
     _choose(page, "Method", "PBLF")
     _wait_status(page, "ready")
-    page.close()
 
 
 def _shot(canvas: Any) -> bytes:
@@ -139,11 +112,9 @@ def _mandrel_pixels(page: Any) -> int:
     return int(((r > 150) & (r - b > 25) & (r - b < 80) & (abs(r - g) < 20)).sum())
 
 
-def test_the_view_folder_names_the_parts_and_goes_to_the_mandrel(twin: tuple[str, Any]) -> None:
+def test_the_view_folder_names_the_parts_and_goes_to_the_mandrel(page: Any) -> None:
     """The main parts carry names a checkbox hides; 'Look at the mandrel' brings this page's
     camera close (the mandrel fills several times more of the view), 'whole cell' goes back."""
-    url, browser = twin
-    page = _page(browser, url)
     page.wait_for_timeout(2000)  # the scene drawn
     far = _mandrel_pixels(page)
     _open(page, "View")
@@ -160,7 +131,6 @@ def test_the_view_folder_names_the_parts_and_goes_to_the_mandrel(twin: tuple[str
     changed = int((abs(_view_pixels(page) - named).sum(axis=2) > 60).sum())
     assert changed > 300, changed  # the three names' text went
     page.get_by_label("Show part names").first.check()
-    page.close()
 
 
 def _reset(page: Any) -> None:
@@ -179,11 +149,9 @@ def _run_until_plotted(page: Any) -> None:
     page.wait_for_timeout(500)  # the page draws the data it has
 
 
-def test_the_plots_draw_again_after_a_reset(twin: tuple[str, Any]) -> None:
+def test_the_plots_draw_again_after_a_reset(page: Any) -> None:
     """A reset empties the plots, and the next run draws its curves again (they stayed blank on
     every page after the first reset, while the status counted the plotted samples)."""
-    url, browser = twin
-    page = _page(browser, url)
     _reset(page)
     _run_until_plotted(page)
     first = _red_pixels(page)
@@ -194,15 +162,12 @@ def test_the_plots_draw_again_after_a_reset(twin: tuple[str, Any]) -> None:
     again = _red_pixels(page)
     _reset(page)
     assert first > 4 * cleared and again > 4 * cleared, (first, cleared, again)
-    page.close()
 
 
-def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str, Any]) -> None:
+def test_an_out_of_range_error_is_refused_and_the_field_restored(page: Any) -> None:
     """10 mm of arm error with a dropout of 2, and 25 ms of latency (not a 10 ms step) with -10 ms
     of transport, and two gains out of range, are refused by name, every bad field named, not
     clamped."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Injected errors")
     box = _field(page, "Dropout probability [-]")
     box.fill("2")
@@ -260,14 +225,11 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(twin: tuple[str
         "Gains refused",
         r"k_s1 must be in \[0, 2\], got 5\.0; k_s2 must be in \[0, 2\], got -1\.0; nothing",
     )
-    page.close()
 
 
-def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[str, Any]) -> None:
+def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) -> None:
     """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course; the
     'planning...' notification goes when the plan is shown."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Course and mandrel")
     _choose(page, "Trajectory", "y_shape")
     _wait_status(page, "planning", timeout=2_000)
@@ -283,14 +245,11 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(twin: tuple[s
     note.wait_for(timeout=5_000)
     _wait_status(page, r"ready: semicircle on d_prism")
     note.wait_for(state="hidden", timeout=1_000)  # closed with the plan, not 6 s after it began
-    page.close()
 
 
-def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> None:
+def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:
     """The semicircle on the Y tube is NOT feasible: the status says so, Run warns first, a second
     click runs it."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Course and mandrel")
     _choose(page, "Mandrel", "y_shape")
     _wait_status(
@@ -311,14 +270,11 @@ def test_run_warns_before_a_plan_that_is_not_feasible(twin: tuple[str, Any]) -> 
     _choose(page, "Mandrel", "d_prism")
     _wait_status(page, r"ready: semicircle on d_prism")
     assert "plotted samples: 0" in _status(page)  # no curves of the run on the other part
-    page.close()
 
 
-def test_a_section_cut_is_named_by_its_plane_and_planned(twin: tuple[str, Any]) -> None:
+def test_a_section_cut_is_named_by_its_plane_and_planned(page: Any) -> None:
     """Cut a course from the D-prism at the default plane: the notification, the status and the
     Trajectory dropdown name it by the plane's point in mm; the built-in course comes back."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Course and mandrel")
     page.get_by_role("button", name="Cut a course from the mandrel").click()
     page.get_by_text(
@@ -330,17 +286,14 @@ def test_a_section_cut_is_named_by_its_plane_and_planned(twin: tuple[str, Any]) 
     )
     _choose(page, "Trajectory", "semicircle")
     _wait_status(page, r"ready: semicircle on d_prism")
-    page.close()
 
 
 def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
-    twin: tuple[str, Any],
+    page: Any,
 ) -> None:
     """-1 s (and a speed of -5 mm/s) is refused by name and the field shows the length in use; 4 s
     cuts the semicircle, the status and the scenario line say so (with the speed that runs) and a
     run ends after settle + 4 s + hold; 0 runs the whole course again."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Course and mandrel")
     _refused(
         page,
@@ -383,7 +336,6 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     _wait_status(page, r"ready: semicircle on d_prism")
     assert "cut after" not in _status(page)
     _choose(page, "Speed", "real time")
-    page.close()
 
 
 def _placement_curve(page: Any) -> Any:
@@ -401,13 +353,11 @@ def _placement_curve(page: Any) -> Any:
 
 
 def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does(
-    twin: tuple[str, Any],
+    page: Any, open_page: Callable[..., Any], app_url: str
 ) -> None:
     """The placement plot of the page that watched a run grow is the one a page opened after the
     run draws (it froze on the course's first millimetre while the tow went out of tolerance);
     a Step after the end asks before it clears the finished run."""
-    url, browser = twin
-    page = _page(browser, url)
     _reset(page)
     _open(page, "Course and mandrel")
     apply_course_length(page, 8)
@@ -416,7 +366,7 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     _wait_status(page, "finished", timeout=180_000)
     page.wait_for_timeout(1500)  # the last update drawn
     watched = _placement_curve(page)
-    fresh = _page(browser, url)
+    fresh = open_page(app_url)
     fresh.wait_for_timeout(1500)
     opened = _placement_curve(fresh)
     fresh.close()
@@ -428,20 +378,17 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     apply_course_length(page, 0)
     _choose(page, "Speed", "real time")
     _reset(page)
-    page.close()
     assert opened.sum() > 200, opened.sum()  # a curve is drawn at all
     overlap = (watched & opened).sum() / max(1, (watched | opened).sum())
     assert watched.shape == opened.shape and overlap > 0.6, overlap
 
 
 def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
-    twin: tuple[str, Any],
+    page: Any,
 ) -> None:
     """A number field emptied on the page sends nothing, so Apply uses the last number it had:
     the field then shows that number again instead of staying blank; while a typed value is not
     applied, the folder's Apply button says so."""
-    url, browser = twin
-    page = _page(browser, url)
     _open(page, "Injected errors")
     noise = _field(page, "Sensor noise scale")
     noise.fill("2")
@@ -464,4 +411,3 @@ def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
     page.get_by_role("button", name="Apply errors (resets the run)", exact=True).wait_for(
         timeout=10_000
     )
-    page.close()

@@ -13,7 +13,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from viser._gui_handles import _parse_markdown
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, require_chromium
+from tests.browser import page_at
 from twin.web.plain_text import AUTOLINK_BREAK, ELLIPSIS, one_line, plain
 
 IFRAME = '<iframe srcdoc="&lt;script&gt;parent.__x=1&lt;&#47;script&gt;">.csv'
@@ -176,25 +176,9 @@ _NOTIFICATIONS = """() => [...document.querySelectorAll('.mantine-Notification-r
     }))"""
 
 
-@pytest.fixture(scope="module")
-def chromium() -> Iterator[Any]:
-    """Debian's Chromium driven by Playwright; closed afterwards."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, timeout=60_000)
-        try:
-            yield browser
-        finally:
-            browser.close()
-
-
 def _open(browser: Any, server: viser.ViserServer, marker: str) -> Any:
-    page = browser.new_page(viewport={"width": 1200, "height": 900})
-    page.goto(f"http://127.0.0.1:{server.get_port()}/", timeout=30_000)
-    page.get_by_text(marker).wait_for(timeout=30_000)
-    return page
+    url = f"http://127.0.0.1:{server.get_port()}/"
+    return page_at(browser, url, {"width": 1200, "height": 900}, marker, 30_000)
 
 
 @pytest.fixture(scope="module")

@@ -9,33 +9,22 @@ from typing import Any
 
 import pytest
 
-from tests.browser import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    app_server,
-    apply_course_length,
-    require_chromium,
-    wait_status,
-)
+from tests.browser import apply_course_length, page_at, wait_status
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture(scope="module")
-def page() -> Iterator[Any]:
-    """A running app.py and one Chromium page on it."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
-    with app_server() as (url, _proc), sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            pg = browser.new_page(viewport={"width": 1200, "height": 860})
-            pg.goto(url)
-            _wait_status(pg, "ready")
-            yield pg
-        finally:
-            browser.close()
+def page(chromium: Any, app_url: str) -> Iterator[Any]:
+    """One page on the file's app.py for both courses (the second goes on from the first's
+    settings), once the twin is ready; closed after them."""
+    pg = page_at(
+        chromium, app_url, {"width": 1200, "height": 860}, re.compile("^status: ready"), 180_000
+    )
+    try:
+        yield pg
+    finally:
+        pg.close()
 
 
 def _wait_status(page: Any, pattern: str, timeout: float = 180_000) -> None:

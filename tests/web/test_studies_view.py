@@ -4,12 +4,13 @@ folder that is not one gives a clear message and the open study stays."""
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, require_chromium
+from tests.browser import app_server
 from twin.study.results import read_results, write_results
 from twin.study.runs import METRIC_COLUMNS, failed_row
 from twin.study.spec import load_study, study_tasks
@@ -214,39 +215,33 @@ def test_nothing_outside_the_studies_root_is_opened_or_looked_at(tmp_path: Path)
 
 
 @pytest.mark.browser
-def test_a_study_opens_on_the_page_and_a_wrong_folder_is_refused(tmp_path: Path) -> None:
+def test_a_study_opens_on_the_page_and_a_wrong_folder_is_refused(
+    open_page: Callable[..., Any], tmp_path: Path
+) -> None:
     """Give the folder, Open: the summary and the first plot appear; then a folder without a
     study: a red notification, and the summary of the open study stays."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
     out = _results(tmp_path)
-    with app_server("--studies-root", str(tmp_path)) as (url, _proc), sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        try:
-            page = browser.new_page(viewport={"width": 1200, "height": 900})
-            page.goto(url)
-            page.get_by_text(re.compile(r"^status: ")).first.wait_for(timeout=60_000)
-            page.get_by_text("Studies", exact=True).first.click()
-            # viser's text inputs are not tied to their label (its for= names another id): the
-            # first input after the label.
-            field = page.locator("xpath=//label[text()='Results folder']/following::input[1]")
-            field.fill(str(out))
-            field.press("Enter")
-            page.get_by_role("button", name="Open the study").click()
-            page.get_by_text(re.compile(r"4 point\(s\), 8 run\(s\)")).first.wait_for(timeout=20_000)
-            page.get_by_text("Study opened").first.wait_for(timeout=10_000)
-            page.locator("img[src^='blob:'], img[src^='data:']").first.wait_for(timeout=20_000)
-            # The study file's name with markup in it shows as text, never as HTML.
-            assert page.locator("b", has_text="bold").count() == 0
-            page.get_by_text("<b>bold.toml").first.wait_for(timeout=5_000)
-            field.fill(str(tmp_path))
-            field.press("Enter")
-            page.get_by_role("button", name="Open the study").click()
-            page.get_by_text("Study not opened").first.wait_for(timeout=10_000)
-            assert page.get_by_text(re.compile(r"4 point\(s\), 8 run\(s\)")).first.is_visible()
-        finally:
-            browser.close()
+    with app_server("--studies-root", str(tmp_path)) as (url, _proc):
+        page = open_page(url, ready=re.compile(r"^status: "), timeout=60_000)
+        page.get_by_text("Studies", exact=True).first.click()
+        # viser's text inputs are not tied to their label (its for= names another id): the
+        # first input after the label.
+        field = page.locator("xpath=//label[text()='Results folder']/following::input[1]")
+        field.fill(str(out))
+        field.press("Enter")
+        page.get_by_role("button", name="Open the study").click()
+        page.get_by_text(re.compile(r"4 point\(s\), 8 run\(s\)")).first.wait_for(timeout=20_000)
+        page.get_by_text("Study opened").first.wait_for(timeout=10_000)
+        page.locator("img[src^='blob:'], img[src^='data:']").first.wait_for(timeout=20_000)
+        # The study file's name with markup in it shows as text, never as HTML.
+        assert page.locator("b", has_text="bold").count() == 0
+        page.get_by_text("<b>bold.toml").first.wait_for(timeout=5_000)
+        field.fill(str(tmp_path))
+        field.press("Enter")
+        page.get_by_role("button", name="Open the study").click()
+        page.get_by_text("Study not opened").first.wait_for(timeout=10_000)
+        assert page.get_by_text(re.compile(r"4 point\(s\), 8 run\(s\)")).first.is_visible()
+        page.close()  # before the server stops, as a user leaves
 
 
 def _edit_doc(out: Path, **fields: Any) -> None:

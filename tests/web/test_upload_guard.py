@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
 import viser
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, require_chromium
+from tests.browser import page_at
 from twin.web.upload_guard import Refusal, UploadGuard, UploadGuardError
 
 pytestmark = pytest.mark.browser
@@ -37,22 +37,17 @@ class _Page:
 
 
 @pytest.fixture(scope="module")
-def page() -> Iterator[tuple[_Page, Any]]:
+def page(chromium: Any) -> Iterator[tuple[_Page, Any]]:
     """A viser server with one capped upload button, and a Chromium page on it."""
-    require_chromium()
-    from playwright.sync_api import sync_playwright
-
     p = _Page()
     try:
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            try:
-                tab = browser.new_page()
-                tab.goto(f"http://127.0.0.1:{p.server.get_port()}")
-                tab.get_by_text("Upload here").wait_for(timeout=60_000)
-                yield p, tab
-            finally:
-                browser.close()
+        tab = page_at(
+            chromium, f"http://127.0.0.1:{p.server.get_port()}", ready="Upload here", timeout=60_000
+        )
+        try:
+            yield p, tab
+        finally:
+            tab.close()
     finally:
         p.server.stop()
 
@@ -82,31 +77,23 @@ def test_an_upload_under_the_cap_arrives_and_is_let_go(page: tuple[_Page, Any]) 
     assert p.button.value.content == b"" and p.server.gui._current_file_upload_states == {}
 
 
-def test_only_the_uploading_page_sees_the_upload_s_progress(page: tuple[_Page, Any]) -> None:
+def test_only_the_uploading_page_sees_the_upload_s_progress(
+    page: tuple[_Page, Any], open_page: Callable[..., Any]
+) -> None:
     """viser broadcast every upload's acknowledgements and kept them for later pages, which all
     showed 'Uploading undefined ... File uploaded successfully': now the uploading page alone
     sees its progress; a page open meanwhile and a page opened after it see nothing of it."""
     p, tab = page
     url = f"http://127.0.0.1:{p.server.get_port()}"
-    other = tab.context.browser.new_page()
-    later = None
-    try:
-        other.goto(url)
-        other.get_by_text("Upload here").wait_for(timeout=60_000)
-        _upload(p, tab, "again.bin", 1000)
-        tab.get_by_text("File uploaded successfully").first.wait_for(timeout=10_000)
-        later = tab.context.browser.new_page()
-        later.goto(url)
-        later.get_by_text("Upload here").wait_for(timeout=60_000)
-        later.wait_for_timeout(2000)
-        assert other.get_by_text("Uploading").count() == 0
-        assert later.get_by_text("Uploading").count() == 0
-        buffered = p.server._websock_server.get_message_buffer().message_from_id.values()
-        assert not [m for m in buffered if type(m).__name__ == "FileTransferPartAck"]
-    finally:
-        other.close()
-        if later is not None:
-            later.close()
+    other = open_page(url, viewport=None, ready="Upload here", timeout=60_000)
+    _upload(p, tab, "again.bin", 1000)
+    tab.get_by_text("File uploaded successfully").first.wait_for(timeout=10_000)
+    later = open_page(url, viewport=None, ready="Upload here", timeout=60_000)
+    later.wait_for_timeout(2000)
+    assert other.get_by_text("Uploading").count() == 0
+    assert later.get_by_text("Uploading").count() == 0
+    buffered = p.server._websock_server.get_message_buffer().message_from_id.values()
+    assert not [m for m in buffered if type(m).__name__ == "FileTransferPartAck"]
 
 
 def test_a_changed_viser_fails_loudly() -> None:
