@@ -6,6 +6,17 @@ the centre of its footprint (x-y bounding box) lies on the stage axis, then shif
 offset. Problems raise ``MeshError`` (empty, binary garbage, non-finite, degenerate, absurd size,
 too many faces); a mesh that is not watertight loads with a warning, because ray and contact
 queries still work on it but its inside is not well defined.
+
+What a mandrel must be: a surface of triangles at least ``SIZE_RANGE_M[0]`` across, at least
+``MIN_THICKNESS_M`` thick in every direction (measured along its principal axes, so a tilted
+sheet is as flat as a level one) and with at least ``MIN_AREA_M2`` of area, so that there is a
+part in three dimensions for a course to lie on; everything else (a line, a single triangle, a
+sheet of any tilt) is refused with the measure it failed.
+
+The file is untrusted (design.md §14): its face and vertex counts, every instance of a GLB's
+nodes included, are counted from its structure before trimesh builds anything
+(``planner.mesh_structure``), and a path is read through ``twin.files`` (a regular file, at
+most ``MAX_MESH_BYTES``, counted while read).
 """
 
 from __future__ import annotations
@@ -16,11 +27,13 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from planner.mandrels import Mandrel
+from planner.mesh_structure import MeshBudget, mesh_budget_problem
+from twin.files import UntrustedFileError, read_bytes
 from twin.model.cell import Cell
 from twin.model.errors import MeshError, shown
 
@@ -50,7 +63,13 @@ FORMATS = ("stl", "obj", "ply", "glb")
 SIZE_RANGE_M = (0.01, 1.5)
 """Accepted largest extent of a mandrel [m]: smaller or larger is almost surely a units mistake."""
 MIN_THICKNESS_M = 0.001
-"""Smallest accepted extent of a mandrel in any direction [m]: thinner is a sheet, not a part."""
+"""Smallest accepted extent of a mandrel in any direction [m], along its principal axes:
+thinner is a sheet, not a part."""
+MIN_AREA_M2 = 1e-4
+"""Smallest accepted surface area of a mandrel [m^2] (1 cm^2; a 10 mm cube has 6 cm^2)."""
+MAX_FILE_VERTICES = 3 * MAX_FACES
+"""Most vertices a file may store: three for each of the most triangles (an STL repeats shared
+corners, which are merged before ``MAX_VERTICES`` applies)."""
 
 
 @dataclass(frozen=True)
@@ -89,7 +108,11 @@ def _to_mesh(data: bytes, kind: str, name: str) -> trimesh.Trimesh:
         # message the checks below give.
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
-            loaded = trimesh.load(io.BytesIO(data), file_type=kind, process=False, force=None)
+            # skip_materials: a mandrel is geometry; a texture would be decoded (a PNG bomb).
+            extra: dict[str, Any] = {"skip_materials": True} if kind == "glb" else {}
+            loaded = trimesh.load(
+                io.BytesIO(data), file_type=kind, process=False, force=None, **extra
+            )
     except IndexError as e:  # a face naming a vertex the file does not have (OBJ, PLY)
         m = re.search(r"index (-?\d+) is out of bounds for axis 0 with size (\d+)", str(e))
         if m is None:
@@ -103,15 +126,42 @@ def _to_mesh(data: bytes, kind: str, name: str) -> trimesh.Trimesh:
             f"{name}: cannot read it as {kind.upper()} ({type(e).__name__}: {str(e)[:120]})"
         ) from None
     if isinstance(loaded, trimesh.Scene):
-        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        try:
+            geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+            if geoms:
+                loaded = trimesh.util.concatenate(geoms)
+        except Exception as e:  # a scene graph trimesh cannot walk
+            raise MeshError(
+                f"{name}: cannot place the file's meshes ({type(e).__name__}: {str(e)[:120]}); "
+                "export the part as one mesh"
+            ) from None
         if not geoms:
             raise MeshError(
                 f"{name}: no triangles in the file (empty mesh, or not a {kind.upper()} file)"
             )
-        loaded = trimesh.util.concatenate(geoms)
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshError(f"{name}: the file holds no triangle mesh (got {type(loaded).__name__})")
     return loaded
+
+
+def _short_vertex_line(data: bytes) -> str:
+    """Where an OBJ's first vertex with fewer than three coordinates is ('' if none is)."""
+    for i, raw in enumerate(data.splitlines(), start=1):
+        words = raw.split()
+        if words[:1] == [b"v"] and len(words) < 4:
+            text = raw.decode("utf-8", "replace").strip()
+            return f", line {i}: {shown(text)} has {len(words) - 1} coordinate(s)"
+    return ""
+
+
+def principal_thickness(v: np.ndarray) -> tuple[float, np.ndarray]:
+    """The points' extent along their thinnest principal axis [their unit], and that axis:
+    a sheet has none whatever its tilt, which axis-aligned extents miss."""
+    centred = v - v.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    thin = axes[-1]
+    along = centred @ thin
+    return float(along.max() - along.min()), thin
 
 
 def load_mandrel(
@@ -130,6 +180,9 @@ def load_mandrel(
         raise MeshError(
             f"{name}: {len(data) / 2**20:.1f} MiB is over the {MAX_MESH_BYTES // 2**20} MiB limit; decimate the mesh"
         )
+    problem = mesh_budget_problem(data, kind, name, MeshBudget(MAX_FACES, MAX_FILE_VERTICES))
+    if problem:
+        raise MeshError(problem)
     mesh = _to_mesh(data, kind, name)
     if mesh.is_empty or len(mesh.faces) == 0:
         raise MeshError(
@@ -140,9 +193,18 @@ def load_mandrel(
             f"{name}: {len(mesh.faces)} triangles exceed the limit of {MAX_FACES}; decimate the mesh"
         )
     v = np.asarray(mesh.vertices, dtype=float)
+    if v.ndim != 2 or v.shape[1] != 3:
+        where = _short_vertex_line(data) if kind == "obj" else ""
+        raise MeshError(
+            f"{name}{where}: a vertex needs three coordinates (x y z); fix the file"
+            if where
+            else f"{name}: vertices with {v.shape[-1]} coordinates; a vertex needs three (x y z)"
+        )
     if not np.all(np.isfinite(v)):
         raise MeshError(f"{name}: vertex coordinates include NaN or infinity")
     f = np.asarray(mesh.faces)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshError(f"{name}: faces that are not triangles; triangulate the mesh")
     if f.min() < 0 or f.max() >= len(v):
         raise MeshError(f"{name}: faces refer to vertices that do not exist")
     scale = 1e-3 if pl.units == "mm" else 1.0
@@ -169,6 +231,19 @@ def load_mandrel(
             f"{name}: the mesh is flat (extents {np.round(ext * 1e3, 2).tolist()} mm, thinner than "
             f"{MIN_THICKNESS_M * 1e3:.0f} mm in one direction); a mandrel needs a volume"
         )
+    thick, axis = principal_thickness(np.asarray(mesh.vertices))
+    if thick < MIN_THICKNESS_M:
+        raise MeshError(
+            f"{name}: the mesh is flat: {thick * 1e3:.3g} mm thick across its thinnest direction "
+            f"({', '.join(f'{c:.2f}' for c in axis)}), though tilted against the axes; a mandrel "
+            f"is a part at least {MIN_THICKNESS_M * 1e3:.0f} mm thick in every direction"
+        )
+    if float(areas.sum()) < MIN_AREA_M2:
+        raise MeshError(
+            f"{name}: the surface has {float(areas.sum()) * 1e4:.3g} cm^2 of area, under the "
+            f"{MIN_AREA_M2 * 1e4:.0f} cm^2 a course needs to lie on; check the units, or give "
+            "the whole part"
+        )
     warnings = []
     if not mesh.is_watertight:
         warnings.append(
@@ -187,7 +262,9 @@ def load_mandrel(
 def load_mandrel_file(
     path: str | Path, cell: Cell, placement: MandrelPlacement | None = None
 ) -> LoadedMandrel:
-    """``load_mandrel`` on a file path (size checked before reading)."""
+    """``load_mandrel`` on a file path, read as an untrusted file: a regular file (a FIFO or
+    a device is refused before a byte is read) of at most ``MAX_MESH_BYTES``, counted while
+    read."""
     p = Path(path)
     kind = p.suffix.lower().lstrip(".")
     if kind not in FORMATS:
@@ -195,9 +272,9 @@ def load_mandrel_file(
             f"{p}: unknown mesh format {shown('.' + kind)}; use one of {', '.join('.' + f for f in FORMATS)}"
         )
     try:
-        if p.stat().st_size > MAX_MESH_BYTES:
-            raise MeshError(f"{p}: over the {MAX_MESH_BYTES // 2**20} MiB limit; decimate the mesh")
-        data = p.read_bytes()
+        data = read_bytes(p, MAX_MESH_BYTES)
+    except UntrustedFileError as e:
+        raise MeshError(f"{e} (a mandrel mesh)") from None
     except OSError as e:
         raise MeshError(f"{p}: cannot read the file ({e.strerror})") from None
     return load_mandrel(data, str(p), cell, placement)

@@ -22,9 +22,19 @@ from twin.model.rotation_arrays import (
     zyx_from_matrices,
 )
 
-__all__ = ["TrajectoryError", "TrajectoryLimits", "RelativeTrajectory", "unwrap_euler"]
+__all__ = [
+    "TrajectoryError",
+    "TrajectoryLimits",
+    "RelativeTrajectory",
+    "unwrap_euler",
+    "MAX_RESAMPLED",
+]
 
 Vec = NDArray[np.float64]
+
+MAX_RESAMPLED = 10_000_000
+"""Most samples ``resample`` makes (250 times the course limit): a duration that would need
+more is refused before an array of them is made."""
 
 
 class TrajectoryError(TwinError, ValueError):
@@ -79,7 +89,14 @@ class RelativeTrajectory:
             )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
             raise TrajectoryError(f"{self.name}: times and poses must be finite numbers")
-        bad = np.flatnonzero(np.diff(t) <= 0)
+        with np.errstate(over="ignore"):  # times of 1e308 and -1e308: their span is infinite
+            steps = np.diff(t)
+        if not math.isfinite(float(t[-1]) - float(t[0])):
+            raise TrajectoryError(
+                f"{self.name}: the times run from {t[0]:.3g} s to {t[-1]:.3g} s, a span no "
+                "number holds; give the times in seconds from the course's start"
+            )
+        bad = np.flatnonzero(steps <= 0)
         if len(bad):
             raise TrajectoryError(
                 f"{self.name}: time must increase strictly; sample {bad[0] + 1} (t = {t[bad[0] + 1]} s) "
@@ -139,7 +156,13 @@ class RelativeTrajectory:
         """The trajectory on a uniform grid t0, t0 + dt, ... (last sample at or before the end)."""
         if not dt > 0:
             raise TrajectoryError(f"{self.name}: resampling interval must be > 0 s, got {dt}")
-        n = int(math.floor(self.duration / dt + 1e-9)) + 1
+        steps = self.duration / dt
+        if not steps < MAX_RESAMPLED:  # NaN and infinity included
+            raise TrajectoryError(
+                f"{self.name}: {self.duration:.3g} s at {dt:g} s steps is over "
+                f"{MAX_RESAMPLED:,} samples; split the course"
+            )
+        n = int(math.floor(steps + 1e-9)) + 1
         tq = self.t[0] + dt * np.arange(n)
         pos = np.column_stack([np.interp(tq, self.t, self.positions[:, k]) for k in range(3)])
         R = slerp_matrices(self.t, self.rotation_matrices(), np.clip(tq, self.t[0], self.t[-1]))
@@ -151,7 +174,16 @@ class RelativeTrajectory:
 
     def check_limits(self, limits: TrajectoryLimits, dt: float) -> None:
         """Raise ``TrajectoryError`` naming the first sample over a limit (speed, accel, angle step)."""
-        n_grid = int(math.floor(self.duration / dt + 1e-9)) + 1
+        intervals = self.duration / dt
+        # Counted in floats first: a duration of 1e308 s has no integer count of samples.
+        n_grid = int(math.floor(intervals + 1e-9)) + 1 if intervals < 1e15 else -1
+        if n_grid < 0:
+            raise TrajectoryError(
+                f"{self.name}: {self.duration:.3g} s of course is over {intervals:.3g} samples at "
+                f"{dt * 1e3:.0f} ms, beyond the limit of {limits.max_samples} "
+                f"({limits.max_samples * dt / 60:.0f} min of course); split the course, or "
+                "check that the times are in seconds"
+            )
         if n_grid < 2:
             raise TrajectoryError(
                 f"{self.name}: the course lasts {self.duration:.3g} s, less than one "

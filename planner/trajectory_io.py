@@ -19,12 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from planner.trajectory import RelativeTrajectory, TrajectoryError, TrajectoryLimits
+from twin.files import UntrustedFileError, read_bytes
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import overlong_number, shown
 from twin.model.ranges import finite_number
 
 __all__ = [
     "MAX_FILE_BYTES",
+    "MAX_TIME_S",
+    "MAX_ANGLE_RAD",
     "accept_trajectory",
     "load_trajectory",
     "parse_trajectory",
@@ -47,6 +50,15 @@ MAX_POSITION_M = 1.0e4
 """Farthest head position from F_ref a file may give [m]: beyond 10 km the numbers are wrong
 whatever their unit, and speeds of them overflow (a cell in millimetres read as metres stays
 below it, and its speed check says so)."""
+
+
+MAX_TIME_S = 1.0e10
+"""Largest time a file may give, from zero either way [s]: 317 years, beyond any clock's reading
+(a course stamped with Unix times stays below it), and the most whose differences a float still
+resolves to a microsecond."""
+MAX_ANGLE_RAD = 1.0e5
+"""Largest angle a file may give [rad]: 16,000 turns, more than a course of the longest kind
+turns (and where a float still resolves an angle to 1e-11 rad)."""
 
 
 def _decode(data: bytes, name: str) -> str:
@@ -242,6 +254,20 @@ def parse_json(text: str, name: str = "trajectory.json") -> RelativeTrajectory:
 def _build(arr: np.ndarray, where: list[int], name: str, unit: str) -> RelativeTrajectory:
     if len(arr) < 2:
         raise TrajectoryError(f"{name}: {len(arr)} sample(s); a trajectory needs at least 2")
+    late = np.flatnonzero(np.abs(arr[:, 0]) > MAX_TIME_S)
+    if len(late):
+        i = int(late[0])
+        raise TrajectoryError(
+            f"{name}, {unit} {where[i]}: time {arr[i, 0]:.3g} s is beyond any clock (over "
+            f"{MAX_TIME_S:.0e} s from zero); give the times in seconds, e.g. from the course's start"
+        )
+    wound = np.flatnonzero(np.any(np.abs(arr[:, 4:]) > MAX_ANGLE_RAD, axis=1))
+    if len(wound):
+        i = int(wound[0])
+        raise TrajectoryError(
+            f"{name}, {unit} {where[i]}: an angle of {np.abs(arr[i, 4:]).max():.3g} rad, over "
+            f"{MAX_ANGLE_RAD:.0e} rad (16,000 turns); check the values and their units"
+        )
     bad = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
     if len(bad):
         i = int(bad[0]) + 1
@@ -286,15 +312,14 @@ def accept_trajectory(
 def load_trajectory(
     path: str | Path, limits: TrajectoryLimits | None = None, dt: float = CONTROL_DT
 ) -> RelativeTrajectory:
-    """``accept_trajectory`` on a file path (its size checked before it is read)."""
+    """``accept_trajectory`` on a file path, read as an untrusted file: a regular file (a FIFO
+    or a device is refused before a byte is read) of at most ``MAX_FILE_BYTES``, counted while
+    read."""
     p = Path(path)
     try:
-        size = p.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise TrajectoryError(
-                f"{p}: file is {size / 2**20:.1f} MiB, over the {MAX_FILE_BYTES // 2**20} MiB limit"
-            )
-        data = p.read_bytes()
+        data = read_bytes(p, MAX_FILE_BYTES)
+    except UntrustedFileError as e:
+        raise TrajectoryError(f"{e} (a course file)") from None
     except OSError as e:
         raise TrajectoryError(f"{p}: cannot read the file ({e.strerror})") from None
     return accept_trajectory(data, str(p), limits, dt)

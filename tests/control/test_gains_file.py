@@ -10,7 +10,7 @@ import pytest
 
 from tests.cli import assert_one_error_line, run_app
 from twin.control.gains import GAIN_PRESETS
-from twin.control.gains_file import gains_from_text, gains_option
+from twin.control.gains_file import MAX_GAINS_BYTES, gains_from_text, gains_option, load_gains_file
 from twin.model.errors import ScenarioError
 
 
@@ -81,3 +81,32 @@ def test_the_headless_mode_reports_the_file_gains_it_ran(tmp_path: Path) -> None
     r = run_app("run", "--out", str(tmp_path / "o"), "--gains", str(tmp_path / "no.json"))
     assert_one_error_line(r, "--gains: ")
     assert "cannot read the gains file" in r.stderr
+
+
+@pytest.mark.parametrize("target", ["/dev/zero", "fifo"])
+def test_a_gains_path_to_a_device_or_fifo_is_refused_unread(tmp_path: Path, target: str) -> None:
+    """gains.json linking to /dev/zero (read until a MemoryError) or a FIFO (it hung) is one
+    ScenarioError of the field gains, at once."""
+    import os
+    import time
+
+    p = tmp_path / "gains.json"
+    if target == "fifo":
+        os.mkfifo(p)
+    else:
+        p.symlink_to(target)
+    t0 = time.perf_counter()
+    with pytest.raises(ScenarioError) as e:
+        gains_option(str(p))
+    kind = "a FIFO" if target == "fifo" else "a device"
+    assert e.value.field == "gains"
+    assert str(e.value) == f"{p} is {kind}, not a regular file; give a file (a gains file)"
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_gains_file_over_its_cap_is_refused_while_read(tmp_path: Path) -> None:
+    """A gains file of more than 1 MiB is refused by its bytes read, not by its stated size."""
+    p = tmp_path / "big.json"
+    p.write_text('{"gains": {}, "pad": "' + "x" * MAX_GAINS_BYTES + '"}')
+    with pytest.raises(ScenarioError, match=r"big.json holds more than 1 MiB"):
+        load_gains_file(p)

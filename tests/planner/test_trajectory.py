@@ -66,3 +66,19 @@ def test_a_course_longer_than_the_limit_is_refused_at_the_control_interval() -> 
         TrajectoryError, match=r"120001 samples .* exceed the limit of 40000 \(20 min"
     ):
         tr.check_limits(TrajectoryLimits(), 0.03)
+
+
+def test_times_whose_span_overflows_are_refused_and_so_are_endless_resamplings() -> None:
+    """Times of -1e308 s and 1e308 s (their span overflows to infinity: an OverflowError came
+    out of the sample count) are one TrajectoryError; a year of course is not resampled into
+    a billion samples."""
+    with pytest.raises(TrajectoryError, match=r"the times run from -1e\+308 s to 1e\+308 s"):
+        RelativeTrajectory(np.array([-1e308, 1e308]), np.zeros((2, 6)))
+    year = RelativeTrajectory(np.array([0.0, 3.2e7]), np.zeros((2, 6)))
+    with pytest.raises(TrajectoryError, match=r"over 10,000,000 samples; split the course"):
+        year.resample(0.03)
+    with pytest.raises(TrajectoryError, match=r"exceed the limit of 40000"):
+        year.check_limits(TrajectoryLimits(), 0.03)
+    far = RelativeTrajectory(np.array([0.0, 1e300]), np.zeros((2, 6)))
+    with pytest.raises(TrajectoryError, match=r"1e\+300 s of course is over 3.33e\+301 samples"):
+        far.check_limits(TrajectoryLimits(), 0.03)

@@ -202,7 +202,7 @@ def test_oversize_file_is_refused_before_parsing(tmp_path: Path) -> None:
     """A file over the size cap is refused with the cap in the message."""
     p = tmp_path / "big.csv"
     p.write_bytes(b"#" * (MAX_FILE_BYTES + 1))
-    with pytest.raises(TrajectoryError, match=r"over the 20 MiB limit"):
+    with pytest.raises(TrajectoryError, match=r"big.csv holds more than 20 MiB"):
         load_trajectory(p)
     with pytest.raises(TrajectoryError, match=r"over the 20 MiB limit"):
         parse_trajectory(b"#" * (MAX_FILE_BYTES + 1), "big.csv")
@@ -340,3 +340,57 @@ def test_a_course_shorter_than_one_control_interval_says_so() -> None:
     'got 1 sample' of a file that has two."""
     with pytest.raises(TrajectoryError, match=r"lasts 1e-12 s, less than one 30 ms control"):
         accept_trajectory(_csv("0,10,0,250,0,0,0", "1e-12,10,0,250,0,0,0"), "a.csv")
+
+
+# ---------------------------------------------------------------- issue 35: untrusted course files
+
+
+@pytest.mark.parametrize(
+    ("data", "name", "message"),
+    [
+        (
+            _csv("0,60,0,255,0,0,0", "1e308,61,0,255,0,0,0"),
+            "late.csv",
+            "late.csv, line 4: time 1e+308 s is beyond any clock (over 1e+10 s from zero); "
+            "give the times in seconds, e.g. from the course's start",
+        ),
+        (
+            b'{"units": {"length": "mm", "angle": "deg"}, "t_s": [-1e308, 1e308], '
+            b'"pose": [[0, 0, 250, 0, 0, 0], [1, 0, 250, 0, 0, 0]]}',
+            "late.json",
+            "late.json, t_s index 0: time -1e+308 s is beyond any clock",
+        ),
+        (
+            _csv("0,60,0,255,0,0,0", "1,61,0,255,1e300,0,0"),
+            "wound.csv",
+            "wound.csv, line 4: an angle of 1.75e+298 rad, over 1e+05 rad (16,000 turns)",
+        ),
+    ],
+)
+def test_times_and_angles_no_float_can_span_are_refused_by_line(
+    data: bytes, name: str, message: str
+) -> None:
+    """A time of 1e308 s (an OverflowError escaped from the sample count) or an angle of 1e300
+    deg is one TrajectoryError naming the line or index."""
+    with pytest.raises(TrajectoryError) as e:
+        accept_trajectory(data, name)
+    assert str(e.value).startswith(message)
+
+
+@pytest.mark.parametrize("target", ["/dev/zero", "fifo"])
+def test_a_course_path_to_a_device_or_fifo_is_refused_unread(tmp_path: Path, target: str) -> None:
+    """course.csv linking to /dev/zero (read until memory ran out) or a FIFO (it hung) is one
+    TrajectoryError, at once."""
+    import os
+    import time
+
+    p = tmp_path / "course.csv"
+    if target == "fifo":
+        os.mkfifo(p)
+    else:
+        p.symlink_to(target)
+    t0 = time.perf_counter()
+    kind = "a FIFO" if target == "fifo" else "a device"
+    with pytest.raises(TrajectoryError, match=rf"course.csv is {kind}, not a regular file"):
+        load_trajectory(p)
+    assert time.perf_counter() - t0 < 1.0

@@ -7,7 +7,8 @@ were tuned for), and its ``kind``,
 when given, must be ``afp-twin gains`` (another kind of JSON file is refused). Anything else in
 it (the tuning's objective, stability verdict, seeds) is kept for the reader and ignored here.
 Every mistake is one ``ScenarioError`` (field ``gains``) naming the file, the line and column (or
-the field) and the fix; a file over 1 MiB is refused before it is parsed.
+the field) and the fix. A path is read as an untrusted file (``twin.files``): a regular file
+(a FIFO or a device is refused before a byte is read) of at most 1 MiB, counted while read.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any, NamedTuple
 
 from twin.control.gains import GAIN_PRESETS, Gains, gain_names, gain_spec
 from twin.control.registry import method_keys
+from twin.files import NotTextError, UntrustedFileError, read_text
 from twin.model.errors import ScenarioError, overlong_number, shown
 from twin.model.ranges import finite_number
 
@@ -113,21 +115,16 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
 
 
 def load_gains_file(path: str | Path) -> LoadedGains:
-    """Read a gains file from disk."""
+    """Read a gains file from disk (as an untrusted file: regular, within the cap)."""
     p = Path(path)
     try:
-        size = p.stat().st_size
-        if size > MAX_GAINS_BYTES:
-            raise ScenarioError(
-                "gains", f"{p}: {size} bytes; a gains file is at most {MAX_GAINS_BYTES} bytes"
-            )
-        raw = p.read_bytes()
+        text = read_text(p, MAX_GAINS_BYTES)
+    except NotTextError as e:
+        raise ScenarioError("gains", str(e)) from None
+    except UntrustedFileError as e:
+        raise ScenarioError("gains", f"{e} (a gains file)") from None
     except OSError as e:
         raise ScenarioError("gains", f"{p}: cannot read the gains file ({e.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ScenarioError("gains", f"{p}: not UTF-8 text (byte {e.start})") from None
     return gains_from_text(text, str(p))
 
 
