@@ -16,6 +16,16 @@ part is ever held; the client's progress notification is closed with a final ack
 and the refusal callback tells the user. ``take(button)`` hands over an accepted file and resets
 the button's stored value, so the bytes live only as long as the caller keeps them.
 
+The announced size is only a claim: a client that announces 1,000 bytes and then sends 120
+parts of 1 MiB had all 125 MB kept until its last part (viser checks the total only then). So
+the guard also handles every ``FileTransferPart``, right after viser's handler has stored it,
+and counts the bytes the transfer has received: once they pass the announced size (which an
+honest browser never does), or the bytes held by all transfers together pass
+``max_in_flight_bytes``, the transfer's buffer is dropped with the part just stored, so at most
+one part more than was announced is ever held. A transfer over its button's cap is refused to
+the user as an announced one is; one that only outgrew its announcement (a lying client, not a
+browser) is dropped with a warning on the logger ``twin.web.upload_guard``.
+
 viser also broadcasts each upload's progress acknowledgements (``FileTransferPartAck``) to every
 page and keeps them in the server's message buffer, so every other page, and every page opened
 later, showed "Uploading undefined (...) File uploaded successfully" for an upload it never made.
@@ -31,14 +41,21 @@ unguarded (design.md §14).
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import viser
-from viser._messages import FileTransferPartAck, FileTransferStartUpload
+from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
 
-__all__ = ["UploadGuard", "UploadGuardError", "Refusal"]
+__all__ = ["UploadGuard", "UploadGuardError", "Refusal", "MAX_IN_FLIGHT_BYTES"]
+
+MAX_IN_FLIGHT_BYTES = 128 * 1024 * 1024
+"""Most bytes all unfinished uploads together may hold [bytes] (two of the largest cap's, 50 MiB,
+and more): a part that would pass it drops its transfer."""
+
+_log = logging.getLogger("twin.web.upload_guard")
 
 
 class UploadGuardError(RuntimeError):
@@ -53,7 +70,7 @@ class Refusal(NamedTuple):
     name: str
     """The file name as the browser gave it."""
     size_bytes: int
-    """The size the browser announced [bytes]."""
+    """The size the browser announced, or the bytes received when they passed the cap [bytes]."""
     max_bytes: int
     """The button's cap [bytes]."""
 
@@ -66,7 +83,9 @@ class _Cap(NamedTuple):
 class UploadGuard:
     """Size caps for a server's upload buttons, enforced when an upload is announced."""
 
-    def __init__(self, server: viser.ViserServer) -> None:
+    def __init__(
+        self, server: viser.ViserServer, max_in_flight_bytes: int = MAX_IN_FLIGHT_BYTES
+    ) -> None:
         states = getattr(server.gui, "_current_file_upload_states", None)
         ws = getattr(server, "_websock_server", None)
         if (
@@ -83,9 +102,15 @@ class UploadGuard:
         self._states: dict[str, Any] = states
         self._caps: dict[str, _Cap] = {}
         self._lock = threading.Lock()
+        self._in_flight_cap = int(max_in_flight_bytes)
         self.refused = 0
         """Uploads refused so far."""
+        self.dropped = 0
+        """Transfers dropped while their parts arrived (over the cap, their announced size or
+        the bytes all uploads may hold)."""
         ws.register_handler(FileTransferStartUpload, self._on_start)  # type: ignore[union-attr]
+        # Registered after viser's own part handler, so it runs on the part just stored.
+        ws.register_handler(FileTransferPart, self._on_part)  # type: ignore[union-attr]
         self._broadcast = ws.queue_message  # type: ignore[union-attr]
         ws.queue_message = self._queue_message  # type: ignore[union-attr]
 
@@ -120,18 +145,60 @@ class UploadGuard:
         # discarded unread (viser's part handler returns on an unknown transfer).
         self._states.pop(message.transfer_uuid, None)
         self.refused += 1
+        client = self._close(
+            client_id, message.source_component_uuid, message.transfer_uuid, message.size_bytes
+        )
+        cap.on_refused(Refusal(client, message.filename, message.size_bytes, cap.max_bytes))
+
+    def _close(self, client_id: int, source: str | None, transfer: str, size: int) -> Any:
+        """Close the page's own progress notification of a dropped transfer (the transfer is
+        over for us); the page's client handle, or None when it is gone."""
         client = self._server.get_clients().get(client_id)
         if client is not None:
-            # Close the page's own progress notification: the transfer is over for us.
             client._websock_connection.queue_message(
                 FileTransferPartAck(
-                    source_component_uuid=message.source_component_uuid,
-                    transfer_uuid=message.transfer_uuid,
-                    transferred_bytes=message.size_bytes,
-                    total_bytes=message.size_bytes,
+                    source_component_uuid=source,
+                    transfer_uuid=transfer,
+                    transferred_bytes=size,
+                    total_bytes=size,
                 )
             )
-        cap.on_refused(Refusal(client, message.filename, message.size_bytes, cap.max_bytes))
+        return client
+
+    def _on_part(self, client_id: int, message: FileTransferPart) -> None:
+        """After viser has stored a part: drop the transfer once it holds more than it
+        announced, more than its button's cap, or more than all uploads may hold together."""
+        state = self._states.get(message.transfer_uuid)
+        if not isinstance(state, dict):
+            return
+        received = int(state.get("transferred_bytes", 0))
+        announced = int(state.get("total_bytes", 0))
+        with self._lock:
+            cap = self._caps.get(str(message.source_component_uuid))
+        over_cap = cap is not None and received > cap.max_bytes
+        held = sum(
+            int(s.get("transferred_bytes", 0))
+            for s in list(self._states.values())
+            if isinstance(s, dict)
+        )
+        if not (over_cap or received > announced or held > self._in_flight_cap):
+            return
+        self._states.pop(message.transfer_uuid, None)
+        self.dropped += 1
+        name = str(state.get("filename", ""))
+        client = self._close(
+            client_id, message.source_component_uuid, message.transfer_uuid, announced
+        )
+        if over_cap and cap is not None:
+            self.refused += 1
+            cap.on_refused(Refusal(client, name, received, cap.max_bytes))
+            return
+        why = (
+            f"{received:,} bytes received where {announced:,} were announced"
+            if received > announced
+            else f"all uploads together hold {held:,} bytes, over {self._in_flight_cap:,}"
+        )
+        _log.warning("upload %r from page %s dropped: %s", name[:80], client_id, why)
 
     @staticmethod
     def take(button: viser.GuiUploadButtonHandle) -> viser.UploadedFile:
