@@ -1,6 +1,6 @@
 """The commands of ``app.py`` and ``afp-twin``: serve, run, plan, study, tune (design.md §12).
 
-    app.py [serve] [--host H] [--port P] [--allow-origin O] [--studies-root DIR]
+    app.py [serve] [--host H] [--port P] [--allow-origin O] [--allow-no-origin] [--studies-root DIR]
     app.py run  [SCENARIO.toml] --out DIR [scenario options]
     app.py plan [SCENARIO.toml] --out DIR [scenario options]
     app.py study FILE.toml --out DIR [--workers N | --scheduler ADDR] [--dashboard]
@@ -40,7 +40,7 @@ COMMANDS = {
 }
 """Each command and what it does."""
 
-WEB_FLAGS = ("--host", "--port", "--allow-origin", "--studies-root")
+WEB_FLAGS = ("--host", "--port", "--allow-origin", "--allow-no-origin", "--studies-root")
 ENGINE_FLAGS = ("--workers", "--scheduler", "--dashboard")
 _LEGACY = {"--headless": "run", "--plan-only": "plan", "--study": "study", "--tune": "tune"}
 
@@ -57,6 +57,13 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         metavar="HOST[:PORT]",
         help="also accept web requests for this host name or origin (a reverse proxy, a LAN name); "
         "by default only the bound address is served (repeatable)",
+    )
+    p.add_argument(
+        "--allow-no-origin",
+        action="store_true",
+        help="accept websocket connections that carry no Origin header (local tools and scripts; "
+        "browsers always send one): by default they are refused, as any program that reaches "
+        "the port would otherwise read the twin's state and drive it",
     )
     p.add_argument(
         "--studies-root",
@@ -269,7 +276,13 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"error: {where}", file=sys.stderr)
         return 2
     try:
-        serve(args.host, args.port, args.allow_origin, studies_root=root)
+        serve(
+            args.host,
+            args.port,
+            args.allow_origin,
+            studies_root=root,
+            allow_no_origin=args.allow_no_origin,
+        )
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

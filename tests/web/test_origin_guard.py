@@ -284,12 +284,78 @@ def test_websocket_from_the_pages_own_origin_streams(
     assert _ws_first_message(port, f"http://127.0.0.1:{port}")
 
 
-def test_websocket_without_origin_is_accepted(
-    guarded: tuple[viser.ViserServer, OriginGuard],
+def test_websocket_without_origin_is_refused_unless_allowed(
+    guarded: tuple[viser.ViserServer, OriginGuard], caplog: pytest.LogCaptureFixture
 ) -> None:
-    """A handshake without Origin (a local non-browser client) is accepted by design."""
+    """A handshake without Origin (a program, not a page: it streamed the whole state) gets
+    403 and one log line saying how to let local tools in; a guard installed with
+    allow_no_origin accepts it, and a page GET without Origin is served either way."""
+    caplog.set_level(logging.INFO, logger=LOGGER_NAME)
     server, _ = guarded
-    assert _ws_first_message(server.get_port(), None)
+    port = server.get_port()
+    with pytest.raises(websockets.exceptions.InvalidStatus) as info:
+        _ws_first_message(port, None)
+    assert info.value.response.status_code == 403
+    (record,) = _guard_records(caplog)
+    assert record.getMessage().endswith(
+        "a websocket without Origin (a program, not a browser page); start the twin with "
+        "--allow-no-origin to let local tools connect"
+    )
+    assert _get(port, f"127.0.0.1:{port}")[0] == 200
+    other = _server()
+    try:
+        install_origin_guard(other, allow_no_origin=True)
+        assert _ws_first_message(other.get_port(), None)
+    finally:
+        other.stop()
+
+
+def test_the_pure_decision_refuses_only_websockets_without_origin() -> None:
+    """Without Origin a plain request is decided by its Host alone; a websocket handshake is
+    refused unless allow_no_origin, and never with a foreign Host."""
+    assert ok("127.0.0.1:8080", None)
+    assert not ok("127.0.0.1:8080", None, websocket=True)
+    assert ok("127.0.0.1:8080", None, websocket=True, allow_no_origin=True)
+    assert not ok("evil.example", None, websocket=True, allow_no_origin=True)
+    assert ok("127.0.0.1:8080", "http://127.0.0.1:8080", websocket=True)
+
+
+@pytest.mark.parametrize(
+    ("path", "status"),
+    [
+        ("/" + "a" * 300, 404),
+        ("/%61" * 300, 404),
+        ("/assets/" + "b" * 256 + ".js", 404),
+        ("/" + "c/" * 1100, 414),
+        ("/?" + "q" * 300, 200),
+    ],
+)
+def test_a_path_longer_than_a_file_name_is_404_and_an_overlong_one_414(
+    guarded: tuple[viser.ViserServer, OriginGuard], path: str, status: int
+) -> None:
+    """A path segment over 255 characters (viser's handler raised and the answer was 500) is a
+    plain 404; a path of more than 2,048 characters is 414; a long query string is served."""
+    server, _ = guarded
+    port = server.get_port()
+    assert _get(port, f"127.0.0.1:{port}", path)[0] == status
+
+
+def test_the_serve_command_takes_allow_no_origin_to_the_guard(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``app.py serve --allow-no-origin`` hands allow_no_origin=True to the twin it serves; by
+    default it hands False."""
+    import twin.commands
+    import twin.web.serve
+
+    seen: list[bool] = []
+    monkeypatch.setattr(
+        twin.web.serve, "serve", lambda *a, allow_no_origin=None, **k: seen.append(allow_no_origin)
+    )
+    monkeypatch.setattr(twin.web.serve, "serving_address_problem", lambda host, port: "")
+    assert twin.commands.main(["serve", "--port", "0", "--allow-no-origin"]) == 0
+    assert twin.commands.main(["serve", "--port", "0"]) == 0
+    assert seen == [True, False]
 
 
 def test_websocket_from_a_foreign_origin_is_refused(

@@ -21,14 +21,25 @@ warning line on the logger ``twin.web.origin_guard``.
 
 Requests without ``Origin``
 ---------------------------
-They are **accepted** (the ``Host`` check still applies). Browsers always send ``Origin`` on a
-websocket handshake (RFC 6455 section 4.1, and the Fetch standard sets it for every request
-in websocket mode), so a handshake without one does not come from a web page: it comes from a
-local program (a test's websocket client, a script, curl). Such a program can already open any
-TCP connection to 127.0.0.1; refusing it would protect nothing and would break legitimate tools.
-Plain page/asset GETs from a browser usually carry no ``Origin`` either (same-origin GET
-navigations and subresources don't send it), so they must be accepted without it too. When an
-``Origin`` is present on any request, it is checked.
+Plain page and asset GETs without ``Origin`` are **accepted** (the ``Host`` check still
+applies): browsers send no ``Origin`` on same-origin navigations and subresources. A
+**websocket handshake** without ``Origin`` is **refused** by default. Browsers always send one
+(RFC 6455 section 4.1; the Fetch standard sets it for every request in websocket mode), so a
+handshake without it is a program, not a page: a script on this machine or, with ``--host``
+serving the network, on any machine that reaches the port. Such a program would read the whole
+state (278 KB in 2 s) and could send commands; the page has no token to tell a trusted tool from
+another, so the twin refuses them all unless it is started with ``allow_no_origin`` (the
+command's ``--allow-no-origin``), for local tools the user runs on purpose. A program that
+sends the page's own ``Origin`` is not stopped by this, which is why it is a default and not a
+wall: the wall for programs is the bound address (127.0.0.1 unless ``--host`` says otherwise).
+When an ``Origin`` is present on any request, it is checked.
+
+Paths
+-----
+viser's HTTP handler raised on a path segment longer than a file name may be (255 bytes:
+``OSError`` from ``Path.is_file``), and websockets answered 500. The guard answers a path of
+more than 2,048 characters ``414`` and one with a segment over 255 bytes ``404``, and turns any
+``OSError`` or ``ValueError`` of viser's handler into ``404``.
 
 What counts as the bound address
 --------------------------------
@@ -105,6 +116,8 @@ from websockets.http11 import Request, Response
 
 __all__ = [
     "LOGGER_NAME",
+    "MAX_PATH_CHARS",
+    "MAX_NAME_BYTES",
     "AllowedEntry",
     "OriginGuard",
     "OriginGuardError",
@@ -118,6 +131,11 @@ _log = logging.getLogger(LOGGER_NAME)
 
 #: Header values quoted in log lines and reasons are cut to this many characters.
 MAX_QUOTED = 80
+
+#: Longest request target served [characters] (longer: 414).
+MAX_PATH_CHARS = 2048
+#: Longest path segment [bytes]: a file name cannot be longer (longer: 404).
+MAX_NAME_BYTES = 255
 
 _PROBE_HEADER = "X-Origin-Guard-Probe"
 _PROBE_HOST = "origin-guard-self-test.invalid"
@@ -263,6 +281,8 @@ def _decide(
     bound_host: str,
     bound_port: int,
     allowed: Sequence[AllowedEntry],
+    websocket: bool = False,
+    allow_no_origin: bool = False,
 ) -> tuple[bool, str]:
     if host_header is None:
         return False, "no Host header"
@@ -281,6 +301,11 @@ def _decide(
             f"({bound_host}:{bound_port}) nor allowed"
         )
     if origin_header is None:
+        if websocket and not allow_no_origin:
+            return False, (
+                "a websocket without Origin (a program, not a browser page); start the twin "
+                "with --allow-no-origin to let local tools connect"
+            )
         return True, "Host is allowed; no Origin (not a browser page)"
     origin = _parse_origin(origin_header.strip())
     if origin is None:
@@ -310,13 +335,30 @@ def check_request(
     bound_host: str,
     bound_port: int,
     allowed: Sequence[str] = (),
+    *,
+    websocket: bool = False,
+    allow_no_origin: bool = False,
 ) -> tuple[bool, str]:
     """Decide one request from its Host and Origin headers: (accepted, human-readable reason).
 
-    ``None`` means the header is absent. Pure: no I/O, no logging. See the module docstring
-    for the rules. Raises ValueError if an ``allowed`` entry is malformed.
+    ``None`` means the header is absent; ``websocket``: the request is a websocket handshake
+    (refused without Origin unless ``allow_no_origin``). Pure: no I/O, no logging. See the
+    module docstring for the rules. Raises ValueError if an ``allowed`` entry is malformed.
     """
-    return _decide(host_header, origin_header, bound_host, bound_port, parse_allowed(allowed))
+    return _decide(
+        host_header,
+        origin_header,
+        bound_host,
+        bound_port,
+        parse_allowed(allowed),
+        websocket,
+        allow_no_origin,
+    )
+
+
+def _is_websocket(request: Request) -> bool:
+    """Whether the request asks to become a websocket."""
+    return any(v.strip().lower() == "websocket" for v in request.headers.get_all("Upgrade"))
 
 
 def _single(request: Request, name: str) -> tuple[str | None, bool]:
@@ -330,10 +372,18 @@ def _single(request: Request, name: str) -> tuple[str | None, bool]:
 class OriginGuard:
     """The installed guard of one viser server. Use :func:`install_origin_guard` to make one."""
 
-    def __init__(self, bound_host: str, bound_port: int, allowed: Sequence[str] = ()) -> None:
+    def __init__(
+        self,
+        bound_host: str,
+        bound_port: int,
+        allowed: Sequence[str] = (),
+        allow_no_origin: bool = False,
+    ) -> None:
         self.bound_host = bound_host
         self.bound_port = bound_port
         self.allowed: tuple[str, ...] = tuple(allowed)
+        #: Whether websocket handshakes without Origin (local programs) are accepted.
+        self.allow_no_origin = allow_no_origin
         self._allowed = parse_allowed(self.allowed)
         #: Number of refused requests (self-test excluded).
         self.refusals = 0
@@ -342,9 +392,20 @@ class OriginGuard:
         self._server: Any = None
         self._original: _ProcessRequest | None = None
 
-    def check(self, host_header: str | None, origin_header: str | None) -> tuple[bool, str]:
-        """Decide a request to this server from its Host and Origin headers."""
-        return _decide(host_header, origin_header, self.bound_host, self.bound_port, self._allowed)
+    def check(
+        self, host_header: str | None, origin_header: str | None, websocket: bool = False
+    ) -> tuple[bool, str]:
+        """Decide a request to this server from its Host and Origin headers (``websocket``:
+        it is a websocket handshake)."""
+        return _decide(
+            host_header,
+            origin_header,
+            self.bound_host,
+            self.bound_port,
+            self._allowed,
+            websocket,
+            self.allow_no_origin,
+        )
 
     def check_request(self, request: Request) -> tuple[bool, str]:
         """Decide a parsed websockets request (refuses duplicated Host/Origin headers)."""
@@ -354,7 +415,7 @@ class OriginGuard:
             return False, "more than one Host header"
         if not origin_single:
             return False, "more than one Origin header"
-        return self.check(host, origin)
+        return self.check(host, origin, _is_websocket(request))
 
     def _refused(self, request: Request, reason: str, action: str = "refused") -> None:
         probe = request.headers.get(_PROBE_HEADER)
@@ -363,8 +424,7 @@ class OriginGuard:
             return
         with self._lock:
             self.refusals += 1
-        upgrade = request.headers.get("Upgrade", "").lower() == "websocket"
-        kind = "websocket handshake" if upgrade else "HTTP request"
+        kind = "websocket handshake" if _is_websocket(request) else "HTTP request"
         _log.warning("%s %s for %s: %s", action, kind, _quote(request.path), reason)
 
     def _process_request(
@@ -375,7 +435,17 @@ class OriginGuard:
             self._refused(request, reason)
             return connection.respond(http.HTTPStatus.FORBIDDEN, "Forbidden\n")
         original = self._original
-        return None if original is None else original(connection, request)
+        if original is None:
+            return None
+        if len(request.path) > MAX_PATH_CHARS:
+            return connection.respond(http.HTTPStatus.REQUEST_URI_TOO_LONG, "URI Too Long\n")
+        path = request.path.partition("?")[0]
+        if any(len(part.encode("utf-8", "replace")) > MAX_NAME_BYTES for part in path.split("/")):
+            return connection.respond(http.HTTPStatus.NOT_FOUND, "Not Found\n")
+        try:
+            return original(connection, request)
+        except (OSError, ValueError):  # a path the file system refuses: no such file
+            return connection.respond(http.HTTPStatus.NOT_FOUND, "Not Found\n")
 
     def _attach(self, ws_server: Any) -> None:
         if not hasattr(ws_server, "process_request"):
@@ -484,15 +554,21 @@ def _find_websockets_server(server: viser.ViserServer) -> Any:
 
 
 def install_origin_guard(
-    server: viser.ViserServer, *, allowed: Sequence[str] = (), self_test: bool = True
+    server: viser.ViserServer,
+    *,
+    allowed: Sequence[str] = (),
+    allow_no_origin: bool = False,
+    self_test: bool = True,
 ) -> OriginGuard:
     """Guard every later request to ``server`` (page, assets, websocket) by Host and Origin.
 
     Call it right after constructing the server. ``allowed`` lists extra trusted hosts or
     origins (``HOST``, ``HOST:PORT``, ``http(s)://HOST[:PORT]``); a malformed entry raises
-    ValueError. Raises :class:`OriginGuardError` if the guard cannot be made effective.
+    ValueError. ``allow_no_origin`` accepts websocket handshakes without Origin (local tools;
+    refused by default). Raises :class:`OriginGuardError` if the guard cannot be made
+    effective.
     """
-    guard = OriginGuard(server.get_host(), server.get_port(), allowed)
+    guard = OriginGuard(server.get_host(), server.get_port(), allowed, allow_no_origin)
     guard._attach(_find_websockets_server(server))
     if self_test:
         guard._self_test()

@@ -18,12 +18,17 @@ __all__ = ["build_twin", "serve", "serving_address_problem", "page_url"]
 
 
 def build_twin(
-    host: str, port: int, allow_origin: Sequence[str] = (), studies_root: Path | None = None
+    host: str,
+    port: int,
+    allow_origin: Sequence[str] = (),
+    studies_root: Path | None = None,
+    allow_no_origin: bool = False,
 ) -> tuple[Any, Any]:
     """The viser server, scene, panel and simulation session of the web twin (started).
 
     allow_origin: host names or origins accepted besides the bound address (design.md §14);
-    studies_root: the folder the page opens study results from (default: the working folder).
+    studies_root: the folder the page opens study results from (default: the working folder);
+    allow_no_origin: accept websockets without an Origin header (local tools; refused else).
     """
     # Imported here, not at the top: --help and bad options answer without loading viser.
     import viser
@@ -38,7 +43,7 @@ def build_twin(
     cell = nominal_cell()
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
     # Before anything is announced: refuse foreign origins and rebound host names.
-    install_origin_guard(server, allowed=allow_origin)
+    install_origin_guard(server, allowed=allow_origin, allow_no_origin=allow_no_origin)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
     # The whole cell from the sensor bar's side, left of the panel (View has a button back to it).
@@ -98,15 +103,17 @@ def serve(
     allow_origin: Sequence[str] = (),
     stop: threading.Event | None = None,
     studies_root: Path | None = None,
+    allow_no_origin: bool = False,
 ) -> None:
-    """Run the web twin until interrupted (or until ``stop`` is set)."""
+    """Run the web twin until interrupted (or until ``stop`` is set); ``allow_no_origin``:
+    accept websockets without an Origin header (see ``build_twin``)."""
     log = logging.getLogger("twin")
     if not log.handlers:  # one line per event on stderr, e.g. a refused foreign origin
         handler = logging.StreamHandler()
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
-    server, session = build_twin(host, port, allow_origin, studies_root)
+    server, session = build_twin(host, port, allow_origin, studies_root, allow_no_origin)
     print(f"AFP twin serving at {page_url(host, server.get_port())}", flush=True)
     stop = stop or threading.Event()
     try:
