@@ -114,6 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
                 help="a scenario file (e.g. the scenario.toml a run wrote); options override it",
             )
             p.add_argument("--out", metavar="DIR", help="the folder for the report")
+            if name == "run":
+                p.add_argument(
+                    "--record",
+                    metavar="FILE.mcap",
+                    help="also write each method's run as a cell log (MCAP; opens in Foxglove "
+                    "and Rerun): FILE.mcap for one method, FILE_<method>.mcap for several",
+                )
             add_scenario_options(p)
         else:
             p.add_argument("file", metavar="FILE.toml", help=f"the {name} file")

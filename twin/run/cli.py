@@ -41,6 +41,7 @@ from twin.run.option import GROUPS
 from twin.run.options import options, scenario_from_values, spelled
 from twin.run.plot_helper import Helper
 from twin.run.ply import prepare_ply, run_ply
+from twin.run.recording import record_paths
 from twin.run.report import (
     index_surfaces_meanwhile,
     plan_document,
@@ -108,10 +109,8 @@ class CommandParser(argparse.ArgumentParser):
 
 def _help(opt: Any) -> str:
     rng = opt.range_text()
-    if rng:
-        text = f"{opt.help}; {rng}"
-    else:
-        text = f"{opt.help} [{opt.unit}]" if opt.unit else opt.help
+    unit = f" [{opt.unit}]" if opt.unit else ""
+    text = f"{opt.help}; {rng}" if rng else f"{opt.help}{unit}"
     return text.replace("%", "%%")  # argparse formats help texts with %
 
 
@@ -231,15 +230,20 @@ def print_progress(method: str, done: int, total: int) -> None:
     print(f"  {method}: {done}/{total} samples ({100 * done / total:.0f} %)", file=sys.stderr)
 
 
-def _run(sc: Scenario, out: Path, helper: Helper | None = None) -> int:
+def _run(sc: Scenario, out: Path, helper: Helper | None = None, record: Path | None = None) -> int:
     """The headless run: prepare, run every method, write the report, print the table (helper:
-    errors.png's helper process, if the command started one)."""
+    errors.png's helper process, if the command started one; record: write each method's run as
+    a cell log, ``twin.run.recording``)."""
     t0 = time.perf_counter()
     with ErrorPlotter(processes_busy=processes_for(len(sc.methods)), helper=helper) as plotter:
-        summary, n_csv = _run_and_report(sc, out, plotter)
+        summary, n_csv = _run_and_report(sc, out, plotter, record)
     print(results_table(summary))
+    logs = ""
+    if record is not None:
+        names = [p.name for p in record_paths(record, sc.methods).values()]
+        logs = f", the cell log(s) {', '.join(names)} beside {record.parent}"
     print(
-        f"wrote {out / 'summary.json'}, {n_csv} CSV file(s) and errors.png "
+        f"wrote {out / 'summary.json'}, {n_csv} CSV file(s) and errors.png{logs} "
         f"in {time.perf_counter() - t0:.1f} s"
     )
     stale = [f"{m}.csv" for m in METHOD_KEYS if m not in sc.methods and (out / f"{m}.csv").exists()]
@@ -283,7 +287,9 @@ def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
     )
 
 
-def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dict[str, Any], int]:
+def _run_and_report(
+    sc: Scenario, out: Path, plotter: ErrorPlotter, record: Path | None = None
+) -> tuple[dict[str, Any], int]:
     """Prepare, run every method and write the report; the summary and the CSV count."""
     preps = prepare_ply(sc)
     prep = preps[0]
@@ -297,7 +303,7 @@ def _run_and_report(sc: Scenario, out: Path, plotter: ErrorPlotter) -> tuple[dic
         flush=True,
     )
     index = index_surfaces_meanwhile(preps)  # the placement's, ready by the report
-    runs = run_ply(preps, progress=print_progress)
+    runs = run_ply(preps, progress=print_progress, record=record)
     if index is not None:
         index.join()
     more = list(zip(preps[1:], runs[1:], strict=True))
@@ -370,7 +376,29 @@ def _headless(args: argparse.Namespace, body: Any, command: str) -> int:
 def run_main(args: argparse.Namespace, helper: Helper | None = None) -> int:
     """``app.py run``: the run the parsed options describe (helper: errors.png's helper process,
     which the command started before it imported this module and stops after)."""
-    return _headless(args, lambda sc, out: _run(sc, out, helper), "run")
+    record = _record_path(getattr(args, "record", None))
+    return _headless(args, lambda sc, out: _run(sc, out, helper, record), "run")
+
+
+def _record_path(given: str | None) -> Path | None:
+    """--record FILE.mcap, checked before anything runs (its folder made and writable)."""
+    if given is None:
+        return None
+    p = Path(given).expanduser()
+    if p.suffix.lower() != ".mcap":
+        raise SystemExit(
+            f"error: --record {given}: a recording is an MCAP file; give a name ending in .mcap"
+        )
+    if p.is_dir():
+        raise SystemExit(f"error: --record {given}: is a folder; give a file name (FILE.mcap)")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        probe = p.parent / ".afp-twin-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise SystemExit(f"error: --record {given}: cannot write there ({e.strerror})") from None
+    return p
 
 
 def plan_main(args: argparse.Namespace) -> int:

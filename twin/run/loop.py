@@ -13,6 +13,7 @@ second gives the steady error.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -28,7 +29,7 @@ from twin.model.ranges import NumberRange
 from twin.model.triangles import Triangles
 from twin.plant.plant import Plant, PlantConfig
 from twin.run.phases import COURSE, HOLD, SETTLE
-from twin.sensing.observer import Observer, SensingConfig
+from twin.sensing.observer import Observation, Observer, SensingConfig
 
 __all__ = ["RunPlan", "LoopConfig", "Sample", "Record", "ClosedLoop", "SETTLE_RANGE", "HOLD_RANGE"]
 
@@ -190,6 +191,9 @@ class ClosedLoop:
         )
         self.k = 0
         self._last_limited = False
+        self.on_sample: Callable[[Observation, Vec, Vec, float, Sample], None] | None = None
+        """Called at each sample with its observation, the velocity commands sent (arm, cranks
+        [rad/s] and stage [rad/s]) and the sample (a recorder, ``twin.run.recording``)."""
 
     def _index(self, k: int) -> tuple[int, int]:
         """Plan index at sample k, and the phase."""
@@ -266,6 +270,8 @@ class ClosedLoop:
             cmd.damped,
             self._last_limited,
         )
+        if self.on_sample is not None:
+            self.on_sample(obs, cmd.u_arm / dt, cmd.u_cranks / dt, cmd.u_stage / dt, sample)
         self.plant.command(cmd.u_arm / dt, cmd.u_cranks / dt, cmd.u_stage / dt)
         lim = self.plant.step(self._expose, only_after=self.observer.exposure_substep)
         self._last_limited = lim.clamped

@@ -8,6 +8,8 @@ cell lays a ply; ``twin.run.report`` sums up what the as-laid tows make of it.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from planner.ply import ply_courses
 from planner.surface import surface_of
 from twin.model.cell import Cell, nominal_cell
@@ -15,6 +17,7 @@ from twin.model.errors import ScenarioError
 from twin.run.build import Prepared, prepare
 from twin.run.course import Course, PlanProgress, load_course, plan_course
 from twin.run.experiment import MethodRun, Progress, run_methods
+from twin.run.recording import record_paths
 from twin.run.scenario import Scenario
 
 __all__ = ["prepare_ply", "run_ply"]
@@ -50,6 +53,13 @@ def run_ply(
     *,
     parallel: bool = True,
     progress: Progress | None = None,
+    record: Path | None = None,
 ) -> list[dict[str, MethodRun]]:
-    """Every method on every course of the ply, course after course."""
-    return [run_methods(p, methods, parallel=parallel, progress=progress) for p in preps]
+    """Every method on every course of the ply, course after course (record: each method's
+    cell log of each course, named by ``twin.run.recording.record_paths``)."""
+    out = []
+    for i, p in enumerate(preps, start=1):
+        keys = p.scenario.methods if methods is None else methods
+        paths = record_paths(record, keys, i) if record is not None else None
+        out.append(run_methods(p, methods, parallel=parallel, progress=progress, record=paths))
+    return out

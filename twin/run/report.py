@@ -121,7 +121,11 @@ def method_placements(prep: Prepared, results: dict[str, MethodRun]) -> dict[str
     surface = surface_of(mandrel.mesh)
     tow = prep.scenario.tow
     return {
-        m: placement(r.record.p_rs_d, r.record.p_rs_true, r.record.phase, surface, tow, CONTROL_DT)
+        m: r.placement
+        if r.placement is not None
+        else placement(
+            r.record.p_rs_d, r.record.p_rs_true, r.record.phase, surface, tow, CONTROL_DT
+        )
         for m, r in results.items()
     }
 

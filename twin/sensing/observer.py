@@ -123,6 +123,9 @@ class Observation(NamedTuple):
     """(6,) arm joint encoders [rad]."""
     q_cranks: Vec
     """(6,) crank encoders [rad]."""
+    stage_reading: float = math.nan
+    """The stage encoder's reading at this sample [rad] (``theta_measured`` is the one taken at
+    the delivered measurement's exposure)."""
 
     @property
     def p_rs_measured(self) -> Vec | None:
@@ -300,6 +303,7 @@ class Observer:
             measurement=meas,
             q_arm=q_arm,
             q_cranks=q_cranks,
+            stage_reading=theta_now,
         )
         self.k += 1
         return obs

@@ -1,0 +1,240 @@
+"""Reading a cell log: MCAP (the twin's recordings, a cell's logs) or the wide CSV layout, into
+a checked ``CellLog``.
+
+Every log is untrusted: it is read through ``twin.files`` (a regular file within ``MAX_LOG_BYTES``),
+each message is taken apart field by field, and what is wrong is one ``CellLogError`` naming the
+file, the topic (or CSV column), the message and the fix. A recording whose run was killed has no
+summary: it is read record by record up to its last whole chunk, with a warning saying so.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+
+from twin.files import UntrustedFileError, read_bytes
+from twin.logs.cell_log import CellHeader, CellLog, CellLogError, check_log
+from twin.logs.csv_layout import log_from_csv
+from twin.logs.schema import (
+    CELL_TOPICS,
+    HEADER,
+    JOINTS,
+    MEASUREMENT,
+    METADATA_SCENARIO,
+    OBJECTS,
+)
+
+__all__ = ["read_cell_log", "log_from_bytes", "MAX_LOG_BYTES"]
+
+MAX_LOG_BYTES = 2 << 30
+"""The largest log read [bytes] (hours of a cell at 30 ms)."""
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def read_cell_log(path: str | Path) -> CellLog:
+    """A cell log from a file (``.mcap``, or ``.csv`` in the wide layout), checked."""
+    p = Path(path)
+    try:
+        data = read_bytes(p, MAX_LOG_BYTES)
+    except FileNotFoundError:
+        raise CellLogError(f"{p}: no such file") from None
+    except UntrustedFileError as e:
+        raise CellLogError(str(e)) from None
+    except OSError as e:
+        raise CellLogError(f"{p}: cannot read the log ({e.strerror})") from None
+    return log_from_bytes(data, str(p))
+
+
+def log_from_bytes(data: bytes, source: str) -> CellLog:
+    """A cell log from a file's bytes (source: its name, for messages), checked."""
+    if data.startswith(_MCAP_MAGIC):
+        return check_log(_from_mcap(data, source))
+    if source.lower().endswith(".mcap"):
+        raise CellLogError(f"{source}: not an MCAP file (its first bytes are not MCAP's magic)")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise CellLogError(
+            f"{source}: neither an MCAP file nor UTF-8 text (byte {e.start}); give the log as "
+            "MCAP or as the wide CSV layout"
+        ) from None
+    return check_log(log_from_csv(text, source))
+
+
+class _Fields:
+    """Taking one JSON message apart, with messages that say where."""
+
+    def __init__(self, source: str, topic: str, i: int, doc: Any) -> None:
+        self.where = f"{source}, topic {topic}, message {i}"
+        if not isinstance(doc, dict):
+            raise CellLogError(f"{self.where}: not a JSON object")
+        self.doc = doc
+
+    def fail(self, name: str, what: str) -> CellLogError:
+        return CellLogError(f"{self.where}, field {name}: {what}")
+
+    def get(self, name: str, doc: dict[str, Any] | None = None) -> Any:
+        d = self.doc if doc is None else doc
+        if name not in d:
+            return self._missing(name)
+        return d[name]
+
+    def _missing(self, name: str) -> Any:
+        raise self.fail(name, "missing; every message of this topic has it")
+
+    def number(self, name: str, doc: dict[str, Any] | None = None) -> float:
+        v = self.get(name, doc)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise self.fail(name, f"{str(v)[:40]!r} is not a finite number")
+        return float(v)
+
+    def numbers(self, name: str, n: int) -> list[float]:
+        v = self.get(name)
+        if not isinstance(v, list) or len(v) != n:
+            got = len(v) if isinstance(v, list) else "not a list"
+            raise self.fail(name, f"holds {got} values; it needs {n} (one per joint)")
+        out = []
+        for j, x in enumerate(v):
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise self.fail(f"{name}[{j}]", f"{str(x)[:40]!r} is not a finite number")
+            out.append(float(x))
+        return out
+
+
+def _pose(f: _Fields, obj: str, doc: Any) -> list[float]:
+    if doc is None:
+        return [math.nan] * 7
+    if not isinstance(doc, dict):
+        raise f.fail(f"objects.{obj}.pose", "a pose object or null")
+    pos, ori = doc.get("position"), doc.get("orientation")
+    if not isinstance(pos, dict) or not isinstance(ori, dict):
+        raise f.fail(f"objects.{obj}.pose", "needs position {x, y, z} and orientation {x, y, z, w}")
+    return [f.number(a, pos) for a in "xyz"] + [f.number(a, ori) for a in "xyzw"]
+
+
+def _from_mcap(data: bytes, source: str) -> CellLog:
+    """The cell's topics of an MCAP file, read record by record (a file without its summary,
+    from a run that was killed, up to its last whole chunk)."""
+    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
+    messages: dict[str, list[Any]] = {t: [] for t in CELL_TOPICS}
+    scenario: str | None = None
+    warnings: list[str] = []
+    try:
+        # In file order: a time-ordered read collects everything first, and a file that ends
+        # mid-way (a killed run) would then give nothing at all.
+        for _schema, channel, message in reader.iter_messages(
+            topics=list(CELL_TOPICS), log_time_order=False
+        ):
+            messages[channel.topic].append(message)
+    except (McapError, EOFError, ValueError, KeyError) as e:
+        if not any(messages.values()):
+            raise CellLogError(f"{source}: not a readable MCAP file ({e})") from None
+        warnings.append(
+            f"{source}: the recording ends mid-way (its run was stopped?): read up to its last "
+            f"whole chunk, {len(messages[JOINTS])} joint samples"
+        )
+    try:
+        for meta in NonSeekingReader(io.BytesIO(data)).iter_metadata():
+            if meta.name == METADATA_SCENARIO:
+                scenario = meta.metadata.get("scenario.toml")
+    except (McapError, EOFError, ValueError, KeyError):
+        pass  # said above: the file ends mid-way
+    for topic in CELL_TOPICS:
+        if not messages[topic]:
+            raise CellLogError(
+                f"{source}: no message on topic {topic}; a cell log has {', '.join(CELL_TOPICS)}"
+            )
+    docs: dict[str, list[Any]] = {}
+    for topic, msgs in messages.items():
+        docs[topic] = []
+        for i, m in enumerate(msgs):
+            try:
+                docs[topic].append(json.loads(m.data))
+            except (ValueError, RecursionError):
+                raise CellLogError(f"{source}, topic {topic}, message {i}: not JSON") from None
+    f = _Fields(source, HEADER, 0, docs[HEADER][0])
+    refl = f.get("reflectors")
+    if not isinstance(refl, dict) or not all(
+        isinstance(refl.get(o), int) and refl[o] > 0 for o in OBJECTS
+    ):
+        raise f.fail("reflectors", "give the reflectors of each object: {platform: N, head: N}")
+    schema = f.get("log_schema")
+    header = CellHeader(
+        course=str(f.get("course")),
+        mandrel=str(f.get("mandrel")),
+        cell=str(f.get("cell")),
+        control_period_s=f.number("control_period_s"),
+        sensor_period_s=f.number("sensor_period_s"),
+        course_start_s=f.number("course_start_s"),
+        reflectors={o: int(refl[o]) for o in OBJECTS},
+        source=str(f.get("source")),
+        method=None if f.doc.get("method") is None else str(f.doc["method"]),
+        log_schema=schema if isinstance(schema, int) else -1,
+    )
+    seq, exposure, arrival = [], [], []
+    poses: dict[str, list[list[float]]] = {o: [] for o in OBJECTS}
+    seen: dict[str, list[list[bool]]] = {o: [] for o in OBJECTS}
+    for i, doc in enumerate(docs[MEASUREMENT]):
+        f = _Fields(source, MEASUREMENT, i, doc)
+        s = f.get("seq")
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise f.fail("seq", "a whole number, 0 or more")
+        seq.append(s)
+        exposure.append(f.number("exposure_time_s"))
+        arrival.append(f.number("arrival_time_s"))
+        objs = f.get("objects")
+        if not isinstance(objs, dict):
+            raise f.fail("objects", "an object of platform and head")
+        for o in OBJECTS:
+            od = objs.get(o)
+            if not isinstance(od, dict) or "pose" not in od or "seen" not in od:
+                raise f.fail(f"objects.{o}", "needs pose (or null) and seen")
+            poses[o].append(_pose(f, o, od["pose"]))
+            flags = od["seen"]
+            if not isinstance(flags, list) or len(flags) != header.reflectors[o]:
+                raise f.fail(f"objects.{o}.seen", f"needs {header.reflectors[o]} true/false")
+            if not all(isinstance(x, bool) for x in flags):
+                raise f.fail(f"objects.{o}.seen", "holds true/false only")
+            seen[o].append(flags)
+    t, qc, uc, th, us, qa, ua = [], [], [], [], [], [], []
+    for i, doc in enumerate(docs[JOINTS]):
+        f = _Fields(source, JOINTS, i, doc)
+        t.append(f.number("time_s"))
+        lead, fol = f.get("leader"), f.get("follower")
+        if not isinstance(lead, dict) or not isinstance(fol, dict):
+            raise f.fail("leader/follower", "each an object of its commands and encoders")
+        fl, ff = _Fields(source, JOINTS, i, lead), _Fields(source, JOINTS, i, fol)
+        fl.where, ff.where = f"{f.where}, leader", f"{f.where}, follower"
+        qc.append(fl.numbers("crank_encoder_rad", 6))
+        uc.append(fl.numbers("crank_command_rad_s", 6))
+        th.append(fl.number("stage_encoder_rad"))
+        us.append(fl.number("stage_command_rad_s"))
+        qa.append(ff.numbers("joint_encoder_rad", 6))
+        ua.append(ff.numbers("joint_command_rad_s", 6))
+    return CellLog(
+        header=header,
+        seq=np.asarray(seq, np.int64),
+        exposure_s=np.asarray(exposure),
+        arrival_s=np.asarray(arrival),
+        pose_ps={o: np.asarray(poses[o], float).reshape(-1, 7) for o in OBJECTS},
+        seen={
+            o: np.asarray(seen[o], bool).reshape(len(seq), header.reflectors[o]) for o in OBJECTS
+        },
+        t_s=np.asarray(t),
+        q_cranks=np.asarray(qc).reshape(-1, 6),
+        u_cranks=np.asarray(uc).reshape(-1, 6),
+        theta=np.asarray(th),
+        u_stage=np.asarray(us),
+        q_arm=np.asarray(qa).reshape(-1, 6),
+        u_arm=np.asarray(ua).reshape(-1, 6),
+        source=source,
+        scenario_text=scenario,
+        warnings=tuple(warnings),
+    )
