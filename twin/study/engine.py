@@ -13,7 +13,9 @@ import functools
 import logging
 import os
 import platform
+import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -104,6 +106,11 @@ scheduler takes it from examples/dask/scheduler.yaml (docs/guide/studies.md, des
 LOCAL_START_ATTEMPTS = 3
 """Tries at starting the local cluster before the study gives up with a message."""
 
+_SCRATCH: dict[int, str] = {}
+"""The scratch folder of each local cluster ``start_client`` made, by the cluster's id: the
+workers' spill and lock files go there (Dask's default, ``dask-scratch-space`` in the temp
+folder, stayed behind after every study), and ``close_client`` removes it."""
+
 
 def start_client(workers: int | None, scheduler: str | None, dashboard: bool) -> tuple[Any, str]:
     """A Dask client: on the given scheduler, or on a new local cluster."""
@@ -133,7 +140,14 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     # a run 19 % of its time here (the same runs in a worker with and without it, and in the
     # client's process). It feeds only the dashboard's profile page, so it runs only with it.
     # None: distributed leaves the variable out of the worker's environment.
-    settings = {WORKER_PROFILER: dashboard, WORKER_MALLOC_TRIM: None, SCHEDULER_SATURATION: 1.0}
+    scratch = tempfile.mkdtemp(prefix="afp-twin-dask-")
+    settings = {
+        WORKER_PROFILER: dashboard,
+        WORKER_MALLOC_TRIM: None,
+        SCHEDULER_SATURATION: 1.0,
+        # The scheduler's and nannies' own lock files too, not only the workers' folders.
+        "temporary-directory": scratch,
+    }
     with dask.config.set(settings):
         for attempt in range(LOCAL_START_ATTEMPTS):
             try:
@@ -144,17 +158,20 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
                     dashboard_address="127.0.0.1:8787" if dashboard else None,
                     host="127.0.0.1",
                     silence_logs=logging.ERROR,
+                    local_directory=scratch,
                 )
                 break
             except (AssertionError, TimeoutError) as e:
                 # distributed gives its IO loop thread 10 s to start and then fails an assert;
                 # a loaded machine can miss that once.
                 if attempt + 1 == LOCAL_START_ATTEMPTS:
+                    shutil.rmtree(scratch, ignore_errors=True)
                     raise EngineError(
                         f"the local Dask cluster did not start ({type(e).__name__}: {e}; tried "
                         f"{LOCAL_START_ATTEMPTS} times): the machine may be overloaded; run the "
                         "same command again (finished runs are kept), or give --workers 1"
                     ) from None
+    _SCRATCH[id(cluster)] = scratch
     client = Client(cluster)
     if dashboard:
         print(f"Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
@@ -162,11 +179,15 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
 
 
 def close_client(client: Any) -> None:
-    """Close a client, and the local cluster if ``start_client`` made one."""
+    """Close a client, and the local cluster if ``start_client`` made one (its scratch folder
+    removed)."""
     cluster = getattr(client, "cluster", None)
     client.close()
     if cluster is not None:
         cluster.close()
+        scratch = _SCRATCH.pop(id(cluster), None)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _plot_count(spec: StudySpec) -> int:
