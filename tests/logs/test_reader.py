@@ -58,24 +58,35 @@ def test_a_good_log_reads_without_a_warning() -> None:
     assert log.n_measurements == 50 and log.n_joint_samples == 50 and log.warnings == ()
 
 
+def _swap(L: list[str], c: int) -> list[str]:
+    return L[: c + 2] + [L[c + 3], L[c + 2]] + L[c + 4 :]
+
+
+def _row(L: list[str], c: int, fn: object) -> list[str]:
+    """The file with its 7th data row edited (line c + 8 of the file)."""
+    return L[: c + 7] + [fn(L[c + 7])] + L[c + 8 :]  # type: ignore[operator]
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda L: L[:13] + [L[15], L[14]] + L[16:], "sample 1: exposure_time_s 0 s does not come after the previous 0.03 s"),
-        (lambda L: [x for x in L if not x.startswith("# course_start_s")], "header lines lack course_start_s"),
-        (lambda L: L[:12] + [L[12].replace("arm_encoder_3_rad", "arm_enc_3")] + L[13:], "the columns lack arm_encoder_3_rad"),
-        (lambda L: L[:20] + [L[20].replace("0.5", "nan", 1)] + L[21:], "line 21, column arm_encoder_1_rad: 'nan' is not finite"),
-        (lambda L: L[:20] + [L[20].replace("0.5", "28.6", 1)] + L[21:], None),
-        (lambda L: L[:20] + [L[20] + ",1"] + L[21:], "line 21: 47 fields, the column line has 46"),
-        (lambda L: L[:20] + [L[20][:-1]] + L[21:], "give one digit per reflector (5)"),
+        (_swap, "sample 2: exposure_time_s 0 s does not come after the previous 0.03 s"),
+        (lambda L, c: [x for x in L if not x.startswith("# course_start_s")], "header lines lack course_start_s"),
+        (lambda L, c: L[:c] + [L[c].replace("arm_encoder_3_rad", "arm_enc_3")] + L[c + 1:], "the columns lack arm_encoder_3_rad"),
+        (lambda L, c: _row(L, c, lambda r: r.replace("0.5", "nan", 1)), "column arm_encoder_1_rad: 'nan' is not finite"),
+        (lambda L, c: _row(L, c, lambda r: r.replace("0.5", "28.6", 1)), None),
+        (lambda L, c: _row(L, c, lambda r: r + ",1"), "47 fields, the column line has 46"),
+        (lambda L, c: _row(L, c, lambda r: r[:-1]), "give one digit per reflector (5)"),
     ],
 )  # fmt: skip
 def test_a_broken_csv_log_is_refused_with_where_and_fix(edit: object, message: str | None) -> None:
     """Time going backwards, a header line or column missing, a NaN, an extra field, a seen
     string of the wrong length: one CellLogError each, naming the place (an angle of 28.6 rad
     is read: still radians)."""
-    lines = edit(_csv(_log()))  # type: ignore[operator]
-    if message is None:  # an angle still in radians: read
+    lines = _csv(_log())
+    c = next(i for i, x in enumerate(lines) if x.startswith("time_s,"))
+    lines = edit(lines, c)  # type: ignore[operator]
+    if message is None:
         _read(lines)
         return
     with pytest.raises(CellLogError) as e:

@@ -62,6 +62,10 @@ class CellHeader:
     """What wrote the log."""
     method: str | None = None
     """The coordination method that ran (None: not said)."""
+    course_speed_mm_s: float | None = None
+    """The speed a built-in course ran at [mm/s] (None: the course's own)."""
+    course_length_s: float | None = None
+    """How much of the course ran [s] (None: all of it)."""
     log_schema: int = LOG_SCHEMA
     """The format's version."""
 
@@ -77,6 +81,8 @@ class CellHeader:
             "course_start_s": self.course_start_s,
             "reflectors": dict(self.reflectors),
             "method": self.method,
+            "course_speed_mm_s": self.course_speed_mm_s,
+            "course_length_s": self.course_length_s,
             "source": self.source,
         }
 

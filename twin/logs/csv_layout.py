@@ -58,6 +58,8 @@ _HEADER_KEYS = (
     "reflectors_head",
     "method",
     "source",
+    "course_speed_mm_s",
+    "course_length_s",
 )
 
 
@@ -83,6 +85,8 @@ def log_to_csv(log: CellLog) -> str:
         ("reflectors_head", h.reflectors["head"]),
         ("method", h.method or ""),
         ("source", h.source),
+        ("course_speed_mm_s", "" if h.course_speed_mm_s is None else repr(h.course_speed_mm_s)),
+        ("course_length_s", "" if h.course_length_s is None else repr(h.course_length_s)),
     ):
         out.write(f"# {k}: {v}\n")
     w = csv.writer(out, lineterminator="\n")
@@ -135,7 +139,8 @@ def log_from_csv(text: str, source: str) -> CellLog:
             k, v = body.split(":", 1)
             meta[k.strip()] = v.strip()
         n += 1
-    missing = [k for k in _HEADER_KEYS if k not in meta and k != "method"]
+    optional = ("method", "course_speed_mm_s", "course_length_s")
+    missing = [k for k in _HEADER_KEYS if k not in meta and k not in optional]
     if missing:
         raise CellLogError(
             f"{source}: the header lines lack {', '.join(missing)}; a CSV cell log starts with "
@@ -162,6 +167,10 @@ def log_from_csv(text: str, source: str) -> CellLog:
         reflectors=refl,
         source=meta["source"],
         method=meta.get("method") or None,
+        course_speed_mm_s=header_number("course_speed_mm_s")
+        if meta.get("course_speed_mm_s")
+        else None,
+        course_length_s=header_number("course_length_s") if meta.get("course_length_s") else None,
         log_schema=schema,
     )
     reader = csv.reader(io.StringIO("\n".join(lines[n:])))

@@ -108,6 +108,10 @@ class _Fields:
         return out
 
 
+def _optional_number(f: _Fields, name: str) -> float | None:
+    return None if f.doc.get(name) is None else f.number(name)
+
+
 def _pose(f: _Fields, obj: str, doc: Any) -> list[float]:
     if doc is None:
         return [math.nan] * 7
@@ -176,6 +180,8 @@ def _from_mcap(data: bytes, source: str) -> CellLog:
         reflectors={o: int(refl[o]) for o in OBJECTS},
         source=str(f.get("source")),
         method=None if f.doc.get("method") is None else str(f.doc["method"]),
+        course_speed_mm_s=_optional_number(f, "course_speed_mm_s"),
+        course_length_s=_optional_number(f, "course_length_s"),
         log_schema=schema if isinstance(schema, int) else -1,
     )
     seq, exposure, arrival = [], [], []

@@ -159,6 +159,14 @@ CELL_HEADER = {
             "description": "reflectors per tracked object",
         },
         "method": {"type": ["string", "null"], "description": "the coordination method run"},
+        "course_speed_mm_s": {
+            "type": ["number", "null"],
+            "description": "the speed a built-in course ran at [mm/s]; null: its own",
+        },
+        "course_length_s": {
+            "type": ["number", "null"],
+            "description": "how much of the course ran [s]; null: all of it",
+        },
         "source": {"type": "string", "description": "what wrote the log"},
     },
     "required": [

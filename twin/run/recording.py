@@ -69,6 +69,8 @@ def log_header(prep: Prepared, method: str, reflectors: dict[str, int]) -> CellH
         reflectors=reflectors,
         source=f"{SOURCE} {_version()}",
         method=method,
+        course_speed_mm_s=sc.speed_mm_s,
+        course_length_s=sc.duration_s,
     )
 
 
