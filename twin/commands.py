@@ -37,6 +37,8 @@ COMMANDS = {
     "plan": "plan a scenario's course offline and check its feasibility, into --out/plan.json",
     "study": "run a study file (a sweep of runs on Dask) into --out",
     "tune": "tune a method's gains as a tuning file says (Optuna trials) into --out",
+    "replay": "replay a cell's log: its measured errors, and the twin driven by its commands",
+    "identify": "identify a cell's base error, bar pose and latency from its log",
 }
 """Each command and what it does."""
 
@@ -122,6 +124,28 @@ def build_parser() -> argparse.ArgumentParser:
                     "and Rerun): FILE.mcap for one method, FILE_<method>.mcap for several",
                 )
             add_scenario_options(p)
+        elif name in ("replay", "identify"):
+            p.add_argument("log", metavar="LOG", help="a cell log: FILE.mcap or the wide FILE.csv")
+            p.add_argument("--out", metavar="DIR", help="the folder for the results")
+            if name == "replay":
+                p.add_argument(
+                    "--scenario",
+                    metavar="FILE.toml",
+                    help="the cell to replay against (e.g. identify's identified.toml); "
+                    "default: the nominal cell",
+                )
+                p.add_argument(
+                    "--baseline",
+                    metavar="LOG2",
+                    help="a second log of the same course: the reductions against it",
+                )
+                p.add_argument(
+                    "--part-mm",
+                    metavar="MM",
+                    type=float,
+                    help="the head's residual beyond which the twin and the cell part [mm], in "
+                    "(0, 1000] (default 1)",
+                )
         else:
             p.add_argument("file", metavar="FILE.toml", help=f"the {name} file")
             p.add_argument("--out", metavar="DIR", help="the folder for the results")
@@ -245,6 +269,10 @@ def main(argv: Sequence[str] | None = None, helper: Helper | None = None) -> int
         return 2
     if args.command == "serve":
         return _serve(args)
+    if args.command in ("replay", "identify"):
+        from twin.replay.cli import identify_main, replay_main
+
+        return replay_main(args) if args.command == "replay" else identify_main(args)
     if args.command in ("study", "tune"):
         from twin.study.cli import main as study_main
         from twin.study.cli import tune_main
