@@ -39,6 +39,8 @@ TITLES = {
     "web": ("The web twin with Chromium pages connected, PBLF at real time", "python -m tests.bench.bench_web"),
     "latency_sweep": ("Course RMSE against measurement latency", "python -m tests.bench.bench_latency"),
     "study": ("The robustness study (examples/robustness_study.toml), the whole command", "python -m tests.bench.bench_study"),
+    "record_cost": ("What `--record` costs: a loop's CPU per sample and the default run's wall time", "python -m tests.bench.bench_logs"),
+    "ten_minutes": ("A 10-minute log (19,400 samples): recorded, replayed, identified", "python -m tests.bench.bench_logs"),
 }  # fmt: skip
 """Benchmark line name -> (what it measures, the command that prints it)."""
 
@@ -74,6 +76,7 @@ UNITS = (
     ("_hz", "Hz"),
     ("_pct", "%"),
     ("_mm", "mm"),
+    ("_mb", "MiB"),
 )
 """Key ending -> unit."""
 

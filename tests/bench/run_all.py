@@ -17,6 +17,7 @@ from typing import Any, TextIO
 
 from tests.bench import (
     bench_latency,
+    bench_logs,
     bench_loop,
     bench_loop_cost,
     bench_loop_floor,
@@ -35,6 +36,7 @@ BENCHMARKS: tuple[tuple[str, Callable[[], None]], ...] = (
     ("web", bench_web.main),
     ("latency_sweep", bench_latency.main),
     ("study", bench_study.main),
+    ("logs", bench_logs.main),
 )
 """Each benchmark's name (of its first line) and its main, in the order they run."""
 
