@@ -89,12 +89,6 @@ _FRAMES = (
 the leader's set-point, and the measured platform and head."""
 
 
-def _pose7(p: np.ndarray) -> np.ndarray:
-    """(n, 7) positions and xyzw quaternions of pose vectors (n, 6) [m, rad]."""
-    q = quats_from_matrices(matrices_from_zyx(p[:, 3:]))
-    return np.concatenate([p[:, :3], q[:, 1:], q[:, :1]], axis=1)
-
-
 class Recorder:
     """One method's run written as its cell log (``ClosedLoop.on_sample``)."""
 
@@ -147,30 +141,35 @@ class Recorder:
         cols = list(zip(*rows, strict=True))
         samples: list[Sample] = list(cols[0])
         nan44 = np.full((4, 4), np.nan)
-        T_meas = {
-            o: np.stack([T if T is not None else nan44 for T in cols[c]])
-            for o, c in (("platform", 10), ("head", 11))
-        }
-        measured = {
-            o: poses_xyzw(np.where(np.isnan(T_meas[o]), np.eye(4), T_meas[o])) for o in OBJECTS
-        }
-        for o in OBJECTS:
-            measured[o][np.isnan(T_meas[o][:, 0, 0])] = np.nan
-        p_p = np.array([x.p_p_true for x in samples])
+        T_meas = [np.stack([T if T is not None else nan44 for T in cols[c]]) for c in (10, 11)]
         stage = np.zeros((n, 6))
         stage[:, 3] = -np.array([x.theta_true for x in samples])
-        moving = np.stack(
+        # Every rotation of the block in one call each: the poses' five frames, then the two
+        # measured objects (NaN rotations where not measured, turned to identity and back).
+        vectors = np.concatenate(
             [
-                _pose7(p_p),
-                _pose7(stage),
-                _pose7(np.array([x.p_rs_true for x in samples])),
-                _pose7(np.array([x.p_rs_d for x in samples])),
-                _pose7(np.array([x.p_dp for x in samples])),
-                measured["platform"],
-                measured["head"],
-            ],
-            axis=1,
+                np.array([x.p_p_true for x in samples]),
+                stage,
+                np.array([x.p_rs_true for x in samples]),
+                np.array([x.p_rs_d for x in samples]),
+                np.array([x.p_dp for x in samples]),
+            ]
         )
+        R = np.concatenate(
+            [
+                matrices_from_zyx(vectors[:, 3:]),
+                *(np.where(np.isnan(T[:, :3, :3]), np.eye(3), T[:, :3, :3]) for T in T_meas),
+            ]
+        )
+        q = quats_from_matrices(R)  # w, x, y, z
+        xyzw = np.concatenate([q[:, 1:], q[:, :1]], axis=1)
+        positions = np.concatenate([vectors[:, :3], *(T[:, :3, 3] for T in T_meas)])
+        poses7 = np.concatenate([positions, xyzw], axis=1).reshape(7, n, 7)
+        measured = {"platform": poses7[5].copy(), "head": poses7[6].copy()}
+        for o, T in zip(OBJECTS, T_meas, strict=True):
+            measured[o][np.isnan(T[:, 0, 0])] = np.nan
+        moving = np.concatenate([poses7[:5], measured["platform"][None], measured["head"][None]])
+        moving = np.swapaxes(moving, 0, 1)  # (n, 7 frames, 7)
         self.writer.block(
             SampleBlock(
                 np.array([x.t for x in samples]),
