@@ -35,6 +35,7 @@ nav:
       - Studies: guide/studies.md
       - Tuning: guide/tuning.md
       - The tow as laid: guide/placement.md
+      - Cell logs: guide/cell-logs.md
       - File formats: guide/files.md
   - Results: results.md
   - Benchmarks: benchmarks.md
