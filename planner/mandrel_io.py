@@ -67,6 +67,9 @@ MIN_THICKNESS_M = 0.001
 thinner is a sheet, not a part."""
 MIN_AREA_M2 = 1e-4
 """Smallest accepted surface area of a mandrel [m^2] (1 cm^2; a 10 mm cube has 6 cm^2)."""
+MAX_COORDINATE_M = 1.0e4
+"""Farthest a vertex may lie from the file's origin [m] (after the units): 10 km, beyond any
+part's drawing; larger numbers overflow the corner merge's arithmetic."""
 MAX_FILE_VERTICES = 3 * MAX_FACES
 """Most vertices a file may store: three for each of the most triangles (an STL repeats shared
 corners, which are merged before ``MAX_VERTICES`` applies)."""
@@ -209,6 +212,12 @@ def load_mandrel(
         raise MeshError(f"{name}: faces refer to vertices that do not exist")
     scale = 1e-3 if pl.units == "mm" else 1.0
     v = v * scale
+    far = float(np.abs(v).max()) if v.size else 0.0
+    if far > MAX_COORDINATE_M:
+        raise MeshError(
+            f"{name}: a vertex lies {far:.3g} m from the file's origin in {pl.units} units, over "
+            f"{MAX_COORDINATE_M:g} m; check the units and the coordinates"
+        )
     import trimesh
 
     mesh = trimesh.Trimesh(v, f, process=True)  # shared corners merged (an STL repeats them)

@@ -178,7 +178,7 @@ def _glb_counts(g: _Glb, budget: MeshBudget) -> str:
     for i, a in enumerate(accessors):
         n = g.count(a.get("count"), f"accessors[{i}].count")
         kind = a.get("type", "SCALAR")
-        if kind not in _COMPONENTS:
+        if not isinstance(kind, str) or kind not in _COMPONENTS:
             raise g.fail(f"accessors[{i}].type", f"{shown(kind, 20)} is not an accessor type")
         numbers += n * _COMPONENTS[kind]
         sparse = a.get("sparse")
@@ -212,7 +212,7 @@ def _glb_counts(g: _Glb, budget: MeshBudget) -> str:
                 k = g.index(prim["indices"], f"{field}.indices", "accessors", len(accessors))
                 n = int(accessors[k].get("count", 0))
             mode = prim.get("mode", 4)
-            if isinstance(mode, bool) or mode not in range(7):
+            if isinstance(mode, bool) or not isinstance(mode, int) or not 0 <= mode <= 6:
                 raise g.fail(f"{field}.mode", f"{shown(mode, 20)} is not a primitive mode (0-6)")
             faces += n // 3 if mode == 4 else max(n - 2, 0) if mode in (5, 6) else 0
             vertices += n_vertices

@@ -110,3 +110,14 @@ def test_a_gains_file_over_its_cap_is_refused_while_read(tmp_path: Path) -> None
     p.write_text('{"gains": {}, "pad": "' + "x" * MAX_GAINS_BYTES + '"}')
     with pytest.raises(ScenarioError, match=r"big.json holds more than 1 MiB"):
         load_gains_file(p)
+
+
+def test_a_gain_name_of_thousands_of_characters_is_cut_in_the_message() -> None:
+    """An unknown gain named by 5,000 characters (found by the fuzz tests: the message quoted it
+    whole) is refused with its name cut to a few dozen characters."""
+    with pytest.raises(ScenarioError) as e:
+        gains_from_text('{"gains": {"k_p' + "9" * 5000 + '": 1}}', "g.json")
+    assert len(str(e.value)) < 200
+    assert str(e.value).startswith(
+        "g.json, line 1, field gains.k_p999"
+    ) and "...: unknown gain" in str(e.value)

@@ -196,3 +196,51 @@ def textured_box_glb(png: bytes) -> bytes:
         "buffers": [{"byteLength": offsets[-1]}],
     }
     return glb(doc, b"".join(parts))
+
+
+def ascii_box(kind: str) -> bytes:
+    """The box as an ASCII STL or ASCII PLY (the exporters write binary by default)."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(80.0, 60.0, 200.0))
+    if kind == "stl":
+        return trimesh.exchange.stl.export_stl_ascii(box).encode()
+    return bytes(trimesh.exchange.ply.export_ply(box, encoding="ascii"))
+
+
+def results_folder_files() -> dict[str, bytes]:
+    """A valid results folder's study.json and results.csv (two points, one method, made-up
+    numbers), as a study writes them."""
+    from twin.study.runs import METRIC_COLUMNS
+
+    doc = {
+        "schema": 1,
+        "study_file": "study.toml",
+        "study_text": '[grid]\nlatency_ms = [0, 30]\n[base]\nmethods = ["pblf"]\n',
+        "points": 2,
+        "runs": 2,
+        "finished": 2,
+        "failed": 0,
+        "swept": ["latency_ms"],
+        "seeds": [0],
+        "plots": [],
+        "computed_on": {"this machine": 2},
+        "engine": "test",
+        "wall_s": 1.5,
+    }
+    head = ["point", "latency_ms", "method", "seed", *METRIC_COLUMNS, "sim_s", "wall_s", "status"]
+    rows = [
+        [
+            str(p),
+            str(lat),
+            "pblf",
+            "0",
+            *(f"{0.1 * (k + 1):.3f}" for k in range(24)),
+            "7",
+            "0.5",
+            "ok",
+        ]
+        for p, lat in ((0, 0), (1, 30))
+    ]
+    csv = "\n".join(",".join(r) for r in [head, *rows]) + "\n"
+    return {"study.json": json.dumps(doc, indent=1).encode(), "results.csv": csv.encode()}

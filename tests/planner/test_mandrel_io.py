@@ -242,6 +242,10 @@ def test_a_glb_node_shared_by_parents_is_counted_once_per_path(cell: Cell) -> No
             lambda d: d["meshes"][0]["primitives"][0].update(mode=9),
             r"meshes\[0\]\.primitives\[0\]\.mode: 9 is not a primitive mode",
         ),
+        (
+            lambda d: d["accessors"][0].update(type=[]),
+            r"accessors\[0\]\.type: \[\] is not an accessor type",
+        ),
     ],
 )
 def test_a_glb_layout_that_points_nowhere_or_claims_too_much_is_refused_by_field(
@@ -325,3 +329,12 @@ def test_a_mesh_path_to_a_device_or_fifo_is_refused_unread(
     with pytest.raises(MeshError, match=rf"part.stl is {kind}, not a regular file; give a file"):
         load_mandrel_file(p, cell)
     assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_vertex_farther_than_any_drawing_is_refused(cell: Cell) -> None:
+    """A box with one corner moved to 1e300 mm (found by the fuzz tests: trimesh's corner merge
+    overflowed, with warnings, before the size check) is refused by its distance."""
+    box = _box_mm()
+    box.vertices[0] = [1e300, 0.0, 0.0]
+    with pytest.raises(MeshError, match=r"far.obj: a vertex lies 1e\+297 m from the file's origin"):
+        load_mandrel(_export(box, "obj"), "far.obj", cell)

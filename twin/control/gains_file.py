@@ -102,7 +102,7 @@ def gains_from_text(text: str, source: str) -> LoadedGains:
     names = gain_names()
     values: dict[str, float] = {}
     for k, v in doc["gains"].items():
-        where = _line_of_key(text, k) + f", field gains.{k}"
+        where = _line_of_key(text, k) + f", field gains.{shown(k, 42)[1:-1]}"  # a key cut short
         if k not in names:
             raise fail(where, f"unknown gain; the gains are {' '.join(names)}")
         if not finite_number(v):
