@@ -260,3 +260,27 @@ def test_a_local_cluster_that_fails_to_start_is_tried_again_then_refused_in_word
     with pytest.raises(engine.EngineError, match="did not start .* run the same command again"):
         engine.start_client(2, None, False)
     assert len(tries) == engine.LOCAL_START_ATTEMPTS
+
+
+def test_a_recorded_study_writes_each_run_s_cell_log_and_computes_a_missing_one_again(
+    tmp_path: Path,
+) -> None:
+    """record = true: one cell log per run under DIR/logs, readable, of its run's samples; a
+    second run reuses everything, and a deleted log's run is computed again."""
+    from twin.logs import read_cell_log
+
+    study = tmp_path / "s.toml"
+    study.write_text(
+        'record = true\n[base]\nmethods = ["pblf"]\nduration = 1\n[grid]\nlatency_ms = [0, 30]\n'
+    )
+    out = tmp_path / "out"
+    assert run_study(load_study(study), out, workers=1, progress=False).computed == 2
+    logs = sorted((out / "logs").glob("*.mcap"))
+    assert [p.name for p in logs] == ["point0_pblf_seed0.mcap", "point1_pblf_seed0.mcap"]
+    log = read_cell_log(logs[1])
+    assert log.header.method == "pblf" and log.n_joint_samples > 200
+    again = run_study(load_study(study), out, workers=1, progress=False)
+    assert again.computed == 0 and again.reused == 2
+    logs[0].unlink()
+    third = run_study(load_study(study), out, workers=1, progress=False)
+    assert third.computed == 1 and logs[0].is_file()

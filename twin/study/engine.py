@@ -275,6 +275,11 @@ def draw_on_cluster(
         return [draw(f) for f in todo]
 
 
+def log_path(out: Path, task: RunTask) -> Path:
+    """Where a recorded study writes a run's cell log (``record = true``)."""
+    return out / "logs" / f"point{task.point}_{task.method}_seed{task.seed}.mcap"
+
+
 def run_study(
     spec: StudySpec,
     out: Path,
@@ -295,7 +300,8 @@ def run_study(
     store = ResultStore(out / "runs")
     todo: dict[str, RunTask] = {}
     for t in tasks:
-        if t.key not in todo and not store.has(t.key):
+        missing_log = spec.record and not log_path(out, t).exists()
+        if t.key not in todo and (not store.has(t.key) or missing_log):
             todo[t.key] = t
     reused = len({t.key for t in tasks}) - len(todo)
     computed, sim_s, interrupted, engine = 0, 0.0, False, "nothing to compute"
@@ -313,7 +319,8 @@ def run_study(
             try:
                 # Tasks of one course next to each other: a warm worker replans nothing.
                 for key, task in todo.items():
-                    futures[client.submit(run_task, task, key=f"run-{key}", pure=False)] = task
+                    log = str(log_path(out, task)) if spec.record else None
+                    futures[client.submit(run_task, task, log, key=f"run-{key}", pure=False)] = task
                 for fut in as_completed(futures):
                     task = futures[fut]
                     try:

@@ -12,6 +12,7 @@ import hashlib
 import math
 import time
 from collections import OrderedDict
+from pathlib import Path
 from typing import Any
 
 from twin.model.cell import Cell, nominal_cell
@@ -24,6 +25,7 @@ from twin.run.experiment import run_method
 from twin.run.machine import computed_on
 from twin.run.placement import ply_gaps
 from twin.run.ply import prepare_ply
+from twin.run.recording import record_paths
 from twin.run.report import method_metrics, method_placements
 from twin.run.scenario import Scenario
 from twin.study.spec import RunTask, file_digest
@@ -80,9 +82,10 @@ def failed_row(message: str) -> dict[str, Any]:
     return row
 
 
-def run_task(task: RunTask) -> dict[str, Any]:
+def run_task(task: RunTask, record: str | None = None) -> dict[str, Any]:
     """Run one task; its metrics, wall time, status (``ok`` or the error's message) and the
-    machine it ran on (``computed_on``, stored with the run, not a results.csv column)."""
+    machine it ran on (``computed_on``, stored with the run, not a results.csv column). record:
+    write the run as a cell log there (a ply's later courses beside it, ``_course<N>``)."""
     t0 = time.perf_counter()
     try:
         if not _cell:
@@ -90,7 +93,14 @@ def run_task(task: RunTask) -> dict[str, Any]:
         cell = _cell[0]
         sc = task.scenario
         preps = [prepare(sc, planned, cell) for planned in _courses(sc, cell)]
-        runs = [{task.method: run_method(p, task.method)} for p in preps]
+        logs = [
+            record_paths(Path(record), (task.method,), i)[task.method] if record else None
+            for i in range(1, len(preps) + 1)
+        ]
+        runs = [
+            {task.method: run_method(p, task.method, record=log)}
+            for p, log in zip(preps, logs, strict=True)
+        ]
     except TwinError as e:
         return failed_row(str(e).replace("\n", " "))
     except Exception as e:  # noqa: BLE001 (a study goes on past a failing point)

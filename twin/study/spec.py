@@ -75,7 +75,7 @@ def _step(opt: Option) -> float | None:
     return opt.multiple_of or (1 if opt.kind == "integer" else None)
 
 
-_TOP_KEYS = frozenset({"seeds", "base", "grid", "random"})
+_TOP_KEYS = frozenset({"seeds", "base", "grid", "random", "record"})
 
 
 class StudyError(TwinError):
@@ -112,6 +112,8 @@ class StudySpec:
     """Randomly drawn options and their [low, high]."""
     seeds: tuple[int, ...]
     """Seeds each point runs with."""
+    record: bool = False
+    """Write every run as a cell log (``record = true``: DIR/logs/, design.md §17)."""
 
     @property
     def swept(self) -> list[str]:
@@ -277,7 +279,10 @@ def study_from_text(text: str, path: Path, tables: frozenset[str] = frozenset())
     n_methods = len(methods) if isinstance(methods, list) and methods else len(Scenario().methods)
     if combos * max(int(n), 1) * len(seeds) * n_methods > MAX_RUNS:
         w.fail(None, None, f"asks for over {MAX_RUNS} runs (split the study)")
-    spec = StudySpec(path, text, dict(base), dict(grid), n, rseed, ranges, tuple(seeds))
+    record = doc.get("record", False)
+    if not isinstance(record, bool):
+        w.fail(None, "record", "record is true or false (write every run as a cell log)")
+    spec = StudySpec(path, text, dict(base), dict(grid), n, rseed, ranges, tuple(seeds), record)
     # Check every value of the file now, before anything runs (values first, one by one, so a
     # message can name the key; then the combinations as whole scenarios, in study_tasks).
     for name, t in (("base", base), ("grid", grid)):
