@@ -182,3 +182,19 @@ def test_an_overlong_integer_in_study_json_is_named_by_file(tmp_path: Path) -> N
         (tmp_path / name).write_bytes(content)
     with pytest.raises(ValueError, match=r"^study\.json, line 2"):
         read_results(tmp_path)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="twin/logs/reader.py lets the mcap library's struct.error and ZstdError through on "
+    "a cut or corrupted record (found by the fuzz tests; outside issue 35's files); remove "
+    "this mark, and fuzz log.mcap in test_loaders.py, once they are CellLogErrors",
+)
+@pytest.mark.parametrize("cut", [10, 18])
+def test_a_cut_mcap_log_is_one_cell_log_error(cut: int) -> None:
+    """An MCAP cell log cut a few bytes after its magic is one CellLogError naming the file."""
+    from tests.fuzz.test_loaders import _log_seed
+    from twin.logs import CellLogError, log_from_bytes
+
+    with pytest.raises(CellLogError, match=r"^cut\.mcap"):
+        log_from_bytes(_log_seed("log.mcap")[:cut], "cut.mcap")

@@ -216,3 +216,37 @@ def test_a_broken_results_folder_is_read_or_refused_in_one_line(data: Any, which
     if read is not None:
         doc, rows = read
         assert isinstance(doc, dict) and isinstance(rows, list)
+
+
+# ---------------------------------------------------------------- a cell log
+
+
+@functools.cache
+def _log_seed(kind: str) -> bytes:
+    import io
+
+    from tests.logs.test_reader import _log
+    from twin.logs import log_to_csv
+    from twin.logs.writer import log_to_mcap
+
+    log = _log(20)
+    if kind == "log.csv":
+        return log_to_csv(log).encode()
+    out = io.BytesIO()
+    log_to_mcap(log, out, block=5)
+    return out.getvalue()
+
+
+@FUZZ
+@given(data=st.data(), name=st.sampled_from(["log.csv"]))
+def test_a_broken_cell_log_is_read_or_refused_in_one_line(data: Any, name: str) -> None:
+    """A made-up cell log in the wide CSV layout, broken: a checked log, or one CellLogError
+    naming the file. (MCAP's broken records still escape as the mcap library's errors:
+    test_corpus.py, test_a_cut_mcap_log_is_one_cell_log_error, marks them; add "log.mcap" here
+    once it passes.)"""
+    from twin.logs import CellLogError, log_from_bytes
+
+    broken = data.draw(mutated(_log_seed(name), numbers=name == "log.csv"))
+    log = refused_or_loaded(lambda: log_from_bytes(broken, name), CellLogError, name)
+    if log is not None:
+        assert np.all(np.diff(log.t_s) > 0) and np.all(np.isfinite(log.t_s))
