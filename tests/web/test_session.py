@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from twin.model.cell import nominal_cell
 from twin.run import Scenario, prepare_scenario, run_methods, summarize
@@ -123,3 +124,33 @@ def test_a_ply_runs_course_after_course_and_matches_the_command_line() -> None:
     cli = summarize(preps[0], runs[0], list(zip(preps[1:], runs[1:], strict=True)))
     assert web["methods"]["pblf_ff"]["ply"] == cli["methods"]["pblf_ff"]["ply"]
     assert web["methods"]["pblf_ff"]["placement"] == cli["methods"]["pblf_ff"]["placement"]
+
+
+def test_a_recorded_page_run_downloads_its_cell_logs_and_leaves_nothing_behind(
+    tmp_path: Path,
+) -> None:
+    """Record on: the finished run's downloads hold a zip of each method's cell log, which reads
+    as the run (one joint sample per sample); its folder in the temp folder is gone."""
+    import io
+    import zipfile
+
+    from twin.logs import log_from_bytes
+    from twin.web.run_logs import LOGS_ZIP
+
+    sc = Scenario.from_preset("paper-sim", duration_s=0.6, settle_s=0.3, hold_s=1.0)
+    settings = Settings(scenario=sc, method="compare", speed="as fast as possible", record=True)
+    s = Session(nominal_cell(), lambda snap: None, lambda snap: None, settings)
+    s.start()
+    try:
+        assert _wait(lambda: s.status.startswith("ready"), 120)
+        s.post(RunCmd())
+        assert _wait(lambda: s.summary is not None, 120)
+        data = s.downloads[LOGS_ZIP]
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            names = sorted(z.namelist())
+            assert names == sorted(f"{m}.mcap" for m in s.summary["methods"])
+            log = log_from_bytes(z.read("pblf.mcap"), "pblf.mcap")
+        assert log.n_joint_samples == len(s.samples["pblf"]) and log.header.method == "pblf"
+        assert not s.run_logs.recording
+    finally:
+        s.stop()

@@ -100,6 +100,8 @@ class Recorder:
         reflectors = {o: len(sensor.model_points(o)) for o in OBJECTS}
         self._latency_s = loop.observer.config.latency_ms * 1e-3
         path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer_path = path
+        """Where the log is written."""
         self.writer = CellLogWriter(
             path,
             log_header(prep, method, reflectors),

@@ -201,6 +201,8 @@ class CellScene:
         self._ghosts: dict[str, viser.MeshHandle] = {}
         self._ghost_labels: dict[str, viser.LabelHandle] = {}
         self._head_mesh = parts["head"].mesh
+        self._platform_mesh = parts["platform"].mesh
+        self._log_ghost: dict[str, Any] = {}
         self._laid_version = -1
 
     def set_desired_path(self, points_ref: Vec, kind: list[FindingKind | None]) -> None:
@@ -392,6 +394,40 @@ class CellScene:
             T = T_pb_se @ self._T_se_l6
             h.wxyz = quat_wxyz_from_R(T[:3, :3])
             h.position = T[:3, 3]
+
+    def set_log_ghost(self, T_pb_pe: Vec | None, T_pb_se: Vec | None) -> None:
+        """The cell as a loaded log measured it at one instant: a translucent platform and head
+        (None: not measured then), labelled; both None and hidden when no log is shown."""
+        scene = self.server.scene
+        if not self._log_ghost:
+            for name, mesh in (("platform", self._platform_mesh), ("head", self._head_mesh)):
+                self._log_ghost[name] = scene.add_mesh_simple(
+                    f"/cell/log/{name}",
+                    np.asarray(mesh.vertices, np.float32),
+                    np.asarray(mesh.faces, np.uint32),
+                    color=(120, 60, 160),
+                    opacity=0.4,
+                    visible=False,
+                )
+            self._log_ghost["label"] = scene.add_label(
+                "/cell/log/label", "the cell as its log measured it", visible=False
+            )
+        with self.server.atomic():
+            for name, T in (("platform", T_pb_pe), ("head", T_pb_se)):
+                h = self._log_ghost[name]
+                if T is None:
+                    h.visible = False
+                    continue
+                # The head mesh is in link-6 coordinates: placed from the tip's pose.
+                M = T @ self._T_se_l6 if name == "head" else T
+                h.wxyz = quat_wxyz_from_R(M[:3, :3])
+                h.position = M[:3, 3]
+                h.visible = True
+            label = self._log_ghost["label"]
+            where = T_pb_se if T_pb_se is not None else T_pb_pe
+            label.visible = where is not None
+            if where is not None:
+                label.position = where[:3, 3] + (0.0, 0.0, 0.12)
 
     def set_mandrel(self, mesh: Triangles) -> None:
         """Replace the mandrel mesh (in F_ref); sent once, then moved with the stage."""

@@ -46,6 +46,7 @@ from twin.web.bug_log import BUG_LOG_MARK, log_bug
 from twin.web.laid_tow import LaidTowView
 from twin.web.plan_job import PlanJob
 from twin.web.results_view import cut_phrase
+from twin.web.run_logs import LOGS_ZIP, RunLogs
 from twin.web.session_commands import (
     STOPS_PLAYING,
     WAITS_FOR_PLANNING,
@@ -93,6 +94,8 @@ class Settings:
     """In Compare: the method whose robots and plots the page shows (the others are ghost heads)."""
     speed: str = "real time"
     """A key of SPEEDS."""
+    record: bool = False
+    """Write each method's next run as a cell log (the Results folder downloads them)."""
 
 
 class Session:
@@ -125,6 +128,8 @@ class Session:
         """The course of the ply being laid (0: the first)."""
         self.done_courses: list[tuple[Prepared, dict[str, MethodRun]]] = []
         """The ply's courses laid so far, with every method's record."""
+        self.run_logs = RunLogs()
+        """The cell logs of a recorded run."""
         self.laid = LaidTowView()
         """The tow laid so far, as the scene and the placement plot show it."""
         self.loops: dict[str, ClosedLoop] = {}
@@ -139,6 +144,7 @@ class Session:
         self.playing_plan = False  # the plan preview is playing, one sample per control interval
         self.errors: list[str] = []
         self._built = (self.settings.scenario, self.settings.method)
+        self._record = False
         self.latest = self._panel_snapshot()
         """The last panel snapshot (replaced, never changed: safe to read from any thread)."""
 
@@ -211,6 +217,7 @@ class Session:
                 self.planning.cancel()
                 self.planning.join(10)
             self._close_loops()
+            self.run_logs.discard()
 
     def _publish_scene(self) -> None:
         snap = self.scene_snapshot()
@@ -403,11 +410,13 @@ class Session:
         self.course_i = 0
         self.done_courses = []
         self.laid.reset()
+        self.run_logs.discard()
         if self.planned is None:
             return
         with self.lock:
             st = self.settings
             self._built = (st.scenario, st.method)
+            self._record = st.record
         if self._build_course(0):
             ply = f" (a ply of {self.n_courses} courses)" if self.n_courses > 1 else ""
             ready = f"ready ({news})" if news else "ready"
@@ -455,6 +464,8 @@ class Session:
             self.status = f"cannot run this course: {where}{e}"
             return False
         self.course_i = i
+        if self._record:
+            self.run_logs.start_course(self.prep, self.loops, i + 1)
         mandrel = planned.mandrel
         frame = None
         if mandrel is not None:
@@ -485,7 +496,10 @@ class Session:
         """Keep the course just laid and start the next one of the ply."""
         assert self.prep is not None
         self._update_laid(force=True)  # this course's tow in full, before it joins the done ones
-        self.done_courses.append((self.prep, self._course_results()))
+        results = self._course_results()
+        self.done_courses.append((self.prep, results))
+        if self._record:
+            self.run_logs.finish_course(results)
         self.laid.finish_course(self._built[0].tow)
         if not self._build_course(self.course_i + 1):
             self.running = False
@@ -493,14 +507,21 @@ class Session:
 
     def _finish(self) -> None:
         assert self.prep is not None
-        courses = [*self.done_courses, (self.prep, self._course_results())]
+        last = self._course_results()
+        courses = [*self.done_courses, (self.prep, last)]
         placements = [method_placements(p, r) for p, r in courses]
         (prep0, results0), more = courses[0], courses[1:]
-        self.summary = summarize(prep0, results0, more, placements=placements)
-        self.downloads = {
-            "summary.json": json.dumps(self.summary, indent=1).encode(),
+        summary = summarize(prep0, results0, more, placements=placements)
+        downloads = {
+            "summary.json": json.dumps(summary, indent=1).encode(),
             "runs.zip": runs_zip([r for _, r in courses], placements),
         }
+        if self._record and self.run_logs.recording:
+            self.run_logs.finish_course(last)
+            downloads[LOGS_ZIP] = self.run_logs.zipped()
+        # The downloads before the summary: a reader that sees the summary finds them all.
+        self.downloads = downloads
+        self.summary = summary
         cut = self._cut_note()
         if self.n_courses > 1:  # sim_time counts the last course only
             self.status = (

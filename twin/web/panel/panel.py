@@ -20,6 +20,7 @@ from twin.run.scenario import Scenario
 from twin.web.panel.context import PanelContext
 from twin.web.panel.course_folder import CourseFolder
 from twin.web.panel.gains_folder import GainsFolder
+from twin.web.panel.log_folder import LogFolder
 from twin.web.panel.option_folders import ErrorsFolder, TimingFolder, TowFolder
 from twin.web.panel.plan_folder import PlanFolder
 from twin.web.panel.plots import PlotsFolder
@@ -29,6 +30,7 @@ from twin.web.panel.view_folder import ViewFolder
 from twin.web.panel.words import top_speed_mm_s
 from twin.web.plain_text import plain
 from twin.web.results_view import results_markdown
+from twin.web.run_logs import LOGS_ZIP
 from twin.web.scene import CellScene
 from twin.web.session import COMPARE, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
@@ -78,6 +80,7 @@ class Panel:
             self.results = gui.add_markdown(NO_RESULTS)
             self.dl_summary = gui.add_button("Download summary.json", disabled=True)
             self.dl_csv = gui.add_button("Download CSVs (zip)", disabled=True)
+            self.dl_logs = gui.add_button("Download the cell logs (MCAP, zip)", disabled=True)
         with gui.add_folder("Course and mandrel", expand_by_default=False):
             self.course = CourseFolder(ctx, gui, defaults, self.uploads)
         with gui.add_folder("Injected errors", expand_by_default=False):
@@ -90,6 +93,8 @@ class Panel:
             self.gains = GainsFolder(ctx, gui, defaults.gains, self.run.labels)
         with gui.add_folder("Plan preview", expand_by_default=False):
             self.plan = PlanFolder(ctx, gui)
+        with gui.add_folder("Cell log", expand_by_default=False):
+            self.log = LogFolder(ctx, gui)
         with gui.add_folder("Studies", expand_by_default=False):
             self.studies = StudiesView(gui, ctx.notify, ctx.notify_others, studies_root)
         with gui.add_folder("View", expand_by_default=False):
@@ -113,6 +118,7 @@ class Panel:
         self.gains.bind(s, self.uploads)
         self.plan.bind(s)
         self.files.bind(s, self.uploads, self.show_all)
+        self.log.bind(s, self.uploads)
 
         @self.dl_summary.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -125,6 +131,12 @@ class Panel:
             data = s.latest.downloads.get("runs.zip")
             if data and event.client is not None:
                 event.client.send_file_download("runs.zip", data, save_immediately=True)
+
+        @self.dl_logs.on_click
+        def _(event: viser.GuiEvent) -> None:
+            data = s.latest.downloads.get(LOGS_ZIP)
+            if data and event.client is not None:
+                event.client.send_file_download(LOGS_ZIP, data, save_immediately=True)
 
         self.gains.update_stability()
 
@@ -180,11 +192,13 @@ class Panel:
             self.results.content = results_markdown(snap.summary)
             self.dl_summary.disabled = False
             self.dl_csv.disabled = False
+            self.dl_logs.disabled = LOGS_ZIP not in snap.downloads
         elif snap.summary is None and self._shown_results is not None:
             self._shown_results = None
             self.results.content = NO_RESULTS
             self.dl_summary.disabled = True
             self.dl_csv.disabled = True
+            self.dl_logs.disabled = True
 
     def scenario_markdown(self, snap: PanelSnapshot) -> str:
         """The line under Run: what the next run will be, folder by folder."""

@@ -44,6 +44,12 @@ class RunFolder:
             visible=method == COMPARE,
         )
         self.speed = gui.add_dropdown("Speed", list(SPEEDS), initial_value="real time")
+        self.record = gui.add_checkbox(
+            "Record the run (cell logs, MCAP)",
+            False,
+            hint="each method's next run is written as a cell log (it opens in Foxglove and "
+            "Rerun); the Results folder downloads them when the run ends",
+        )
         self.run = gui.add_button("Run", color="green")
         self.pause = gui.add_button("Pause")
         self.step = gui.add_button("Step")
@@ -120,6 +126,22 @@ class RunFolder:
         def _(_: Any) -> None:
             with s.lock:
                 s.settings.speed = self.speed.value
+
+        @self.record.on_update
+        def _(event: Any) -> None:
+            on = bool(self.record.value)
+            with s.lock:
+                s.settings.record = on
+            s.post(SettingsCmd("recording " + ("on" if on else "off")))
+            client = client_of(event)
+            if client is not None:
+                ctx.notify(
+                    client,
+                    "Recording " + ("on" if on else "off"),
+                    "the next run is written as cell logs (Results: download them at its end)"
+                    if on
+                    else "the next run is not recorded",
+                )
 
     def run_warning(self, s: Session) -> str:
         """Why a Run should be confirmed ('' if it need not): a plan that is not feasible, or a
