@@ -130,3 +130,21 @@ def test_replay_against_the_identified_cell_leaves_only_noise(
     assert worst_identified < 0.05 * worst_nominal
     measured = json.loads((tmp_path / "nom" / "summary.json").read_text())["measured"]
     assert "measured, not true" in measured["what"] and math.isfinite(measured["rmse"]["x_mm"])
+
+
+def test_a_log_whose_course_does_not_lie_on_its_mandrel_is_refused(
+    logs: list[tuple[dict[str, object], Path]],
+) -> None:
+    """The semicircle's log with its header naming the Y tube: refused, saying the course is off
+    the mandrel and by how much, and what to fix."""
+    import dataclasses
+
+    from twin.logs import CellLogError
+    from twin.replay.log_course import log_course
+
+    log = read_cell_log(logs[0][1])
+    wrong = dataclasses.replace(log, header=dataclasses.replace(log.header, mandrel="y_shape"))
+    with pytest.raises(
+        CellLogError, match=r"course 'semicircle' does not lie on the mandrel 'y_shape'"
+    ):
+        log_course(wrong)

@@ -76,7 +76,33 @@ def log_course(log: CellLog, values: Mapping[str, Any] | None = None) -> LogCour
         raise CellLogError(f"{log.source}: the log's course cannot be planned here: {e}") from None
     n = len(planned.trajectory)
     n_course = n if sc.duration_s is None else max(2, min(n, round(sc.duration_s / CONTROL_DT) + 1))
+    _check_on_mandrel(log, planned)
     return LogCourse(sc, cell, planned, h.course_start_s, n_course)
+
+
+OFF_MANDREL_MM = 5.0
+"""A course whose path lies further than this from its mandrel's surface (median) is not of it."""
+
+
+def _check_on_mandrel(log: CellLog, planned: PlannedCourse) -> None:
+    """The header's course must lie on the header's mandrel (a log of one course named with
+    another's mandrel would be replayed against the wrong part)."""
+    mandrel = planned.mandrel
+    if mandrel is None:
+        return
+    from planner.surface import surface_of
+
+    traj = planned.trajectory
+    idx = np.linspace(0, len(traj) - 1, min(60, len(traj))).astype(int)
+    d = surface_of(mandrel.mesh).closest(traj.positions[idx]).distance * 1e3
+    off = float(np.median(np.abs(d)))
+    if off > OFF_MANDREL_MM:
+        h = log.header
+        raise CellLogError(
+            f"{log.source}, header: the course {h.course!r} does not lie on the mandrel "
+            f"{h.mandrel!r} (its path is {off:.1f} mm from the surface, median); name the "
+            "mandrel the course was laid on, or the course laid on this mandrel"
+        )
 
 
 def desired_at(lc: LogCourse, t: Vec) -> Vec:
