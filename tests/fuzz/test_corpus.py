@@ -198,3 +198,36 @@ def test_a_cut_mcap_log_is_one_cell_log_error(cut: int) -> None:
 
     with pytest.raises(CellLogError, match=r"^cut\.mcap"):
         log_from_bytes(_log_seed("log.mcap")[:cut], "cut.mcap")
+
+
+def _log_with_cell(column: str, value: str) -> bytes:
+    """The fuzz tests' made-up cell log (CSV) with one cell of its first row replaced."""
+    from tests.fuzz.test_loaders import _log_seed
+
+    lines = _log_seed("log.csv").decode().splitlines()
+    head = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    row = lines[head + 1].split(",")
+    row[lines[head].split(",").index(column)] = value
+    lines[head + 1] = ",".join(row)
+    return ("\n".join(lines) + "\n").encode()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="twin/logs/csv_layout.py quotes a cell whole (5,000 digits), and lets a seq too long "
+    "to convert (ValueError) or beyond 64 bits (OverflowError) through (found by the fuzz "
+    "tests; outside issue 35's files); remove this mark, and the fuzz test's numbers=False, "
+    "once each is a short CellLogError",
+)
+@pytest.mark.parametrize(
+    ("column", "value"),
+    [("time_s", "9" * 5000), ("seq", "9" * 5000), ("seq", "18446744073709551617")],
+)
+def test_a_cell_log_cell_of_a_huge_integer_is_one_cell_log_error(column: str, value: str) -> None:
+    """A cell log whose first time or sequence number is a huge integer is one short
+    CellLogError naming the file, line and column."""
+    from twin.logs import CellLogError, log_from_bytes
+
+    with pytest.raises(CellLogError) as e:
+        log_from_bytes(_log_with_cell(column, value), "log.csv")
+    assert str(e.value).startswith(f"log.csv, line 16, column {column}") and len(str(e.value)) < 300
