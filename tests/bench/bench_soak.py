@@ -7,7 +7,14 @@ unknown extensions, empty files, oversize files, garbage meshes, flat meshes) an
 trajectories each through Debian's Chromium, waiting after every upload for its notification;
 it reads the server's resident memory (VmRSS) and open file descriptors from /proc before, after
 the first pass and after the second. Part 2 runs 50 closed loops in this process with TMPDIR
-pointed at an empty folder and reports the same figures and the files left there.
+pointed at an empty folder and reports the same figures and the files left there. Part 3 (issue
+35's bombs; ``python -m tests.bench.bench_soak bombs`` runs it alone, about a minute) starts
+``app.py`` again and sends, in three rounds, the GLB instancing bomb (one 10,000-triangle mesh
+placed by 1,000 nodes) through the page, a lying upload over a raw websocket (1,000 B announced,
+120 parts of 1 MiB sent) and a study folder whose plot is a PNG of 12,000 x 12,000 px, opened in
+the Studies folder; it reads the server's resident memory before and after each refusal (the
+first round warms the paths up; the issue asks that after a refusal memory comes back within
+20 MB of where it was).
 """
 
 from __future__ import annotations
@@ -15,12 +22,14 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server
+from tests.fuzz import bad_files
 
 
 def _proc(pid: int | str) -> dict[str, float]:
@@ -81,10 +90,23 @@ def _valid(i: int) -> bytes:
     return _csv(rows)
 
 
+def _file_input(page: Any, label: str) -> Any:
+    """The file input of the upload button whose label starts with ``label``."""
+    inputs = page.locator("input[type=file]")
+    for i in range(inputs.count()):
+        if inputs.nth(i).evaluate("e => e.parentElement.innerText").startswith(label):
+            return inputs.nth(i)
+    raise AssertionError(f"no upload button {label!r} on the page")
+
+
+_BUTTONS = ("Upload trajectory", "Upload mandrel")
+"""The labels of the two upload buttons part 1 uses (0: trajectory, 1: mandrel)."""
+
+
 def _browser_pass(page: Any, start: int) -> None:
     for i in range(start, start + 100):
         button, name, data = _malformed(i)
-        page.locator("input[type=file]").nth(button).set_input_files(
+        _file_input(page, _BUTTONS[button]).set_input_files(
             {"name": name, "mimeType": "application/octet-stream", "buffer": data}
         )
         page.get_by_text(re.compile(r"(Trajectory|Mandrel) refused")).first.wait_for(
@@ -92,7 +114,7 @@ def _browser_pass(page: Any, start: int) -> None:
         )
         page.get_by_text(name, exact=False).first.wait_for(timeout=120_000)
         if i % 10 == 9:  # a valid one every ten
-            page.locator("input[type=file]").first.set_input_files(
+            _file_input(page, _BUTTONS[0]).set_input_files(
                 {"name": f"valid_{i}.csv", "mimeType": "text/csv", "buffer": _valid(i)}
             )
             page.get_by_text(re.compile(rf"course: valid_{i}\.csv on")).wait_for(
@@ -154,10 +176,136 @@ def headless_soak(runs: int = 50) -> dict[str, Any]:
             "growth_in_second_half_mb": round(after["rss_mb"] - half["rss_mb"], 1), "temp_files_left": left}  # fmt: skip
 
 
+def _study_with_a_png_bomb(root: Path, r: int) -> Path:
+    """A results folder under root whose one plot is a 12,000 x 12,000 px PNG (140 kB), its
+    study file named after the round (the page's summary shows it)."""
+    out = root / f"bomb_study_{r}"
+    out.mkdir()
+    files = bad_files.results_folder_files()
+    doc = json.loads(files["study.json"])
+    doc["plots"] = ["metrics_latency_ms.png"]
+    doc["study_file"] = f"round_{r}.toml"
+    (out / "study.json").write_text(json.dumps(doc))
+    (out / "results.csv").write_bytes(files["results.csv"])
+    (out / "metrics_latency_ms.png").write_bytes(bad_files.png_bomb())
+    return out
+
+
+def _lying_upload(url: str, label: str = "Upload trajectory (CSV/JSON)") -> None:
+    """Over a websocket of its own (the page's Origin, so the guard lets it in), announce a
+    file of 1,000 B to the upload button named label and send 120 parts of 1 MiB."""
+    import socket
+    import uuid
+    from urllib.parse import urlparse
+
+    import msgspec.msgpack
+    import viser
+    import websockets.sync.client
+    import websockets.typing
+    import zstandard
+
+    port = urlparse(url).port
+    assert port is not None
+    sock = socket.create_connection(("127.0.0.1", port), timeout=30)
+    with websockets.sync.client.connect(
+        f"ws://127.0.0.1:{port}/",
+        sock=sock,
+        origin=websockets.typing.Origin(f"http://127.0.0.1:{port}"),
+        subprotocols=[websockets.typing.Subprotocol(f"viser-v{viser.__version__}")],
+        max_size=None,
+        open_timeout=30,
+    ) as ws:
+        button = None
+        unzip = zstandard.ZstdDecompressor()
+        deadline = time.monotonic() + 60
+        while button is None and time.monotonic() < deadline:
+            raw = ws.recv(timeout=30)
+            assert isinstance(raw, bytes)
+            size, packed = int.from_bytes(raw[:8], "little"), int.from_bytes(raw[8:16], "little")
+            inner = msgspec.msgpack.decode(unzip.decompress(raw[16 : 16 + packed], size))
+            for m in inner.get("messages", []):
+                props = m.get("props") if isinstance(m, dict) else None
+                if isinstance(props, dict) and props.get("label") == label:
+                    button = m["uuid"]
+        assert button is not None, f"no upload button {label!r} on the page"
+        transfer = uuid.uuid4().hex
+        start = {"type": "FileTransferStartUpload", "source_component_uuid": button,
+                 "transfer_uuid": transfer, "filename": "liar.csv", "mime_type": "text/csv",
+                 "part_count": 120, "size_bytes": 1_000}  # fmt: skip
+        ws.send(msgspec.msgpack.encode(start))
+        part = b"x" * (1 << 20)
+        for i in range(120):
+            ws.send(msgspec.msgpack.encode({"type": "FileTransferPart", "source_component_uuid": button,
+                                            "transfer_uuid": transfer, "part_index": i, "content": part}))  # fmt: skip
+        time.sleep(1.0)  # the server handles what it was sent before the socket closes
+
+
+def bomb_soak(rounds: int = 3) -> dict[str, Any]:
+    """Each of issue 35's three bombs, ``rounds`` times, against a running app.py; the server's
+    memory before and after each refusal."""
+    from playwright.sync_api import sync_playwright
+
+    root = Path(tempfile.mkdtemp(prefix="soak_bombs_"))
+    studies = [_study_with_a_png_bomb(root, r) for r in range(rounds)]
+    glb = bad_files.instancing_bomb()
+    figures: dict[str, list[tuple[float, float]]] = {
+        "glb_bomb": [],
+        "lying_upload": [],
+        "png_bomb": [],
+    }
+    with app_server("--studies-root", str(root)) as (url, proc), sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1100, "height": 760})
+        page.goto(url)
+        page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+        page.get_by_text("Studies", exact=True).first.click()
+        field = page.locator("xpath=//label[text()='Results folder']/following::input[1]")
+        start = _proc(proc.pid)
+        t0 = time.perf_counter()
+        for r in range(rounds):
+            before = _proc(proc.pid)["rss_mb"]
+            _file_input(page, "Upload mandrel").set_input_files(
+                {"name": f"bomb_{r}.glb", "mimeType": "model/gltf-binary", "buffer": glb}
+            )
+            page.get_by_text(f"bomb_{r}.glb: 10,000,000 triangles", exact=False).first.wait_for(
+                timeout=120_000
+            )
+            figures["glb_bomb"].append((before, _proc(proc.pid)["rss_mb"]))
+            before = _proc(proc.pid)["rss_mb"]
+            _lying_upload(url)
+            figures["lying_upload"].append((before, _proc(proc.pid)["rss_mb"]))
+            before = _proc(proc.pid)["rss_mb"]
+            field.fill(str(studies[r]))
+            field.press("Enter")
+            page.get_by_role("button", name="Open the study").click()
+            page.get_by_text(f"round_{r}.toml").first.wait_for(timeout=60_000)
+            page.get_by_text("Study opened, its plot not shown").first.wait_for(timeout=60_000)
+            figures["png_bomb"].append((before, _proc(proc.pid)["rss_mb"]))
+        wall = time.perf_counter() - t0
+        end = _proc(proc.pid)
+        alive = proc.poll() is None
+        browser.close()
+    for study in studies:
+        for name in ("study.json", "results.csv", "metrics_latency_ms.png"):
+            (study / name).unlink()
+        study.rmdir()
+    root.rmdir()
+    growth = {k: [round(b - a, 1) for a, b in v] for k, v in figures.items()}
+    return {"bench": "soak_bombs", "rounds": rounds, "wall_s": round(wall, 1),
+            "server_alive": alive, "before": start, "after": end,
+            "rss_mb_before_after": {k: v for k, v in figures.items()},
+            "growth_per_refusal_mb": growth,
+            "worst_growth_after_first_round_mb": max(g for v in growth.values() for g in v[1:])}  # fmt: skip
+
+
 def main() -> None:
-    """Print one JSON line per part."""
+    """Print one JSON line per part (``bombs`` as the argument: part 3 alone)."""
+    if sys.argv[1:] == ["bombs"]:
+        print(json.dumps(bomb_soak()), flush=True)
+        return
     print(json.dumps(browser_soak()), flush=True)
     print(json.dumps(headless_soak()), flush=True)
+    print(json.dumps(bomb_soak()), flush=True)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """How long the fuzz tests search: a brief profile for ``make test``, a long one by command.
 
 ``HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest tests/fuzz`` runs each property with 2,000
-examples (about half an hour on two cores); without it each runs ``BRIEF`` examples, so the
-fuzz tests together stay under a minute. The profiles are registered under names of their own
+examples (about three minutes on two cores); without it each runs ``BRIEF`` examples, so the
+fuzz tests together stay under a minute (25 s here, docs/benchmarks.md). The profiles are registered under names of their own
 and applied by decorator (``@FUZZ``), so loading them changes no other test's settings.
 """
 
