@@ -66,6 +66,16 @@ def page_at(
     return page
 
 
+def upload_input(page: Any, label: str) -> Any:
+    """The file input of the page's upload button whose label starts with ``label`` (the inputs'
+    order changes whenever a folder gains an upload button; their labels do not)."""
+    inputs = page.locator("input[type=file]")
+    for i in range(inputs.count()):
+        if inputs.nth(i).evaluate("e => e.parentElement.innerText").startswith(label):
+            return inputs.nth(i)
+    raise AssertionError(f"no upload button {label!r} on the page")
+
+
 def require_chromium() -> None:
     """Skip (or, under CI, fail) when Debian's Chromium is not installed."""
     if not Path(CHROMIUM).exists():

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server
+from tests.browser import CHROMIUM, CHROMIUM_ARGS, app_server, upload_input
 from tests.fuzz import bad_files
 
 
@@ -90,15 +90,6 @@ def _valid(i: int) -> bytes:
     return _csv(rows)
 
 
-def _file_input(page: Any, label: str) -> Any:
-    """The file input of the upload button whose label starts with ``label``."""
-    inputs = page.locator("input[type=file]")
-    for i in range(inputs.count()):
-        if inputs.nth(i).evaluate("e => e.parentElement.innerText").startswith(label):
-            return inputs.nth(i)
-    raise AssertionError(f"no upload button {label!r} on the page")
-
-
 _BUTTONS = ("Upload trajectory", "Upload mandrel")
 """The labels of the two upload buttons part 1 uses (0: trajectory, 1: mandrel)."""
 
@@ -106,7 +97,7 @@ _BUTTONS = ("Upload trajectory", "Upload mandrel")
 def _browser_pass(page: Any, start: int) -> None:
     for i in range(start, start + 100):
         button, name, data = _malformed(i)
-        _file_input(page, _BUTTONS[button]).set_input_files(
+        upload_input(page, _BUTTONS[button]).set_input_files(
             {"name": name, "mimeType": "application/octet-stream", "buffer": data}
         )
         page.get_by_text(re.compile(r"(Trajectory|Mandrel) refused")).first.wait_for(
@@ -114,7 +105,7 @@ def _browser_pass(page: Any, start: int) -> None:
         )
         page.get_by_text(name, exact=False).first.wait_for(timeout=120_000)
         if i % 10 == 9:  # a valid one every ten
-            _file_input(page, _BUTTONS[0]).set_input_files(
+            upload_input(page, _BUTTONS[0]).set_input_files(
                 {"name": f"valid_{i}.csv", "mimeType": "text/csv", "buffer": _valid(i)}
             )
             page.get_by_text(re.compile(rf"course: valid_{i}\.csv on")).wait_for(
@@ -264,7 +255,7 @@ def bomb_soak(rounds: int = 3) -> dict[str, Any]:
         t0 = time.perf_counter()
         for r in range(rounds):
             before = _proc(proc.pid)["rss_mb"]
-            _file_input(page, "Upload mandrel").set_input_files(
+            upload_input(page, "Upload mandrel").set_input_files(
                 {"name": f"bomb_{r}.glb", "mimeType": "model/gltf-binary", "buffer": glb}
             )
             page.get_by_text(f"bomb_{r}.glb: 10,000,000 triangles", exact=False).first.wait_for(

@@ -166,12 +166,6 @@ def test_a_device_or_fifo_given_on_the_command_line_is_one_line_at_once(
     assert time.perf_counter() - t0 < 15.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="twin/study/results.py lets json's bare ValueError for an integer too long to "
-    "convert through without the file's name (found by the fuzz tests; outside issue 35's "
-    "files); remove this mark once read_results names study.json there",
-)
 def test_an_overlong_integer_in_study_json_is_named_by_file(tmp_path: Path) -> None:
     """A study.json whose schema is a number of 5,000 digits is refused naming study.json."""
     from twin.study.results import read_results
@@ -184,12 +178,6 @@ def test_an_overlong_integer_in_study_json_is_named_by_file(tmp_path: Path) -> N
         read_results(tmp_path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="twin/logs/reader.py lets the mcap library's struct.error and ZstdError through on "
-    "a cut or corrupted record (found by the fuzz tests; outside issue 35's files); remove "
-    "this mark, and fuzz log.mcap in test_loaders.py, once they are CellLogErrors",
-)
 @pytest.mark.parametrize("cut", [10, 18])
 def test_a_cut_mcap_log_is_one_cell_log_error(cut: int) -> None:
     """An MCAP cell log cut a few bytes after its magic is one CellLogError naming the file."""
@@ -212,13 +200,6 @@ def _log_with_cell(column: str, value: str) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="twin/logs/csv_layout.py quotes a cell whole (5,000 digits), and lets a seq too long "
-    "to convert (ValueError) or beyond 64 bits (OverflowError) through (found by the fuzz "
-    "tests; outside issue 35's files); remove this mark, and the fuzz test's numbers=False, "
-    "once each is a short CellLogError",
-)
 @pytest.mark.parametrize(
     ("column", "value"),
     [("time_s", "9" * 5000), ("seq", "9" * 5000), ("seq", "18446744073709551617")],

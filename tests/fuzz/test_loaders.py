@@ -238,17 +238,13 @@ def _log_seed(kind: str) -> bytes:
 
 
 @FUZZ
-@given(data=st.data(), name=st.sampled_from(["log.csv"]))
+@given(data=st.data(), name=st.sampled_from(["log.csv", "log.mcap"]))
 def test_a_broken_cell_log_is_read_or_refused_in_one_line(data: Any, name: str) -> None:
-    """A made-up cell log in the wide CSV layout, its bytes broken: a checked log, or one
-    CellLogError naming the file. (MCAP's broken records still escape as the mcap library's errors:
-    test_corpus.py, test_a_cut_mcap_log_is_one_cell_log_error, marks them; add "log.mcap" here
-    once it passes.)"""
+    """A made-up cell log, in the wide CSV layout or as MCAP, its bytes broken (and a CSV's
+    numbers made huge, NaN or overlong): a checked log, or one CellLogError naming the file."""
     from twin.logs import CellLogError, log_from_bytes
 
-    # Bytes broken only: its cells replaced by huge integers still escape the reader
-    # (test_corpus.py, test_a_cell_log_cell_of_a_huge_integer_is_one_cell_log_error).
-    broken = data.draw(mutated(_log_seed(name), numbers=False))
+    broken = data.draw(mutated(_log_seed(name), numbers=name == "log.csv"))
     log = refused_or_loaded(lambda: log_from_bytes(broken, name), CellLogError, name)
     if log is not None:
         assert np.all(np.diff(log.t_s) > 0) and np.all(np.isfinite(log.t_s))

@@ -4,13 +4,15 @@ warning that counts them; nothing is filled in."""
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from twin.logs import CellHeader, CellLog, CellLogError, check_log, log_from_bytes, log_to_csv
 from twin.logs.schema import HEADER, JOINTS, MEASUREMENT, TOPICS
@@ -179,3 +181,57 @@ def test_an_mcap_log_with_a_topic_missing_or_a_wrong_joint_count_is_refused(
     )
     with pytest.raises(CellLogError, match="not an MCAP file"):
         log_from_bytes(b"garbage", "c.mcap")
+
+
+def _bomb(sizes: list[int], topic: str = "/tf") -> bytes:
+    """An MCAP file of one message per chunk, each ``size`` bytes of one repeated character
+    compressed with zstd (a few kB on disk each)."""
+    buf = io.BytesIO()
+    w = Writer(buf, compression=CompressionType.ZSTD, chunk_size=1 << 20)
+    w.start()
+    cid = w.register_channel(topic, "json", 0)
+    for i, size in enumerate(sizes):
+        w.add_message(cid, i, b'"' + b"0" * (size - 2) + b'"', i)
+    w.finish()
+    return buf.getvalue()
+
+
+def test_a_compression_bomb_is_refused_from_what_its_chunks_announce() -> None:
+    """A chunk that announces more than 64 MiB decompressed, or chunks that together announce
+    more than 64 times the file (and 64 MiB), are refused before they are decompressed; a cell
+    topic's message over 1 MiB is refused by its topic and number."""
+    one = _bomb([70 << 20])
+    assert len(one) < 100_000
+    with pytest.raises(CellLogError, match=r"^one\.mcap: a chunk announces 7[0-9,]+ bytes once"):
+        log_from_bytes(one, "one.mcap")
+    many = _bomb([40 << 20, 40 << 20])
+    with pytest.raises(CellLogError, match=r"64 times the file in all"):
+        log_from_bytes(many, "many.mcap")
+    big = _bomb([2 << 20], topic=MEASUREMENT)
+    with pytest.raises(CellLogError, match=rf"^big\.mcap, topic {MEASUREMENT}, message 0: 2,09"):
+        log_from_bytes(big, "big.mcap")
+
+
+def _compressed(kind: CompressionType, f: Any, **kw: Any) -> Writer:
+    return Writer(f, **{**kw, "compression": kind})
+
+
+def test_a_log_with_lz4_or_uncompressed_chunks_reads_as_the_twin_s_own() -> None:
+    """The same log written with lz4, or no compression, reads back equal to the zstd one."""
+    from twin.logs import writer
+
+    log = _log(30)
+    logs = []
+    for compression in (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE):
+        buf = io.BytesIO()
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(writer, "Writer", functools.partial(_compressed, compression))
+            writer.log_to_mcap(log, buf, block=7)
+        if compression is not CompressionType.NONE:  # the chunks are compressed as asked
+            assert compression.name.lower().encode() in buf.getvalue()
+        logs.append(log_from_bytes(buf.getvalue(), "x.mcap"))
+    for other in logs[1:]:
+        assert other.warnings == logs[0].warnings == ()
+        np.testing.assert_array_equal(other.t_s, logs[0].t_s)
+        np.testing.assert_array_equal(other.q_arm, logs[0].q_arm)
+        np.testing.assert_array_equal(other.pose_ps["head"], logs[0].pose_ps["head"])

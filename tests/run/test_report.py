@@ -161,3 +161,13 @@ def test_a_mesh_the_index_cannot_use_fails_in_the_report_not_in_the_thread(
     assert raised == []
     with pytest.raises(MeshError, match="no faces"):
         surface_of(empty)
+
+
+def test_the_page_s_results_text_reads_a_real_summary(report: Path) -> None:
+    """The Results folder's text (twin/web/results_view.py) renders the summary.json a run
+    writes: it reads the keys the report writes, not keys of an older schema."""
+    from twin.web.results_view import results_markdown
+
+    text = results_markdown(json.loads((report / "summary.json").read_text()))
+    assert text.startswith("**Course**: semicircle on d\\_prism, cut after 1.5 s of its")
+    assert "; settle 3 s and hold 3 s." in text.splitlines()[0]

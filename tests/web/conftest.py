@@ -3,10 +3,10 @@ closed after each test, passed or failed.
 
 A test file sets the window of its pages by overriding ``viewport``; a file that needs its own
 server (a viser server of its own, app.py with other options) opens pages on it with
-``open_page(url)``. Chromium is launched at a file's first browser test, never for the others.
-One Chromium for the whole session was tried: it saved a launch per file (about a second) but
-grew slower file after file (the last files took up to 2.7 times as long), so each file has its
-own, as each had before these fixtures."""
+``open_page(url)``. A file's Chromium is launched only when one of its tests asks for a page.
+A file's browser is new, as it was before these fixtures: one Chromium for the whole session
+saves a launch per file (about a second), but with it four of test_page_state.py's tests timed
+out in two of four runs here, and none in as many runs with a browser per file."""
 
 from __future__ import annotations
 

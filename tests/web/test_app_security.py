@@ -16,7 +16,7 @@ import websockets.sync.client
 import websockets.typing
 
 from planner.courses import semicircle
-from tests.browser import READY
+from tests.browser import READY, upload_input
 from tests.web.test_origin_guard import SUBPROTOCOL
 
 pytestmark = pytest.mark.browser
@@ -58,7 +58,7 @@ def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(
     page: Any, open_page: Callable[..., Any], app_url: str
 ) -> None:
     """A trajectory uploaded under a script-bearing name loads, and every page shows the name."""
-    page.locator("input[type=file]").first.set_input_files(
+    upload_input(page, "Upload trajectory").set_input_files(
         {"name": HOSTILE, "mimeType": "text/csv", "buffer": _csv_bytes()}
     )
     page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
@@ -117,7 +117,7 @@ def test_fifteen_bad_uploads_in_a_row_each_show_their_message(page: Any) -> None
     """Each of 15 bad CSVs shows its own refusal, and only the latest one stays on the page."""
     header = "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,60,0,255,0,0,0\n"
     for i in range(15):
-        page.locator("input[type=file]").first.set_input_files(
+        upload_input(page, "Upload trajectory").set_input_files(
             {
                 "name": f"bad_{i}.csv",
                 "mimeType": "text/csv",
@@ -146,7 +146,7 @@ def _long_csv(repeats: int) -> bytes:
 def test_a_long_course_plans_in_the_background_and_reset_cancels_it(page: Any) -> None:
     """A 15-lap course shows 'planning' with its progress while a job plans it (the page stays
     live); Reset cancels it and keeps the old course."""
-    page.locator("input[type=file]").first.set_input_files(
+    upload_input(page, "Upload trajectory").set_input_files(
         {"name": "long.csv", "mimeType": "text/csv", "buffer": _long_csv(15)}
     )
     page.get_by_text("Trajectory loaded").wait_for(timeout=60_000)

@@ -12,7 +12,7 @@ import pytest
 from planner.courses import semicircle
 from planner.mandrels import as_trimesh, builtin_mandrel
 from planner.trajectory_io import save_csv
-from tests.browser import SCREENSHOTS, apply_course_length
+from tests.browser import SCREENSHOTS, apply_course_length, upload_input
 from twin.control.registry import METHODS
 
 pytestmark = pytest.mark.browser
@@ -84,7 +84,7 @@ def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     bad.write_text(
         "t_s,x_mm,y_mm,z_mm,gamma_deg,beta_deg,alpha_deg\n0,60,0,255,0,0,0\n1,61,oops,255,0,0,0\n"
     )
-    page.locator("input[type=file]").first.set_input_files(str(bad))
+    upload_input(page, "Upload trajectory").set_input_files(str(bad))
     page.get_by_text("Trajectory refused").wait_for(timeout=30_000)
     page.get_by_text(
         re.compile(r"bad.csv, line 3, column 3 \(y_mm\): 'oops' is not a number")
@@ -93,7 +93,7 @@ def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     page.screenshot(path=str(SCREENSHOTS / "bad_upload.png"))
     good = tmp_path / "my_course.csv"
     save_csv(semicircle(height=0.25), good)
-    page.locator("input[type=file]").first.set_input_files(str(good))
+    upload_input(page, "Upload trajectory").set_input_files(str(good))
     page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
     # The course label sits in a collapsed folder: wait for it in the DOM, not on screen.
     page.get_by_text(re.compile(r"course: my_course.csv on d_prism \(23")).wait_for(
@@ -103,7 +103,7 @@ def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     # A long file name is cut in the scenario line, and the mandrel's name still shows after it.
     long = tmp_path / f"course_{'0123456789' * 8}.csv"
     save_csv(semicircle(height=0.25), long)
-    page.locator("input[type=file]").first.set_input_files(str(long))
+    upload_input(page, "Upload trajectory").set_input_files(str(long))
     page.get_by_text(
         re.compile(r"^Scenario: .*; course course_0123456789\S*… on d_prism \(up to 20 mm/s\)")
     ).wait_for(state="attached", timeout=60_000)
@@ -161,7 +161,7 @@ def test_an_uploaded_mandrel_stays_in_the_dropdown_after_another_is_chosen(
     part = tmp_path / "my_part.stl"
     mesh.export(part)
     page.get_by_text("Course and mandrel", exact=True).first.click()
-    page.locator("input[type=file]").nth(1).set_input_files(str(part))
+    upload_input(page, "Upload mandrel").set_input_files(str(part))
     page.get_by_text(re.compile(r"^my_part\.stl: \d+ triangles; the course .* is kept")).wait_for(
         timeout=30_000
     )
@@ -181,7 +181,7 @@ def test_bad_mandrel_upload_keeps_the_scenario(page: Any, tmp_path: Path) -> Non
     """A garbage STL gives a notification naming the file and the mandrel on the chuck stays."""
     bad = tmp_path / "part.stl"
     bad.write_bytes(b"solid nothing\nendsolid nothing\n")
-    page.locator("input[type=file]").nth(1).set_input_files(str(bad))
+    upload_input(page, "Upload mandrel").set_input_files(str(bad))
     page.get_by_text("Mandrel refused").wait_for(timeout=30_000)
     page.get_by_text(re.compile(r"part.stl: no triangles in the file")).wait_for(timeout=10_000)
     assert page.get_by_text(re.compile(r"course: .* on d_prism")).count() == 1

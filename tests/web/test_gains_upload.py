@@ -12,6 +12,8 @@ from typing import Any
 
 import pytest
 
+from tests.browser import upload_input
+
 pytestmark = pytest.mark.browser
 
 TUNED = {"k_p1": 0.2456, "k_p2": 0.1634, "k_s1": 0.6096, "k_s2": 0.1778, "lam": 0.1935}
@@ -36,8 +38,7 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page = open_page(app_url, ready=ready)
     second = open_page(app_url, ready=ready)
     page.get_by_text("Gains", exact=True).first.click()
-    uploads = page.locator("input[type=file]")
-    uploads.nth(2).set_input_files(str(good))
+    upload_input(page, "Load gains").set_input_files(str(good))
     page.get_by_text(re.compile("^Gains loaded")).first.wait_for(timeout=20_000)
     # The other page is told (the gain fields are shared) and shows no upload progress.
     second.get_by_text("Gains loaded on another page").first.wait_for(timeout=20_000)
@@ -66,14 +67,14 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     second.get_by_text("PBLF runs next").first.wait_for(timeout=20_000)
     second.close()
     # Gains tuned for another method than the one in use: the notification says so.
-    uploads.nth(2).set_input_files(str(other))
+    upload_input(page, "Load gains").set_input_files(str(other))
     page.get_by_text(
         re.compile(r"^ff_gains\.json: tuned for PBLF-FF, but the method in use is PBLF")
     ).first.wait_for(timeout=20_000)
     page.get_by_text(re.compile(r"gains from ff_gains\.json; ")).first.wait_for(
         state="attached", timeout=10_000
     )
-    uploads.nth(2).set_input_files(str(good))
+    upload_input(page, "Load gains").set_input_files(str(good))
     page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(
         state="attached", timeout=10_000
     )
@@ -88,7 +89,7 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page.get_by_text(re.compile(r"^The gains typed, not applied yet")).first.wait_for(
         timeout=10_000
     )
-    uploads.nth(2).set_input_files(str(bad))
+    upload_input(page, "Load gains").set_input_files(str(bad))
     page.get_by_text("Gains refused").first.wait_for(timeout=20_000)
     page.get_by_text(
         re.compile(
@@ -102,7 +103,7 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page.get_by_role("option", name="real time", exact=True).click()
     page.get_by_role("button", name="Run", exact=True).click()
     page.get_by_text(re.compile(r"^status: running")).first.wait_for(timeout=30_000)
-    uploads.nth(2).set_input_files(str(other))
+    upload_input(page, "Load gains").set_input_files(str(other))
     page.get_by_text(
         re.compile(r"^ff_gains\.json: the run in progress was stopped \(Run starts it again")
     ).first.wait_for(timeout=20_000)

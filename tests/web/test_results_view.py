@@ -7,6 +7,8 @@ from __future__ import annotations
 from typing import Any
 
 from twin.model.pose_error import AXES
+from twin.run.options import scenario_values
+from twin.run.scenario import Scenario
 from twin.web.results_view import results_markdown
 
 
@@ -16,13 +18,13 @@ def _summary(
     stats = {
         k: {a: -19.984 if k == "steady" else 1.5 for a in AXES} for k in ("mae", "rmse", "steady")
     }
+    # The scenario's keys as report.py writes them (the option table's names), so that a key
+    # renamed there is a key missing here.
     scenario = {
-        "trajectory": "semicircle",
-        "mandrel": "d_prism",
-        "ply": ply,
+        **scenario_values(Scenario(ply=ply), reported=True),
+        "course": "semicircle",
+        "mandrel_name": "d_prism",
         "dt_s": 0.03,
-        "settle_s": 3.0,
-        "hold_s": 3.0,
         "course_samples": course,
         "course_whole_samples": whole,
     }
@@ -89,8 +91,8 @@ def test_a_ply_s_tables_say_they_are_its_first_course_s() -> None:
 def test_course_and_mandrel_names_are_shown_as_text_not_markup() -> None:
     """An uploaded file's name in the first line is escaped: no raw HTML, no markdown link."""
     doc = _summary(("pblf",))
-    doc["scenario"]["trajectory"] = '<img src=x onerror="window.__x=1">[a](javascript:x).csv'
-    doc["scenario"]["mandrel"] = "**bold**.stl"
+    doc["scenario"]["course"] = '<img src=x onerror="window.__x=1">[a](javascript:x).csv'
+    doc["scenario"]["mandrel_name"] = "**bold**.stl"
     first = results_markdown(doc).splitlines()[0]
     assert "<img" not in first and "](" not in first and "**bold**" not in first
     assert first.startswith("**Course**: &lt;img src\\=x")

@@ -116,15 +116,21 @@ def log_to_csv(log: CellLog) -> str:
     return out.getvalue()
 
 
+def _quoted(text: str) -> str:
+    """A cell as a message quotes it: whole when short, its first 40 characters and its length
+    when not (a cell of 5,000 digits is not repeated back)."""
+    return repr(text) if len(text) <= 40 else f"{text[:40]!r}... ({len(text):,} characters)"
+
+
 def _number(source: str, line: int, column: str, text: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise CellLogError(
-            f"{source}, line {line}, column {column}: {text[:40]!r} is not a number"
+            f"{source}, line {line}, column {column}: {_quoted(text)} is not a number"
         ) from None
     if not math.isfinite(v):
-        raise CellLogError(f"{source}, line {line}, column {column}: {text!r} is not finite")
+        raise CellLogError(f"{source}, line {line}, column {column}: {_quoted(text)} is not finite")
     return v
 
 
@@ -203,14 +209,17 @@ def log_from_csv(text: str, source: str) -> CellLog:
                     o = c[: -len("_seen")]
                     if len(v) != refl[o] or set(v) - {"0", "1"}:
                         raise CellLogError(
-                            f"{source}, line {r}, column {c}: {v[:40]!r}; give one digit per "
+                            f"{source}, line {r}, column {c}: {_quoted(v)}; give one digit per "
                             f"reflector ({refl[o]}), 1 seen and 0 not"
                         )
                     meas[c].append([ch == "1" for ch in v])
                 elif c == "seq":
-                    if not v.isdigit():
+                    # ASCII digits of at most 19, below 2^63: int() of 5,000 digits raises,
+                    # and numpy's int64 overflows past 2^63.
+                    if not (v.isascii() and v.isdigit()) or len(v) > 19 or int(v) >= 2**63:
                         raise CellLogError(
-                            f"{source}, line {r}, column seq: {v[:40]!r} is not a whole number"
+                            f"{source}, line {r}, column seq: {_quoted(v)} is not a whole "
+                            "number in [0, 2^63)"
                         )
                     meas[c].append(int(v))
                 elif v == "" and c.startswith(OBJECTS):

@@ -12,12 +12,14 @@ from __future__ import annotations
 import io
 import json
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader
+from mcap.records import Channel, Chunk, Message, Metadata
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from twin.files import UntrustedFileError, read_bytes
 from twin.logs.cell_log import CellHeader, CellLog, CellLogError, check_log
@@ -123,47 +125,133 @@ def _pose(f: _Fields, obj: str, doc: Any) -> list[float]:
     return [f.number(a, pos) for a in "xyz"] + [f.number(a, ori) for a in "xyzw"]
 
 
+MAX_CHUNK_DECODED_BYTES = 64 << 20
+"""The largest chunk of an MCAP log decompressed [bytes] (the twin writes chunks of 4 MiB)."""
+MAX_DECODED_RATIO = 64
+"""A log's chunks may decompress to at most this many times the file's size (with 64 MiB more),
+the twin's own logs to about 7 times; a log claiming more is a compression bomb."""
+MAX_KEPT_BYTES = 1 << 30
+"""The cell topics' messages kept while a log is read [bytes] (about 7 h of a cell at 30 ms)."""
+MAX_MESSAGE_BYTES = 1 << 20
+"""The largest message of a cell topic [bytes] (the twin's are under 1 kB)."""
+_COMPRESSIONS = ("", "zstd", "lz4")
+
+
+class _Messages:
+    """The cell topics' messages of an MCAP file in file order, read record by record within
+    the budgets above: chunks are decompressed here, each after its announced size is checked,
+    so that no record of the file makes the reader build more than the budgets allow."""
+
+    def __init__(self, data: bytes, source: str) -> None:
+        self.source = source
+        self.by_topic: dict[str, list[bytes]] = {t: [] for t in CELL_TOPICS}
+        self.scenario: str | None = None
+        self._channels: dict[int, str] = {}
+        self._decoded_left = MAX_DECODED_RATIO * len(data) + (64 << 20)
+        self._kept = 0
+        reader = StreamReader(
+            io.BytesIO(data), emit_chunks=True, validate_crcs=True, record_size_limit=len(data)
+        )
+        self.ended_early: str | None = None
+        try:
+            for record in reader.records:
+                self._take(record)
+        except CellLogError:
+            raise
+        except Exception as e:  # the mcap library's errors on bad bytes are many (struct,
+            # zstd, lz4, its own, ValueError, KeyError): each means the file ends or breaks here
+            self.ended_early = f"{type(e).__name__}: {str(e)[:120]}"
+
+    def _take(self, record: Any) -> None:
+        if isinstance(record, Channel):
+            self._channels[record.id] = record.topic
+        elif isinstance(record, Message):
+            self._message(record)
+        elif isinstance(record, Chunk):
+            self._chunk(record)
+        elif isinstance(record, Metadata) and record.name == METADATA_SCENARIO:
+            self.scenario = record.metadata.get("scenario.toml")
+
+    def _chunk(self, chunk: Chunk) -> None:
+        if chunk.compression not in _COMPRESSIONS:
+            raise CellLogError(
+                f"{self.source}: a chunk compressed with {chunk.compression[:40]!r}; the twin "
+                "reads chunks uncompressed, zstd or lz4"
+            )
+        size = chunk.uncompressed_size
+        if size > MAX_CHUNK_DECODED_BYTES or size > self._decoded_left:
+            raise CellLogError(
+                f"{self.source}: a chunk announces {size:,} bytes once decompressed, more than "
+                f"the reader allows ({MAX_CHUNK_DECODED_BYTES >> 20} MiB a chunk, "
+                f"{MAX_DECODED_RATIO} times the file in all); write the log in smaller chunks"
+            )
+        self._decoded_left -= size
+        if chunk.compression == "lz4":
+            # lz4's one-shot decompression has no bound of its own: the frame decompressor's
+            # does, and one byte more shows a chunk larger than it announced.
+            out = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+            if len(out) > size:
+                raise ValueError("an lz4 chunk larger than it announces")
+            chunk = Chunk(
+                message_start_time=chunk.message_start_time,
+                message_end_time=chunk.message_end_time,
+                uncompressed_size=size,
+                uncompressed_crc=chunk.uncompressed_crc,
+                compression="",
+                data=out,
+            )
+        for record in breakup_chunk(chunk, validate_crc=True):
+            self._take(record)
+
+    def _message(self, m: Message) -> None:
+        topic = self._channels.get(m.channel_id)
+        if topic not in self.by_topic:
+            return
+        if len(m.data) > MAX_MESSAGE_BYTES:
+            raise CellLogError(
+                f"{self.source}, topic {topic}, message {len(self.by_topic[topic])}: "
+                f"{len(m.data):,} bytes; a message of a cell topic holds at most "
+                f"{MAX_MESSAGE_BYTES >> 20} MiB"
+            )
+        self._kept += len(m.data)
+        if self._kept > MAX_KEPT_BYTES:
+            raise CellLogError(
+                f"{self.source}: its cell topics hold more than {MAX_KEPT_BYTES >> 30} GiB of "
+                "messages, more than the reader keeps; cut the log into parts"
+            )
+        self.by_topic[topic].append(bytes(m.data))
+
+
 def _from_mcap(data: bytes, source: str) -> CellLog:
     """The cell's topics of an MCAP file, read record by record (a file without its summary,
     from a run that was killed, up to its last whole chunk)."""
-    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True)
-    messages: dict[str, list[Any]] = {t: [] for t in CELL_TOPICS}
-    scenario: str | None = None
+    read = _Messages(data, source)
+    messages = read.by_topic
+    scenario = read.scenario
     warnings: list[str] = []
-    try:
-        # In file order: a time-ordered read collects everything first, and a file that ends
-        # mid-way (a killed run) would then give nothing at all.
-        for _schema, channel, message in reader.iter_messages(
-            topics=list(CELL_TOPICS), log_time_order=False
-        ):
-            messages[channel.topic].append(message)
-    except (McapError, EOFError, ValueError, KeyError) as e:
+    if read.ended_early is not None:
         if not any(messages.values()):
-            raise CellLogError(f"{source}: not a readable MCAP file ({e})") from None
+            raise CellLogError(f"{source}: not a readable MCAP file ({read.ended_early})")
         warnings.append(
             f"{source}: the recording ends mid-way (its run was stopped?): read up to its last "
             f"whole chunk, {len(messages[JOINTS])} joint samples"
         )
-    try:
-        for meta in NonSeekingReader(io.BytesIO(data)).iter_metadata():
-            if meta.name == METADATA_SCENARIO:
-                scenario = meta.metadata.get("scenario.toml")
-    except (McapError, EOFError, ValueError, KeyError):
-        pass  # said above: the file ends mid-way
     for topic in CELL_TOPICS:
         if not messages[topic]:
             raise CellLogError(
                 f"{source}: no message on topic {topic}; a cell log has {', '.join(CELL_TOPICS)}"
             )
-    docs: dict[str, list[Any]] = {}
-    for topic, msgs in messages.items():
-        docs[topic] = []
-        for i, m in enumerate(msgs):
+
+    def docs(topic: str) -> Iterator[tuple[int, Any]]:
+        """Each message of a topic as JSON, parsed one at a time (the raw bytes are what is
+        kept: a parsed message takes ten times their room)."""
+        for i, m in enumerate(messages[topic]):
             try:
-                docs[topic].append(json.loads(m.data))
+                yield i, json.loads(m)
             except (ValueError, RecursionError):
                 raise CellLogError(f"{source}, topic {topic}, message {i}: not JSON") from None
-    f = _Fields(source, HEADER, 0, docs[HEADER][0])
+
+    f = _Fields(source, HEADER, 0, next(docs(HEADER))[1])
     refl = f.get("reflectors")
     if not isinstance(refl, dict) or not all(
         isinstance(refl.get(o), int) and refl[o] > 0 for o in OBJECTS
@@ -187,11 +275,11 @@ def _from_mcap(data: bytes, source: str) -> CellLog:
     seq, exposure, arrival = [], [], []
     poses: dict[str, list[list[float]]] = {o: [] for o in OBJECTS}
     seen: dict[str, list[list[bool]]] = {o: [] for o in OBJECTS}
-    for i, doc in enumerate(docs[MEASUREMENT]):
+    for i, doc in docs(MEASUREMENT):
         f = _Fields(source, MEASUREMENT, i, doc)
         s = f.get("seq")
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise f.fail("seq", "a whole number, 0 or more")
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**63:
+            raise f.fail("seq", "a whole number in [0, 2^63)")
         seq.append(s)
         exposure.append(f.number("exposure_time_s"))
         arrival.append(f.number("arrival_time_s"))
@@ -210,7 +298,7 @@ def _from_mcap(data: bytes, source: str) -> CellLog:
                 raise f.fail(f"objects.{o}.seen", "holds true/false only")
             seen[o].append(flags)
     t, qc, uc, th, us, qa, ua = [], [], [], [], [], [], []
-    for i, doc in enumerate(docs[JOINTS]):
+    for i, doc in docs(JOINTS):
         f = _Fields(source, JOINTS, i, doc)
         t.append(f.number("time_s"))
         lead, fol = f.get("leader"), f.get("follower")

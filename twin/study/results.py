@@ -14,6 +14,7 @@ import io
 import json
 import math
 import re
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -162,6 +163,19 @@ RESULTS_CSV_CAP_BYTES = 256 << 20
 """The largest results.csv read (a million rows of a few hundred bytes)."""
 
 
+def _overlong_integer(text: str) -> str:
+    """Where study.json holds the integer json refused as too long to convert."""
+    m = re.search(rf"\d{{{sys.get_int_max_str_digits() or 4300},}}", text)
+    if m is None:
+        return "study.json: not valid JSON (a number it cannot convert)"
+    line = text.count("\n", 0, m.start()) + 1
+    column = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+    return (
+        f"study.json, line {line}, column {column}: an integer of {len(m.group()):,} digits, "
+        "longer than any a study writes"
+    )
+
+
 def read_results(
     folder: Path, root: Path | None = None
 ) -> tuple[dict[str, Any], list[dict[str, str]]]:
@@ -170,10 +184,10 @@ def read_results(
     not what a study writes, is not a regular file, is too large, or (through a link) lies
     outside ``root`` (by default the folder itself); other ``OSError`` as raised."""
     root = folder if root is None else root
+    text = ""
     try:
-        doc = json.loads(
-            read_text(folder / "study.json", STUDY_JSON_CAP_BYTES, root=root, name="study.json")
-        )
+        text = read_text(folder / "study.json", STUDY_JSON_CAP_BYTES, root=root, name="study.json")
+        doc = json.loads(text)
     except NotTextError:
         raise ValueError(f"study.json is not UTF-8 text; {_RERUN}") from None
     except UntrustedFileError as e:
@@ -184,6 +198,8 @@ def read_results(
         ) from None
     except RecursionError:
         raise ValueError(f"study.json is nested too deeply to be a study's; {_RERUN}") from None
+    except ValueError:  # json's own for an integer longer than Python converts (4,300 digits)
+        raise ValueError(f"{_overlong_integer(text)}; {_RERUN}") from None
     if not isinstance(doc, dict) or doc.get("schema") != STUDY_SCHEMA:
         raise ValueError(f"study.json is not a study's (schema {STUDY_SCHEMA}); {_RERUN}")
     for field, (kind, what) in _DOC_FIELDS.items():

@@ -71,7 +71,7 @@ def _what_ran(summary: dict[str, Any]) -> str:
         length = each + cut_phrase((n - 1) * dt, (whole - 1) * dt, whose)
     else:
         length = f"the whole course ({(n - 1) * dt:.1f} s)"
-    return f"**Course**: {what}, {length}; settle {sc['settle_s']:g} s and hold {sc['hold_s']:g} s."
+    return f"**Course**: {what}, {length}; settle {sc['settle']:g} s and hold {sc['hold']:g} s."
 
 
 _PBLF_BEHIND = (

@@ -123,8 +123,8 @@ def test_good_values_apply_over_the_scenario_in_use_and_the_button_says_when_typ
 
 def test_zero_unsets_an_option_whose_field_says_so(server: viser.ViserServer) -> None:
     """The course length field reads 0 as the whole course (unset), anything else as the cut,
-    and its label says so."""
-    folder, _, session = _folder(server, "course")
+    and its label says so; a negative length is refused with the range the label shows."""
+    folder, said, session = _folder(server, "course")
     length = folder.fields["duration"][0]
     assert length.label == "Course length [s] (0: the whole course), [0, 3600]"
     length.value = 4.0
@@ -132,4 +132,8 @@ def test_zero_unsets_an_option_whose_field_says_so(server: viser.ViserServer) ->
     assert session.settings.scenario.duration_s == 4.0
     length.value = 0.0
     folder.button.value = True
+    assert session.settings.scenario.duration_s is None
+    length.value = -1.0
+    folder.button.value = True
+    assert "Course length must be in [0, 3600] s (0: the whole course), got -1.0" in said[-1][1]
     assert session.settings.scenario.duration_s is None

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 import viser
 
-from twin.model.errors import ScenarioError
+from twin.model.errors import RangeError, ScenarioError
 from twin.run.option import Option
-from twin.run.options import scenario_from_values, spelled
+from twin.run.options import option_for_field, scenario_from_values, spelled
 from twin.run.scenario import Scenario
 from twin.web.panel.context import PanelContext, client_of
 
@@ -50,7 +50,15 @@ def _range_label(opt: Option) -> str:
 
 
 def page_words(e: ScenarioError) -> str:
-    """A scenario error in the page's words (the field's label for the option's name)."""
+    """A scenario error in the page's words (the field's label for the option's name); a field
+    where 0 unsets the value says the range its label shows, '[0, 3600] s (0: the whole
+    course)', not the command line's '(0, 3600] s'."""
+    o = option_for_field(e.field)
+    if isinstance(e, RangeError) and o is not None and o.zero_means and o.range is not None:
+        unit = f" {o.range.unit}" if o.range.unit else ""
+        return (
+            f"{o.label} must be in {_range_label(o)}{unit} (0: {o.zero_means}), got {e.value_text}"
+        )
     return spelled(e, lambda o: o.label)
 
 
