@@ -9,7 +9,6 @@ message of its own error type (one line, naming the file); no other exception es
 from __future__ import annotations
 
 import functools
-import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import given
 from hypothesis import strategies as st
 
 from planner.mandrel_io import (
@@ -205,9 +204,6 @@ def test_a_broken_results_folder_is_read_or_refused_in_one_line(data: Any, which
     naming the file."""
     files = dict(bad_files.results_folder_files())
     files[which] = data.draw(mutated(files[which]))
-    # A known defect, kept apart: study.json's integer too long to convert escapes as Python's
-    # bare message (test_corpus.py, test_an_overlong_integer_in_study_json_is_named_by_file).
-    assume(which != "study.json" or re.search(rb"\d{4301}", files[which]) is None)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for name, content in files.items():
