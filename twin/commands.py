@@ -218,8 +218,9 @@ def _leftovers(command: str, extra: list[str]) -> str:
     if command == "serve":
         if set(flags) & scenario:
             return (
-                f"{names}: the web twin takes only --host, --port, --allow-origin and "
-                "--studies-root; the page sets its scenario in its own folders (scenario "
+                f"{names}: the web twin takes only --host, --port, --allow-origin, "
+                "--allow-no-origin and --studies-root; the page sets its scenario in its own "
+                "folders (scenario "
                 "options are for `app.py run --out DIR`, or a study file's [base])"
             )
         return f"{names}: not an option of the web twin (see app.py serve --help)"

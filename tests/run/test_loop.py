@@ -55,7 +55,7 @@ def test_pblf_converges_from_an_initial_offset_on_a_static_leader() -> None:
 def semicircle_runs():  # type: ignore[no-untyped-def]
     # The lag formula is the delay-free loop's: ideal timing.
     prep = prepare_scenario(Scenario(trajectory="semicircle", timing=IDEAL))
-    return {m: run_method(prep, m)[0] for m in ("pblf", "pblf_ff")}
+    return {m: run_method(prep, m).record for m in ("pblf", "pblf_ff")}
 
 
 def test_pblf_lags_on_a_turning_stage_as_predicted_and_pblf_ff_does_not(semicircle_runs) -> None:  # type: ignore[no-untyped-def]
@@ -87,7 +87,7 @@ def _steady_mm(calib_mm: float, method: str) -> float:
             timing=IDEAL,
         )
     )
-    rec, _ = run_method(prep, method)
+    rec = run_method(prep, method).record
     return float(
         np.linalg.norm(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0))
     )
@@ -103,7 +103,7 @@ def test_pblf_ignores_the_calibration_error_while_nonc_follows_it() -> None:
 def test_a_run_with_dropouts_completes_without_nan() -> None:
     """With 30 % of measurements lost, the run completes, records no NaN truth and still converges."""
     prep = prepare_scenario(Scenario(trajectory="semicircle", duration_s=1.5, dropout=0.3, seed=3))
-    rec, _ = run_method(prep, "pblf_ff")
+    rec = run_method(prep, "pblf_ff").record
     assert rec.dropout.any()
     assert np.all(np.isfinite(rec.p_rs_true)) and np.all(np.isfinite(rec.p_p_true))
     assert np.linalg.norm(pose_error_mm_deg(rec.p_rs_d, rec.p_rs_true)[-33:, :3].mean(axis=0)) < 0.3
@@ -114,8 +114,8 @@ def test_runs_are_deterministic_for_a_seed() -> None:
     prep = prepare_scenario(
         Scenario(trajectory="semicircle", duration_s=0.6, seed=7, hold_s=1.0, settle_s=0.5)
     )
-    a, _ = run_method(prep, "sots")
-    b, _ = run_method(prep, "sots")
+    a = run_method(prep, "sots").record
+    b = run_method(prep, "sots").record
     np.testing.assert_array_equal(a.p_rs_true, b.p_rs_true)
     np.testing.assert_array_equal(a.p_rs_meas, b.p_rs_meas)
 

@@ -69,19 +69,25 @@ def test_a_course_file_is_hashed_once_per_version(tmp_path: Path, monkeypatch: A
     course = tmp_path / "c.csv"
     course.write_text("one\n")
     reads: list[Path] = []
-    real = Path.read_bytes
+    real = Path.open
 
-    def counted(self: Path) -> bytes:
-        reads.append(self)
-        return real(self)
+    def counted(self: Path, mode: str = "r", *args: Any, **kw: Any) -> Any:
+        if mode == "rb":
+            reads.append(self)
+        return real(self, mode, *args, **kw)
 
-    monkeypatch.setattr(Path, "read_bytes", counted)
+    monkeypatch.setattr(Path, "open", counted)
     first = file_digest(str(course))
     assert file_digest(str(course)) == first and len(reads) == 1
     course.write_text("two, longer\n")
     second = file_digest(str(course))
     assert second != first and second == hashlib.sha256(b"two, longer\n").hexdigest()
     assert len(reads) == 2 and file_digest("semicircle") == "" and file_digest("no/such.csv") == ""
+    # Larger than any loader takes (a sparse 100 MiB file): not read; the loader refuses it.
+    big = tmp_path / "big.stl"
+    with big.open("wb") as f:
+        f.truncate(100 << 20)
+    assert file_digest(str(big)) == "" and len(reads) == 2
 
 
 @pytest.mark.parametrize(

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -119,7 +120,7 @@ def test_a_tuning_cut_while_its_runs_are_under_way_resumes_to_the_same_trials(
     assert [t["state"] for t in rows[3:6]] == ["fail"] * 3
     counted = [t | {"trial": ""} for t in _no_wall(rows) if t["state"] != "fail"]
     assert counted == [t | {"trial": ""} for t in _no_wall(whole)]
-    (tmp_path / "sampler.pkl").unlink()
+    (tmp_path / "sampler.json").unlink()
     more = tmp_path / "more.toml"
     more.write_text(TUNE.replace("trials = 6", "trials = 7"))
     lost = run_tune(load_tune(more), tmp_path, workers=1, progress=False)
@@ -187,3 +188,23 @@ def test_bad_tuning_files_are_refused_with_where_and_fix(text: str, message: str
     with pytest.raises(StudyError) as e:
         tune_from_text(text, Path("t.toml"))
     assert str(e.value).startswith("t.toml") and message in str(e.value), str(e.value)
+
+
+def test_a_saved_sampler_state_is_data_and_a_hostile_one_is_not_used(
+    tuned: Path, tmp_path: Path
+) -> None:
+    """sampler.json holds the generators' states as numbers (no pickle: a tuning folder from
+    someone else runs no code); one whose keys are out of range, or of another shape, is not
+    used, and going on says the new trials differ."""
+    doc = json.loads((tuned / "out" / "sampler.json").read_text())
+    assert set(doc["generators"]) == {"tpe", "random"}
+    assert len(doc["generators"]["tpe"]["keys"]) == 624
+    for k in ("tpe", "random"):
+        assert all(0 <= x < 2**32 for x in doc["generators"][k]["keys"])
+    shutil.copytree(tuned / "out", tmp_path / "out")
+    doc["generators"]["tpe"]["keys"][0] = 2**40
+    (tmp_path / "out" / "sampler.json").write_text(json.dumps(doc))
+    more = tmp_path / "more.toml"
+    more.write_text(TUNE.replace("trials = 6", f"trials = {doc['told'] + 1}"))
+    went_on = run_tune(load_tune(more), tmp_path / "out", workers=1, progress=False)
+    assert went_on.new_trials == 1 and "drawn from a seed made of the tuning's seed" in went_on.note

@@ -482,14 +482,18 @@ def _project_version() -> str:
 _DIGESTS: dict[tuple[str, int, int, int], str] = {}
 """file_digest's memory: (resolved path, device and inode, size, mtime in ns) -> SHA-256."""
 _MAX_DIGESTS = 64
+_MAX_DIGEST_BYTES = 64 << 20
+"""Files larger than any loader takes (a mesh's 50 MiB) are not read for their digest: the
+loader refuses them by name before anything runs."""
 
 
 def file_digest(name: str) -> str:
-    """SHA-256 of the file a value names ('' for a built-in name or a missing file).
+    """SHA-256 of the file a value names ('' for a built-in name, a missing file, one that is
+    not a regular file or one larger than any loader reads).
 
-    Read once per version of the file: a study of thousands of runs on one 20 MiB course asks
-    for it once per run (its key, and the worker's planned-course key), and a changed file
-    (another size or modification time) is read again.
+    Read once per version of the file, in blocks: a study of thousands of runs on one 20 MiB
+    course asks for it once per run (its key, and the worker's planned-course key), and a changed
+    file (another size or modification time) is read again.
     """
     if not names_file(name):
         return ""
@@ -498,12 +502,21 @@ def file_digest(name: str) -> str:
         st = p.stat()
     except OSError:
         return ""
-    if not p.is_file():
+    if not p.is_file() or st.st_size > _MAX_DIGEST_BYTES:
         return ""
     key = (str(p.resolve()), st.st_dev * 2**64 + st.st_ino, st.st_size, st.st_mtime_ns)
     digest = _DIGESTS.get(key)
     if digest is None:
-        digest = hashlib.sha256(p.read_bytes()).hexdigest()
+        h = hashlib.sha256()
+        try:
+            with p.open("rb") as f:
+                while block := f.read(1 << 20):
+                    h.update(block)
+                    if f.tell() > _MAX_DIGEST_BYTES:  # grew while read
+                        return ""
+        except OSError:
+            return ""
+        digest = h.hexdigest()
         if len(_DIGESTS) >= _MAX_DIGESTS:
             _DIGESTS.pop(next(iter(_DIGESTS)))
         _DIGESTS[key] = digest
