@@ -76,6 +76,7 @@ def test_observation_carries_no_truth() -> None:
         "measurement",
         "q_arm",
         "q_cranks",
+        "stage_reading",
     )
 
 

@@ -46,13 +46,13 @@ import numpy as np
 from twin.control.gains import GAIN_RANGE, Gains, gain_names
 from twin.control.gains_file import GAINS_KIND
 from twin.control.registry import METHOD_KEYS, METHODS
-from twin.files import read_text as read_untrusted_text
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.model.ranges import finite_number
 from twin.run.error_figure import PNG_OPTIONS
 from twin.run.loop_stability import method_stability
 from twin.run.machine import machine_counts
+from twin.study.sampler_state import sampler_for, save_sampler
 from twin.study.spec import (
     FileSpot,
     RunTask,
@@ -262,95 +262,8 @@ class TuneOutcome:
     saved state could not be used."""
 
 
-_SAMPLER_FILE = "sampler.json"
-_SAMPLER_SCHEMA = 1
 _N_STARTUP = 8
 """Random trials before TPE models the history."""
-
-
-def _generators(sampler: Any) -> dict[str, Any]:
-    """The TPE sampler's two random generators (its own and its random start's): all of its
-    state that its trials do not give back (the search space it derives from them)."""
-    return {"tpe": sampler._rng.rng, "random": sampler._random_sampler._rng.rng}
-
-
-def _state_doc(rng: np.random.RandomState) -> dict[str, Any]:
-    name, keys, pos, has_gauss, gauss = rng.get_state(legacy=True)
-    return {"keys": [int(k) for k in keys], "pos": int(pos), "has_gauss": int(has_gauss),
-            "gauss": float(gauss), "name": name}  # fmt: skip
-
-
-def _restored(doc: Any, rng: np.random.RandomState) -> bool:
-    """Set ``rng`` to a saved state when the document is one (checked field by field: the folder
-    may come from someone else, so it is data, never code); False, untouched, otherwise."""
-    if not isinstance(doc, dict) or doc.get("name") != "MT19937":
-        return False
-    keys, pos, has_gauss, gauss = (doc.get(k) for k in ("keys", "pos", "has_gauss", "gauss"))
-    if not (
-        isinstance(keys, list)
-        and len(keys) == 624
-        and all(type(k) is int and 0 <= k < 2**32 for k in keys)
-        and type(pos) is int
-        and 0 <= pos <= 624
-        and has_gauss in (0, 1)
-        and isinstance(gauss, float)
-        and math.isfinite(gauss)
-    ):
-        return False
-    rng.set_state(("MT19937", np.array(keys, np.uint32), pos, has_gauss, gauss))
-    return True
-
-
-def _sampler(spec: TuneSpec, out: Path, told: int) -> tuple[Any, str]:
-    """The TPE sampler to ask with, and a note for the user ('' when none).
-
-    A fresh sampler seeded with the tuning's seed when nothing was told yet; else one whose random
-    generators are set to the state saved after the last told batch (``_save_sampler``), so that
-    a resumed tuning draws what an uninterrupted one would have drawn. A saved state from another
-    seed or another number of told trials (a tuning killed while telling, or a folder from before
-    the state was saved) is not used: the rest is drawn from the seed again, and the note says the
-    sequence differs.
-    """
-    import optuna
-
-    path = out / _SAMPLER_FILE
-    saved: Any = None
-    with contextlib.suppress(OSError, TwinError, ValueError, RecursionError):
-        saved = json.loads(read_untrusted_text(path, 1 << 20, root=out, name=_SAMPLER_FILE))
-    if (
-        isinstance(saved, dict)
-        and saved.get("schema") == _SAMPLER_SCHEMA
-        and saved.get("seed") == spec.seed
-        and saved.get("told") == told
-        and isinstance(saved.get("generators"), dict)
-    ):
-        sampler = optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=_N_STARTUP)
-        states = saved["generators"]
-        if all(_restored(states.get(k), rng) for k, rng in _generators(sampler).items()):
-            return sampler, ""
-    if told == 0:
-        return optuna.samplers.TPESampler(seed=spec.seed, n_startup_trials=_N_STARTUP), ""
-    # Seeded from the seed and the trials told, so the new trials do not repeat the first ones.
-    seed = int(np.random.SeedSequence([spec.seed, told]).generate_state(1)[0])
-    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=_N_STARTUP), (
-        f"{out / _SAMPLER_FILE} does not hold the sampler's state after the {told} trial(s) "
-        "told so far; the new trials are drawn from a seed made of the tuning's seed and that "
-        "count, so they differ from what an uninterrupted tuning would have asked"
-    )
-
-
-def _save_sampler(sampler: Any, seed: int, told: int, out: Path) -> None:
-    """Keep the sampler's random generators after ``told`` trials, atomically, as JSON (a
-    pickle would run code from a tuning folder received from someone else)."""
-    doc = {
-        "schema": _SAMPLER_SCHEMA,
-        "seed": seed,
-        "told": told,
-        "generators": {k: _state_doc(rng) for k, rng in _generators(sampler).items()},
-    }
-    tmp = out / f".{_SAMPLER_FILE}.tmp"
-    tmp.write_text(json.dumps(doc))
-    tmp.replace(out / _SAMPLER_FILE)
 
 
 @contextlib.contextmanager
@@ -413,7 +326,7 @@ def run_tune(
     failure = ""
     note = ""
     if done < spec.trials:
-        study.sampler, note = _sampler(spec, out, done)
+        study.sampler, note = sampler_for(spec.seed, _N_STARTUP, out, done)
         if note:
             print(f"note: {note}", file=sys.stderr)
     new, interrupted, client = 0, False, None
@@ -472,7 +385,7 @@ def run_tune(
                 for trial, tasks in asked:  # told in trial order: the same sequence on any cluster
                     _tell(study, trial, tasks, store, spec.objective)
                 done = len(_counted(study))
-                _save_sampler(study.sampler, spec.seed, done, out)
+                save_sampler(study.sampler, spec.seed, done, out)
             failure = _all_runs_failed(study, spec)
             for trial, _tasks in asked:
                 new += 1
