@@ -5,6 +5,7 @@ file."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -12,6 +13,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import jsonschema
@@ -144,3 +146,31 @@ def test_a_run_killed_mid_way_leaves_a_readable_log(tmp_path: Path) -> None:
     log = read_cell_log(path)
     assert log.n_joint_samples >= 10 and log.n_joint_samples % 10 == 0
     assert any("ends mid-way" in w for w in log.warnings), log.warnings
+    # The run's errors.png helper sees its run die and ends (it used to wait forever).
+    assert _gone(str(tmp_path / "o"), 20.0), "a process of the killed run is still running"
+
+
+def _gone(mark: str, within_s: float) -> bool:
+    """No process whose command line holds ``mark`` is left after ``within_s`` seconds (any
+    left are killed, so that a failure leaves nothing behind)."""
+    t_end = time.monotonic() + within_s
+    while True:
+        left = [
+            int(d.name)
+            for d in Path("/proc").iterdir()
+            if d.name.isdigit() and mark.encode() in _cmdline(d)
+        ]
+        if not left or time.monotonic() > t_end:
+            break
+        time.sleep(0.2)
+    for pid in left:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    return not left
+
+
+def _cmdline(d: Path) -> bytes:
+    try:
+        return (d / "cmdline").read_bytes()
+    except OSError:
+        return b""

@@ -61,7 +61,9 @@ def start_helper(*, fork_only: bool = False) -> Helper | None:
         return None
     ctx = mp.get_context("fork") if fork else mp.get_context("spawn")
     ours, theirs = ctx.Pipe()
-    proc = ctx.Process(target=_helper_main, args=(theirs,), daemon=True, name="errors.png")
+    # The helper is handed this end too, to close it: a forked child inherits it, and the pipe
+    # would then never tell the helper that the run died (killed, the helper waited forever).
+    proc = ctx.Process(target=_helper_main, args=(theirs, ours), daemon=True, name="errors.png")
     sys.stdout.flush()  # a forked helper would write out again what is still buffered
     sys.stderr.flush()
     with children_start_ignoring_sigint():  # the run ends the helper itself
@@ -75,7 +77,8 @@ def start_helper(*, fork_only: bool = False) -> Helper | None:
     return Helper(proc, ours)
 
 
-def _helper_main(conn: Connection) -> None:
+def _helper_main(conn: Connection, runs_end: Connection) -> None:
+    runs_end.close()  # only the run holds its end: the helper reads EOF when the run dies
     from twin.run.error_figure import helper
 
     helper(conn)
