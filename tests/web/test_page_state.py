@@ -301,7 +301,7 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
         "-1",
         "Apply course length (resets the run)",
         "Course length refused",
-        r"Course length must be in \[0, 3600\] s, got -1\.0",
+        r"Course length must be in \[0, 3600\] s \(0: the whole course\), got -1\.0",
     )
     page.wait_for_function(
         "() => ![...document.querySelectorAll('input')].some(i => i.value === '-1')",
