@@ -4,11 +4,9 @@ warning that counts them; nothing is filled in."""
 
 from __future__ import annotations
 
-import functools
 import io
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -212,23 +210,17 @@ def test_a_compression_bomb_is_refused_from_what_its_chunks_announce() -> None:
         log_from_bytes(big, "big.mcap")
 
 
-def _compressed(kind: CompressionType, f: Any, **kw: Any) -> Writer:
-    return Writer(f, **{**kw, "compression": kind})
-
-
 def test_a_log_with_lz4_or_uncompressed_chunks_reads_as_the_twin_s_own() -> None:
     """The same log written with lz4, or no compression, reads back equal to the zstd one."""
-    from twin.logs import writer
+    from twin.logs.writer import log_to_mcap
 
     log = _log(30)
     logs = []
-    for compression in (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE):
+    for compression in ("zstd", "lz4", ""):
         buf = io.BytesIO()
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(writer, "Writer", functools.partial(_compressed, compression))
-            writer.log_to_mcap(log, buf, block=7)
-        if compression is not CompressionType.NONE:  # the chunks are compressed as asked
-            assert compression.name.lower().encode() in buf.getvalue()
+        log_to_mcap(log, buf, block=7, compression=compression)
+        if compression:  # the chunks are compressed as asked
+            assert compression.encode() in buf.getvalue()
         logs.append(log_from_bytes(buf.getvalue(), "x.mcap"))
     for other in logs[1:]:
         assert other.warnings == logs[0].warnings == ()

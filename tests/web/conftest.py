@@ -4,9 +4,8 @@ closed after each test, passed or failed.
 A test file sets the window of its pages by overriding ``viewport``; a file that needs its own
 server (a viser server of its own, app.py with other options) opens pages on it with
 ``open_page(url)``. A file's Chromium is launched only when one of its tests asks for a page.
-A file's browser is new, as it was before these fixtures: one Chromium for the whole session
-saves a launch per file (about a second), but with it four of test_page_state.py's tests timed
-out in two of four runs here, and none in as many runs with a browser per file."""
+Each file gets a new browser, as it did before these fixtures, so no file's pages run in one
+that earlier files have used; one for the whole session would save about a second a file."""
 
 from __future__ import annotations
 

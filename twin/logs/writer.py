@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
 from twin.logs.cell_log import CellHeader, CellLog
+from twin.logs.mcap_file import McapFile
 from twin.logs.schema import (
     HEADER,
     JOINTS,
@@ -125,11 +125,13 @@ class CellLogWriter:
         twin_topics: bool = True,
         scenario_text: str | None = None,
         attachments: Sequence[tuple[str, str, bytes]] = (),
+        compression: str = "zstd",
     ) -> None:
-        """attachments: (file name, media type, bytes) of the course and mandrel files."""
+        """attachments: (file name, media type, bytes) of the course and mandrel files;
+        compression: the chunks' (zstd, lz4 or '')."""
         self._file = open(out, "wb") if isinstance(out, Path) else out  # noqa: SIM115 - closed in close()
         self._owns = isinstance(out, Path)
-        self._w = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=1 << 22)
+        self._w = McapFile(self._file, compression)
         self._w.start(profile="", library="afp-twin")
         self._channels: dict[str, int] = {}
         topics = [HEADER, MEASUREMENT, JOINTS]
@@ -253,11 +255,13 @@ class CellLogWriter:
         self.close()
 
 
-def log_to_mcap(log: CellLog, out: Path | IO[bytes], block: int = 100) -> None:
+def log_to_mcap(
+    log: CellLog, out: Path | IO[bytes], block: int = 100, compression: str = "zstd"
+) -> None:
     """A cell log (read from CSV, say) written as MCAP with the cell's topics only."""
     h = log.header
     by_arrival: dict[float, int] = {float(a): i for i, a in enumerate(log.arrival_s)}
-    with CellLogWriter(out, h, twin_topics=False) as w:
+    with CellLogWriter(out, h, twin_topics=False, compression=compression) as w:
         # Measurements that arrived between joint samples go with the next joint sample's block
         # but keep their own time stamps.
         n = log.n_joint_samples
