@@ -69,8 +69,6 @@ def test_a_file_cut_after_a_flush_reads_up_to_it() -> None:
     data, cut = _file("zstd")
     got = []
     with pytest.raises(Exception):  # noqa: B017, PT011 - the cut end, as the library says it
-        for _, _, m in NonSeekingReader(io.BytesIO(data[:cut])).iter_messages(
-            log_time_order=False
-        ):
+        for _, _, m in NonSeekingReader(io.BytesIO(data[:cut])).iter_messages(log_time_order=False):
             got.append(m)
     assert len(got) == 40

@@ -128,7 +128,7 @@ def test_a_run_killed_mid_way_leaves_a_readable_log(tmp_path: Path) -> None:
     last whole block, with a warning that it ends mid-way."""
     path = tmp_path / "killed.mcap"
     proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "app.py"), "run", "--methods", "pblf", "--speed", "2",
+        [sys.executable, str(ROOT / "app.py"), "run", "--methods", "pblf", "--speed", "1",
          "--out", str(tmp_path / "o"), "--record", str(path)],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip

@@ -159,11 +159,11 @@ def test_ctrl_c_ends_a_run_with_130_one_line_and_no_process_left(
             str(tmp_path),
             "--methods",
             methods,
-            # A course ten times as long (230 s): the loop outlasts the first progress line
-            # (after 2 s of wall time) on a fast machine too, where the default course would end
-            # before it.
+            # A course twenty times as long (460 s, 15,000 samples, some 4 s of loop here): the
+            # loop outlasts the first progress line (after 2 s of wall time) on a fast machine
+            # too; at ten times (7,354 samples) a quiet machine ended the loop in 2 s, before it.
             "--speed",
-            "2",
+            "1",
         ],
         cwd=ROOT,
         stderr=subprocess.PIPE,
