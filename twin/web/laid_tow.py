@@ -75,6 +75,7 @@ class LaidTowView:
         """A course of the ply begins (frame: placed on its mandrel, None without one)."""
         self.frame = frame
         self._devs, self._devs_n = [], 0
+        self._laid_n = -1  # the new course's samples count from 0 again
 
     def finish_course(self, tow: TowSpec) -> None:
         """The course just laid joins the finished ones (after a forced ``update``)."""
@@ -167,12 +168,12 @@ class LaidTowView:
         tow: TowSpec,
         force: bool = False,
     ) -> None:
-        """Take the shown method's samples (every ``LAID_EVERY``-th while running, unless
-        forced or another method is now shown)."""
+        """Take the shown method's samples (while running, once ``LAID_EVERY`` new ones have come,
+        unless forced or another method is now shown)."""
         n = len(samples)
         # Another method shown (Compare's choice): its own tow, whatever its sample count.
         force = force or self._laid_for != shown
-        if not force and (n == self._laid_n or (running and n % LAID_EVERY)):
+        if not force and (n == self._laid_n or (running and 0 <= n - self._laid_n < LAID_EVERY)):
             return
         self._laid_n = n
         self._laid_for = shown

@@ -507,6 +507,7 @@ class Session:
 
     def _finish(self) -> None:
         assert self.prep is not None
+        self._update_laid(force=True)  # the last course's tow in full, before the summary shows
         last = self._course_results()
         courses = [*self.done_courses, (self.prep, last)]
         placements = [method_placements(p, r) for p, r in courses]
