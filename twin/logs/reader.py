@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -22,8 +21,9 @@ from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from twin.files import UntrustedFileError, read_bytes
-from twin.logs.cell_log import CellHeader, CellLog, CellLogError, check_log
+from twin.logs.cell_log import CellLog, CellLogError, check_log
 from twin.logs.csv_layout import log_from_csv
+from twin.logs.messages import Fields, header_from, joints_from, measurement_from
 from twin.logs.schema import (
     CELL_TOPICS,
     HEADER,
@@ -68,61 +68,6 @@ def log_from_bytes(data: bytes, source: str) -> CellLog:
             "MCAP or as the wide CSV layout"
         ) from None
     return check_log(log_from_csv(text, source))
-
-
-class _Fields:
-    """Taking one JSON message apart, with messages that say where."""
-
-    def __init__(self, source: str, topic: str, i: int, doc: Any) -> None:
-        self.where = f"{source}, topic {topic}, message {i}"
-        if not isinstance(doc, dict):
-            raise CellLogError(f"{self.where}: not a JSON object")
-        self.doc = doc
-
-    def fail(self, name: str, what: str) -> CellLogError:
-        return CellLogError(f"{self.where}, field {name}: {what}")
-
-    def get(self, name: str, doc: dict[str, Any] | None = None) -> Any:
-        d = self.doc if doc is None else doc
-        if name not in d:
-            return self._missing(name)
-        return d[name]
-
-    def _missing(self, name: str) -> Any:
-        raise self.fail(name, "missing; every message of this topic has it")
-
-    def number(self, name: str, doc: dict[str, Any] | None = None) -> float:
-        v = self.get(name, doc)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.fail(name, f"{str(v)[:40]!r} is not a finite number")
-        return float(v)
-
-    def numbers(self, name: str, n: int) -> list[float]:
-        v = self.get(name)
-        if not isinstance(v, list) or len(v) != n:
-            got = len(v) if isinstance(v, list) else "not a list"
-            raise self.fail(name, f"holds {got} values; it needs {n} (one per joint)")
-        out = []
-        for j, x in enumerate(v):
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-                raise self.fail(f"{name}[{j}]", f"{str(x)[:40]!r} is not a finite number")
-            out.append(float(x))
-        return out
-
-
-def _optional_number(f: _Fields, name: str) -> float | None:
-    return None if f.doc.get(name) is None else f.number(name)
-
-
-def _pose(f: _Fields, obj: str, doc: Any) -> list[float]:
-    if doc is None:
-        return [math.nan] * 7
-    if not isinstance(doc, dict):
-        raise f.fail(f"objects.{obj}.pose", "a pose object or null")
-    pos, ori = doc.get("position"), doc.get("orientation")
-    if not isinstance(pos, dict) or not isinstance(ori, dict):
-        raise f.fail(f"objects.{obj}.pose", "needs position {x, y, z} and orientation {x, y, z, w}")
-    return [f.number(a, pos) for a in "xyz"] + [f.number(a, ori) for a in "xyzw"]
 
 
 MAX_CHUNK_DECODED_BYTES = 64 << 20
@@ -251,67 +196,28 @@ def _from_mcap(data: bytes, source: str) -> CellLog:
             except (ValueError, RecursionError):
                 raise CellLogError(f"{source}, topic {topic}, message {i}: not JSON") from None
 
-    f = _Fields(source, HEADER, 0, next(docs(HEADER))[1])
-    refl = f.get("reflectors")
-    if not isinstance(refl, dict) or not all(
-        isinstance(refl.get(o), int) and refl[o] > 0 for o in OBJECTS
-    ):
-        raise f.fail("reflectors", "give the reflectors of each object: {platform: N, head: N}")
-    schema = f.get("log_schema")
-    header = CellHeader(
-        course=str(f.get("course")),
-        mandrel=str(f.get("mandrel")),
-        cell=str(f.get("cell")),
-        control_period_s=f.number("control_period_s"),
-        sensor_period_s=f.number("sensor_period_s"),
-        course_start_s=f.number("course_start_s"),
-        reflectors={o: int(refl[o]) for o in OBJECTS},
-        source=str(f.get("source")),
-        method=None if f.doc.get("method") is None else str(f.doc["method"]),
-        course_speed_mm_s=_optional_number(f, "course_speed_mm_s"),
-        course_length_s=_optional_number(f, "course_length_s"),
-        log_schema=schema if isinstance(schema, int) else -1,
-    )
+    header = header_from(Fields(source, HEADER, 0, next(docs(HEADER))[1]))
     seq, exposure, arrival = [], [], []
     poses: dict[str, list[list[float]]] = {o: [] for o in OBJECTS}
     seen: dict[str, list[list[bool]]] = {o: [] for o in OBJECTS}
     for i, doc in docs(MEASUREMENT):
-        f = _Fields(source, MEASUREMENT, i, doc)
-        s = f.get("seq")
-        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**63:
-            raise f.fail("seq", "a whole number in [0, 2^63)")
-        seq.append(s)
-        exposure.append(f.number("exposure_time_s"))
-        arrival.append(f.number("arrival_time_s"))
-        objs = f.get("objects")
-        if not isinstance(objs, dict):
-            raise f.fail("objects", "an object of platform and head")
+        m = measurement_from(Fields(source, MEASUREMENT, i, doc), header.reflectors)
+        seq.append(m.seq)
+        exposure.append(m.exposure_s)
+        arrival.append(m.arrival_s)
         for o in OBJECTS:
-            od = objs.get(o)
-            if not isinstance(od, dict) or "pose" not in od or "seen" not in od:
-                raise f.fail(f"objects.{o}", "needs pose (or null) and seen")
-            poses[o].append(_pose(f, o, od["pose"]))
-            flags = od["seen"]
-            if not isinstance(flags, list) or len(flags) != header.reflectors[o]:
-                raise f.fail(f"objects.{o}.seen", f"needs {header.reflectors[o]} true/false")
-            if not all(isinstance(x, bool) for x in flags):
-                raise f.fail(f"objects.{o}.seen", "holds true/false only")
-            seen[o].append(flags)
+            poses[o].append(m.pose_ps[o])
+            seen[o].append(m.seen[o])
     t, qc, uc, th, us, qa, ua = [], [], [], [], [], [], []
     for i, doc in docs(JOINTS):
-        f = _Fields(source, JOINTS, i, doc)
-        t.append(f.number("time_s"))
-        lead, fol = f.get("leader"), f.get("follower")
-        if not isinstance(lead, dict) or not isinstance(fol, dict):
-            raise f.fail("leader/follower", "each an object of its commands and encoders")
-        fl, ff = _Fields(source, JOINTS, i, lead), _Fields(source, JOINTS, i, fol)
-        fl.where, ff.where = f"{f.where}, leader", f"{f.where}, follower"
-        qc.append(fl.numbers("crank_encoder_rad", 6))
-        uc.append(fl.numbers("crank_command_rad_s", 6))
-        th.append(fl.number("stage_encoder_rad"))
-        us.append(fl.number("stage_command_rad_s"))
-        qa.append(ff.numbers("joint_encoder_rad", 6))
-        ua.append(ff.numbers("joint_command_rad_s", 6))
+        j = joints_from(Fields(source, JOINTS, i, doc))
+        t.append(j.t_s)
+        qc.append(j.q_cranks)
+        uc.append(j.u_cranks)
+        th.append(j.theta)
+        us.append(j.u_stage)
+        qa.append(j.q_arm)
+        ua.append(j.u_arm)
     return CellLog(
         header=header,
         seq=np.asarray(seq, np.int64),

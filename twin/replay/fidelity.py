@@ -19,15 +19,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.kinematics.rss import rss_fk_pose
 from twin.logs import OBJECTS, CellLog
-from twin.model.control_interval import PHYSICS_DT
-from twin.model.injection import CalibrationError, random_arm_error, true_cell
 from twin.model.pose_error import AXES
-from twin.model.rotation_arrays import zyx_from_matrices
-from twin.plant.plant import Plant, PlantConfig
 from twin.replay.log_course import LogCourse
 from twin.replay.measured import transforms
+from twin.replay.open_loop import OpenLoopPlant, nearest, pose_residual
 
 __all__ = ["Fidelity", "fidelity", "PART_MM"]
 
@@ -79,79 +75,44 @@ class Fidelity(NamedTuple):
         return out
 
 
-def replay_cell(lc: LogCourse) -> Any:
-    """The true cell a scenario describes (the nominal one with its errors)."""
-    sc = lc.scenario
-    cal = CalibrationError.from_mm_deg(*sc.calib_error_mm_deg)
-    arm = random_arm_error(sc.arm_error_mm / 1e3, sc.seed) if sc.arm_error_mm > 0 else None
-    return true_cell(lc.nominal, cal, arm)
-
-
 def fidelity(log: CellLog, lc: LogCourse, part_mm: float = PART_MM) -> Fidelity:
     """Drive the plant of the scenario's cell by the log's commands and compare."""
-    sc = lc.scenario
-    cell = replay_cell(lc)
     mandrel = lc.planned.mandrel
-    config = PlantConfig(drives=sc.timing, joint_motion=sc.joint_motion)
-    p_p0 = rss_fk_pose(cell.leader, log.q_cranks[0])
-    plant = Plant(
-        cell,
+    run = OpenLoopPlant(
+        lc.scenario,
+        lc.nominal,
         mandrel.mesh if mandrel is not None else None,
-        config=config,
-        q_arm=log.q_arm[0],
-        p_p=p_p0,
-        theta=float(log.theta[0]),
+        log.q_cranks[0],
+        log.q_arm[0],
+        float(log.theta[0]),
     )
-    h = PHYSICS_DT
-    kept_t: list[float] = []
-    kept_pe: list[Vec] = []
-    kept_se: list[Vec] = []
     enc = {"arm": [], "cranks": [], "stage": []}  # type: ignore[var-annotated]
+    n = log.n_joint_samples
     try:
-        for k in range(log.n_joint_samples):
-            t_k = float(log.t_s[k])
-            enc["arm"].append(plant.arm_q())
-            enc["cranks"].append(plant.crank_q())
-            enc["stage"].append([plant.stage_theta()])
-
-            def keep(j: int, t_k: float = t_k) -> None:
-                kept_t.append(t_k + (j + 1) * h)
-                kept_pe.append(plant.T_pb_pe())
-                kept_se.append(plant.T_pb_se())
-
-            keep(-1)
-            if k == log.n_joint_samples - 1:
-                break
-            plant.command(log.u_arm[k], log.u_cranks[k], float(log.u_stage[k]))
-            plant.step(keep)
+        for k in range(n):
+            arm, cranks, stage = run.take(
+                float(log.t_s[k]), log.u_arm[k], log.u_cranks[k], float(log.u_stage[k]), k == n - 1
+            )
+            enc["arm"].append(arm)
+            enc["cranks"].append(cranks)
+            enc["stage"].append([stage])
     finally:
-        plant.close()
+        run.close()
     T_ps_pb = lc.nominal.sensor.T_ps_pb
-    times = np.asarray(kept_t)
-    order = np.argsort(times, kind="stable")
-    times = times[order]
+    times = np.asarray(run.t)
     sim = {
-        "platform": T_ps_pb @ np.asarray(kept_pe)[order],
-        "head": T_ps_pb @ np.asarray(kept_se)[order],
+        "platform": T_ps_pb @ np.asarray(run.T_pb_pe),
+        "head": T_ps_pb @ np.asarray(run.T_pb_se),
     }
     t = log.exposure_s
-    at = np.clip(np.searchsorted(times, t - 1e-9), 0, len(times) - 1)
-    nearer = np.abs(times[np.maximum(at - 1, 0)] - t) < np.abs(times[at] - t)
-    at = np.where(nearer, np.maximum(at - 1, 0), at)
+    at = nearest(times, t)
     residual = {}
     for o in OBJECTS:
-        rec = log.pose_ps[o]
         ok = log.measured(o)
         r = np.full((len(t), 6), np.nan)
         if ok.any():
-            T_rec = transforms(rec[ok])
-            T_sim = sim[o][at[ok]]
-            # Recorded minus simulated: positions [mm]; the rotation between them as ZYX [deg].
-            dp = (T_rec[:, :3, 3] - T_sim[:, :3, 3]) * 1e3
-            dR = np.einsum("nji,njk->nik", T_sim[:, :3, :3], T_rec[:, :3, :3])
-            r[ok] = np.column_stack([dp, np.degrees(zyx_from_matrices(dR))])
+            r[ok] = pose_residual(transforms(log.pose_ps[o][ok]), sim[o][at[ok]])
         residual[o] = r
-    n = log.n_joint_samples
     sims = {g: np.asarray(v, float)[:n] for g, v in enc.items()}
     recorded = {"arm": log.q_arm, "cranks": log.q_cranks, "stage": log.theta[:, None]}
     encoders = {g: np.degrees(recorded[g] - sims[g]) for g in recorded}
