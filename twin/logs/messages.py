@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-from twin.logs.cell_log import CellHeader, CellLogError
+from twin.logs.cell_log import CellHeader, CellLog, CellLogError
 from twin.logs.schema import OBJECTS
 
 __all__ = [
@@ -22,6 +22,10 @@ __all__ = [
     "measurement_from",
     "joints_from",
     "MAX_REFLECTORS",
+    "measurement_document",
+    "joints_document",
+    "measurement_at",
+    "joints_at",
 ]
 
 MAX_REFLECTORS = 1024
@@ -190,4 +194,63 @@ def joints_from(f: Fields) -> JointSample:
         u_stage=lead.number("stage_command_rad_s"),
         q_arm=fol.numbers("joint_encoder_rad", 6),
         u_arm=fol.numbers("joint_command_rad_s", 6),
+    )
+
+
+def _pose_document(p: list[float]) -> dict[str, Any] | None:
+    if p[0] != p[0]:  # NaN: not measured
+        return None
+    return {
+        "position": {"x": p[0], "y": p[1], "z": p[2]},
+        "orientation": {"x": p[3], "y": p[4], "z": p[5], "w": p[6]},
+    }
+
+
+def measurement_document(m: Measurement) -> dict[str, Any]:
+    """A measurement as its ``/cell/measurement`` message."""
+    return {
+        "seq": m.seq,
+        "exposure_time_s": m.exposure_s,
+        "arrival_time_s": m.arrival_s,
+        "objects": {
+            o: {"pose": _pose_document(m.pose_ps[o]), "seen": list(m.seen[o])} for o in OBJECTS
+        },
+    }
+
+
+def joints_document(j: JointSample) -> dict[str, Any]:
+    """A joint sample as its ``/cell/joints`` message."""
+    return {
+        "time_s": j.t_s,
+        "leader": {
+            "crank_command_rad_s": list(j.u_cranks),
+            "crank_encoder_rad": list(j.q_cranks),
+            "stage_command_rad_s": j.u_stage,
+            "stage_encoder_rad": j.theta,
+        },
+        "follower": {"joint_command_rad_s": list(j.u_arm), "joint_encoder_rad": list(j.q_arm)},
+    }
+
+
+def measurement_at(log: CellLog, i: int) -> Measurement:
+    """Measurement i of a log."""
+    return Measurement(
+        int(log.seq[i]),
+        float(log.exposure_s[i]),
+        float(log.arrival_s[i]),
+        {o: log.pose_ps[o][i].tolist() for o in OBJECTS},
+        {o: log.seen[o][i].tolist() for o in OBJECTS},
+    )
+
+
+def joints_at(log: CellLog, k: int) -> JointSample:
+    """Joint sample k of a log."""
+    return JointSample(
+        float(log.t_s[k]),
+        log.q_cranks[k].tolist(),
+        log.u_cranks[k].tolist(),
+        float(log.theta[k]),
+        float(log.u_stage[k]),
+        log.q_arm[k].tolist(),
+        log.u_arm[k].tolist(),
     )

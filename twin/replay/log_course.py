@@ -18,7 +18,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from twin.logs import CellLog, CellLogError
+from twin.logs import CellHeader, CellLog, CellLogError
 from twin.model.cell import Cell, nominal_cell
 from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
@@ -26,7 +26,7 @@ from twin.run.course import PlannedCourse, load_course, plan_course
 from twin.run.options import scenario_from_values
 from twin.run.scenario import Scenario
 
-__all__ = ["LogCourse", "log_course", "desired_at"]
+__all__ = ["LogCourse", "log_course", "header_course", "desired_at"]
 
 Vec = NDArray[np.float64]
 
@@ -50,7 +50,11 @@ def log_course(log: CellLog, values: Mapping[str, Any] | None = None) -> LogCour
     """The log's course planned on the nominal cell, and the scenario of the cell to replay it
     against: ``values`` (a scenario file's) with the log's course, mandrel, speed and length
     (``CellLogError`` when the log's course cannot be planned)."""
-    h = log.header
+    return header_course(log.header, log.source, values)
+
+
+def header_course(h: CellHeader, source: str, values: Mapping[str, Any] | None = None) -> LogCourse:
+    """As ``log_course``, from a log's header alone (a live stream's); source: for messages."""
     given = dict(values or {})
     given.pop("methods", None)  # the log's own method ran; the scenario's list means nothing here
     course: dict[str, Any] = {"trajectory": h.course, "mandrel": h.mandrel}
@@ -61,7 +65,7 @@ def log_course(log: CellLog, values: Mapping[str, Any] | None = None) -> LogCour
     for k in ("trajectory", "mandrel"):
         if k in given and str(given[k]) != course[k]:
             raise CellLogError(
-                f"{log.source}: the scenario names {k} {given[k]!r}, the log {course[k]!r}; a log "
+                f"{source}: the scenario names {k} {given[k]!r}, the log {course[k]!r}; a log "
                 "is replayed on its own course: leave it out of the scenario file"
             )
     try:
@@ -73,10 +77,10 @@ def log_course(log: CellLog, values: Mapping[str, Any] | None = None) -> LogCour
         cell = nominal_cell()
         planned = plan_course(cell, load_course(sc, cell))
     except TwinError as e:
-        raise CellLogError(f"{log.source}: the log's course cannot be planned here: {e}") from None
+        raise CellLogError(f"{source}: the log's course cannot be planned here: {e}") from None
     n = len(planned.trajectory)
     n_course = n if sc.duration_s is None else max(2, min(n, round(sc.duration_s / CONTROL_DT) + 1))
-    _check_on_mandrel(log, planned)
+    _check_on_mandrel(h, source, planned)
     return LogCourse(sc, cell, planned, h.course_start_s, n_course)
 
 
@@ -84,7 +88,7 @@ OFF_MANDREL_MM = 5.0
 """A course whose path lies further than this from its mandrel's surface (median) is not of it."""
 
 
-def _check_on_mandrel(log: CellLog, planned: PlannedCourse) -> None:
+def _check_on_mandrel(h: CellHeader, source: str, planned: PlannedCourse) -> None:
     """The header's course must lie on the header's mandrel (a log of one course named with
     another's mandrel would be replayed against the wrong part)."""
     mandrel = planned.mandrel
@@ -97,9 +101,8 @@ def _check_on_mandrel(log: CellLog, planned: PlannedCourse) -> None:
     d = surface_of(mandrel.mesh).closest(traj.positions[idx]).distance * 1e3
     off = float(np.median(np.abs(d)))
     if off > OFF_MANDREL_MM:
-        h = log.header
         raise CellLogError(
-            f"{log.source}, header: the course {h.course!r} does not lie on the mandrel "
+            f"{source}, header: the course {h.course!r} does not lie on the mandrel "
             f"{h.mandrel!r} (its path is {off:.1f} mm from the surface, median); name the "
             "mandrel the course was laid on, or the course laid on this mandrel"
         )

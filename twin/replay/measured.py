@@ -22,7 +22,7 @@ from twin.model.rotation_arrays import matrices_from_quats, zyx_from_matrices
 from twin.replay.log_course import LogCourse, course_mask, desired_at
 from twin.run.metrics import AxisStats, PhaseMasks, error_stats, reduction_pct
 
-__all__ = ["MeasuredErrors", "measured_errors", "transforms", "reductions"]
+__all__ = ["MeasuredErrors", "measured_errors", "transforms", "reductions", "relative_pose"]
 
 Vec = NDArray[np.float64]
 
@@ -52,7 +52,7 @@ def transforms(poses7: Vec) -> Vec:
     return T
 
 
-def _relative(T_pe: Vec, T_se: Vec, theta: Vec) -> Vec:
+def relative_pose(T_pe: Vec, T_se: Vec, theta: Vec) -> Vec:
     """(N, 6) Eq. 16-18 per measurement: F_se in F_ref from the two poses in F_ps and the stage
     angle [m, rad]."""
     R_pe, p_pe = T_pe[:, :3, :3], T_pe[:, :3, 3]
@@ -73,7 +73,7 @@ def measured_errors(log: CellLog, lc: LogCourse) -> MeasuredErrors:
     both = log.measured("platform") & log.measured("head")
     t = log.exposure_s[both]
     theta = np.interp(t, log.t_s, log.theta)
-    rel = _relative(
+    rel = relative_pose(
         transforms(log.pose_ps["platform"][both]), transforms(log.pose_ps["head"][both]), theta
     )
     e = pose_error_mm_deg(desired_at(lc, t), rel)

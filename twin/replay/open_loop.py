@@ -114,7 +114,9 @@ class OpenLoopPlant:
         """Step on with the last commands until the plant's time reaches t_s (samples that never
         came, the cell's commands held as its drives hold them); how many intervals it stepped."""
         n = 0
-        while self._u is not None and self.now_s is not None and self.now_s < t_s - 0.5 * CONTROL_DT:
+        while (
+            self._u is not None and self.now_s is not None and self.now_s < t_s - 0.5 * CONTROL_DT
+        ):
             self._step(self.now_s)
             n += 1
         self._trim()

@@ -12,6 +12,7 @@ from planner.surface import surface_of
 from planner.trajectory import RelativeTrajectory
 from twin.model.cell import Cell
 from twin.model.errors import TwinError
+from twin.run.bug_log import log_bug
 from twin.run.course import (
     Course,
     PlannedCourse,
@@ -20,7 +21,6 @@ from twin.run.course import (
     scenario_trajectory,
 )
 from twin.run.scenario import Scenario
-from twin.web.bug_log import log_bug
 
 __all__ = ["PlanJob"]
 

@@ -32,6 +32,7 @@ from twin.model.control_interval import CONTROL_DT
 from twin.model.errors import TwinError
 from twin.model.pose_error import pose_error_mm_deg
 from twin.model.timing import timing_profile
+from twin.run.bug_log import BUG_LOG_MARK, log_bug
 from twin.run.build import Prepared, build_loop, prepare
 from twin.run.course import (
     PlannedCourse,
@@ -42,7 +43,6 @@ from twin.run.placement import CourseFrame
 from twin.run.report import method_placements, runs_zip, summarize
 from twin.run.scenario import DEFAULT_TIMING, Scenario
 from twin.sensing.sensor import OBJECTS
-from twin.web.bug_log import BUG_LOG_MARK, log_bug
 from twin.web.laid_tow import LaidTowView
 from twin.web.plan_job import PlanJob
 from twin.web.results_view import cut_phrase

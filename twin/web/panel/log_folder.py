@@ -26,8 +26,8 @@ from twin.model.pose_error import AXES
 from twin.replay.fidelity import Fidelity, fidelity
 from twin.replay.log_course import log_course
 from twin.replay.measured import MeasuredErrors, measured_errors, transforms
+from twin.run.bug_log import log_bug
 from twin.run.options import scenario_values
-from twin.web.bug_log import log_bug
 from twin.web.panel.context import MAX_SHOWN, REFUSAL_CHARS, PanelContext, client_of
 from twin.web.panel.plots import plot_scales, time_plot
 from twin.web.plain_text import one_line, plain
