@@ -5,6 +5,9 @@
     app.py plan [SCENARIO.toml] --out DIR [scenario options]
     app.py study FILE.toml --out DIR [--workers N | --scheduler ADDR] [--dashboard]
     app.py tune  FILE.toml --out DIR [--workers N | --scheduler ADDR] [--dashboard]
+    app.py replay LOG [--scenario FILE.toml] --out DIR;  app.py identify LOG --out DIR
+    app.py shadow [ADDRESS] --out DIR [--record FILE.mcap];  app.py serve --shadow [ADDRESS]
+    app.py fake-cell LOG --to ADDRESS [--speed X] [--loss P] [--jitter-ms J]
 
 With no command the page is served, as before. The flags of the first command line
 (``--headless``, ``--plan-only``, ``--study FILE``, ``--tune FILE``) still work: they are read as
@@ -39,10 +42,19 @@ COMMANDS = {
     "tune": "tune a method's gains as a tuning file says (Optuna trials) into --out",
     "replay": "replay a cell's log: its measured errors, and the twin driven by its commands",
     "identify": "identify a cell's base error, bar pose and latency from its log",
+    "shadow": "follow a cell's live stream headless: the twin beside it, residuals and alarms",
+    "fake-cell": "play a cell log over the network as a cell would (to try shadow mode)",
 }
 """Each command and what it does."""
 
-WEB_FLAGS = ("--host", "--port", "--allow-origin", "--allow-no-origin", "--studies-root")
+WEB_FLAGS = (
+    "--host",
+    "--port",
+    "--allow-origin",
+    "--allow-no-origin",
+    "--studies-root",
+    "--shadow",
+)
 ENGINE_FLAGS = ("--workers", "--scheduler", "--dashboard")
 _LEGACY = {"--headless": "run", "--plan-only": "plan", "--study": "study", "--tune": "tune"}
 
@@ -108,6 +120,29 @@ def build_parser() -> argparse.ArgumentParser:
         p.prog = f"app.py {name}"
         if name == "serve":
             _serve_options(p)
+            from twin.shadow.cli import add_shadow_options
+
+            add_shadow_options(p, serve=True)
+        elif name == "shadow":
+            from twin.shadow.cli import add_shadow_options
+
+            add_shadow_options(p, serve=False)
+            p.add_argument("--out", metavar="DIR", help="the folder for summary.json")
+            p.add_argument(
+                "--record",
+                metavar="FILE.mcap",
+                help="keep the session as a cell log with its residuals and alarms",
+            )
+            p.add_argument("--duration", metavar="S", help="end after this long [s], (0, 1e6] s")
+            p.add_argument(
+                "--end-when-silent",
+                metavar="S",
+                help="end once the stream has been silent this long [s], (0, 3600] s",
+            )
+        elif name == "fake-cell":
+            from twin.shadow.cli import add_fake_cell_options
+
+            add_fake_cell_options(p)
         elif name in ("run", "plan"):
             p.add_argument(
                 "scenario",
@@ -219,7 +254,8 @@ def _leftovers(command: str, extra: list[str]) -> str:
         if set(flags) & scenario:
             return (
                 f"{names}: the web twin takes only --host, --port, --allow-origin, "
-                "--allow-no-origin and --studies-root; the page sets its scenario in its own "
+                "--allow-no-origin, --studies-root and the --shadow options; the page sets its "
+                "scenario in its own "
                 "folders (scenario "
                 "options are for `app.py run --out DIR`, or a study file's [base])"
             )
@@ -270,6 +306,10 @@ def main(argv: Sequence[str] | None = None, helper: Helper | None = None) -> int
         return 2
     if args.command == "serve":
         return _serve(args)
+    if args.command in ("shadow", "fake-cell"):
+        from twin.shadow.cli import fake_cell_main, shadow_main
+
+        return shadow_main(args) if args.command == "shadow" else fake_cell_main(args)
     if args.command in ("replay", "identify"):
         from twin.replay.cli import identify_main, replay_main
 
@@ -311,13 +351,30 @@ def _serve(args: argparse.Namespace) -> int:
     if where:
         print(f"error: {where}", file=sys.stderr)
         return 2
+    shadow = None
     try:
+        if args.shadow is not None:
+            from twin.shadow.cli import shadow_config
+
+            shadow = shadow_config(args, args.shadow)
+        elif (
+            any(
+                getattr(args, k) is not None
+                for k in vars(args)
+                if k.startswith(("alarm_", "shadow_"))
+            )
+            or args.identified
+        ):
+            raise TwinError(
+                "the shadow options need --shadow [ADDRESS] (where the cell's stream comes)"
+            )
         serve(
             args.host,
             args.port,
             args.allow_origin,
             studies_root=root,
             allow_no_origin=args.allow_no_origin,
+            shadow=shadow,
         )
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)

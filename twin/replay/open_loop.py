@@ -110,13 +110,26 @@ class OpenLoopPlant:
         self.plant.step(kept)
         self.now_s = t_s + CONTROL_DT
 
-    def hold_until(self, t_s: float) -> int:
-        """Step on with the last commands until the plant's time reaches t_s (samples that never
-        came, the cell's commands held as its drives hold them); how many intervals it stepped."""
+    def fill_until(
+        self, t_s: float, u_arm: Sequence[float], u_cranks: Sequence[float], u_stage: float
+    ) -> int:
+        """Step on until the plant's time reaches t_s, the time of a sample whose commands are
+        these, across samples that never came: each missing interval with the commands
+        interpolated between the last sample's and these. How many intervals it stepped."""
+        if self._u is None or self.now_s is None:
+            return 0
+        t0 = self.now_s - CONTROL_DT  # the last sample's time
+        u0 = self._u
+        u1 = (np.asarray(u_arm, float), np.asarray(u_cranks, float), float(u_stage))
+        span = t_s - t0
         n = 0
-        while (
-            self._u is not None and self.now_s is not None and self.now_s < t_s - 0.5 * CONTROL_DT
-        ):
+        while self.now_s < t_s - 0.5 * CONTROL_DT:
+            f = (self.now_s - t0) / span
+            self.plant.command(
+                (1.0 - f) * u0[0] + f * u1[0],
+                (1.0 - f) * u0[1] + f * u1[1],
+                (1.0 - f) * u0[2] + f * u1[2],
+            )
             self._step(self.now_s)
             n += 1
         self._trim()

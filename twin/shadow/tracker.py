@@ -5,8 +5,9 @@ sensor compared with the cell's on the same timeline, the cell's errors as measu
 owns its plant (pybullet). For each header it plans the header's course on the nominal cell
 against the scenario given (``twin.replay.log_course``: an identified cell, say); a repeated
 header changes nothing, another one starts afresh. For each joint sample it steps the open-loop
-plant exactly as replay does (``twin.replay.open_loop``): a sample that never came is stepped
-with the commands held, one that comes after a later one is dropped (counted). For each
+plant exactly as replay does (``twin.replay.open_loop``): across samples that never came it
+steps with the commands interpolated between the samples either side; one that comes after a
+later one is dropped (counted). For each
 measurement it compares the recorded poses with the plant's at the exposure instant (waiting, if
 the plant is not there yet, for the joint sample that takes it there), works out the relative
 error and the tow's placement deviations as the cell's sensor measured them, and feeds the alarms.
@@ -81,7 +82,7 @@ class ShadowSnapshot(NamedTuple):
     events: tuple[str, ...]
     """The last alarm events, newest last, in words."""
     counts: dict[str, int]
-    """Joint samples taken, held, dropped late; measurements compared, too old, waiting."""
+    """Joint samples taken, filled in (lost), dropped late; measurements compared, too old, waiting."""
 
 
 class _Stats:
@@ -154,7 +155,7 @@ class ShadowTwin:
         self._cell_pb: dict[str, Vec] | None = None
         self.counts = {
             "joints": 0,
-            "held": 0,
+            "filled": 0,
             "late_joints": 0,
             "compared": 0,
             "too_old": 0,
@@ -230,7 +231,7 @@ class ShadowTwin:
                 keep=_KEEP_POSES,
             )
         else:
-            self.counts["held"] += self.run.hold_until(j.t_s)
+            self.counts["filled"] += self.run.fill_until(j.t_s, j.u_arm, j.u_cranks, j.u_stage)
         self.run.take(j.t_s, j.u_arm, j.u_cranks, j.u_stage)
         self._last_joint_t = j.t_s
         self._cell_t = max(self._cell_t or j.t_s, j.t_s)

@@ -123,10 +123,12 @@ def parse(data: bytes, sender: str, reflectors: dict[str, int] | None) -> Packet
     msg = doc.get("msg")
     try:
         f = Fields(where, topic, n, msg)
+        payload: CellHeader | Measurement | JointSample
         if topic == HEADER:
-            payload: CellHeader | Measurement | JointSample = header_from(f)
-            if payload.log_schema != LOG_SCHEMA:
+            header = header_from(f)
+            if header.log_schema != LOG_SCHEMA:
                 raise f.fail("log_schema", f"this twin reads cell log schema {LOG_SCHEMA}")
+            payload = header
         elif topic == MEASUREMENT:
             if reflectors is None:
                 raise WireError(
@@ -141,7 +143,7 @@ def parse(data: bytes, sender: str, reflectors: dict[str, int] | None) -> Packet
             _check_joints(f, payload)
     except CellLogError as e:
         raise WireError("field", str(e)) from None
-    return Packet(n, topic, payload, msg)
+    return Packet(n, topic, payload, f.doc)
 
 
 def _check_time(f: Fields, name: str, t: float) -> None:

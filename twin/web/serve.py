@@ -23,12 +23,15 @@ def build_twin(
     allow_origin: Sequence[str] = (),
     studies_root: Path | None = None,
     allow_no_origin: bool = False,
+    shadow: Any = None,
 ) -> tuple[Any, Any]:
     """The viser server, scene, panel and simulation session of the web twin (started).
 
     allow_origin: host names or origins accepted besides the bound address (design.md §14);
     studies_root: the folder the page opens study results from (default: the working folder);
-    allow_no_origin: accept websockets without an Origin header (local tools; refused else).
+    allow_no_origin: accept websockets without an Origin header (local tools; refused else);
+    shadow: a ``twin.shadow.runner.ShadowConfig``: the page's Shadow folder follows that stream
+    (the session's ``shadow`` attribute is then the ``ShadowSession``, stopped with it).
     """
     # Imported here, not at the top: --help and bad options answer without loading viser.
     import viser
@@ -54,6 +57,21 @@ def build_twin(
     panel = Panel(server, cell, scene, settings.scenario, studies_root)
     session = Session(cell, panel.on_scene, panel.on_panel, settings)
     panel.bind(session)
+    session.shadow = None
+    if shadow is not None:
+        from twin.shadow.runner import ShadowSession
+
+        log = logging.getLogger("twin")
+        try:
+            session.shadow = ShadowSession(
+                shadow,
+                on_snapshot=panel.on_shadow,
+                on_alarm=lambda a: log.warning("shadow: %s", a.text()),
+            )
+        except BaseException:
+            server.stop()
+            raise
+        panel.bind_shadow(session.shadow)
     session.start()
     return server, session
 
@@ -104,17 +122,25 @@ def serve(
     stop: threading.Event | None = None,
     studies_root: Path | None = None,
     allow_no_origin: bool = False,
+    shadow: Any = None,
 ) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set); ``allow_no_origin``:
-    accept websockets without an Origin header (see ``build_twin``)."""
+    accept websockets without an Origin header; ``shadow``: follow a cell's stream (see
+    ``build_twin``)."""
     log = logging.getLogger("twin")
     if not log.handlers:  # one line per event on stderr, e.g. a refused foreign origin
         handler = logging.StreamHandler()
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
-    server, session = build_twin(host, port, allow_origin, studies_root, allow_no_origin)
+    server, session = build_twin(host, port, allow_origin, studies_root, allow_no_origin, shadow)
     print(f"AFP twin serving at {page_url(host, server.get_port())}", flush=True)
+    if session.shadow is not None:
+        print(
+            f"shadow: listening on {session.shadow.feed.address} for a cell's stream, comparing "
+            f"with {shadow.source}",
+            flush=True,
+        )
     stop = stop or threading.Event()
     try:
         while not stop.is_set():
@@ -122,5 +148,7 @@ def serve(
     except KeyboardInterrupt:
         pass
     finally:
+        if session.shadow is not None:
+            session.shadow.stop()
         session.stop()
         server.stop()

@@ -137,6 +137,9 @@ class Session:
         self.running = False
         self.finished = False
         self.summary: dict[str, Any] | None = None
+        self.shadow: Any = None
+        """The page's shadow session (``twin.shadow.runner.ShadowSession``), set by the server
+        when it follows a cell's stream; its own thread owns its plant."""
         self.downloads: dict[str, bytes] = {}
         self.scene_ticks = 0
         self.preview_k = 0
