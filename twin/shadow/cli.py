@@ -150,6 +150,11 @@ def shadow_config(args: argparse.Namespace, address: str) -> ShadowConfig:
     try:
         if args.identified:
             folder = Path(args.identified)
+            if not (folder / "identified.toml").is_file():
+                raise TwinError(
+                    f"--identified {args.identified}: no identified.toml there; give the folder "
+                    "`app.py identify LOG --out DIR` wrote"
+                )
             values = load_scenario_file(folder / "identified.toml").values
             source = str(folder / "identified.toml")
             limits = (
