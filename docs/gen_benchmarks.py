@@ -41,6 +41,8 @@ TITLES = {
     "study": ("The robustness study (examples/robustness_study.toml), the whole command", "python -m tests.bench.bench_study"),
     "record_cost": ("What `--record` costs: a loop's CPU per sample and the default run's wall time", "python -m tests.bench.bench_logs"),
     "ten_minutes": ("A 10-minute log (19,400 samples): recorded, replayed, identified", "python -m tests.bench.bench_logs"),
+    "shadow_rate": ("Shadow mode fed at 5x a cell's rate over UDP (about 330 messages a second)", "python -m tests.bench.bench_shadow"),
+    "shadow_malformed": ("Shadow mode sent 1,000 malformed datagrams of each kind", "python -m tests.bench.bench_shadow"),
 }  # fmt: skip
 """Benchmark line name -> (what it measures, the command that prints it)."""
 

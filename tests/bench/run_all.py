@@ -23,6 +23,7 @@ from tests.bench import (
     bench_loop_floor,
     bench_loop_instructions,
     bench_sensing,
+    bench_shadow,
     bench_study,
     bench_web,
 )
@@ -37,6 +38,7 @@ BENCHMARKS: tuple[tuple[str, Callable[[], None]], ...] = (
     ("latency_sweep", bench_latency.main),
     ("study", bench_study.main),
     ("logs", bench_logs.main),
+    ("shadow", bench_shadow.main),
 )
 """Each benchmark's name (of its first line) and its main, in the order they run."""
 
