@@ -36,6 +36,7 @@ nav:
       - Tuning: guide/tuning.md
       - The tow as laid: guide/placement.md
       - Cell logs: guide/cell-logs.md
+      - Shadow mode: guide/shadow.md
       - File formats: guide/files.md
   - Results: results.md
   - Benchmarks: benchmarks.md
