@@ -158,3 +158,21 @@ def test_a_recorded_session_replays_and_identifies(hidden_log: CellLog) -> None:
         if c.topic == "/shadow/alarm"
     ]
     assert any(a["kind"] == "residual" and a["raised"] for a in alarms)
+
+
+def test_a_log_converted_from_csv_plays_the_same(hidden_log: CellLog) -> None:
+    """A cell's log in the wide CSV layout, played by the fake cell, gives the same residual
+    as its MCAP original."""
+    from twin.logs import log_from_csv, log_to_csv
+
+    csv_log = log_from_csv(log_to_csv(hidden_log), "cell.csv")
+    docs = []
+    for log in (hidden_log, csv_log):
+        twin = ShadowTwin(TRUE_CELL)
+        try:
+            _feed(twin, _packets(log, FakeCellOptions()))
+            docs.append(twin.summary()["residual"])
+        finally:
+            twin.close()
+    for o in ("platform", "head"):
+        np.testing.assert_allclose(_rmse(docs[1], o), _rmse(docs[0], o), rtol=1e-6)
