@@ -25,7 +25,7 @@ from twin.plant.description import all_parts, sensor_bar_mesh
 from twin.plant.plant import PartPoses
 from twin.web.snapshot import LaidPath, LaidTow, SceneSnapshot
 
-__all__ = ["CellScene", "FINDING_COLORS", "part_paths"]
+__all__ = ["CellScene", "FINDING_COLORS", "PAIR_GHOSTS", "part_paths"]
 
 Vec = NDArray[np.float64]
 _ORDER = {m: i for i, m in enumerate(METHODS)}
@@ -45,6 +45,14 @@ FINDING_COLORS: dict[FindingKind, tuple[str, tuple[int, int, int]]] = {
     FindingKind.CLEARANCE: ("yellow", (240, 200, 30)),
 }
 """Path colour (name, RGB) of each kind of feasibility finding."""
+
+PAIR_GHOSTS: dict[str, tuple[tuple[int, int, int], str, float]] = {
+    "log": ((120, 60, 160), "the cell as its log measured it", 0.12),
+    "shadow_cell": ((120, 60, 160), "the cell as measured (shadow)", 0.12),
+    "shadow_twin": ((0, 150, 150), "the twin's prediction (shadow)", 0.24),
+}
+"""The translucent platform-and-head pairs: colour (RGB), label, and the label's height above
+the head's tip [m] (the shadow's two a line apart: they nearly coincide while the twin follows)."""
 
 
 def part_paths(parts: PartPoses) -> dict[str, Vec]:
@@ -203,6 +211,8 @@ class CellScene:
         self._head_mesh = parts["head"].mesh
         self._platform_mesh = parts["platform"].mesh
         self._log_ghost: dict[str, Any] = {}
+        self._pairs: dict[str, dict[str, Any]] = {"log": self._log_ghost}
+        """Each pair ghost's (``PAIR_GHOSTS``) platform, head and label handles, once shown."""
         self._laid_version = -1
 
     def set_desired_path(self, points_ref: Vec, kind: list[FindingKind | None]) -> None:
@@ -398,36 +408,45 @@ class CellScene:
     def set_log_ghost(self, T_pb_pe: Vec | None, T_pb_se: Vec | None) -> None:
         """The cell as a loaded log measured it at one instant: a translucent platform and head
         (None: not measured then), labelled; both None and hidden when no log is shown."""
+        self.set_pair_ghost("log", T_pb_pe, T_pb_se)
+
+    def set_pair_ghost(self, key: str, T_pb_pe: Vec | None, T_pb_se: Vec | None) -> None:
+        """A translucent platform and head of one of ``PAIR_GHOSTS`` (its colour and label), each
+        hidden when None: a log's or a shadowed cell's as measured, the shadow twin's."""
         scene = self.server.scene
-        if not self._log_ghost:
+        ghost = self._pairs.setdefault(key, {})
+        if not ghost:
+            colour, text, label_dz = PAIR_GHOSTS[key]
             for name, mesh in (("platform", self._platform_mesh), ("head", self._head_mesh)):
-                self._log_ghost[name] = scene.add_mesh_simple(
-                    f"/cell/log/{name}",
+                ghost[name] = scene.add_mesh_simple(
+                    f"/cell/{key}/{name}",
                     np.asarray(mesh.vertices, np.float32),
                     np.asarray(mesh.faces, np.uint32),
-                    color=(120, 60, 160),
+                    color=colour,
                     opacity=0.4,
                     visible=False,
                 )
-            self._log_ghost["label"] = scene.add_label(
-                "/cell/log/label", "the cell as its log measured it", visible=False
-            )
+            ghost["label"] = scene.add_label(f"/cell/{key}/label", text, visible=False)
+            ghost["label_dz"] = label_dz
         with self.server.atomic():
             for name, T in (("platform", T_pb_pe), ("head", T_pb_se)):
-                h = self._log_ghost[name]
+                h = ghost[name]
                 if T is None:
-                    h.visible = False
+                    if h.visible:
+                        h.visible = False
                     continue
                 # The head mesh is in link-6 coordinates: placed from the tip's pose.
                 M = T @ self._T_se_l6 if name == "head" else T
                 h.wxyz = quat_wxyz_from_R(M[:3, :3])
                 h.position = M[:3, 3]
-                h.visible = True
-            label = self._log_ghost["label"]
+                if not h.visible:
+                    h.visible = True
+            label = ghost["label"]
             where = T_pb_se if T_pb_se is not None else T_pb_pe
-            label.visible = where is not None
+            if label.visible != (where is not None):
+                label.visible = where is not None
             if where is not None:
-                label.position = where[:3, 3] + (0.0, 0.0, 0.12)
+                label.position = where[:3, 3] + (0.0, 0.0, ghost["label_dz"])
 
     def set_mandrel(self, mesh: Triangles) -> None:
         """Replace the mandrel mesh (in F_ref); sent once, then moved with the stage."""

@@ -5,12 +5,14 @@ from the ``PanelSnapshot`` and ``SceneSnapshot`` values the session publishes (d
 Each folder is a class of its own module; the fields of scenario options come from the option
 table (``twin.run.options``) through one ``ApplyFolder``, which refuses a value outside its range
 on Apply with a notification and shows the values in use again: the page never shows a setting
-that is not the one running.
+that is not the one running. With ``app.py serve --shadow`` the Shadow folder follows a cell's
+stream (``bind_shadow``, ``on_shadow``); without it, it is one collapsed line on how to start it.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import viser
 
@@ -26,6 +28,7 @@ from twin.web.panel.plan_folder import PlanFolder
 from twin.web.panel.plots import PlotsFolder
 from twin.web.panel.run_folder import RunFolder
 from twin.web.panel.scenario_files import ScenarioFiles
+from twin.web.panel.shadow_folder import SHADOW_OFF, ShadowFolder
 from twin.web.panel.view_folder import ViewFolder
 from twin.web.panel.words import top_speed_mm_s
 from twin.web.plain_text import plain
@@ -36,6 +39,10 @@ from twin.web.session import COMPARE, Session
 from twin.web.snapshot import PanelSnapshot, SceneSnapshot
 from twin.web.studies_view import StudiesView
 from twin.web.upload_guard import UploadGuard
+
+if TYPE_CHECKING:
+    from twin.shadow.runner import ShadowSession
+    from twin.shadow.tracker import ShadowSnapshot
 
 __all__ = ["Panel", "STATUS_CHARS", "NO_RESULTS"]
 
@@ -74,7 +81,7 @@ class Panel:
         with gui.add_folder("Run"):
             self.run = RunFolder(ctx, gui, method)
             self.files = ScenarioFiles(ctx, gui)
-        with gui.add_folder("Plots"):
+        with gui.add_folder("Plots") as self._plots_folder:
             self.plots = PlotsFolder(gui, self.run.labels)
         with gui.add_folder("Results"):
             self.results = gui.add_markdown(NO_RESULTS)
@@ -95,6 +102,10 @@ class Panel:
             self.plan = PlanFolder(ctx, gui)
         with gui.add_folder("Cell log", expand_by_default=False):
             self.log = LogFolder(ctx, gui)
+        with gui.add_folder("Shadow", expand_by_default=False) as self._shadow_off:
+            gui.add_markdown(SHADOW_OFF)
+        self.shadow: ShadowFolder | None = None
+        """The Shadow folder once a shadow session is bound (``bind_shadow``)."""
         with gui.add_folder("Studies", expand_by_default=False):
             self.studies = StudiesView(gui, ctx.notify, ctx.notify_others, studies_root)
         with gui.add_folder("View", expand_by_default=False):
@@ -140,6 +151,14 @@ class Panel:
 
         self.gains.update_stability()
 
+    def bind_shadow(self, shadow: ShadowSession) -> None:
+        """Follow a shadow session: the collapsed Shadow line gives way to the Shadow folder,
+        open, under Run (the page was started to watch the cell)."""
+        self._shadow_off.remove()
+        gui = self.server.gui
+        with gui.add_folder("Shadow", order=self._plots_folder.order - 0.5):
+            self.shadow = ShadowFolder(self.ctx, gui, shadow)
+
     def show_all(self, sc: Scenario) -> None:
         """Every folder's fields show the scenario (one loaded from a file)."""
         for folder in (self.errors.fields, self.tow.fields, self.course.speed, self.course.length):
@@ -152,6 +171,13 @@ class Panel:
     def on_scene(self, snap: SceneSnapshot) -> None:
         """Copy a scene snapshot into the 3D scene (called by the simulation thread)."""
         self.scene.update(snap)
+
+    def on_shadow(self, snap: ShadowSnapshot) -> None:
+        """Copy a shadow snapshot into the Shadow folder (up to 20 Hz, the shadow thread; before
+        ``bind_shadow`` there is nowhere to show it). Never raises."""
+        folder = self.shadow
+        if folder is not None:
+            folder.show(snap)
 
     def on_panel(self, snap: PanelSnapshot) -> None:
         """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""

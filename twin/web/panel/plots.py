@@ -20,7 +20,14 @@ from twin.model.control_interval import CONTROL_DT
 from twin.web.session import BUFFER, COMPARE
 from twin.web.snapshot import PanelSnapshot
 
-__all__ = ["PlotsFolder", "time_plot", "plot_scales", "COLOUR_BY", "DROPOUT_RANGE"]
+__all__ = [
+    "PlotsFolder",
+    "time_plot",
+    "plot_scales",
+    "fitted_scales",
+    "COLOUR_BY",
+    "DROPOUT_RANGE",
+]
 
 Vec = NDArray[np.float64]
 
@@ -113,7 +120,7 @@ def _stepped_span(lo: float, hi: float, pad: float = 0.0) -> tuple[float, float]
     )
 
 
-def _fitted_scales(
+def fitted_scales(
     data: tuple[Vec, ...], y_range: tuple[float, float] | None
 ) -> dict[str, uplot.Scale]:
     """A plot's scales for its data: x over the data's extent and y over its values (or its own
@@ -273,7 +280,7 @@ class PlotsFolder:
         """New data for a plot, and new scales when the data have outgrown its axes (a change of
         scales rebuilds the plot on the page, so only then)."""
         plot.data = data
-        scales = _fitted_scales(data, y_range)
+        scales = fitted_scales(data, y_range)
         key = (scales["x"].get("range"), scales["y"].get("range"))
         if self._plot_fit.get(id(plot)) != key:
             self._plot_fit[id(plot)] = key
