@@ -5,9 +5,11 @@ Run: ``python -m tests.bench.bench_shadow``. Lines:
 * ``rate``: a twin-made log (PBLF-FF, 30 s of course) played by the fake cell over UDP on
   127.0.0.1 at 5x real time (its joint samples and measurements together: about 330 messages a
   second) to a ``ShadowSession`` comparing with the true cell. It reports the messages a second
-  sent, the twin's lag behind the cell when the last message arrived (the cell's time minus the
-  twin's, and the wall time until the twin had taken everything), the largest queue seen, the
-  messages lost, and the residual against the offline replay's.
+  sent, when the twin had caught up (its header's course planned, nothing waiting), its lag
+  behind the cell from then on (the latest cell time received minus the twin's, in each
+  published snapshot: median, 99th percentile, max; and when the last
+  message arrived, with the wall time until the twin had taken everything), the largest queue
+  seen, the messages lost, and the residual against the offline replay's.
 * ``malformed``: 1,000 datagrams each of several kinds (garbage, oversized, wrong version, bad
   fields) sent to a running session; its process's resident memory before and after, and that
   it still follows a good stream afterwards.
@@ -36,6 +38,7 @@ from twin.shadow.alarms import AlarmLimits
 from twin.shadow.fake_cell import FakeCellOptions, play
 from twin.shadow.feed import LOOPBACK, parse_address
 from twin.shadow.runner import ShadowConfig, ShadowSession
+from twin.shadow.tracker import ShadowSnapshot
 from twin.shadow.wire import MAX_MESSAGE_BYTES
 
 TRUE = {"calib_error": "8,-5,2,0,0,0", "latency_ms": 60}
@@ -62,7 +65,20 @@ def main() -> None:
         offline = fidelity(log, log_course(log, TRUE)).document()
         config = ShadowConfig(parse_address("udp://127.0.0.1:0"), LOOPBACK, TRUE, AlarmLimits())
         biggest = [0]
-        session = ShadowSession(config)
+        lags: list[float] = []
+        caught_up: list[float] = []
+
+        def seen(snap: ShadowSnapshot) -> None:
+            # From when the twin first has nothing waiting (the header's course planned and the
+            # messages that came meanwhile taken) on.
+            if snap.lag_ms is None or snap.health is None:
+                return
+            if not caught_up and snap.health.queued == 0 and snap.counts["compared"]:
+                caught_up.append(time.monotonic())
+            if caught_up:
+                lags.append(snap.lag_ms)
+
+        session = ShadowSession(config, on_snapshot=seen)
 
         def watch(stop: threading.Event) -> None:
             while not stop.is_set():
@@ -100,6 +116,10 @@ def main() -> None:
                     "lag_at_last_ms": lag_ms,
                     "drained_after_last_ms": round(drained_ms, 1),
                     "largest_queue": biggest[0],
+                    "caught_up_after_s": round(caught_up[0] - t0, 2),
+                    "lag_median_ms": round(float(np.median(lags)), 1),
+                    "lag_p99_ms": round(float(np.percentile(lags, 99)), 1),
+                    "lag_max_ms": round(float(np.max(lags)), 1),
                     "head_rmse_live_over_replay": {a: round(v, 4) for a, v in ratio.items()},
                 }
             )
@@ -144,7 +164,6 @@ def main() -> None:
                 }
             )
         )
-    _ = np
 
 
 if __name__ == "__main__":

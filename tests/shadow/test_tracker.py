@@ -176,3 +176,22 @@ def test_a_log_converted_from_csv_plays_the_same(hidden_log: CellLog) -> None:
             twin.close()
     for o in ("platform", "head"):
         np.testing.assert_allclose(_rmse(docs[1], o), _rmse(docs[0], o), rtol=1e-6)
+
+
+def test_the_lag_counts_what_waits_in_the_feed(hidden_log: CellLog) -> None:
+    """Fed half the stream while the feed has received it all, the twin says it is behind by
+    the cell time between the two; fed everything, by less than a sample period."""
+    packets = _packets(hidden_log, FakeCellOptions())
+    twin = ShadowTwin(TRUE_CELL)
+    try:
+        _feed(twin, packets[: len(packets) // 2])
+        end = float(hidden_log.t_s[-1])
+        h = StreamHealth(1, 0.0, 0, 0, 0, None, None, 0.0, {}, {}, 0, "udp://x:1", end)
+        lag = twin.lag_ms(h)
+        assert lag is not None and lag > 1000.0 * (end - hidden_log.t_s[-1] / 2) - 100
+        _feed(twin, packets[len(packets) // 2 :])
+        lag = twin.lag_ms(h)
+        assert lag is not None and 0.0 <= lag <= 30.0
+        assert twin.snapshot(h).limits == twin.limits
+    finally:
+        twin.close()

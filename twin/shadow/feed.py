@@ -27,7 +27,7 @@ import time
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from twin.logs.schema import HEADER, MEASUREMENT
+from twin.logs.schema import HEADER, JOINTS, MEASUREMENT
 from twin.model.errors import TwinError
 from twin.shadow.wire import KINDS, MAX_MESSAGE_BYTES, Packet, WireError, parse
 
@@ -133,6 +133,8 @@ class StreamHealth(NamedTuple):
     """Messages waiting for the twin."""
     address: str
     """Where the feed listens."""
+    cell_time_s: float | None = None
+    """The latest time the cell's messages have told, received (queued or taken) [s]."""
 
     def lines(self) -> list[str]:
         """The health in words (the page's and the log's)."""
@@ -177,6 +179,8 @@ class Feed:
         self._highest: int | None = None
         self._received = self._lost = self._reordered = self._duplicates = 0
         self._last_good: float | None = None
+        self._cell_time: float | None = None
+        self._header_doc: object = None
         self._rate_window: collections.deque[float] = collections.deque()
         self.reflectors: dict[str, int] | None = None
         self._stop = threading.Event()
@@ -357,9 +361,20 @@ class Feed:
             self._arrivals.append(now)
             while self._arrivals and self._arrivals[0] < now - 1.0:
                 self._arrivals.popleft()
+            t_cell = None
             if p.topic == MEASUREMENT:
                 m = p.payload
                 self._latency.append((m.arrival_s - m.exposure_s) * 1e3)  # type: ignore[union-attr]
+                t_cell = m.exposure_s  # type: ignore[union-attr]
+            elif p.topic == JOINTS:
+                t_cell = p.payload.t_s  # type: ignore[union-attr]
+            elif self._header_doc != p.doc:  # another course: its clock starts again
+                self._header_doc = p.doc
+                self._cell_time = None
+            if t_cell is not None:
+                self._cell_time = (
+                    t_cell if self._cell_time is None else max(self._cell_time, t_cell)
+                )
             if len(self._queue) >= QUEUE:
                 self._queue.popleft()
                 self._bad["flood"] += 1
@@ -395,6 +410,7 @@ class Feed:
                 examples=dict(self._examples),
                 queued=len(self._queue),
                 address=str(self.address),
+                cell_time_s=self._cell_time,
             )
 
     def stop(self) -> None:

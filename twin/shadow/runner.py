@@ -76,13 +76,22 @@ class ShadowSession:
             self._recording = ShadowRecording(record)
             self.twin.recorder = self._recording
         self._done = threading.Event()
+        self._bugs: set[str] = set()
         self.error: str | None = None
         self._thread = threading.Thread(target=self._loop, name="shadow twin", daemon=True)
         self._thread.start()
 
     def _alarm(self, a: Alarm) -> None:
-        with contextlib.suppress(Exception):  # a display's failure must not stop the twin
+        try:
             self._on_alarm(a)
+        except Exception as e:  # a display's failure must not stop the twin: said once
+            self._display_bug("alarm display", e)
+
+    def _display_bug(self, what: str, e: Exception) -> None:
+        key = f"{what}: {type(e).__name__}"
+        if key not in self._bugs:
+            self._bugs.add(key)
+            log_bug(f"shadow {what}", e)
 
     def post(self, what: str, arg: Any = None) -> None:
         """'limits' (AlarmLimits), 'record' (start a recording kept in memory), 'stop recording'."""
@@ -100,8 +109,8 @@ class ShadowSession:
                 self._buffer = io.BytesIO()
                 self._recording = ShadowRecording(self._buffer)
                 self.twin.recorder = self._recording
-                if self.twin.header is not None and self.twin._header_doc is not None:
-                    self._recording.header(self.twin.header, self.twin._header_doc)
+                if self.twin.header is not None and self.twin.header_doc is not None:
+                    self._recording.header(self.twin.header, self.twin.header_doc)
             elif what == "stop recording":
                 self._end_recording()
 
@@ -134,14 +143,22 @@ class ShadowSession:
                     health = self.feed.health()
                     self.twin.tick(health)
                     self.latest = snap = self.twin.snapshot(health)
-                    with contextlib.suppress(Exception):  # nor here
+                    try:
                         self._on_snapshot(snap)
+                    except Exception as e:  # nor here
+                        self._display_bug("snapshot display", e)
                     last_pub = now
                 if not packets:
                     time.sleep(0.005)
         except Exception as e:  # a bug of ours: say so and keep the server up
             self.error = f"{type(e).__name__}: {e}"
             log_bug("shadow twin", e)
+            with contextlib.suppress(Exception):  # the page learns that the twin stopped
+                snap = self.twin.snapshot(self.feed.health())
+                self.latest = snap = snap._replace(
+                    status=f"the shadow twin stopped (a bug, in the server's log): {self.error}"
+                )
+                self._on_snapshot(snap)
         finally:
             self._end_recording()
             self.twin.close()

@@ -83,6 +83,10 @@ class ShadowSnapshot(NamedTuple):
     """The last alarm events, newest last, in words."""
     counts: dict[str, int]
     """Joint samples taken, filled in (lost), dropped late; measurements compared, too old, waiting."""
+    limits: AlarmLimits | None = None
+    """The alarms' limits in use."""
+    latency_limit_ms: float | None = None
+    """The latency alarm's limit in use [ms] (the method's margin unless one was set; None: none)."""
 
 
 class _Stats:
@@ -129,7 +133,7 @@ class ShadowTwin:
         self.on_alarm = on_alarm
         self.recorder = recorder
         self.header: CellHeader | None = None
-        self._header_doc: dict[str, Any] | None = None
+        self.header_doc: dict[str, Any] | None = None
         self.lc: LogCourse | None = None
         self.problem: str | None = None
         self.run: OpenLoopPlant | None = None
@@ -178,11 +182,11 @@ class ShadowTwin:
         self._emit()
 
     def _header(self, p: Packet) -> None:
-        if p.doc == self._header_doc:
+        if p.doc == self.header_doc:
             return
         self.close_plant()
         self._reset_course()
-        self._header_doc = p.doc
+        self.header_doc = p.doc
         h = p.payload
         assert isinstance(h, CellHeader)
         self.header = h
@@ -333,7 +337,7 @@ class ShadowTwin:
 
     def tick(self, health: StreamHealth | None) -> None:
         """The stream's silence, judged now (call it a few times a second)."""
-        if health is not None and self.header is not None:
+        if health is not None:
             self.alarms.silent(health.silent_s, self._cell_t)
         self._emit()
 
@@ -350,21 +354,32 @@ class ShadowTwin:
 
     # -- what it shows ---------------------------------------------------------------------------
 
-    def status(self) -> str:
+    def status(self, health: StreamHealth | None = None) -> str:
+        silent = ""
+        quiet = None if health is None else health.silent_s
+        if quiet is not None and quiet > self.limits.silent_s:
+            silent = f" (the cell silent for {quiet:.1f} s)"
         if self.problem is not None:
-            return self.problem
+            return self.problem + silent
         if self.header is None:
-            return "waiting for the cell's stream (its header names the course)"
+            return "waiting for the cell's stream (its header names the course)" + silent
         h = self.header
         what = f"{h.course} on {h.mandrel}"
         if self.run is None or self._last_joint_t is None:
-            return f"{what}: waiting for the cell's joint samples"
-        return f"following {what}: cell t = {self._cell_t or 0.0:.2f} s"
+            return f"{what}: waiting for the cell's joint samples{silent}"
+        return f"following {what}: cell t = {self._cell_t or 0.0:.2f} s{silent}"
 
-    def lag_ms(self) -> float | None:
-        if self.run is None or self._cell_t is None or self._last_joint_t is None:
+    def lag_ms(self, health: StreamHealth | None = None) -> float | None:
+        """How far the twin is behind the cell [ms]: the latest cell time received (by the feed,
+        queued messages too, when ``health`` is given) minus the last joint sample taken."""
+        if self.run is None or self._last_joint_t is None:
             return None
-        return (self._cell_t - self._last_joint_t) * 1e3
+        latest = self._cell_t
+        if health is not None and health.cell_time_s is not None:
+            latest = max(latest or health.cell_time_s, health.cell_time_s)
+        if latest is None:
+            return None
+        return (latest - self._last_joint_t) * 1e3
 
     def snapshot(self, health: StreamHealth | None = None) -> ShadowSnapshot:
         n = len(self._t)
@@ -372,9 +387,9 @@ class ShadowTwin:
         if self.run is not None and self.run.t:
             twin = {"platform": self.run.T_pb_pe[-1], "head": self.run.T_pb_se[-1]}
         return ShadowSnapshot(
-            status=self.status(),
+            status=self.status(health),
             health=health,
-            lag_ms=self.lag_ms(),
+            lag_ms=self.lag_ms(health),
             t=np.asarray(self._t, float),
             residual={o: np.asarray(self._res[o], float).reshape(n, 6) for o in OBJECTS},
             relative_error=np.asarray(self._rel, float).reshape(n, 6),
@@ -387,6 +402,8 @@ class ShadowTwin:
             standing=tuple(_standing_text(self.alarms)),
             events=tuple(a.text() for a in self.alarms.events[-20:]),
             counts=dict(self.counts),
+            limits=self.limits,
+            latency_limit_ms=self.alarms.latency_limit_ms,
         )
 
     def summary(self, health: StreamHealth | None = None) -> dict[str, Any]:
