@@ -232,7 +232,8 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
     'planning...' notification goes when the plan is shown."""
     _open(page, "Course and mandrel")
     _choose(page, "Trajectory", "y_shape")
-    _wait_status(page, "planning", timeout=2_000)
+    # Run at once, without waiting for the status first: on a busy machine the plan could be
+    # ready before a later click, which then ran it (the test failed now and then).
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, r"planning.*Run waits for the new course", timeout=10_000)
     _wait_status(page, r"ready: y_shape on y_shape")
@@ -244,7 +245,7 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
     note = page.get_by_text(re.compile(r"semicircle on its mandrel d_prism: planning\.\.\.")).first
     note.wait_for(timeout=5_000)
     _wait_status(page, r"ready: semicircle on d_prism")
-    note.wait_for(state="hidden", timeout=1_000)  # closed with the plan, not 6 s after it began
+    note.wait_for(state="hidden", timeout=2_500)  # closed with the plan, not 6 s after it began
 
 
 def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:

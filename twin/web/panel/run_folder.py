@@ -14,11 +14,16 @@ from twin.control.registry import METHODS
 from twin.control.stability import stability_at_home
 from twin.run.loop_stability import method_stability, stability_warning
 from twin.web.panel.confirm import CONFIRM_S, ConfirmTwice
-from twin.web.panel.context import PanelContext, client_of
+from twin.web.panel.context import REFUSAL_CHARS, PanelContext, client_of
+from twin.web.plain_text import one_line
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.session_commands import PauseCmd, ResetCmd, RunCmd, SettingsCmd, StepCmd
 
-__all__ = ["RunFolder", "method_labels"]
+__all__ = ["RunFolder", "method_labels", "RUN_WARNING_CHARS"]
+
+RUN_WARNING_CHARS = REFUSAL_CHARS
+"""The Run warning's notification is cut here, its instruction kept whole: room for a plan NOT
+feasible and every method's unstable loop (Compare), each with its figures."""
 
 
 def method_labels() -> dict[str, str]:
@@ -91,11 +96,14 @@ class RunFolder:
         def _(event: Any) -> None:
             warning = self.run_warning(s)
             if not self._run_confirm.go(warning):
+                # The warning cut on its own: the instruction is always shown whole.
+                again = f" Click Run again within {CONFIRM_S:.0f} s to run anyway."
                 ctx.notify(
                     client_of(event),
                     "Run warning",
-                    f"{warning} Click Run again within {CONFIRM_S:.0f} s to run anyway.",
+                    one_line(warning, RUN_WARNING_CHARS - len(again)) + again,
                     error=True,
+                    max_len=RUN_WARNING_CHARS,
                 )
                 return
             s.post(RunCmd())
@@ -143,9 +151,20 @@ class RunFolder:
                     else "the next run is not recorded",
                 )
 
+    def warning_stale(self) -> None:
+        """The settings or the course changed: a Run warning shown of the old ones goes from
+        every page, and a Run clicked next is judged anew."""
+        self._run_confirm = ConfirmTwice()
+        for client in self.ctx.server.get_clients().values():
+            self.ctx.close_note(client, "Run")
+
     def run_warning(self, s: Session) -> str:
         """Why a Run should be confirmed ('' if it need not): a plan that is not feasible, or a
-        loop that is unstable (or at its edge) with these gains and the configured latency."""
+        loop that is unstable (or at its edge) with these gains and the configured latency.
+        Nothing while a course is planned: the session makes Run wait for it, so the plan loaded
+        until then is not the one that would run."""
+        if s.latest.status.startswith("planning"):
+            return ""
         out = []
         ld = s.latest.planned
         rep = ld.report if ld is not None else None
