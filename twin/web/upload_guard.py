@@ -34,6 +34,12 @@ The guard sends them to the uploading page only: it wraps the websocket interfac
 the connection of the transfer's owner (``client_id`` in viser's transfer state), or drops it when
 that page is gone.
 
+viser's upload button also shows a notification of its own, "Uploading <name> ... File uploaded
+successfully.", made by the page (its id is "upload-" and the transfer's id) and closed only by
+its own timer: beside the red refusal of a file the panel refused, it said the opposite.
+``hide_upload_note(button, client)`` takes it down on that page (viser's remove-notification
+message with that id), and a transfer refused for its size takes it down too.
+
 All of it touches viser internals; the constructor checks that they are there and raises
 ``UploadGuardError`` otherwise, so a changed viser fails at start-up instead of leaving uploads
 unguarded (design.md §14).
@@ -47,7 +53,12 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import viser
-from viser._messages import FileTransferPart, FileTransferPartAck, FileTransferStartUpload
+from viser._messages import (
+    FileTransferPart,
+    FileTransferPartAck,
+    FileTransferStartUpload,
+    RemoveNotificationMessage,
+)
 
 __all__ = ["UploadGuard", "UploadGuardError", "Refusal", "MAX_IN_FLIGHT_BYTES"]
 
@@ -101,6 +112,8 @@ class UploadGuard:
         self._server = server
         self._states: dict[str, Any] = states
         self._caps: dict[str, _Cap] = {}
+        self._last_transfer: dict[tuple[str, int], str] = {}
+        """The last transfer started on each (button, page): its page's upload notification."""
         self._lock = threading.Lock()
         self._in_flight_cap = int(max_in_flight_bytes)
         self.refused = 0
@@ -136,9 +149,31 @@ class UploadGuard:
         with self._lock:
             self._caps[button._impl.uuid] = _Cap(int(max_bytes), on_refused)
 
+    def hide_upload_note(
+        self, button: viser.GuiUploadButtonHandle, client: viser.ClientHandle | None
+    ) -> None:
+        """Take down viser's own "File uploaded successfully." notification of the page's last
+        upload to button (the panel refused the file: only its refusal must show)."""
+        if client is None:
+            return
+        with self._lock:
+            transfer = self._last_transfer.pop((button._impl.uuid, client.client_id), None)
+        if transfer is not None:
+            self._hide(client, transfer)
+
+    @staticmethod
+    def _hide(client: Any, transfer: str) -> None:
+        """Remove the page's notification of a transfer (the id viser's page gives it)."""
+        client._websock_connection.queue_message(RemoveNotificationMessage(f"upload-{transfer}"))
+
     def _on_start(self, client_id: int, message: FileTransferStartUpload) -> None:
         with self._lock:
             cap = self._caps.get(message.source_component_uuid)
+            key = (str(message.source_component_uuid), client_id)
+            self._last_transfer.pop(key, None)  # a new dict entry last: the oldest go first
+            self._last_transfer[key] = message.transfer_uuid
+            while len(self._last_transfer) > 256:
+                self._last_transfer.pop(next(iter(self._last_transfer)))
         if cap is None or message.size_bytes <= cap.max_bytes:
             return
         # Drop the transfer's buffer: the parts still on the way find no transfer and are
@@ -163,6 +198,7 @@ class UploadGuard:
                     total_bytes=size,
                 )
             )
+            self._hide(client, transfer)
         return client
 
     def _on_part(self, client_id: int, message: FileTransferPart) -> None:

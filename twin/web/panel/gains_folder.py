@@ -137,6 +137,7 @@ class GainsFolder:
                     else str(e)
                 )
                 self.show(s.settings.scenario.gains)  # a gain typed, not applied, is not in use
+                uploads.hide_upload_note(self.upload, client_of(event))
                 ctx.notify(
                     client_of(event),
                     "Gains refused",

@@ -108,6 +108,7 @@ class LogFolder:
                 log = log_from_bytes(f.content, name)
             except TwinError as e:
                 kept = "; the log shown before stays" if self.log is not None else ""
+                uploads.hide_upload_note(self.upload, client)
                 ctx.notify(
                     client, "Cell log refused", f"{e}{kept}", error=True, max_len=REFUSAL_CHARS
                 )
@@ -115,6 +116,7 @@ class LogFolder:
             finally:
                 del f
             if self._job is not None and self._job.is_alive():
+                uploads.hide_upload_note(self.upload, client)
                 ctx.notify(
                     client, "Cell log refused", "a log is being replayed: load this one after it",
                     error=True,

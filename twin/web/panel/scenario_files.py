@@ -107,6 +107,7 @@ class ScenarioFiles:
                     )
                 sc = scenario_from_values(values)
             except TwinError as e:
+                uploads.hide_upload_note(self.load, client)
                 ctx.notify(
                     client,
                     "Scenario refused",
