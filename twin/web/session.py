@@ -324,9 +324,9 @@ class Session:
                         said = cmd.news if isinstance(cmd, SettingsCmd) else ""
                         news = f"{said or 'reset'}: {cleared}"
                     self._reset(news)
-            case LoadTrajectoryCmd(trajectory=traj):
+            case LoadTrajectoryCmd(trajectory=traj, mandrel=on):
                 self.running = False
-                self._load(traj, self.planned.mandrel if self.planned else None)
+                self._load(traj, on or (self.planned.mandrel if self.planned else None))
             case LoadMandrelCmd(mandrel=mandrel):
                 self.running = False
                 self._load(self.planned.trajectory if self.planned else None, mandrel)

@@ -60,9 +60,12 @@ class SettingsCmd:
 
 @dataclass(frozen=True)
 class LoadTrajectoryCmd:
-    """Plan this course on the mandrel now mounted."""
+    """Plan this course on the mandrel now mounted, or on the one given."""
 
     trajectory: RelativeTrajectory
+    mandrel: Mandrel | None = None
+    """The mandrel to mount with it (None: the one now mounted): a course kept from earlier
+    comes back on the part it was planned on."""
 
 
 @dataclass(frozen=True)

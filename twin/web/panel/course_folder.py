@@ -19,9 +19,10 @@ from planner.courses import BUILTIN_TRAJECTORIES
 from planner.mandrel_io import MAX_MESH_BYTES, MandrelPlacement, load_mandrel
 from planner.mandrels import BUILTIN_MANDRELS, Mandrel
 from planner.section_course import course_from_section
+from planner.trajectory import RelativeTrajectory
 from planner.trajectory_io import MAX_FILE_BYTES, accept_trajectory
 from twin.model.errors import TwinError
-from twin.run.course import PlannedCourse
+from twin.run.course import PlannedCourse, scenario_trajectory
 from twin.run.options import option
 from twin.run.scenario import DEFAULT_SPEED_MM_S, Scenario
 from twin.web.panel.apply_folder import ApplyFolder
@@ -89,6 +90,9 @@ class CourseFolder:
         self.course_label = gui.add_markdown("course: loading")
         self.uploaded: dict[str, Mandrel] = {}
         """Mandrels uploaded in this session by their dropdown entry, oldest first."""
+        self.kept_courses: dict[str, tuple[RelativeTrajectory, Mandrel | None]] = {}
+        """Courses uploaded or cut in this session by their dropdown entry, each with the mandrel
+        it was planned on, oldest first."""
 
     # ------------------------------------------------------------------ applied
     def _speed_applied(self, _: Scenario, new: Scenario, client: viser.ClientHandle | None) -> None:
@@ -96,8 +100,15 @@ class CourseFolder:
         v = new.speed_mm_s or DEFAULT_SPEED_MM_S
         ld = s.latest.planned
         if ld is not None and ld.trajectory.name in BUILTIN_TRAJECTORIES:
-            s.post(ReloadBuiltinCmd())
-            self.ctx.applied(client, "Course speed applied", f"{v:g} mm/s: re-planning...")
+            if ld.mandrel is not None and self._is_upload(ld.mandrel):
+                # On the uploaded mandrel mounted: the scenario names a built-in one.
+                traj = scenario_trajectory(replace(new, trajectory=ld.trajectory.name))
+                s.post(LoadTrajectoryCmd(traj, ld.mandrel))
+                on = f" {traj.name} on {ld.mandrel.name}"
+            else:
+                s.post(ReloadBuiltinCmd())
+                on = ""
+            self.ctx.applied(client, "Course speed applied", f"{v:g} mm/s: re-planning{on}...")
         else:
             self.ctx.applied(
                 client,
@@ -129,7 +140,23 @@ class CourseFolder:
 
         @self.traj.on_update
         def _(event: Any) -> None:
-            if ctx.syncing or self.traj.value not in BUILTIN_TRAJECTORIES:
+            if ctx.syncing:
+                return
+            kept = self.kept_courses.get(str(self.traj.value))
+            if kept is not None:  # an upload or cut of this session, on the part it was planned on
+                traj, on = kept
+                ld = s.latest.planned
+                if ld is not None and ld.trajectory is traj and ld.mandrel is on:
+                    return
+                s.post(LoadTrajectoryCmd(traj, on))
+                where = f" on its mandrel {on.name}" if on is not None else ""
+                ctx.notify(
+                    client_of(event),
+                    "Course chosen",
+                    f"{traj.name} (loaded earlier){where}: planning...",
+                )
+                return
+            if self.traj.value not in BUILTIN_TRAJECTORIES:
                 return
             mandrel = BUILTIN_TRAJECTORIES[self.traj.value][0]
             with s.lock:
@@ -153,10 +180,20 @@ class CourseFolder:
                 if ld is not None and ld.mandrel is earlier:
                     return
                 s.post(LoadMandrelCmd(earlier))
+                own = [
+                    label
+                    for label, (_, on) in self.kept_courses.items()
+                    if on is earlier and (ld is None or label != loaded_label(ld.trajectory.name))
+                ]
+                offered = (
+                    f" Its course {own[-1].removeprefix('loaded: ')} is in the Trajectory list."
+                    if own
+                    else ""
+                )
                 ctx.notify(
                     client_of(event),
                     "Mandrel chosen",
-                    f"{earlier.name} (uploaded earlier): {kept_words(ld)}; planning...",
+                    f"{earlier.name} (uploaded earlier): {kept_words(ld)}; planning...{offered}",
                 )
                 return
             if self.mandrel.value not in BUILTIN_MANDRELS:
@@ -170,12 +207,16 @@ class CourseFolder:
                 s.settings.scenario = replace(s.settings.scenario, mandrel=self.mandrel.value)
                 traj = s.settings.scenario.trajectory
             s.post(ReloadBuiltinCmd())
-            ctx.notify(
-                client_of(event),
-                "Course chosen",
-                f"mandrel {self.mandrel.value} with the built-in course {traj} (an uploaded or "
-                "cut course belongs to its own part and is not carried over): planning...",
-            )
+            if ld is not None and ld.trajectory.name not in BUILTIN_TRAJECTORIES:
+                # Said until it closes, not taken down with the plan as a 'planning...' note.
+                body = (
+                    f"mandrel {self.mandrel.value}: planning the built-in course {traj} on it; "
+                    f"the course {ld.trajectory.name} belongs to its own part and stays in the "
+                    "Trajectory list with it"
+                )
+            else:
+                body = f"mandrel {self.mandrel.value} with the built-in course {traj}: planning..."
+            ctx.notify(client_of(event), "Course chosen", body)
 
         def too_big(what: str) -> Callable[[Refusal], None]:
             def refuse(r: Refusal) -> None:
@@ -198,6 +239,7 @@ class CourseFolder:
             try:
                 traj = accept_trajectory(f.content, f.name)
             except TwinError as e:
+                self.uploads.hide_upload_note(self.traj_upload, client_of(event))
                 ctx.notify(client_of(event), "Trajectory refused", str(e), error=True)
                 return
             finally:
@@ -219,6 +261,7 @@ class CourseFolder:
                     f.content, f.name, ctx.cell, MandrelPlacement(units=self.mandrel_units.value)
                 )
             except TwinError as e:
+                self.uploads.hide_upload_note(self.mandrel_upload, client_of(event))
                 ctx.notify(client_of(event), "Mandrel refused", str(e), error=True)
                 return
             finally:
@@ -275,12 +318,29 @@ class CourseFolder:
             kept.pop(next(iter(kept)))
         self.uploaded = kept
 
+    def _is_upload(self, mandrel: Mandrel) -> bool:
+        """The mandrel is one uploaded in this session (not a built-in)."""
+        return any(m is mandrel for m in self.uploaded.values())
+
+    def _keep_course(self, ld: PlannedCourse) -> None:
+        """Keep an uploaded or cut course, with its mandrel, for the Trajectory dropdown (the
+        last few), so that choosing a built-in one does not lose it."""
+        label = loaded_label(ld.trajectory.name)
+        kept = dict(self.kept_courses)  # a new dict: the GUI's callbacks read the old one
+        kept.pop(label, None)
+        kept[label] = (ld.trajectory, ld.mandrel)
+        while len(kept) > KEPT_UPLOADS:
+            kept.pop(next(iter(kept)))
+        self.kept_courses = kept
+
     def show_course(self, ld: PlannedCourse) -> None:
-        """A newly planned course: the dropdowns name what is loaded (uploads and cuts too; the
-        Mandrel dropdown also lists the mandrels uploaded earlier) and the course line says it.
-        The caller holds ``ctx.synced``."""
+        """A newly planned course: the dropdowns name what is loaded (uploads and cuts too, and
+        those loaded earlier: the Trajectory dropdown lists the courses, the Mandrel dropdown the
+        mandrels) and the course line says it. The caller holds ``ctx.synced``."""
+        if ld.trajectory.name not in BUILTIN_TRAJECTORIES:
+            self._keep_course(ld)
         for dropdown, builtins, name, kept in (
-            (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name, []),
+            (self.traj, list(BUILTIN_TRAJECTORIES), ld.trajectory.name, list(self.kept_courses)),
             (
                 self.mandrel,
                 list(BUILTIN_MANDRELS),
