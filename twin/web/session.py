@@ -344,6 +344,7 @@ class Session:
                 n = len(self.planned.trajectory) if self.planned else 0
                 at = int(k) if k is not None else self.preview_k
                 self.preview_k = 0 if at >= n - 1 else max(0, at)
+                self._pose_preview()  # the first sample played; each step poses the next
             case StopPlanCmd():
                 self.playing_plan = False
             case NoopCmd():
@@ -408,6 +409,7 @@ class Session:
         self.samples = {}
         self.finished = False
         self._previewed = False
+        self.preview_k = 0  # the plant starts afresh: the plan's slider goes back to its start
         self.summary = None
         self.downloads = {}
         self.course_i = 0
@@ -541,9 +543,10 @@ class Session:
         if self.preview_k >= n - 1:
             self.playing_plan = False
             return
-        self._pose_preview()
-        self.preview_k += 1
         time.sleep(CONTROL_DT)
+        # Advanced, then posed: the sample the status names is the one the slider shows.
+        self.preview_k += 1
+        self._pose_preview()
 
     def _pose_preview(self) -> None:
         """Pose the shown plant kinematically at plan sample preview_k (while not running)."""

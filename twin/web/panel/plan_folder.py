@@ -11,7 +11,7 @@ from viser import uplot
 
 from twin.run.course import PlannedCourse
 from twin.web.panel.context import MAX_SHOWN, PanelContext
-from twin.web.panel.plots import plot_scales, time_plot
+from twin.web.panel.plots import fitted_scales, time_plot
 from twin.web.plain_text import plain
 from twin.web.scene import FINDING_COLORS
 from twin.web.session import Session
@@ -71,13 +71,16 @@ class PlanFolder:
         k = min(max(snap.preview_k, 0), n - 1)
         if self._cursor_k == k:
             return
-        self._cursor_k = k
+        previous, self._cursor_k = self._cursor_k, k
         for plot, y in zip(
             (self.plot_theta, self.plot_zp, self.plot_beta), self._plan_y, strict=True
         ):
             plot.series = (*plot.series[:2], _cursor(k))
             plot.data = (ld.plan.t, y, y)
-        if snap.playing_plan and int(self.scrub.value) != k:  # the slider follows the player
+        # The slider follows the player, and goes back to the start with the plant (a reset, a
+        # new plan); a sample chosen on it is the one the session poses already.
+        back = k == 0 and previous != 0
+        if (snap.playing_plan or back) and int(self.scrub.value) != k:
             with self.ctx.synced():
                 self.scrub.value = k
 
@@ -96,10 +99,12 @@ class PlanFolder:
         ):
             # A plan has data from now on; a nearly flat one gets a unit-wide y axis (uPlot's own
             # would label a span of 1e-6 with ticks that all read 0).
+            # The time axis fixed to the plan's span: uPlot's own, fitted by the page, kept the
+            # share of the data it showed before (a 48 s plan on an axis to 350 s).
             lo, hi = float(np.min(y)), float(np.max(y))
             flat = hi - lo < 1.0
             mid = 0.5 * (lo + hi)
-            plot.scales = plot_scales((mid - 0.5, mid + 0.5) if flat else None, empty=False)
+            plot.scales = fitted_scales((plan.t, y), (mid - 0.5, mid + 0.5) if flat else None)
         with self.ctx.synced():
             n = len(plan.t)
             if int(self.scrub.value) > n - 1:
