@@ -66,3 +66,21 @@ def test_every_method_of_a_scenario_gets_a_verdict_and_a_margin() -> None:
     for v in d.values():
         assert isinstance(v["stable"], bool) and v["spectral_radius"] > 0
         assert v["latency_margin_ms"] is None or isinstance(v["latency_margin_ms"], int)
+
+
+def test_a_warning_without_a_margin_says_why_the_loop_is_unstable() -> None:
+    """PBLF-FF at 200 ms of latency with its controller configured for 30 ms is UNSTABLE with no
+    latency margin (None): the warning names the 30 ms it is configured for, never 'None ms'."""
+    from twin.run.loop_stability import stability_warning
+
+    sim = Scenario.from_preset("paper-sim").gains
+    at200 = CELL.with_changes(latency_ms=200)
+    check = method_stability("pblf_ff", sim, at200, 1.0, 30)
+    assert not check.stable and check.latency_margin_ms is None, check
+    plain = stability_warning("PBLF-FF", check, 200)
+    assert plain is not None and "None" not in plain, plain
+    edge = stability_warning("PBLF-FF", check._replace(spectral_radius=1.0), 200)
+    assert edge is not None and "None" not in edge, edge
+    words = stability_warning("PBLF-FF", check, 200, 30)
+    assert words is not None and "None" not in words, words
+    assert "UNSTABLE with 200 ms" in words and "configured for 30 ms" in words, words

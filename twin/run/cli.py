@@ -317,7 +317,12 @@ def _run_and_report(
         tuple(
             w
             for m, d in checks.items()
-            if (w := stability_warning(METHODS[m].label, d, sc.timing.latency_ms)) is not None
+            if (
+                w := stability_warning(
+                    METHODS[m].label, d, sc.timing.latency_ms, sc.assumed_latency_ms
+                )
+            )
+            is not None
         )
     )
     return summary, sum(len(r) for r in runs)

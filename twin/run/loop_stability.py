@@ -84,19 +84,35 @@ def stability_dict(checks: dict[str, DelayStability]) -> dict[str, Any]:
     }
 
 
-def stability_warning(label: str, check: DelayStability, latency_ms: int) -> str | None:
+def stability_warning(
+    label: str, check: DelayStability, latency_ms: int, assumed_latency_ms: int | None = None
+) -> str | None:
     """What a user is told of a method whose loop is unstable (or at the edge of stability)
-    with this latency; None for a stable loop."""
+    with this latency; None for a stable loop. assumed_latency_ms: the latency the controller is
+    configured for (default: the latency itself), named when a loop with no latency margin up to
+    1 s (``latency_margin_ms`` None: configured for the latency it meets, it stays stable) is
+    unstable for being configured for another one."""
+    margin = check.latency_margin_ms
+    other = assumed_latency_ms is not None and assumed_latency_ms != latency_ms
+    if margin is not None:
+        bound = f"stable up to {margin} ms"
+    elif other:
+        bound = (
+            f"its controller is configured for {assumed_latency_ms} ms; configured for the "
+            f"{latency_ms} ms it meets, it would be stable at any latency up to 1 s"
+        )
+    else:
+        bound = "no latency margin found up to 1 s"
     if check.at_edge:
         return (
             f"{label}'s loop is at the EDGE of stability with {latency_ms} ms of latency "
-            f"(spectral radius {check.spectral_radius:.4f}; stable up to "
-            f"{check.latency_margin_ms} ms): "
+            f"(spectral radius {check.spectral_radius:.4f}; {bound}): "
             "an oscillation may grow slowly."
         )
     if not check.stable:
+        only = "only " if margin is not None else ""
         return (
-            f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency (stable only up to "
-            f"{check.latency_margin_ms} ms): it will oscillate."
+            f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency ({only}{bound}): it will "
+            "oscillate."
         )
     return None
