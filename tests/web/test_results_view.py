@@ -98,9 +98,10 @@ def test_course_and_mandrel_names_are_shown_as_text_not_markup() -> None:
     assert first.startswith("**Course**: &lt;img src\\=x")
 
 
-def test_the_tow_and_ply_tables_have_a_column_per_method_and_a_row_per_quantity() -> None:
-    """The narrow panel gets tables as tall as the quantities and as wide as the methods: the
-    header names the methods, each row one quantity with one cell per method."""
+def test_the_tow_and_ply_tables_have_a_row_per_method_and_few_columns() -> None:
+    """The narrow panel gets tables of a row per method (short names, hyphens that do not break)
+    and at most four quantities, each header with its unit, each cell a bare number: the tow as
+    laid in two tables (shares, largest deviations), the ply in one."""
     s = _summary(("pblf_ff", "nonc"), ply=3)
     dev = {"max_abs": 0.25}
     for i, d in enumerate(s["methods"].values()):
@@ -120,7 +121,11 @@ def test_the_tow_and_ply_tables_have_a_column_per_method_and_a_row_per_quantity(
             "within_gap_overlap_pct": 99.0,
         }
     lines = results_markdown(s).splitlines()
-    assert lines.count("| | PBLF-FF | Non-C |") == 2
-    assert "| within tolerance | 90.0 % | 91.0 % |" in lines
-    assert "| lift-off | 1.5 % | 1.5 % |" in lines and "| into the part | 0.5 % | 0.5 % |" in lines
-    assert "| max overlap [mm] | 0.200 | 1.200 |" in lines
+    assert "| method | within tolerance [%] | lift-off [%] | into the part [%] |" in lines
+    assert (
+        "| PBLF\u2011FF | 90.0 | 1.5 | 0.5 |" in lines
+        and "| Non\u2011C | 91.0 | 1.5 | 0.5 |" in lines
+    )
+    assert "| PBLF\u2011FF | 0.25 | 0.25 | 0.25 | 0.25 |" in lines
+    assert "| Non\u2011C | 3 | 0.400 | 1.200 | 99.0 |" in lines
+    assert max(line.count("|") for line in lines if line.startswith("| method")) == 6

@@ -17,7 +17,7 @@ from twin.control.registry import METHODS
 from twin.model.pose_error import AXES
 from twin.web.plain_text import plain
 
-__all__ = ["cut_phrase", "results_markdown"]
+__all__ = ["cut_phrase", "results_markdown", "short_label"]
 
 _STATS = (("mae", "MAE"), ("rmse", "RMSE"), ("steady", "steady"))
 
@@ -36,17 +36,26 @@ def _table(summary: dict[str, Any], axes: tuple[str, ...], unit: str) -> list[st
 
 
 def _by_method(
-    per_method: dict[str, dict[str, Any]], rows: tuple[tuple[str, Callable[[Any], str]], ...]
+    per_method: dict[str, dict[str, Any]], cols: tuple[tuple[str, Callable[[Any], str]], ...]
 ) -> list[str]:
-    """A table with one column per method and one row per quantity: the page's panel is narrow,
-    and a row per method with a column per quantity wrapped every cell."""
+    """A table of a row per method (its short name, ``short_label``) and at most four columns of
+    quantities, each header with its unit, each cell a bare number: the page's panel is narrow.
+    A column per method (four of them and the quantities' names beside) left each column the
+    width of its text: the method names broke and the numbers ran together; a quantity's name
+    may break between its words instead."""
     lines = [
-        f"| | {' | '.join(METHODS[m].label for m in per_method)} |",
-        "|---|" + "---:|" * len(per_method),
+        f"| method | {' | '.join(label for label, _ in cols)} |",
+        "|---|" + "---:|" * len(cols),
     ]
-    for label, cell in rows:
-        lines.append(f"| {label} | {' | '.join(cell(p) for p in per_method.values())} |")
+    for m, p in per_method.items():
+        lines.append(f"| {short_label(m)} | {' | '.join(cell(p) for _, cell in cols)} |")
     return lines
+
+
+def short_label(method: str) -> str:
+    """A method's label without its parenthesis ('SOTS (reconstruction)' -> 'SOTS'), its hyphens
+    non-breaking (a narrow column broke 'PBLF-FF' after the hyphen): a table's row name."""
+    return METHODS[method].label.split(" (", 1)[0].replace("-", "\u2011")
 
 
 def cut_phrase(cut_s: float, whole_s: float, whose: str = "its") -> str:
@@ -132,18 +141,26 @@ def results_markdown(summary: dict[str, Any]) -> str:
             f"lateral within +-{tow.get('lateral_tol', 0):g} mm, normal within the "
             f"+-{tow.get('compaction_stroke', 0) / 2:g} mm the stroke absorbs, fiber angle "
             f"+-{tow.get('fiber_angle_tol', 0):g} deg, tilt +-{tow.get('tilt_tol', 0):g} "
-            "deg; share of the course length" + ("; the first course" if ply > 1 else "") + "):",
+            "deg; shares of the course length, and the largest deviations"
+            + ("; the first course" if ply > 1 else "")
+            + "):",
             "",
             *_by_method(
                 placed,
                 (
-                    ("within tolerance", lambda p: f"{p['within_tolerance_pct']:.1f} %"),
-                    ("lateral max [mm]", lambda p: f"{p['lateral_mm']['max_abs']:.3f}"),
-                    ("normal max [mm]", lambda p: f"{p['normal_mm']['max_abs']:.3f}"),
-                    ("fiber angle max [deg]", lambda p: f"{p['fiber_angle_deg']['max_abs']:.3f}"),
-                    ("tilt max [deg]", lambda p: f"{p['tilt_deg']['max_abs']:.3f}"),
-                    ("lift-off", lambda p: f"{p['lift_off_pct']:.1f} %"),
-                    ("into the part", lambda p: f"{p['into_part_pct']:.1f} %"),
+                    ("within tolerance [%]", lambda p: f"{p['within_tolerance_pct']:.1f}"),
+                    ("lift-off [%]", lambda p: f"{p['lift_off_pct']:.1f}"),
+                    ("into the part [%]", lambda p: f"{p['into_part_pct']:.1f}"),
+                ),
+            ),
+            "",
+            *_by_method(
+                placed,
+                (
+                    ("lateral max [mm]", lambda p: f"{p['lateral_mm']['max_abs']:.2f}"),
+                    ("normal max [mm]", lambda p: f"{p['normal_mm']['max_abs']:.2f}"),
+                    ("fiber angle max [deg]", lambda p: f"{p['fiber_angle_deg']['max_abs']:.2f}"),
+                    ("tilt max [deg]", lambda p: f"{p['tilt_deg']['max_abs']:.2f}"),
                 ),
             ),
         ]
@@ -159,7 +176,7 @@ def results_markdown(summary: dict[str, Any]) -> str:
                     ("courses", lambda p: f"{p['courses']}"),
                     ("max gap [mm]", lambda p: f"{p['max_gap_mm']:.3f}"),
                     ("max overlap [mm]", lambda p: f"{p['max_overlap_mm']:.3f}"),
-                    ("within gap/overlap tol.", lambda p: f"{p['within_gap_overlap_pct']:.1f} %"),
+                    ("within gap/overlap tol. [%]", lambda p: f"{p['within_gap_overlap_pct']:.1f}"),
                 ),
             ),
         ]

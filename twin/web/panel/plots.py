@@ -78,6 +78,8 @@ def time_plot(
 
 DROPOUT_RANGE = (-0.05, 1.05)
 """The dropout plot's y axis: 0 = measured, 1 = lost."""
+NORM_EMPTY = (0.0, 1.0)
+"""The y axis of Compare's norm plot before a run: a norm is never negative."""
 EMPTY_PLOT_S = BUFFER * CONTROL_DT
 """The time axis of a plot with nothing in it yet [s]: the span the live plots keep (60 s)."""
 
@@ -87,9 +89,12 @@ PLACEMENT_EMPTY_MM = 100.0
 
 
 def plot_scales(
-    y_range: tuple[float, float] | None, empty: bool, x_span: float = EMPTY_PLOT_S
+    y_range: tuple[float, float] | None,
+    empty: bool,
+    x_span: float = EMPTY_PLOT_S,
+    y_empty: tuple[float, float] = (-1.0, 1.0),
 ) -> dict[str, uplot.Scale]:
-    """A plot's scales: fixed for an empty plot (x over [0, x_span], y over [-1, 1] or the plot's
+    """A plot's scales: fixed for an empty plot (x over [0, x_span], y over y_empty or the plot's
     own range), not uPlot's 0-100 for its one sample; fitted to the data once there is some."""
     x = (
         uplot.Scale(time=False, auto=False, range=(0.0, x_span))
@@ -98,7 +103,7 @@ def plot_scales(
     )
     if y_range is not None:
         return {"x": x, "y": uplot.Scale(auto=False, range=y_range)}
-    return {"x": x, "y": uplot.Scale(auto=False, range=(-1.0, 1.0)) if empty else uplot.Scale()}
+    return {"x": x, "y": uplot.Scale(auto=False, range=y_empty) if empty else uplot.Scale()}
 
 
 def _stepped_span(lo: float, hi: float, pad: float = 0.0) -> tuple[float, float]:
@@ -121,10 +126,11 @@ def _stepped_span(lo: float, hi: float, pad: float = 0.0) -> tuple[float, float]
 
 
 def fitted_scales(
-    data: tuple[Vec, ...], y_range: tuple[float, float] | None
+    data: tuple[Vec, ...], y_range: tuple[float, float] | None, y_min: float | None = None
 ) -> dict[str, uplot.Scale]:
     """A plot's scales for its data: x over the data's extent and y over its values (or its own
-    fixed range), both as fixed ranges in steps (``_stepped_span``).
+    fixed range), both as fixed ranges in steps (``_stepped_span``); y_min: where the y axis
+    starts at the lowest (a norm's 0: the padding and the steps would take it below).
 
     Fixed, because the page's own fitting of a plot whose data grows is not to be trusted: viser
     keeps an auto x axis at the share of the data it showed before, and that share drifted at
@@ -137,6 +143,9 @@ def fitted_scales(
         ys = np.concatenate([np.asarray(y, float) for y in data[1:]])
         ys = ys[np.isfinite(ys)]
         y_range = _stepped_span(float(ys.min()), float(ys.max()), 0.01) if len(ys) else None
+    if y_min is not None:
+        lo, hi = y_range or (-1.0, 1.0)
+        y_range = (max(lo, y_min), max(hi, y_min + 1.0))
     return {
         "x": uplot.Scale(time=False, auto=False, range=x_span),
         "y": uplot.Scale(auto=False, range=y_range or (-1.0, 1.0)),
@@ -189,6 +198,7 @@ class PlotsFolder:
             gui,
             "Compare: |relative position error| [mm]",
             [(m.label, m.color) for m in METHODS.values()],
+            y_range=NORM_EMPTY,
         )
         self.plot_cmp.visible = False
         self._live_plots: list[tuple[viser.GuiUplotHandle, tuple[float, float] | None]] = [
@@ -199,6 +209,8 @@ class PlotsFolder:
             (self.plot_cmp, None),
         ]
         """The live plots and their fixed y ranges (None: fitted to the data)."""
+        self._y_min = {id(self.plot_cmp): 0.0}
+        """Per live plot (by id): where its fitted y axis starts at the lowest (a norm's 0)."""
         self._plot_titles = [
             (plot, plot.title or "")
             for plot in (self.plot_pos, self.plot_drop, self.plot_ang, self.plot_leader)
@@ -262,7 +274,9 @@ class PlotsFolder:
             # never draws again (its scales stay empty), so every later run showed blank plots.
             for plot, y_range in self._live_plots:
                 plot.data = tuple(np.zeros(1) for _ in plot.data)
-                plot.scales = plot_scales(y_range, empty=True)
+                low = self._y_min.get(id(plot))
+                y_empty = (-1.0, 1.0) if low is None else (low, low + 1.0)
+                plot.scales = plot_scales(y_range, empty=True, y_empty=y_empty)
                 self._plot_fit.pop(id(plot), None)
         self._show_placement(snap)
 
@@ -280,7 +294,7 @@ class PlotsFolder:
         """New data for a plot, and new scales when the data have outgrown its axes (a change of
         scales rebuilds the plot on the page, so only then)."""
         plot.data = data
-        scales = fitted_scales(data, y_range)
+        scales = fitted_scales(data, y_range, self._y_min.get(id(plot)))
         key = (scales["x"].get("range"), scales["y"].get("range"))
         if self._plot_fit.get(id(plot)) != key:
             self._plot_fit[id(plot)] = key
