@@ -3,8 +3,10 @@ page said or showed, and what it must say or show instead."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
+import numpy as np
 import pytest
 
 from tests.browser import apply_course_length, wait_status
@@ -104,3 +106,88 @@ def test_compare_s_norm_axis_starts_at_0_and_its_tow_table_reads(page: Any) -> N
         table.scroll_into_view_if_needed()
         assert _cramped(table) == [], quantity
     _back_to_the_start(page)
+
+
+def _canvas_shot(page: Any) -> np.ndarray:
+    """The scene left of the panel, as RGB pixels."""
+    import io
+
+    from PIL import Image
+
+    png = page.screenshot(clip={"x": 0, "y": 150, "width": 780, "height": 700})
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+
+def test_the_laid_ribbon_shows_from_the_default_camera(page: Any) -> None:
+    """After a Non-C run (lifted off all along, within the fiber angle's tolerance), recolouring
+    its tow from the normal deviation (red) to the fiber angle (green) changes at least 60 pixels
+    of the default view: the ribbon is seen (it changed 2, hidden in the mandrel's surface)."""
+    _run_to_the_end(page, "Non-C", 12)
+    _open(page, "Run")  # the Tow and ply folder's field in view
+    _open(page, "Tow and ply")
+    _choose(page, "Colour the tow by", "normal (lift-off +, into the part -)")
+    page.wait_for_timeout(1_500)
+    before = _canvas_shot(page)
+    _choose(page, "Colour the tow by", "fiber angle")
+    page.wait_for_timeout(1_500)
+    after = _canvas_shot(page)
+    changed = int((np.abs(after - before).sum(axis=2) > 60).sum())
+    _choose(page, "Colour the tow by", "lateral")
+    _open(page, "Tow and ply")
+    _open(page, "Run")
+    assert changed >= 60, changed
+    _back_to_the_start(page)
+
+
+_SCENE_JS = """() => {
+  const root = document.getElementById('root');
+  const stack = [root[Object.keys(root).find(k => k.startsWith('__reactContainer'))]];
+  const seen = new Set();
+  while (stack.length) {
+    const f = stack.pop();
+    if (!f || seen.has(f)) continue;
+    seen.add(f);
+    const v = f.memoizedProps && f.memoizedProps.value;
+    if (v && v.useSceneTree) return Object.keys(v.useSceneTree.getAll());
+    stack.push(f.child, f.sibling);
+  }
+  return null;
+}"""
+"""The names of the scene's nodes as the page holds them (viser's scene tree, from its React
+context)."""
+
+
+def _ghost_heads(page: Any) -> list[str]:
+    """The Compare ghost heads in the page's scene (their node names)."""
+    nodes = page.evaluate(_SCENE_JS)
+    assert nodes is not None, "the page's scene tree was not found"
+    return [n for n in nodes if n.startswith("/cell/ghost/")]
+
+
+def test_the_plan_preview_takes_compare_s_ghost_heads_away(page: Any) -> None:
+    """After a Compare run, the plan preview posed at a sample shows no ghost head of the last
+    run (their labels stayed in the scene)."""
+    _run_to_the_end(page, "Compare all methods", 2)
+    assert len(_ghost_heads(page)) == 3, _ghost_heads(page)
+    _open(page, "Plan preview")
+    label = "//*[text()='Plan sample (poses the cell)']"
+    slider = page.locator(f"xpath={label}/following::input[not(@type='hidden')][1]")
+    slider.fill("120")
+    slider.press("Tab")
+    wait_status(page, r"plan preview: sample 120, ", timeout=10_000)
+    page.wait_for_timeout(1_000)
+    assert _ghost_heads(page) == []
+    _open(page, "Plan preview")
+    page.get_by_role("button", name="Reset", exact=True).click()
+    _back_to_the_start(page)
+
+
+def test_the_first_screen_names_every_method(page: Any) -> None:
+    """The page as it opens names PBLF-FF, Non-C and SOTS beside PBLF in the Run folder, in view
+    without opening the Method dropdown."""
+    line = page.get_by_text(re.compile(r"PBLF-FF.*Non-C.*SOTS|Non-C.*SOTS.*PBLF-FF")).first
+    assert line.is_visible()
+    box = line.bounding_box()
+    assert box is not None and box["y"] + box["height"] < 860, box
+    run = page.get_by_role("button", name="Run", exact=True).bounding_box()
+    assert run is not None and box["y"] < run["y"], (box, run)

@@ -30,6 +30,12 @@ __all__ = ["CellScene", "FINDING_COLORS", "PAIR_GHOSTS", "part_paths"]
 Vec = NDArray[np.float64]
 _ORDER = {m: i for i, m in enumerate(METHODS)}
 """Registry order: the Compare labels' stacking order."""
+TOW_LIFT_M = 1.5e-3
+"""The laid tow is drawn this far off the part [m]: at 0.4 mm the mandrel's surface, a few
+metres from the camera, covered it (the depth buffer cannot tell them apart there)."""
+TOW_LINE_PX = 6.0
+"""The laid tow's centre line, drawn over its ribbon [px on screen]: a 6 mm ribbon is a pixel or
+two wide from the default view, the line keeps it in sight; close up the ribbon shows its width."""
 _LABEL_Z0, _LABEL_DZ = 0.10, 0.12
 """Height of the lowest Compare label above its head's tip, and between labels [m] (a text line
 apart at the default view's distance, about 4 m)."""
@@ -269,15 +275,19 @@ class CellScene:
         tol = tow.tolerances.get(q, 1.0)
         half = 0.5 * tow.width_m
         classes: dict[int, tuple[list[Vec], list[Vec]]] = {0: ([], []), 1: ([], []), 2: ([], [])}
+        colours = {0: (40, 180, 60), 1: (240, 150, 30), 2: (225, 40, 40)}
+        centre_segs, centre_cols = [], []
         for rib in tow.ribbons:
             P, b, n = rib.laid_ref, rib.across_ref, rib.normal_ref
             if len(P) < 2:
                 continue
-            lift = P + 4e-4 * n  # just above the part, so the mandrel does not hide it
+            lift = P + TOW_LIFT_M * n  # above the part, so the mandrel does not hide it
             verts = np.concatenate([lift - half * b, lift + half * b])  # left edge, right edge
             m = len(P)
             ratio = np.abs(np.nan_to_num(rib.values[q], nan=np.inf)) / tol
             cls = np.where(ratio <= 1.0, 0, np.where(ratio <= 2.0, 1, 2))[:-1]
+            centre_segs.append(np.stack([lift[:-1], lift[1:]], axis=1))
+            centre_cols.append(np.array([colours[int(c)] for c in cls], np.uint8))
             i = np.arange(m - 1)
             quads = np.stack(
                 [
@@ -291,7 +301,6 @@ class CellScene:
                 if len(sel):
                     classes[c][0].append(verts)
                     classes[c][1].append(sel)
-        colours = {0: (40, 180, 60), 1: (240, 150, 30), 2: (225, 40, 40)}
         for c, (vs, fs) in classes.items():
             if not vs:
                 continue
@@ -309,6 +318,17 @@ class CellScene:
                     side="double",
                     cast_shadow=False,
                     receive_shadow=False,
+                )
+            )
+        if centre_segs:
+            col = np.concatenate(centre_cols)
+            self._tow_handles.append(
+                self.server.scene.add_line_segments(
+                    "/cell/ref/tow/centre",
+                    np.concatenate(centre_segs).astype(np.float32),
+                    np.repeat(col[:, None, :], 2, axis=1),
+                    thickness=TOW_LINE_PX,
+                    thickness_units="screen",
                 )
             )
         marks = tow.marks

@@ -603,7 +603,12 @@ class Session:
         seen = None
         if meas is not None:
             seen = np.concatenate([getattr(meas, o).visible for o in OBJECTS])
-        ghosts = {m: lp.plant.T_pb_se() for m, lp in self.loops.items() if m != self.shown}
+        # The plan preview poses the shown cell alone: the last run's other heads go.
+        ghosts = (
+            {}
+            if self._previewed
+            else {m: lp.plant.T_pb_se() for m, lp in self.loops.items() if m != self.shown}
+        )
         return SceneSnapshot(
             plant.part_poses(),
             truth.T_pb_se,

@@ -19,11 +19,21 @@ from twin.web.plain_text import one_line
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.session_commands import PauseCmd, ResetCmd, RunCmd, SettingsCmd, StepCmd
 
-__all__ = ["RunFolder", "method_labels", "RUN_WARNING_CHARS"]
+__all__ = ["RunFolder", "method_labels", "methods_line", "RUN_WARNING_CHARS"]
 
 RUN_WARNING_CHARS = REFUSAL_CHARS
 """The Run warning's notification is cut here, its instruction kept whole: room for a plan NOT
 feasible and every method's unstable loop (Compare), each with its figures."""
+
+
+def methods_line() -> str:
+    """The one line above the Method dropdown that names every method to compare (a newcomer saw
+    only PBLF, the dropdown's first entry)."""
+    names = [m.label.split(" (", 1)[0] for m in METHODS.values()]
+    return (
+        f"Methods to compare: {', '.join(names[:-1])} and {names[-1]}, one at a time or all "
+        "side by side (Compare all methods)."
+    )
 
 
 def method_labels() -> dict[str, str]:
@@ -38,6 +48,7 @@ class RunFolder:
         """method: the method setting the session starts with."""
         self.ctx = ctx
         self.labels = method_labels()
+        gui.add_markdown(methods_line())
         self.method = gui.add_dropdown(
             "Method", list(self.labels.values()), initial_value=self.labels[method]
         )
@@ -187,7 +198,7 @@ class RunFolder:
                 )
         for m in runs:
             d = method_stability(m, gains, sc.timing, sc.noise_scale, sc.assumed_latency_ms)
-            w = stability_warning(METHODS[m].label, d, sc.timing.latency_ms)
+            w = stability_warning(METHODS[m].label, d, sc.timing.latency_ms, sc.assumed_latency_ms)
             if w is not None:
                 out.append(w)
         return " ".join(out)
