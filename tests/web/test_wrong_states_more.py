@@ -3,7 +3,9 @@ page said or showed, and what it must say or show instead."""
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -191,3 +193,35 @@ def test_the_first_screen_names_every_method(page: Any) -> None:
     assert box is not None and box["y"] + box["height"] < 860, box
     run = page.get_by_role("button", name="Run", exact=True).bounding_box()
     assert run is not None and box["y"] < run["y"], (box, run)
+
+
+def test_the_run_button_says_a_run_is_running(page: Any) -> None:
+    """While a run runs the Run button says so and is disabled (Pause stops it); paused, it reads
+    Run again and runs on."""
+    page.get_by_role("button", name="Run", exact=True).click()
+    wait_status(page, "running", timeout=10_000)
+    running = page.get_by_role("button", name=re.compile(r"^Running"))
+    running.wait_for(timeout=5_000)
+    assert running.is_disabled()
+    page.get_by_role("button", name="Pause", exact=True).click()
+    wait_status(page, "paused", timeout=10_000)
+    run = page.get_by_role("button", name="Run", exact=True)
+    run.wait_for(timeout=5_000)
+    assert run.is_enabled()
+    page.get_by_role("button", name="Reset", exact=True).click()
+    wait_status(page, "ready: ", timeout=30_000)
+
+
+def test_the_scenario_line_and_summary_name_the_preset(page: Any) -> None:
+    """The page's default scenario names paper-sim, the preset it is made from, and what differs
+    from it (the timing), on the line under Run and in summary.json's preset."""
+    line = page.get_by_text(re.compile(r"^Scenario: ")).first
+    assert re.search(r"paper-sim.*timing", line.inner_text()), line.inner_text()
+    _run_to_the_end(page, "PBLF", 1)
+    with page.expect_download(timeout=30_000) as dl:
+        page.get_by_role("button", name="Download summary.json").click()
+    path = dl.value.path()
+    assert path is not None
+    summary = json.loads(Path(path).read_text(encoding="utf-8"))
+    assert summary["scenario"]["preset"] == "paper-sim", summary["scenario"]["preset"]
+    _back_to_the_start(page)

@@ -78,8 +78,11 @@ COMPARE = "compare"
 
 def page_scenario() -> Scenario:
     """The page's first scenario: paper-sim's course, errors and gains on a real cell's timing
-    (the default profile; the preset itself is delay-free, as the paper's simulation was)."""
-    return Scenario.from_preset("paper-sim", preset=None, timing=timing_profile(DEFAULT_TIMING))
+    (the default profile; the preset itself is delay-free, as the paper's simulation was). It
+    names paper-sim as the preset it starts from, as ``run --preset paper-sim --timing cell``
+    does: the scenario line says what differs from it (``preset_words``), and summary.json's
+    scenario block holds every value."""
+    return Scenario.from_preset("paper-sim", timing=timing_profile(DEFAULT_TIMING))
 
 
 @dataclass

@@ -30,7 +30,7 @@ from twin.web.panel.run_folder import RunFolder
 from twin.web.panel.scenario_files import ScenarioFiles
 from twin.web.panel.shadow_folder import SHADOW_OFF, ShadowFolder
 from twin.web.panel.view_folder import ViewFolder
-from twin.web.panel.words import top_speed_mm_s
+from twin.web.panel.words import preset_words, top_speed_mm_s
 from twin.web.plain_text import plain
 from twin.web.results_view import results_markdown
 from twin.web.run_logs import LOGS_ZIP
@@ -182,6 +182,7 @@ class Panel:
     def on_panel(self, snap: PanelSnapshot) -> None:
         """Status, plots, plan and results from a panel snapshot (10 Hz, simulation thread)."""
         n_plotted = 0 if snap.plots is None else len(snap.plots.t)
+        self.run.show_running(snap.running)
         self.run.status.content = (
             f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
@@ -271,9 +272,8 @@ class Panel:
             course += f", a ply of {sc.ply} courses"
         if sc.duration_s is not None:
             course += f", {'each ' if sc.ply > 1 else ''}cut after {sc.duration_s:g} s"
-        preset = f"{sc.preset}: " if sc.preset else ""
         return (
-            f"Scenario: {preset}{', '.join(errors)}; {timing}; gains {gains}; "
+            f"Scenario: {preset_words(sc)}: {', '.join(errors)}; {timing}; gains {gains}; "
             f"{self.run.labels[snap.method]}; course {course}; tow {sc.tow.tow_width_mm:g} mm. To "
             "change it, use the folders Injected errors, Timing, Gains, Course and mandrel, and "
             "Tow and ply."

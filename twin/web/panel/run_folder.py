@@ -19,11 +19,16 @@ from twin.web.plain_text import one_line
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.session_commands import PauseCmd, ResetCmd, RunCmd, SettingsCmd, StepCmd
 
-__all__ = ["RunFolder", "method_labels", "methods_line", "RUN_WARNING_CHARS"]
+__all__ = ["RunFolder", "method_labels", "methods_line", "RUN_WARNING_CHARS", "RUNNING"]
 
 RUN_WARNING_CHARS = REFUSAL_CHARS
 """The Run warning's notification is cut here, its instruction kept whole: room for a plan NOT
 feasible and every method's unstable loop (Compare), each with its figures."""
+
+
+RUNNING = "Running (Pause stops it)"
+"""The Run button's label while a run runs (it is disabled then: Pause does the work); "Run"
+again once it is paused, finished or reset."""
 
 
 def methods_line() -> str:
@@ -74,6 +79,7 @@ class RunFolder:
         self.scenario_line = gui.add_markdown("")
         self._run_confirm = ConfirmTwice()
         self._step_confirm = ConfirmTwice()
+        self._shown_running = False
         self.on_method: list[Any] = []
         """Called with the new method setting when it changes (Compare's plot shows then)."""
 
@@ -161,6 +167,15 @@ class RunFolder:
                     if on
                     else "the next run is not recorded",
                 )
+
+    def show_running(self, running: bool) -> None:
+        """The Run button says that a run runs, disabled meanwhile (as a download button is while
+        there is nothing to download): Pause stops the run, Run then goes on with it."""
+        if running == self._shown_running:
+            return
+        self._shown_running = running
+        self.run.label = RUNNING if running else "Run"
+        self.run.disabled = running
 
     def warning_stale(self) -> None:
         """The settings or the course changed: a Run warning shown of the old ones goes from

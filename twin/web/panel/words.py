@@ -1,16 +1,65 @@
 """What the panel says in words: the stability checks, latency margins, what a newly mounted
-mandrel keeps, a loaded file's dropdown entry."""
+mandrel keeps, a loaded file's dropdown entry, the preset a scenario comes from."""
 
 from __future__ import annotations
+
+from dataclasses import fields
 
 import numpy as np
 
 from twin.control.delay_stability import DelayStability
 from twin.control.stability import StabilityReport
 from twin.run.course import PlannedCourse
+from twin.run.options import option_for_field
+from twin.run.scenario import PRESETS, Scenario
 from twin.web.plain_text import one_line
 
-__all__ = ["top_speed_mm_s", "margin_words", "kept_words", "loaded_label", "stability_words"]
+__all__ = [
+    "top_speed_mm_s",
+    "margin_words",
+    "kept_words",
+    "loaded_label",
+    "stability_words",
+    "preset_words",
+]
+
+_NOT_CHANGES = ("preset", "methods")
+"""Scenario fields that do not make a scenario differ from its preset: the page runs the
+method chosen, whatever the scenario's list says."""
+
+
+def _changed_options(sc: Scenario, base: Scenario) -> list[str]:
+    """The options (by their command-line names) in which sc differs from base, in the field
+    order; a tow's figures by their own options."""
+    out: list[str] = []
+    for f in fields(Scenario):
+        if f.name in _NOT_CHANGES or getattr(sc, f.name) == getattr(base, f.name):
+            continue
+        parts = fields(sc.tow) if f.name == "tow" else ()
+        names = (
+            [f.name]
+            if not parts
+            else [p.name for p in parts if getattr(sc.tow, p.name) != getattr(base.tow, p.name)]
+        )
+        for name in names:
+            opt = option_for_field(name)
+            word = (opt.name if opt is not None else name).replace("_", " ")
+            if word not in out:
+                out.append(word)
+    return out
+
+
+def preset_words(sc: Scenario) -> str:
+    """How the scenario line names where the scenario comes from: 'preset paper-sim' when it is
+    the preset's own, 'from preset paper-sim (its timing changed)' when some options differ from
+    it (as ``run --preset paper-sim --timing cell`` would give), 'custom (no preset)' without
+    one."""
+    if sc.preset is None or sc.preset not in PRESETS:
+        return "custom (no preset)"
+    changed = _changed_options(sc, Scenario.from_preset(sc.preset))
+    if not changed:
+        return f"preset {sc.preset}"
+    return f"from preset {sc.preset} (its {', '.join(changed)} changed)"
 
 
 def top_speed_mm_s(planned: PlannedCourse) -> float:
