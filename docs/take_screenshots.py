@@ -5,10 +5,16 @@ writes docs/first_screen.png (the page as it opens), docs/compare_finished.png (
 end at full speed, results in view), docs/plan_preview.png (the Y course's plan preview,
 posed at mid-course) and docs/ply_laid.png (a 3-course ply laid by the published PBLF, the
 camera close on the part). ``python -m docs.take_screenshots ply`` takes the last one only.
+
+The page is a visitor's, as ``app.py serve`` gives each page its own twin. Beside the pictures it
+writes docs/screenshots.json: the first screen's texts as the page showed them (the intro and the
+line that names the methods), which tests/docs/test_screenshots.py compares with what the page
+would show now: a picture older than its page fails that test.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import time
 from pathlib import Path
@@ -17,6 +23,19 @@ from typing import Any
 from tests.browser import CHROMIUM, CHROMIUM_ARGS
 
 DOCS = Path(__file__).resolve().parent
+FINGERPRINT = DOCS / "screenshots.json"
+"""The first screen's texts when its picture was taken (``first_screen_texts``)."""
+INTRO = re.compile(r"^AFP cell digital twin: ")
+METHODS = re.compile(r"^Methods to compare: ")
+
+
+def first_screen_texts(page: Any) -> dict[str, str]:
+    """The intro and the methods line as the page shows them (their paragraphs' text, no
+    markup)."""
+    return {
+        key: page.locator("p").filter(has_text=pattern).first.inner_text().strip()
+        for key, pattern in (("intro", INTRO), ("methods", METHODS))
+    }
 
 
 def _choose(page: Any, label: str, option: str) -> None:
@@ -58,10 +77,10 @@ def main() -> None:
 
     from playwright.sync_api import sync_playwright
 
-    import app
+    from twin.web.serve import build_site
     from twin.web.session_commands import PreviewCmd
 
-    server, session = app.build_twin("127.0.0.1", 0)
+    server, site = build_site("127.0.0.1", 0)
     url = f"http://127.0.0.1:{server.get_port()}"
     try:
         with sync_playwright() as p:
@@ -69,12 +88,15 @@ def main() -> None:
             page = browser.new_page(viewport={"width": 1400, "height": 900})
             page.goto(url)
             page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=120_000)
+            session = next(iter(site.twins.values())).session  # the page's own twin
             time.sleep(3)
             if sys.argv[1:] == ["ply"]:
                 _ply_picture(page, server, session)
                 browser.close()
                 return
             page.screenshot(path=str(DOCS / "first_screen.png"))
+            texts = {"first_screen.png": first_screen_texts(page)}
+            FINGERPRINT.write_text(json.dumps(texts, indent=2) + "\n", encoding="utf-8")
             _choose(page, "Method", "Compare all methods")
             _choose(page, "Speed", "as fast as possible")
             page.get_by_text(re.compile(r"^status: ready")).wait_for(timeout=60_000)
@@ -91,18 +113,20 @@ def main() -> None:
             _fold(page, "Course and mandrel")
             _fold(page, "Run")
             _fold(page, "Plan preview")
-            k = len(session.latest.planned.trajectory) // 2  # type: ignore[union-attr]
+            k = len(session.latest.planned.trajectory) // 2
             session.post(PreviewCmd(k))
             time.sleep(3)
             page.screenshot(path=str(DOCS / "plan_preview.png"))
             _fold(page, "Plan preview")
+            _fold(page, "Run")
+            _fold(page, "Course and mandrel")
             _choose(page, "Trajectory", "semicircle")
             page.get_by_text(re.compile(r"^status: ready: semicircle")).wait_for(timeout=120_000)
             _fold(page, "Course and mandrel")
             _ply_picture(page, server, session)
             browser.close()
     finally:
-        session.stop()
+        site.stop()
         server.stop()
 
 
