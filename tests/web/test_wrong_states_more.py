@@ -178,10 +178,11 @@ def test_the_plan_preview_takes_compare_s_ghost_heads_away(page: Any) -> None:
     slider.press("Tab")
     wait_status(page, r"plan preview: sample 120, ", timeout=10_000)
     page.wait_for_timeout(1_000)
-    assert _ghost_heads(page) == []
+    left = _ghost_heads(page)
     _open(page, "Plan preview")
     page.get_by_role("button", name="Reset", exact=True).click()
     _back_to_the_start(page)
+    assert left == []
 
 
 def test_the_first_screen_names_every_method(page: Any) -> None:
