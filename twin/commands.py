@@ -21,6 +21,7 @@ at once.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -48,6 +49,9 @@ COMMANDS = {
 """Each command and what it does."""
 
 WEB_FLAGS = (
+    "--shared",
+    "--max-visitors",
+    "--idle-minutes",
     "--host",
     "--port",
     "--allow-origin",
@@ -78,6 +82,27 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         help="accept websocket connections that carry no Origin header (local tools and scripts; "
         "browsers always send one): by default they are refused, as any program that reaches "
         "the port would otherwise read the twin's state and drive it",
+    )
+    p.add_argument(
+        "--shared",
+        action="store_true",
+        help="one twin for every page: the first page (or one given the presenter token printed "
+        "at start) presents, the others watch; by default each page gets its own twin",
+    )
+    p.add_argument(
+        "--max-visitors",
+        type=int,
+        metavar="N",
+        help="at most N visitors' twins at once, [1, 256] (default: four per core); a page over "
+        "the limit is told the twin is full",
+    )
+    p.add_argument(
+        "--idle-minutes",
+        type=float,
+        metavar="M",
+        default=15.0,
+        help="a visitor's twin ends after M minutes without a command from its page, "
+        "[1, 1440] min (default 15)",
     )
     p.add_argument(
         "--studies-root",
@@ -351,6 +376,24 @@ def _serve(args: argparse.Namespace) -> int:
     if where:
         print(f"error: {where}", file=sys.stderr)
         return 2
+    if args.max_visitors is not None and not 1 <= args.max_visitors <= 256:
+        print(
+            f"error: --max-visitors must be in [1, 256], got {args.max_visitors}", file=sys.stderr
+        )
+        return 2
+    if not (math.isfinite(args.idle_minutes) and 1 <= args.idle_minutes <= 1440):
+        print(
+            f"error: --idle-minutes must be in [1, 1440] min, got {args.idle_minutes}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.shared and args.max_visitors is not None:
+        print(
+            "error: --max-visitors limits the visitors' own twins; with --shared every page "
+            "watches the one twin: leave one of them out",
+            file=sys.stderr,
+        )
+        return 2
     shadow = None
     try:
         if args.shadow is not None:
@@ -375,6 +418,9 @@ def _serve(args: argparse.Namespace) -> int:
             studies_root=root,
             allow_no_origin=args.allow_no_origin,
             shadow=shadow,
+            shared=args.shared,
+            max_visitors=args.max_visitors,
+            idle_s=60.0 * args.idle_minutes,
         )
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -33,11 +33,18 @@ def chromium() -> Iterator[Any]:
             browser.close()
 
 
+SERVE_ARGS: tuple[str, ...] = ("--shared",)
+"""How the test files' ``app.py`` serves unless a file sets its own ``SERVE_ARGS``: one twin for
+every page (presenter mode), the page of each test presenting in turn, so that a later page of a
+test sees what an earlier one did; test_visitors.py serves each page its own twin."""
+
+
 @pytest.fixture(scope="module")
-def app_url() -> Iterator[str]:
+def app_url(request: pytest.FixtureRequest) -> Iterator[str]:
     """The URL of an ``app.py`` serving on a free port for the test file; stopped after it, and a
     failure the twin logged of its own fails its last test."""
-    with app_server() as (url, _proc):
+    args = getattr(request.module, "SERVE_ARGS", SERVE_ARGS)
+    with app_server(*args) as (url, _proc):
         yield url
 
 

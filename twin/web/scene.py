@@ -9,7 +9,7 @@ scene's names for the parts live here, and only here.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -24,6 +24,9 @@ from twin.model.triangles import Triangles
 from twin.plant.description import all_parts, sensor_bar_mesh
 from twin.plant.plant import PartPoses
 from twin.web.snapshot import LaidPath, LaidTow, SceneSnapshot
+
+if TYPE_CHECKING:
+    from twin.web.host import Host
 
 __all__ = ["CellScene", "FINDING_COLORS", "PAIR_GHOSTS", "part_paths"]
 
@@ -82,8 +85,9 @@ class CellScene:
     """Robots, stage, mandrel, sensor bar and frames of one cell in a viser scene."""
 
     def __init__(
-        self, server: viser.ViserServer, cell: Cell, mandrel_mesh: Triangles | None
+        self, server: viser.ViserServer | Host, cell: Cell, mandrel_mesh: Triangles | None
     ) -> None:
+        """server: the server (one scene for every page) or a ``Host`` (one page's own)."""
         self.server = server
         self.cell = cell
         self._T_se_l6 = se3_inv(cell.head.T_l6_se)

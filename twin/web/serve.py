@@ -7,6 +7,7 @@ the page only shows snapshots of it (design.md §14).
 from __future__ import annotations
 
 import logging
+import os
 import socket
 import threading
 import time
@@ -14,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_twin", "serve", "serving_address_problem", "page_url"]
+__all__ = ["build_twin", "build_site", "serve", "serving_address_problem", "page_url"]
 
 
 def build_twin(
@@ -25,7 +26,9 @@ def build_twin(
     allow_no_origin: bool = False,
     shadow: Any = None,
 ) -> tuple[Any, Any]:
-    """The viser server, scene, panel and simulation session of the web twin (started).
+    """The viser server, scene, panel and simulation session of one twin whose panel every page
+    shares (started): the benchmarks' and some tests' twin; ``app.py serve`` serves
+    ``build_site``'s.
 
     allow_origin: host names or origins accepted besides the bound address (design.md §14);
     studies_root: the folder the page opens study results from (default: the working folder);
@@ -34,27 +37,18 @@ def build_twin(
     (the session's ``shadow`` attribute is then the ``ShadowSession``, stopped with it).
     """
     # Imported here, not at the top: --help and bad options answer without loading viser.
-    import viser
-
     from planner.mandrels import builtin_mandrel
     from twin.model.cell import nominal_cell
-    from twin.web.origin_guard import install_origin_guard
-    from twin.web.panel import CELL_VIEW, Panel
+    from twin.web.host import Host
+    from twin.web.panel import Panel
     from twin.web.scene import CellScene
     from twin.web.session import Session, Settings
 
     cell = nominal_cell()
-    server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
-    # Before anything is announced: refuse foreign origins and rebound host names.
-    install_origin_guard(server, allowed=allow_origin, allow_no_origin=allow_no_origin)
-    # The share button would publish the cell through a public relay: off.
-    server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
-    # The whole cell from the sensor bar's side, left of the panel (View has a button back to it).
-    server.initial_camera.position, server.initial_camera.look_at = CELL_VIEW
-    server.initial_camera.up = (0.0, 0.0, 1.0)
+    server = _viser_server(host, port, allow_origin, allow_no_origin)
     settings = Settings()
     scene = CellScene(server, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)
-    panel = Panel(server, cell, scene, settings.scenario, studies_root)
+    panel = Panel(Host(server), cell, scene, settings.scenario, studies_root)
     session = Session(cell, panel.on_scene, panel.on_panel, settings)
     panel.bind(session)
     session.shadow = None
@@ -74,6 +68,77 @@ def build_twin(
         panel.bind_shadow(session.shadow)
     session.start()
     return server, session
+
+
+def _viser_server(host: str, port: int, allow_origin: Sequence[str], allow_no_origin: bool) -> Any:
+    """The viser server, its guards on before anything is announced, its look and camera."""
+    import viser
+
+    from twin.web import viser_threads
+    from twin.web.origin_guard import install_origin_guard
+    from twin.web.panel import CELL_VIEW
+
+    viser_threads.install()
+
+    server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
+    # Before anything is announced: refuse foreign origins and rebound host names.
+    install_origin_guard(server, allowed=allow_origin, allow_no_origin=allow_no_origin)
+    # The share button would publish the cell through a public relay: off.
+    server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
+    # The whole cell from the sensor bar's side, left of the panel (View has a button back to it).
+    server.initial_camera.position, server.initial_camera.look_at = CELL_VIEW
+    server.initial_camera.up = (0.0, 0.0, 1.0)
+    return server
+
+
+def default_visitors() -> int:
+    """At most this many visitors' twins at once: four per core."""
+    return 4 * (os.cpu_count() or 1)
+
+
+def build_site(
+    host: str,
+    port: int,
+    allow_origin: Sequence[str] = (),
+    studies_root: Path | None = None,
+    allow_no_origin: bool = False,
+    shadow: Any = None,
+    shared: bool = False,
+    max_visitors: int | None = None,
+    idle_s: float = 900.0,
+) -> tuple[Any, Any]:
+    """The server and its twins: one per visitor (``twin.web.visitors.Visitors``), or with
+    ``shared`` one for every page with a presenter (``Presenter``). Its ``shadow`` attribute is
+    the ``ShadowSession`` following ``shadow`` (a ``ShadowConfig``), or None."""
+    from twin.model.cell import nominal_cell
+    from twin.web.visitors import Presenter, Visitors
+
+    cell = nominal_cell()
+    server = _viser_server(host, port, allow_origin, allow_no_origin)
+    site: Any
+    if shared:
+        site = Presenter(server, cell, studies_root)
+    else:
+        site = Visitors(
+            server, cell, studies_root, max_visitors or default_visitors(), idle_s=idle_s
+        )
+    site.shadow_session = None
+    if shadow is not None:
+        from twin.shadow.runner import ShadowSession
+
+        log = logging.getLogger("twin")
+        try:
+            site.shadow_session = ShadowSession(
+                shadow,
+                on_snapshot=site.on_shadow,
+                on_alarm=lambda a: log.warning("shadow: %s", a.text()),
+            )
+        except BaseException:
+            site.stop()
+            server.stop()
+            raise
+        site.shadow = site.shadow_session
+    return server, site
 
 
 def serving_address_problem(host: str, port: int) -> str:
@@ -123,22 +188,47 @@ def serve(
     studies_root: Path | None = None,
     allow_no_origin: bool = False,
     shadow: Any = None,
+    shared: bool = False,
+    max_visitors: int | None = None,
+    idle_s: float = 900.0,
 ) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set); ``allow_no_origin``:
-    accept websockets without an Origin header; ``shadow``: follow a cell's stream (see
-    ``build_twin``)."""
+    accept websockets without an Origin header; ``shadow``: follow a cell's stream; ``shared``:
+    one twin with a presenter instead of one per visitor (see ``build_site``)."""
     log = logging.getLogger("twin")
     if not log.handlers:  # one line per event on stderr, e.g. a refused foreign origin
         handler = logging.StreamHandler()
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
-    server, session = build_twin(host, port, allow_origin, studies_root, allow_no_origin, shadow)
+    server, site = build_site(
+        host,
+        port,
+        allow_origin,
+        studies_root,
+        allow_no_origin,
+        shadow,
+        shared,
+        max_visitors,
+        idle_s,
+    )
     print(f"AFP twin serving at {page_url(host, server.get_port())}", flush=True)
-    if session.shadow is not None:
+    if shared:
         print(
-            f"shadow: listening on {session.shadow.feed.address} for a cell's stream, comparing "
-            f"with {shadow.source}",
+            f"one twin for every page (--shared): the first page presents; presenter token "
+            f"{site.token}",
+            flush=True,
+        )
+    else:
+        print(
+            f"each page its own twin, at most {site.max_visitors} at once, ended after "
+            f"{idle_s / 60:g} min without a command",
+            flush=True,
+        )
+    if site.shadow_session is not None:
+        print(
+            f"shadow: listening on {site.shadow_session.feed.address} for a cell's stream, "
+            f"comparing with {shadow.source}",
             flush=True,
         )
     stop = stop or threading.Event()
@@ -148,7 +238,7 @@ def serve(
     except KeyboardInterrupt:
         pass
     finally:
-        if session.shadow is not None:
-            session.shadow.stop()
-        session.stop()
+        if site.shadow_session is not None:
+            site.shadow_session.stop()
+        site.stop()
         server.stop()

@@ -110,9 +110,15 @@ class Session:
         on_scene: Callable[[SceneSnapshot], None],
         on_panel: Callable[[PanelSnapshot], None],
         settings: Settings | None = None,
+        max_speed: float = math.inf,
     ) -> None:
+        """max_speed: the fastest the run goes, in simulated seconds per wall second, whatever
+        the speed setting says (a visitor's twin is capped so that none starves the others)."""
         self.cell = cell
         self.settings = settings or Settings()
+        self.max_speed = max_speed
+        self.last_command_s = time.monotonic()
+        """When the page last sent a command (``time.monotonic``): an idle twin is ended."""
         self.lock = threading.Lock()
         self._cmds: queue.Queue[Command] = queue.Queue()
         self._on_scene = on_scene
@@ -157,6 +163,8 @@ class Session:
     # ------------------------------------------------------------------ GUI side
     def post(self, cmd: Command) -> None:
         """Queue a command for the simulation thread (``twin.web.session_commands``)."""
+        if not isinstance(cmd, NoopCmd):
+            self.last_command_s = time.monotonic()
         self._cmds.put(cmd)
 
     def start(self) -> None:
@@ -195,7 +203,7 @@ class Session:
                 if self._stop.is_set():
                     break
                 if self.running:
-                    speed = SPEEDS.get(self.settings.speed, 1.0)
+                    speed = min(SPEEDS.get(self.settings.speed, 1.0), self.max_speed)
                     self._step_all()
                     now = time.perf_counter()
                     if math.isfinite(speed):

@@ -95,10 +95,18 @@ class UploadGuard:
     """Size caps for a server's upload buttons, enforced when an upload is announced."""
 
     def __init__(
-        self, server: viser.ViserServer, max_in_flight_bytes: int = MAX_IN_FLIGHT_BYTES
+        self,
+        server: viser.ViserServer,
+        max_in_flight_bytes: int = MAX_IN_FLIGHT_BYTES,
+        client: viser.ClientHandle | None = None,
     ) -> None:
-        states = getattr(server.gui, "_current_file_upload_states", None)
+        """client: guard one page's own upload buttons (its own GUI and connection) instead of
+        the server's."""
+        gui = server.gui if client is None else client.gui
+        states = getattr(gui, "_current_file_upload_states", None)
         ws = getattr(server, "_websock_server", None)
+        if client is not None:
+            ws = getattr(client, "_websock_connection", None)
         if (
             not isinstance(states, dict)
             or not callable(getattr(ws, "register_handler", None))
@@ -106,8 +114,9 @@ class UploadGuard:
         ):
             raise UploadGuardError(
                 "viser's upload internals changed (GuiApi._current_file_upload_states, "
-                "ViserServer._websock_server.register_handler or queue_message is missing); "
-                "update twin/web/upload_guard.py for this viser version"
+                "ViserServer._websock_server / ClientHandle._websock_connection register_handler "
+                "or queue_message is missing); update twin/web/upload_guard.py for this viser "
+                "version"
             )
         self._server = server
         self._states: dict[str, Any] = states
@@ -124,8 +133,9 @@ class UploadGuard:
         ws.register_handler(FileTransferStartUpload, self._on_start)  # type: ignore[union-attr]
         # Registered after viser's own part handler, so it runs on the part just stored.
         ws.register_handler(FileTransferPart, self._on_part)  # type: ignore[union-attr]
-        self._broadcast = ws.queue_message  # type: ignore[union-attr]
-        ws.queue_message = self._queue_message  # type: ignore[union-attr]
+        if client is None:  # a page's own connection sends its acknowledgements to it alone
+            self._broadcast = ws.queue_message  # type: ignore[union-attr]
+            ws.queue_message = self._queue_message  # type: ignore[union-attr]
 
     def _queue_message(self, message: Any) -> None:
         """The websocket interface's queue_message, with upload acknowledgements sent only to

@@ -20,6 +20,7 @@ from twin.web.plain_text import one_line
 from twin.web.scene import CellScene
 
 if TYPE_CHECKING:
+    from twin.web.host import Host
     from twin.web.session import Session
 
 __all__ = ["PanelContext", "MAX_SHOWN", "REFUSAL_CHARS"]
@@ -41,7 +42,8 @@ def _take_down(note: viser.NotificationHandle | None) -> None:
 class PanelContext:
     """The panel's shared parts (one per panel; the folders hold a reference)."""
 
-    def __init__(self, server: viser.ViserServer, cell: Cell, scene: CellScene) -> None:
+    def __init__(self, server: viser.ViserServer | Host, cell: Cell, scene: CellScene) -> None:
+        """server: the server (one panel for every page) or a ``Host`` (one page's own)."""
         self.server = server
         self.cell = cell
         self.scene = scene

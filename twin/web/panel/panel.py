@@ -41,6 +41,9 @@ from twin.web.studies_view import StudiesView
 from twin.web.upload_guard import UploadGuard
 
 if TYPE_CHECKING:
+    from twin.web.host import Host
+
+if TYPE_CHECKING:
     from twin.shadow.runner import ShadowSession
     from twin.shadow.tracker import ShadowSnapshot
 
@@ -57,7 +60,7 @@ class Panel:
 
     def __init__(
         self,
-        server: viser.ViserServer,
+        host: Host,
         cell: Cell,
         scene: CellScene,
         defaults: Scenario,
@@ -67,17 +70,27 @@ class Panel:
         """defaults: the scenario the session starts with (the widgets show its values);
         studies_root: the folder the Studies folder opens results from (default: the working
         folder); method: the method setting the session starts with."""
-        self.server = server
-        self.ctx = ctx = PanelContext(server, cell, scene)
+        self.server = host
+        self.ctx = ctx = PanelContext(host, cell, scene)
         self.scene = scene
-        gui = server.gui
+        gui = host.gui
+        if not host.own_page:
+            who = (
+                "every page shows the same one and shares this panel: a value typed on one page "
+                "shows on the others, and Apply on any page applies what the fields hold."
+            )
+        elif host.shared_scene:
+            who = (
+                "every page shows the same one; the presenter's page changes it, the others "
+                "watch (each change names the page that made it)."
+            )
+        else:
+            who = "this twin is yours: nothing you do here shows on another page."
         gui.add_markdown(
             "**AFP cell digital twin**: PBLF coordination (Zhang et al. 2023) in a simulated "
-            "two-robot cell. The simulation runs on the server; every page shows the same one "
-            "and shares this panel: a value typed on one page shows on the others, and Apply on "
-            "any page applies what the fields hold."
+            f"two-robot cell. The simulation runs on the server; {who}"
         )
-        self.uploads = UploadGuard(server)
+        self.uploads = UploadGuard(host.server, client=host.client)
         with gui.add_folder("Run"):
             self.run = RunFolder(ctx, gui, method)
             self.files = ScenarioFiles(ctx, gui)

@@ -1,0 +1,364 @@
+"""Who gets which twin: one twin per visitor (the default), or one twin with a presenter.
+
+*Visitors* (``Visitors``): each page gets its own twin (its own session, panel, scene and plots,
+built on its own GUI and scene handles), so that nothing one visitor does shows on another page.
+At most ``max_visitors`` twins at once; a page over the limit is told that the twin is full and
+to try again in a minute. A closed page's twin is stopped and dropped at once; a twin whose page
+sent no command for ``idle_s`` is ended (its page says so and how to start again). Each twin's
+"as fast as possible" runs at most ``max_speed`` times real time, so that no visitor starves the
+others.
+
+*Presenter* (``Presenter``, ``serve --shared``): one twin for every page, each page with its own
+panel over the one scene. The first page to connect presents (or any page that gives the presenter
+token printed at start); the others watch: what they click is refused with a message naming the
+presenter, and every change the presenter makes is told to the watchers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import secrets
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from planner.mandrels import builtin_mandrel
+from twin.model.cell import Cell
+from twin.run.bug_log import log_bug
+from twin.web.host import Host
+from twin.web.panel import Panel
+from twin.web.scene import CellScene
+from twin.web.session import Session, Settings
+from twin.web.session_commands import Command
+
+__all__ = ["Twin", "Visitors", "Presenter", "VISITOR_SPEED", "full_text", "idle_text"]
+
+VISITOR_SPEED = 8.0
+"""A visitor's twin runs at most this many times real time ("as fast as possible")."""
+
+
+def full_text(n: int) -> str:
+    return (
+        f"**The twin is full: {n} visitors** are using it now. Try again in a minute (reload "
+        "this page)."
+    )
+
+
+def idle_text(minutes: float) -> str:
+    return (
+        f"**This twin has ended**: no command came from this page for {minutes:g} min, so its "
+        "place went back to the other visitors. Reload the page for a new twin."
+    )
+
+
+@dataclass
+class Twin:
+    """One twin: its session and what shows it."""
+
+    session: Session
+    panel: Panel
+    scene: CellScene
+    client_id: int | None
+
+    def stop(self) -> None:
+        self.session.stop()
+
+
+def _build(
+    host: Host,
+    cell: Cell,
+    studies_root: Path | None,
+    shadow: Any,
+    max_speed: float,
+    scene: CellScene | None = None,
+    session: Session | None = None,
+) -> Twin:
+    """A panel on host; with a new scene and session unless given (presenter mode shares them)."""
+    settings = Settings() if session is None else session.settings
+    if scene is None:
+        scene = CellScene(host, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)
+    panel = Panel(
+        host, cell, scene, settings.scenario, Path(studies_root) if studies_root else None
+    )
+    if session is None:
+        session = Session(cell, panel.on_scene, panel.on_panel, settings, max_speed=max_speed)
+        panel.bind(session)
+        if shadow is not None:
+            panel.bind_shadow(shadow)
+        session.start()
+    else:
+        panel.bind(session)
+        if shadow is not None:
+            panel.bind_shadow(shadow)
+    return Twin(session, panel, scene, None if host.client is None else host.client.client_id)
+
+
+class Visitors:
+    """One twin per page (see the module's docstring)."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        cell: Cell,
+        studies_root: Path | None = None,
+        max_visitors: int = 8,
+        idle_s: float = 900.0,
+        shadow: Any = None,
+        max_speed: float = VISITOR_SPEED,
+    ) -> None:
+        self.server = server
+        self.cell = cell
+        self.studies_root = studies_root
+        self.max_visitors = max_visitors
+        self.idle_s = idle_s
+        self.shadow = shadow
+        self.max_speed = max_speed
+        self.twins: dict[int, Twin] = {}
+        self.turned_away = 0
+        """Pages told that the twin was full."""
+        self.ended_idle = 0
+        """Twins ended for being idle."""
+        self._lock = threading.Lock()
+        self._reserved: set[int] = set()
+        self._stop = threading.Event()
+        server.on_client_connect(self._join)
+        server.on_client_disconnect(self._leave)
+        self._idle = threading.Thread(target=self._watch_idle, name="idle twins", daemon=True)
+        self._idle.start()
+
+    def _join(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            if len(self.twins) + len(self._reserved) >= self.max_visitors:
+                self.turned_away += 1
+                client.gui.add_markdown(full_text(self.max_visitors))
+                return
+            self._reserved.add(client.client_id)
+        try:
+            twin = _build(
+                Host(self.server, client), self.cell, self.studies_root, self.shadow, self.max_speed
+            )
+        except Exception as e:  # a bug of ours: the page says so, the server goes on
+            log_bug("a visitor's twin", e)
+            with self._lock:
+                self._reserved.discard(client.client_id)
+            client.gui.add_markdown("The twin could not start (a bug, in the server's log).")
+            return
+        with self._lock:
+            self._reserved.discard(client.client_id)
+            gone = client.client_id not in self.server.get_clients()
+            if not gone:
+                self.twins[client.client_id] = twin
+        if gone:  # the page closed while its twin was built
+            twin.stop()
+
+    def _leave(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            twin = self.twins.pop(client.client_id, None)
+        if twin is not None:
+            twin.stop()
+
+    def _watch_idle(self) -> None:
+        while not self._stop.wait(1.0):
+            now = time.monotonic()
+            with self._lock:
+                idle = [
+                    (cid, t)
+                    for cid, t in self.twins.items()
+                    if now - t.session.last_command_s > self.idle_s
+                ]
+                for cid, _ in idle:
+                    del self.twins[cid]
+            for cid, twin in idle:
+                self.ended_idle += 1
+                twin.stop()
+                client = self.server.get_clients().get(cid)
+                if client is not None:
+                    with contextlib.suppress(Exception):  # the page went meanwhile
+                        client.gui.reset()
+                        client.gui.add_markdown(idle_text(self.idle_s / 60))
+
+    def on_shadow(self, snap: Any) -> None:
+        """A shadow snapshot to every visitor's Shadow folder."""
+        with self._lock:
+            panels = [t.panel for t in self.twins.values()]
+        for p in panels:
+            p.on_shadow(snap)
+
+    def stop(self) -> None:
+        self._stop.set()
+        with self._lock:
+            twins = list(self.twins.values())
+            self.twins.clear()
+        for t in twins:
+            t.stop()
+
+
+class _Watched:
+    """The shared session as a watcher's panel sees it: everything read as it is, every command
+    refused with a message naming the presenter."""
+
+    def __init__(self, session: Session, presenter: Presenter, client: viser.ClientHandle) -> None:
+        self._session = session
+        self._presenter = presenter
+        self._client = client
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._session, name)
+
+    def post(self, cmd: Command) -> None:
+        if self._presenter.presenting(self._client.client_id):
+            self._presenter.told(self._client, cmd)
+            self._session.post(cmd)
+            return
+        self._client.add_notification(
+            "Only the presenter changes the twin",
+            f"This page watches {self._presenter.who()}'s twin: what you click here changes "
+            "nothing. Give the presenter token (Run folder) to present.",
+            color="yellow",
+            auto_close_seconds=8.0,
+        )
+        self._presenter.refused += 1
+
+
+class Presenter:
+    """One twin for every page; the presenter's page changes it (see the module's docstring)."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        cell: Cell,
+        studies_root: Path | None = None,
+        shadow: Any = None,
+        token: str | None = None,
+    ) -> None:
+        self.server = server
+        self.cell = cell
+        self.studies_root = studies_root
+        self.shadow = shadow
+        self.token = token or secrets.token_urlsafe(12)
+        """The token a page gives to present."""
+        self.presenter_id: int | None = None
+        self.refused = 0
+        """Commands refused from watchers."""
+        self._lock = threading.Lock()
+        self.panels: dict[int, Panel] = {}
+        self.roles: dict[int, Any] = {}
+        host = Host(server)
+        settings = Settings()
+        self.scene = CellScene(host, cell, builtin_mandrel(settings.scenario.mandrel, cell).mesh)
+        self.session = Session(cell, self.scene.update, self._on_panel, settings)
+        server.on_client_connect(self._join)
+        server.on_client_disconnect(self._leave)
+        self.session.start()
+
+    def presenting(self, client_id: int) -> bool:
+        return self.presenter_id == client_id
+
+    def who(self) -> str:
+        return "nobody" if self.presenter_id is None else f"page {self.presenter_id}"
+
+    def told(self, client: viser.ClientHandle, cmd: Command) -> None:
+        """Tell the watchers what the presenter did (every change names who made it)."""
+        what = type(cmd).__name__.removesuffix("Cmd")
+        for cid, c in self.server.get_clients().items():
+            if cid != client.client_id:
+                c.add_notification(
+                    f"{what} by the presenter",
+                    f"page {client.client_id} (presenting) sent: {what}",
+                    color="blue",
+                    auto_close_seconds=5.0,
+                )
+
+    def _on_panel(self, snap: Any) -> None:
+        with self._lock:
+            panels = list(self.panels.values())
+        for p in panels:
+            p.on_panel(snap)
+
+    def _join(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            if self.presenter_id is None:
+                self.presenter_id = client.client_id
+        self._show_roles()
+        host = Host(self.server, client, shared_scene=True)
+        watched: Any = _Watched(self.session, self, client)
+        try:
+            twin = _build(
+                host, self.cell, self.studies_root, self.shadow, math.inf, self.scene, watched
+            )
+        except Exception as e:
+            log_bug("a page of the presented twin", e)
+            return
+        self._token_field(client)
+        with self._lock:
+            if client.client_id in self.server.get_clients():
+                self.panels[client.client_id] = twin.panel
+                if self.presenter_id is None or self.presenter_id not in self.server.get_clients():
+                    # The presenter left while this page's panel was built: this page presents.
+                    self.presenter_id = client.client_id
+        self._show_roles()
+
+    def _token_field(self, client: viser.ClientHandle) -> None:
+        """The page's role, and the token field that makes it the presenter."""
+        gui = client.gui
+        with gui.add_folder("Presenter", order=-1.0):
+            self.roles[client.client_id] = gui.add_markdown(self._role_text(client.client_id))
+            field: Any = gui.add_text("Presenter token", initial_value="")
+            take = gui.add_button("Present from this page")
+
+        @take.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if not secrets.compare_digest(str(field.value).strip(), self.token):
+                client.add_notification(
+                    "Presenter token refused",
+                    "not the token printed when the twin started (app.py serve --shared)",
+                    color="red",
+                    auto_close_seconds=8.0,
+                )
+                return
+            with self._lock:
+                self.presenter_id = client.client_id
+            field.value = ""
+            for c in self.server.get_clients().values():
+                c.add_notification(
+                    "A new presenter",
+                    f"page {client.client_id} presents now",
+                    color="blue",
+                    auto_close_seconds=6.0,
+                )
+            self._show_roles()
+
+    def _show_roles(self) -> None:
+        with self._lock:
+            roles = dict(self.roles)
+        for cid, md in roles.items():
+            with contextlib.suppress(Exception):  # a page that went meanwhile
+                md.content = self._role_text(cid)
+
+    def _role_text(self, client_id: int) -> str:
+        if self.presenting(client_id):
+            return "**You present**: the other pages watch what you do."
+        return f"**You watch** {self.who()}'s twin (read-only)."
+
+    def _leave(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            self.panels.pop(client.client_id, None)
+            self.roles.pop(client.client_id, None)
+            if self.presenter_id == client.client_id:
+                # The first of the pages still here presents (or the next to come).
+                self.presenter_id = next(iter(self.panels), None)
+        self._show_roles()
+
+    def on_shadow(self, snap: Any) -> None:
+        with self._lock:
+            panels = list(self.panels.values())
+        for p in panels:
+            p.on_shadow(snap)
+
+    def stop(self) -> None:
+        self.session.stop()
