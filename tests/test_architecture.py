@@ -102,13 +102,16 @@ ALLOWED_PRIVATE = {
     # numpy's LAPACK ufuncs without np.linalg's wrapping (twin/model/lapack.py says why); scipy's
     # public bindings take over where a numpy lacks them.
     "twin.model.lapack: from numpy.linalg import _umath_linalg",
+    # viser's message buffer, whose push raises into our threads now and then; the guard wraps it
+    # (twin/web/viser_threads.py says why).
+    "twin.web.viser_threads: from viser.infra import _async_message_buffer",
 }
-"""The one private name taken from another package, on purpose."""
+"""The private names taken from other packages, on purpose."""
 
 
 def test_no_private_name_is_imported_from_another_package() -> None:
     """``from pkg.mod import _name`` happens only inside pkg (private names stay private), but
-    for the one listed exception."""
+    for the listed exceptions."""
     bad = []
     for path in [*ROOT.glob("twin/**/*.py"), *ROOT.glob("planner/**/*.py"), ROOT / "app.py"]:
         here = ".".join(path.relative_to(ROOT).with_suffix("").parts)
