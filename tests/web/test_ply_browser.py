@@ -67,8 +67,9 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
     _wait_status(page, r"finished: 3 courses.*, the last to t = ", timeout=180_000)
     text = page.inner_text("body")
     assert "The tow as laid" in text and "The ply" in text
+    # A row per method under the quantities' headers (units in the headers).
     ply_table = (
-        r"courses\s+3\s+max gap \[mm\]\s+\d+\.\d{3}\s+max overlap \[mm\]\s+\d+\.\d{3}\s+"
-        r"within gap/overlap tol\.\s+\d+\.\d %"
+        r"courses\s+max gap \[mm\]\s+max overlap \[mm\]\s+within gap/overlap tol\. \[%\]\s+"
+        r"\S+\s+3\s+\d+\.\d{3}\s+\d+\.\d{3}\s+\d+\.\d"
     )
     assert re.search(ply_table, text), text[-2000:]
