@@ -117,7 +117,9 @@ def test_the_run_warning_shows_its_whole_instruction(page: Any) -> None:
             r"The plan is NOT feasible .* it will oscillate\. Click Run again within 15 s to "
             r"run anyway\.$"
         )
-    ).first.wait_for(timeout=10_000)
+    ).first.wait_for(
+        timeout=30_000
+    )  # Compare's three stability checks first: 10 s was short in the whole suite
     _choose(page, "Profile", "cell")
     page.get_by_role("button", name=re.compile(r"^Apply timing \(resets the run\)")).click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)
