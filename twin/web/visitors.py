@@ -263,8 +263,11 @@ class Presenter:
         return "nobody" if self.presenter_id is None else f"page {self.presenter_id}"
 
     def told(self, client: viser.ClientHandle, cmd: Command) -> None:
-        """Tell the watchers what the presenter did (every change names who made it)."""
+        """Tell the watchers what the presenter did (every change names who made it; the plan
+        preview's slider, dragged, would tell them at every step: not that one)."""
         what = type(cmd).__name__.removesuffix("Cmd")
+        if what in ("Preview", "Noop"):
+            return
         for cid, c in self.server.get_clients().items():
             if cid != client.client_id:
                 c.add_notification(
