@@ -51,23 +51,30 @@ def build_twin(
     panel = Panel(Host(server), cell, scene, settings.scenario, studies_root)
     session = Session(cell, panel.on_scene, panel.on_panel, settings)
     panel.bind(session)
-    session.shadow = None
-    if shadow is not None:
-        from twin.shadow.runner import ShadowSession
-
-        log = logging.getLogger("twin")
-        try:
-            session.shadow = ShadowSession(
-                shadow,
-                on_snapshot=panel.on_shadow,
-                on_alarm=lambda a: log.warning("shadow: %s", a.text()),
-            )
-        except BaseException:
-            server.stop()
-            raise
+    session.shadow = _shadow_session(shadow, panel.on_shadow, server.stop)
+    if session.shadow is not None:
         panel.bind_shadow(session.shadow)
     session.start()
     return server, session
+
+
+def _shadow_session(config: Any, on_snapshot: Any, undo: Any) -> Any:
+    """The ``ShadowSession`` following config (None without one), its alarms in the server's
+    log; ``undo`` (stopping what was started) runs if it cannot start, before the error goes on."""
+    if config is None:
+        return None
+    from twin.shadow.runner import ShadowSession
+
+    log = logging.getLogger("twin")
+    try:
+        return ShadowSession(
+            config,
+            on_snapshot=on_snapshot,
+            on_alarm=lambda a: log.warning("shadow: %s", a.text()),
+        )
+    except BaseException:
+        undo()
+        raise
 
 
 def _viser_server(host: str, port: int, allow_origin: Sequence[str], allow_no_origin: bool) -> Any:
@@ -122,22 +129,10 @@ def build_site(
         site = Visitors(
             server, cell, studies_root, max_visitors or default_visitors(), idle_s=idle_s
         )
-    site.shadow_session = None
-    if shadow is not None:
-        from twin.shadow.runner import ShadowSession
-
-        log = logging.getLogger("twin")
-        try:
-            site.shadow_session = ShadowSession(
-                shadow,
-                on_snapshot=site.on_shadow,
-                on_alarm=lambda a: log.warning("shadow: %s", a.text()),
-            )
-        except BaseException:
-            site.stop()
-            server.stop()
-            raise
-        site.shadow = site.shadow_session
+    site.shadow_session = _shadow_session(
+        shadow, site.on_shadow, lambda: (site.stop(), server.stop())
+    )
+    site.shadow = site.shadow_session
     return server, site
 
 
