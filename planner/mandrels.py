@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from twin.model.cell import Cell
 from twin.model.errors import MeshError
+from twin.model.identity_cache import IdentityCache
 from twin.model.triangles import TriangleArrays, Triangles
 
 if TYPE_CHECKING:
@@ -299,12 +300,25 @@ BUILTIN_MANDRELS = ("d_prism", "y_shape")
 """Names accepted by ``builtin_mandrel`` and ``--mandrel``."""
 
 
+_BUILT: IdentityCache[dict[str, Mandrel]] = IdentityCache(kept=4)
+"""The built-in mandrels made for a cell, by name."""
+
+
 def builtin_mandrel(name: str, cell: Cell) -> Mandrel:
-    """One of the paper's mandrels by name (``d_prism`` or ``y_shape``)."""
-    if name == "d_prism":
-        return Mandrel(name, d_prism_mesh(cell))
-    if name == "y_shape":
-        return Mandrel(name, y_shape_mesh(cell))
-    raise MeshError(
-        f"unknown built-in mandrel {name!r}; choose one of {', '.join(BUILTIN_MANDRELS)}"
-    )
+    """One of the paper's mandrels by name (``d_prism`` or ``y_shape``), made once per cell: every
+    caller gets the same mesh, which nothing changes. A process that mounts it again and again (the
+    web twin, a session per visitor) then builds its surface index once and hands pybullet one set
+    of vertex lists (pybullet keeps the lists of every collision mesh it is given for good: a new
+    mesh per session grew the server by 0.3 MB a visitor)."""
+    if name not in BUILTIN_MANDRELS:
+        raise MeshError(
+            f"unknown built-in mandrel {name!r}; choose one of {', '.join(BUILTIN_MANDRELS)}"
+        )
+    made = _BUILT.get(lambda c: {}, cell)
+    mandrel = made.get(name)
+    if mandrel is None:
+        mesh = d_prism_mesh(cell) if name == "d_prism" else y_shape_mesh(cell)
+        for array in (mesh.vertices, mesh.faces):  # shared: a change would reach every caller
+            array.flags.writeable = False
+        mandrel = made.setdefault(name, Mandrel(name, mesh))
+    return mandrel

@@ -144,3 +144,85 @@ def wait_status(page: Any, pattern: str, timeout: float = 120_000) -> None:
     if pattern.startswith("ready: "):
         pattern = READY + pattern[len("ready: ") :]
     page.get_by_text(re.compile(r"^status: " + pattern)).first.wait_for(timeout=timeout)
+
+
+def choose(page: Any, label: str, option: str, tries: int = 4) -> None:
+    """Pick ``option`` in the page's dropdown labelled ``label``. The dropdown is opened again
+    when its list closes before the option shows (a server update re-rendering the panel at the
+    moment of the click closes it)."""
+    select = page.get_by_label(label, exact=True).first
+    item = page.get_by_role("option", name=option, exact=True)
+    for attempt in range(tries):
+        select.scroll_into_view_if_needed()
+        select.click()
+        try:
+            item.wait_for(state="visible", timeout=5_000)
+            item.click(timeout=5_000)
+            return
+        except Exception:
+            if attempt == tries - 1:
+                raise
+            page.keyboard.press("Escape")
+            page.wait_for_timeout(300)
+
+
+def open_folder(page: Any, folder: str) -> None:
+    """Click the page's folder titled ``folder`` (opens it when closed, closes it when open)."""
+    page.get_by_text(folder, exact=True).first.click()
+
+
+def field(page: Any, label_start: str) -> Any:
+    """The page's first input whose label starts with ``label_start``."""
+    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
+
+
+def click_until(page: Any, button: Any, sign: Any, tries: int = 3, timeout: float = 10_000) -> None:
+    """Click ``button`` until ``sign`` (a locator) shows: a click that lands while the panel is
+    re-laid out by a server update (a label or a notice changing) can hit nothing. Only for a
+    click whose sign shows at once when it was taken (a second click is harmless only then)."""
+    for attempt in range(tries):
+        button.click()
+        try:
+            sign.first.wait_for(timeout=timeout)
+            return
+        except Exception:
+            if attempt == tries - 1:
+                raise
+
+
+_WATCH_STATUS_JS = """() => {
+  window.__statuses = [];
+  let el = null, last = null;
+  const find = () => {
+    let found = null;
+    for (const e of document.querySelectorAll('p')) {
+      if (e.textContent.startsWith('status: ')) { found = e; break; }
+    }
+    return found;
+  };
+  const look = () => {
+    if (!el || !el.isConnected) el = find();
+    if (el && el.textContent !== last) { last = el.textContent; window.__statuses.push(last); }
+  };
+  look();
+  new MutationObserver(look).observe(
+    document.body, {subtree: true, childList: true, characterData: true});
+}"""
+
+
+def watch_status(page: Any) -> None:
+    """Record every status line the page shows from now on (``window.__statuses``), so that a
+    test can wait for one that came and went between two of its looks."""
+    page.evaluate(_WATCH_STATUS_JS)
+
+
+def wait_planned(page: Any, timeout: float = 120_000) -> None:
+    """Wait until the page, since ``watch_status``, showed 'planning' and then 'ready'."""
+    page.wait_for_function(
+        """() => {
+          const s = window.__statuses || [];
+          const i = s.findIndex(x => x.startsWith('status: planning'));
+          return i >= 0 && s.slice(i).some(x => x.startsWith('status: ready'));
+        }""",
+        timeout=timeout,
+    )

@@ -1,24 +1,37 @@
 """Benchmark: 1, 4 and 8 visitors, each running their own twin at real time (not a test).
 
-Serves the twin in this process with one twin per page (the default), connects N headless
-Chromium pages (Debian's chromium through Playwright; small windows, 480 x 360, because the pages
-render their WebGL in software on this same machine, a cost a visitor's own machine carries in
-use), starts every page's run at real-time speed
-(PBLF on the default course) and measures, from the server side over ``SECONDS``, each twin's
-achieved speed (simulated over wall time), the slowest and the mean, the scene updates a second
-of the slowest twin, and the server process's resident memory. One JSON line per N.
+Serves the twin in this process with one twin per page (the default), connects N visitors,
+starts every twin's run at real-time speed (PBLF on the default course) and measures, from the
+server side over ``SECONDS``, each twin's achieved speed (simulated over wall time), the slowest
+and the mean, the scene updates a second of the slowest twin, and the server process's resident
+memory. One JSON line per N and kind of visitor:
+
+- ``websocket``: each visitor a websocket client that reads every message the page would be sent
+  and draws nothing: the server's whole cost (twins, scene and panel messages, sending), which is
+  what a server with visitors on their own machines carries;
+- ``chromium``: each visitor a headless Debian Chromium page (480 x 360) on this same machine,
+  whose software WebGL takes the same two cores from the twins (a cost a visitor's own machine
+  carries in use): a floor, not the server's capacity.
+
+``python -m tests.bench.bench_visitors [websocket|chromium]`` (both when not given).
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
+import sys
+import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from tests.browser import CHROMIUM, CHROMIUM_ARGS
 
 SECONDS = 15.0
 VISITORS = (1, 4, 8)
+KINDS = ("websocket", "chromium")
 
 
 def _rss_mb() -> float:
@@ -28,21 +41,69 @@ def _rss_mb() -> float:
     return float("nan")
 
 
-def one(n: int) -> dict[str, object]:
+@contextmanager
+def websocket_visitors(url: str, n: int) -> Iterator[Callable[[], int]]:
+    """n websocket clients of the page at url, reading (and dropping) every message, in one
+    thread of their own; yields a function that says how many bytes they have read."""
+    import viser
+    import websockets
+
+    read = [0]
+    stop = threading.Event()
+    ws_url = url.replace("http://", "ws://")
+
+    async def visitor() -> None:
+        async with websockets.connect(
+            ws_url,
+            origin=url,  # type: ignore[arg-type]
+            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+            max_size=None,
+        ) as ws:
+            while not stop.is_set():
+                try:
+                    message = await asyncio.wait_for(ws.recv(), 0.5)
+                except TimeoutError:
+                    continue
+                read[0] += len(message)
+
+    async def all_of_them() -> None:
+        await asyncio.gather(*(visitor() for _ in range(n)), return_exceptions=True)
+
+    thread = threading.Thread(target=lambda: asyncio.run(all_of_them()), daemon=True)
+    thread.start()
+    try:
+        yield lambda: read[0]
+    finally:
+        stop.set()
+        thread.join(10)
+
+
+@contextmanager
+def chromium_visitors(url: str, n: int) -> Iterator[Callable[[], int]]:
+    """n headless Chromium pages at url (480 x 360)."""
     from playwright.sync_api import sync_playwright
 
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        for _ in range(n):
+            page = browser.new_page(viewport={"width": 480, "height": 360})
+            page.goto(url)
+        try:
+            yield lambda: 0
+        finally:
+            browser.close()
+
+
+def one(n: int, kind: str) -> dict[str, object]:
     from twin.web.serve import build_site
     from twin.web.session_commands import RunCmd
 
     rss0 = _rss_mb()
     server, site = build_site("127.0.0.1", 0, max_visitors=max(VISITORS))
     url = f"http://127.0.0.1:{server.get_port()}"
+    visitors = websocket_visitors if kind == "websocket" else chromium_visitors
     try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            for _ in range(n):
-                page = browser.new_page(viewport={"width": 480, "height": 360})
-                page.goto(url)
+        with visitors(url, n) as bytes_read:
             deadline = time.time() + 180
             while time.time() < deadline:
                 twins = list(site.twins.values())
@@ -56,16 +117,18 @@ def one(n: int) -> dict[str, object]:
             t0 = time.perf_counter()
             sim0 = [t.session.sim_time for t in twins]
             ticks0 = [t.session.scene_ticks for t in twins]
+            read0 = bytes_read()
             time.sleep(SECONDS)
             wall = time.perf_counter() - t0
             speeds = [(t.session.sim_time - s) / wall for t, s in zip(twins, sim0, strict=True)]
             ticks = [(t.session.scene_ticks - k) / wall for t, k in zip(twins, ticks0, strict=True)]
+            sent = (bytes_read() - read0) / wall
             rss = _rss_mb()
-            browser.close()
         slowest = min(range(len(speeds)), key=lambda i: speeds[i])
-        return {
+        row: dict[str, object] = {
             "bench": "visitors",
             "visitors": n,
+            "kind": kind,
             "twins": len(twins),
             "slowest_speed": round(speeds[slowest], 3),
             "mean_speed": round(sum(speeds) / len(speeds), 3),
@@ -74,15 +137,22 @@ def one(n: int) -> dict[str, object]:
             "server_rss_before_mb": round(rss0, 1),
             "wall_s": round(wall, 1),
         }
+        if kind == "websocket":
+            row["sent_kib_per_s_per_visitor"] = round(sent / 1024 / max(n, 1), 1)
+        return row
     finally:
         site.stop()
         server.stop()
 
 
-def main() -> None:
-    for n in VISITORS:
-        print(json.dumps(one(n)), flush=True)
+def main(argv: list[str]) -> None:
+    kinds = argv or list(KINDS)
+    for kind in kinds:
+        if kind not in KINDS:
+            raise SystemExit(f"bench_visitors: unknown kind {kind!r}; choose {' or '.join(KINDS)}")
+        for n in VISITORS:
+            print(json.dumps(one(n, kind)), flush=True)
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from tests.browser import apply_course_length, wait_status
+from tests.browser import apply_course_length, choose, field, open_folder, wait_status
 
 pytestmark = pytest.mark.browser
 
@@ -28,23 +28,10 @@ def _wait_status(page: Any, pattern: str, timeout: float = 120_000) -> None:
     wait_status(page, pattern, timeout)
 
 
-def _choose(page: Any, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
-def _open(page: Any, folder: str) -> None:
-    page.get_by_text(folder, exact=True).first.click()
-
-
-def _field(page: Any, label_start: str) -> Any:
-    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
-
-
-def _refused(page: Any, field: str, value: str, button: str, notice: str, message: str) -> None:
-    """Type value into the field starting with ``field``, click ``button`` and wait for the
+def _refused(page: Any, label: str, value: str, button: str, notice: str, message: str) -> None:
+    """Type value into the field starting with ``label``, click ``button`` and wait for the
     red ``notice`` with a message matching ``message``."""
-    box = _field(page, field)
+    box = field(page, label)
     box.fill(value)
     box.press("Tab")
     page.get_by_role("button", name=button).click()
@@ -59,13 +46,13 @@ def test_reset_clears_the_last_run_and_says_so(page: Any) -> None:
     page.wait_for_function(
         "() => /plotted samples: ([3-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
     )
-    _choose(page, "Method", "PBLF-FF")
+    choose(page, "Method", "PBLF-FF")
     _wait_status(
         page,
         r"ready \(method changed to PBLF-FF: the run was stopped, its plots and results cleared\): ",
     )
     assert "plotted samples: 0" in _status(page)
-    _choose(page, "Method", "PBLF")
+    choose(page, "Method", "PBLF")
     _wait_status(page, "ready")
 
 
@@ -117,7 +104,7 @@ def test_the_view_folder_names_the_parts_and_goes_to_the_mandrel(page: Any) -> N
     camera close (the mandrel fills several times more of the view), 'whole cell' goes back."""
     page.wait_for_timeout(2000)  # the scene drawn
     far = _mandrel_pixels(page)
-    _open(page, "View")
+    open_folder(page, "View")
     page.get_by_role("button", name="Look at the mandrel (this page)").click()
     page.wait_for_timeout(2500)
     near = _mandrel_pixels(page)
@@ -168,8 +155,8 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(page: Any) -> N
     """10 mm of arm error with a dropout of 2, and 25 ms of latency (not a 10 ms step) with -10 ms
     of transport, and two gains out of range, are refused by name, every bad field named, not
     clamped."""
-    _open(page, "Injected errors")
-    box = _field(page, "Dropout probability [-]")
+    open_folder(page, "Injected errors")
+    box = field(page, "Dropout probability [-]")
     box.fill("2")
     box.press("Tab")
     _refused(
@@ -184,8 +171,8 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(page: Any) -> N
     page.wait_for_function(
         "() => [...document.querySelectorAll('input')].some(i => i.value === '0')", timeout=10_000
     )
-    _open(page, "Timing")
-    box = _field(page, "Transport delay [ms]")
+    open_folder(page, "Timing")
+    box = field(page, "Transport delay [ms]")
     box.fill("-10")
     box.press("Tab")
     _refused(
@@ -203,18 +190,18 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(page: Any) -> N
     )
     # A figure of the profile typed: the Profile dropdown says custom at once, and after Apply, as
     # the notification does; choosing cell again puts the cell's figures back.
-    box = _field(page, "Measurement latency [ms]")
+    box = field(page, "Measurement latency [ms]")
     box.fill("80")
     box.press("Tab")
     page.locator("input[value='custom']").first.wait_for(timeout=10_000)  # typed, not applied
     page.get_by_role("button", name="Apply timing (resets the run)").click()
     page.get_by_text(re.compile(r"^custom: latency 80")).first.wait_for(timeout=10_000)
     page.locator("input[value='custom']").first.wait_for(timeout=10_000)
-    _choose(page, "Profile", "cell")
+    choose(page, "Profile", "cell")
     page.get_by_role("button", name="Apply timing (resets the run)").click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)
-    _open(page, "Gains")
-    box = _field(page, "k_s1 [-]")
+    open_folder(page, "Gains")
+    box = field(page, "k_s1 [-]")
     box.fill("5")
     box.press("Tab")
     _refused(
@@ -230,8 +217,8 @@ def test_an_out_of_range_error_is_refused_and_the_field_restored(page: Any) -> N
 def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) -> None:
     """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course; the
     'planning...' notification goes when the plan is shown."""
-    _open(page, "Course and mandrel")
-    _choose(page, "Trajectory", "y_shape")
+    open_folder(page, "Course and mandrel")
+    choose(page, "Trajectory", "y_shape")
     # Run at once, without waiting for the status first: on a busy machine the plan could be
     # ready before a later click, which then ran it (the test failed now and then).
     page.get_by_role("button", name="Run", exact=True).click()
@@ -241,7 +228,7 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
     _wait_status(page, "running", timeout=30_000)
     page.get_by_role("button", name="Pause", exact=True).click()
     _wait_status(page, "paused", timeout=30_000)
-    _choose(page, "Trajectory", "semicircle")
+    choose(page, "Trajectory", "semicircle")
     note = page.get_by_text(re.compile(r"semicircle on its mandrel d_prism: planning\.\.\.")).first
     note.wait_for(timeout=5_000)
     _wait_status(page, r"ready: semicircle on d_prism")
@@ -251,8 +238,8 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
 def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:
     """The semicircle on the Y tube is NOT feasible: the status says so, Run warns first, a second
     click runs it."""
-    _open(page, "Course and mandrel")
-    _choose(page, "Mandrel", "y_shape")
+    open_folder(page, "Course and mandrel")
+    choose(page, "Mandrel", "y_shape")
     _wait_status(
         page, r"ready: semicircle on y_shape.*; plan NOT feasible: collision at t = 0\.00 s"
     )
@@ -268,7 +255,7 @@ def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:
         "() => /plotted samples: ([2-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
     )
     page.get_by_role("button", name="Pause", exact=True).click()
-    _choose(page, "Mandrel", "d_prism")
+    choose(page, "Mandrel", "d_prism")
     _wait_status(page, r"ready: semicircle on d_prism")
     assert "plotted samples: 0" in _status(page)  # no curves of the run on the other part
 
@@ -276,7 +263,7 @@ def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:
 def test_a_section_cut_is_named_by_its_plane_and_planned(page: Any) -> None:
     """Cut a course from the D-prism at the default plane: the notification, the status and the
     Trajectory dropdown name it by the plane's point in mm; the built-in course comes back."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     page.get_by_role("button", name="Cut a course from the mandrel").click()
     page.get_by_text(
         re.compile(r"^section cut through \(0, 0, 255\) mm: [\d.]+ s; planning")
@@ -285,7 +272,7 @@ def test_a_section_cut_is_named_by_its_plane_and_planned(page: Any) -> None:
     page.locator("input[value='loaded: section cut through (0, 0, 255) mm']").first.wait_for(
         timeout=10_000
     )
-    _choose(page, "Trajectory", "semicircle")
+    choose(page, "Trajectory", "semicircle")
     _wait_status(page, r"ready: semicircle on d_prism")
 
 
@@ -295,7 +282,7 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     """-1 s (and a speed of -5 mm/s) is refused by name and the field shows the length in use; 4 s
     cuts the semicircle, the status and the scenario line say so (with the speed that runs) and a
     run ends after settle + 4 s + hold; 0 runs the whole course again."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     _refused(
         page,
         "Course length [s]",
@@ -323,7 +310,7 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     page.get_by_text(
         re.compile(r"course semicircle on d_prism \(up to 20 mm/s\), cut after 4 s; tow ")
     ).first.wait_for(state="attached", timeout=10_000)
-    _choose(page, "Speed", "as fast as possible")
+    choose(page, "Speed", "as fast as possible")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, r"finished: t = ")
     t_end = re.search(
@@ -336,7 +323,7 @@ def test_the_course_length_cuts_the_course_and_a_negative_one_is_refused(
     apply_course_length(page, 0)
     _wait_status(page, r"ready: semicircle on d_prism")
     assert "cut after" not in _status(page)
-    _choose(page, "Speed", "real time")
+    choose(page, "Speed", "real time")
 
 
 def _placement_curve(page: Any) -> Any:
@@ -360,9 +347,9 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     run draws (it froze on the course's first millimetre while the tow went out of tolerance);
     a Step after the end asks before it clears the finished run."""
     _reset(page)
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     apply_course_length(page, 8)
-    _choose(page, "Speed", "as fast as possible")
+    choose(page, "Speed", "as fast as possible")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, "finished", timeout=180_000)
     page.wait_for_timeout(1500)  # the last update drawn
@@ -377,7 +364,7 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     page.wait_for_timeout(500)
     assert _status(page).startswith("status: finished"), _status(page)
     apply_course_length(page, 0)
-    _choose(page, "Speed", "real time")
+    choose(page, "Speed", "real time")
     _reset(page)
     assert opened.sum() > 200, opened.sum()  # a curve is drawn at all
     overlap = (watched & opened).sum() / max(1, (watched | opened).sum())
@@ -390,8 +377,8 @@ def test_a_field_emptied_before_apply_shows_the_value_that_was_applied(
     """A number field emptied on the page sends nothing, so Apply uses the last number it had:
     the field then shows that number again instead of staying blank; while a typed value is not
     applied, the folder's Apply button says so."""
-    _open(page, "Injected errors")
-    noise = _field(page, "Sensor noise scale")
+    open_folder(page, "Injected errors")
+    noise = field(page, "Sensor noise scale")
     noise.fill("2")
     noise.press("Tab")
     # The Apply button says the folder holds a value typed but not applied.

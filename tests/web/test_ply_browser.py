@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from tests.browser import apply_course_length, page_at, wait_status
+from tests.browser import apply_course_length, choose, field, page_at, wait_status
 
 pytestmark = pytest.mark.browser
 
@@ -31,15 +31,6 @@ def _wait_status(page: Any, pattern: str, timeout: float = 180_000) -> None:
     wait_status(page, pattern, timeout)
 
 
-def _choose(page: Any, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
-def _field(page: Any, label_start: str) -> Any:
-    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
-
-
 @pytest.mark.parametrize("course", ["semicircle", "y_shape"])
 def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None:
     """Ply 3 on a built-in: the page plans three courses, lays them one after the other with
@@ -47,7 +38,7 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
     the results."""
     if course == "semicircle":
         page.get_by_text("Tow and ply", exact=True).first.click()
-        ply = _field(page, "Ply courses")
+        ply = field(page, "Ply courses")
         ply.fill("3")
         ply.press("Tab")
         page.get_by_role("button", name="Apply tow and ply (resets the run)").click()
@@ -55,10 +46,10 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
         page.get_by_text("Course and mandrel", exact=True).first.click()
         apply_course_length(page, 6)  # kept for the y_shape case: the page stays
     else:
-        _choose(page, "Trajectory", "y_shape")
+        choose(page, "Trajectory", "y_shape")
     _wait_status(page, rf"ready: {course} on .*\(a ply of 3 courses\)")
-    _choose(page, "Method", "PBLF-FF")
-    _choose(page, "Speed", "as fast as possible")
+    choose(page, "Method", "PBLF-FF")
+    choose(page, "Speed", "as fast as possible")
     _wait_status(page, "ready")
     page.get_by_role("button", name="Run", exact=True).click()
     # A course lasts well under a second as fast as possible: the page may show the next one (or

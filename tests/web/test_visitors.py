@@ -12,10 +12,19 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from playwright.sync_api import expect
 
 from planner.courses import semicircle
 from planner.trajectory_io import save_csv
-from tests.browser import app_server, apply_course_length, upload_input, wait_status
+from tests.browser import (
+    app_server,
+    apply_course_length,
+    choose,
+    field,
+    open_folder,
+    upload_input,
+    wait_status,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -23,16 +32,12 @@ SERVE_ARGS: tuple[str, ...] = ()
 """This file's app.py serves each page its own twin (the default)."""
 
 
-def _choose(page: Any, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
 def test_two_visitors_run_their_own_twins_at_once(
     open_page: Callable[..., Any], app_url: str, tmp_path: Path
 ) -> None:
-    """Page A uploads a course and runs PBLF, page B runs Non-C on the built-in course, both at
-    the same time to the end; each page's course line and results are its own."""
+    """Page A uploads a course, triples its sensor noise and runs PBLF, page B runs Non-C on the
+    built-in course with the errors as they were, both at the same time to the end; each page's
+    course line, error fields and results are its own."""
     a = open_page(app_url, viewport={"width": 1100, "height": 800})
     b = open_page(app_url, viewport={"width": 1100, "height": 800})
     course = tmp_path / "visitor_a.csv"
@@ -41,10 +46,17 @@ def test_two_visitors_run_their_own_twins_at_once(
     a.get_by_text(re.compile(r"course visitor_a\S* on d_prism")).first.wait_for(
         state="attached", timeout=60_000
     )
+    open_folder(a, "Injected errors")
+    noise = field(a, "Sensor noise scale")
+    noise.fill("3")
+    noise.press("Tab")
+    a.get_by_role("button", name=re.compile(r"^Apply errors \(resets the run\)")).click()
+    a.get_by_text(re.compile("noise x3")).first.wait_for(state="attached", timeout=10_000)
+    open_folder(a, "Injected errors")
     for page in (a, b):
-        page.get_by_text("Course and mandrel", exact=True).first.click()
+        open_folder(page, "Course and mandrel")
         apply_course_length(page, 3)
-    _choose(b, "Method", "Non-C")
+    choose(b, "Method", "Non-C")
     for page in (a, b):
         wait_status(page, "ready: ")
     a.get_by_role("button", name="Run", exact=True).click()
@@ -58,6 +70,9 @@ def test_two_visitors_run_their_own_twins_at_once(
     assert a.get_by_text("Non-C MAE", exact=True).count() == 0
     assert b.get_by_text("PBLF MAE", exact=True).count() == 0
     assert b.get_by_text(re.compile("visitor_a")).count() == 0
+    assert b.get_by_text(re.compile("noise x3")).count() == 0
+    open_folder(b, "Injected errors")
+    expect(field(b, "Sensor noise scale")).to_have_value("1", timeout=10_000)
     news = re.compile(r"(applied|loaded|chosen|opened) on another page")
     assert a.get_by_text(news).count() == 0 and b.get_by_text(news).count() == 0
     a.get_by_text("this twin is yours", exact=False).first.wait_for(state="attached")
@@ -129,7 +144,8 @@ def test_fifty_pages_opened_and_closed_leave_memory_flat(
     quick_pages: Callable[[str], None],
 ) -> None:
     """The server's resident memory after 50 pages opened and closed (each its own twin) is
-    within 60 MB of where it was after the first 10 (the allocator's warm-up)."""
+    within 15 MB of where it was after the first 10 (the allocator's warm-up; it grew 30 MB when
+    every twin mounted a new mandrel mesh, whose lists pybullet keeps)."""
     with app_server() as (url, proc):
         for _ in range(10):
             quick_pages(url)
@@ -140,4 +156,4 @@ def test_fifty_pages_opened_and_closed_leave_memory_flat(
         time.sleep(3.0)
         after = _rss_mb(proc.pid)
         print(f"server RSS after 10 pages {before:.1f} MB, after 50 more {after:.1f} MB")
-        assert after - before < 60.0, (before, after)
+        assert after - before < 15.0, (before, after)

@@ -9,7 +9,16 @@ from typing import Any
 
 import pytest
 
-from tests.browser import upload_input, wait_status
+from tests.browser import (
+    choose,
+    click_until,
+    field,
+    open_folder,
+    upload_input,
+    wait_planned,
+    wait_status,
+    watch_status,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -24,23 +33,25 @@ def _status(page: Any) -> str:
     return str(page.get_by_text(re.compile(r"^status:")).first.inner_text())
 
 
-def _choose(page: Any, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
-def _open(page: Any, folder: str) -> None:
-    page.get_by_text(folder, exact=True).first.click()
-
-
-def _field(page: Any, label_start: str) -> Any:
-    return page.get_by_label(re.compile("^" + re.escape(label_start))).first
-
-
 def _type(page: Any, label_start: str, value: str) -> None:
-    box = _field(page, label_start)
+    box = field(page, label_start)
     box.fill(value)
     box.press("Tab")
+
+
+def _apply_speed(page: Any, speed: str, planned: bool = True) -> None:
+    """Apply a course speed (the Course and mandrel folder open) and wait for its plan: with
+    ``planned`` one this server has not made yet (a course planned once is kept, and comes back at
+    once), whose planning the page shows first."""
+    watch_status(page)
+    _type(page, "Course speed [mm/s]", speed)
+    apply = page.get_by_role("button", name=re.compile(r"^Apply speed.*not applied yet"))
+    apply.wait_for(timeout=10_000)  # the label settled: the click lands on the button
+    apply.click()
+    page.get_by_text(re.compile(rf"\(up to {speed} mm/s\)")).first.wait_for(timeout=10_000)
+    if planned:
+        wait_planned(page)
+    wait_status(page, r"ready: ")
 
 
 def _apply_latency(page: Any, ms: int) -> None:
@@ -74,7 +85,7 @@ def _visible(page: Any, text: str | re.Pattern[str]) -> bool:
 def test_a_refused_upload_shows_the_refusal_alone(page: Any, tmp_path: Path) -> None:
     """A trajectory file that is refused shows 'Trajectory refused', not viser's 'File uploaded
     successfully.' beside it."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     bad = tmp_path / "bad.csv"
     bad.write_text("this is not a course\n1,2\n")
     upload_input(page, "Upload trajectory").set_input_files(str(bad))
@@ -87,7 +98,7 @@ def test_a_refused_upload_shows_the_refusal_alone(page: Any, tmp_path: Path) -> 
 def test_a_run_warning_goes_when_the_timing_that_caused_it_is_changed(page: Any) -> None:
     """Run warns of PBLF's loop at 60 ms of latency; once 30 ms is applied the warning goes from
     the page (it stayed up to 30 s, naming a latency no longer set)."""
-    _open(page, "Timing")
+    open_folder(page, "Timing")
     _apply_latency(page, 60)
     page.get_by_role("button", name="Run", exact=True).click()
     warning = page.get_by_text(re.compile(r"UNSTABLE with 60 ms of latency")).first
@@ -95,39 +106,37 @@ def test_a_run_warning_goes_when_the_timing_that_caused_it_is_changed(page: Any)
     _apply_latency(page, 30)
     warning.wait_for(state="hidden", timeout=5_000)
     assert "running" not in _status(page)
-    _choose(page, "Profile", "cell")
+    choose(page, "Profile", "cell")
     page.get_by_role("button", name=re.compile(r"^Apply timing \(resets the run\)")).click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)
-    _open(page, "Timing")
+    open_folder(page, "Timing")
 
 
 def test_the_run_warning_shows_its_whole_instruction(page: Any) -> None:
     """A plan NOT feasible and, in Compare, three loops UNSTABLE at 60 ms: the Run warning names
     them and ends with its whole instruction (it was cut at 'it will oscillate. Click')."""
-    _open(page, "Course and mandrel")
-    _choose(page, "Mandrel", "y_shape")
+    open_folder(page, "Course and mandrel")
+    choose(page, "Mandrel", "y_shape")
     wait_status(page, r"ready: semicircle on y_shape.*plan NOT feasible")
-    _choose(page, "Method", "Compare all methods")
+    choose(page, "Method", "Compare all methods")
     wait_status(page, r"ready")
-    _open(page, "Timing")
+    open_folder(page, "Timing")
     _apply_latency(page, 60)
-    page.get_by_role("button", name="Run", exact=True).click()
-    page.get_by_text(
-        re.compile(
-            r"The plan is NOT feasible .* it will oscillate\. Click Run again within 15 s to "
-            r"run anyway\.$"
-        )
-    ).first.wait_for(
-        timeout=30_000
-    )  # Compare's three stability checks first: 10 s was short in the whole suite
-    _choose(page, "Profile", "cell")
+    warning = page.get_by_text(re.compile(r"^The plan is NOT feasible "))
+    click_until(page, page.get_by_role("button", name="Run", exact=True), warning, timeout=15_000)
+    warning.first.wait_for(timeout=5_000)
+    text = warning.first.inner_text()
+    assert re.search(r" it will oscillate\. Click Run again within 15 s to run anyway\.$", text), (
+        text
+    )
+    choose(page, "Profile", "cell")
     page.get_by_role("button", name=re.compile(r"^Apply timing \(resets the run\)")).click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)
-    _open(page, "Timing")
-    _choose(page, "Method", "PBLF")
-    _choose(page, "Mandrel", "d_prism")
+    open_folder(page, "Timing")
+    choose(page, "Method", "PBLF")
+    choose(page, "Mandrel", "d_prism")
     wait_status(page, r"ready: semicircle on d_prism")
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
 
 
 def _legend_t(page: Any, title: str, at: float) -> float:
@@ -150,14 +159,11 @@ def test_the_plan_preview_axis_slider_and_status_agree_and_reset_goes_back(page:
     """The plan preview's time axis spans the plan after re-plans made while it was closed (the
     middle of the plot is near the middle of the plan, not past its end); played to its end, the
     slider and the status name the same sample; Reset puts the slider back at 0."""
-    _open(page, "Course and mandrel")
-    for speed in ("13", "20"):  # new plans while the folder is closed
-        _type(page, "Course speed [mm/s]", speed)
-        page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
-        wait_status(page, r"planning", timeout=5_000)
-        wait_status(page, r"ready: semicircle")
-    _open(page, "Course and mandrel")
-    _open(page, "Plan preview")
+    open_folder(page, "Course and mandrel")
+    for speed in ("13", "17"):  # new plans while the folder is closed
+        _apply_speed(page, speed)
+    open_folder(page, "Course and mandrel")
+    open_folder(page, "Plan preview")
     label = "//*[text()='Plan sample (poses the cell)']"
     slider = page.locator(f"xpath={label}/following::input[not(@type='hidden')][1]")
     slider.wait_for(timeout=10_000)
@@ -186,27 +192,23 @@ def test_the_plan_preview_axis_slider_and_status_agree_and_reset_goes_back(page:
 
     expect(thumb).to_have_attribute("aria-valuenow", "0", timeout=5_000)
     assert float(slider.input_value()) == 0, slider.input_value()
-    _open(page, "Plan preview")
+    open_folder(page, "Course and mandrel")
+    _apply_speed(page, "20", planned=False)  # the default speed, planned at the start
+    open_folder(page, "Course and mandrel")
+    open_folder(page, "Plan preview")
 
 
 def test_a_speed_applied_on_an_uploaded_mandrel_keeps_it(page: Any, tmp_path: Path) -> None:
     """Course speed 13 mm/s applied with cyl.stl mounted re-plans the course on cyl.stl (it
     silently went back to a built-in mandrel)."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     _upload_cylinder(page, tmp_path)
     page.locator("input[value='loaded: cyl.stl']").first.wait_for(timeout=10_000)
-    _type(page, "Course speed [mm/s]", "13")
-    page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
-    page.get_by_text(re.compile(r"13 mm/s: re-planning")).first.wait_for(timeout=10_000)
-    wait_status(page, r"planning", timeout=5_000)
-    wait_status(page, r"ready: ")
+    _apply_speed(page, "14")
     assert re.search(r"ready: semicircle on cyl\.stl", _status(page)), _status(page)
     page.locator("input[value='loaded: cyl.stl']").first.wait_for(timeout=10_000)
-    _type(page, "Course speed [mm/s]", "20")
-    page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
-    wait_status(page, r"planning", timeout=5_000)
-    wait_status(page, r"ready: ")
-    _open(page, "Course and mandrel")
+    _apply_speed(page, "20", planned=False)  # planned at the upload
+    open_folder(page, "Course and mandrel")
 
 
 def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
@@ -215,9 +217,9 @@ def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
     """With a plan NOT feasible loaded, Run clicked at once after a speed is applied waits for the
     new course (it warned of the old plan while the new one was made) and no Run warning shows
     once the new plan is ready."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     _upload_cylinder(page, tmp_path)
-    _type(page, "Course speed [mm/s]", "13")
+    _type(page, "Course speed [mm/s]", "15")  # a course this server has not planned
     page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
     page.get_by_role("button", name="Run", exact=True).click()
     wait_status(page, r"planning.*Run waits for the new course", timeout=10_000)
@@ -226,37 +228,33 @@ def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
     page.wait_for_timeout(500)
     assert not _visible(page, re.compile(r"The plan is NOT feasible"))
     assert not _status(page).startswith("status: running"), _status(page)
-    _type(page, "Course speed [mm/s]", "20")
-    page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
-    wait_status(page, r"planning", timeout=5_000)
-    wait_status(page, r"ready: ")
-    _open(page, "Course and mandrel")
+    _apply_speed(page, "20", planned=False)  # planned at the upload
+    open_folder(page, "Course and mandrel")
 
 
 def test_a_cut_course_stays_when_a_built_in_mandrel_is_chosen(page: Any, tmp_path: Path) -> None:
     """A course cut from cyl.stl stays in the Trajectory list when d_prism is chosen (the change
     of course said), and choosing it there plans it on cyl.stl again; choosing cyl.stl again says
     that its cut course is in that list."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     _upload_cylinder(page, tmp_path)
     page.get_by_role("button", name="Cut a course from the mandrel").click()
     cut = r"section cut through \(0, 0, 255\) mm"
     wait_status(page, rf"ready: {cut} on cyl\.stl")
-    _choose(page, "Mandrel", "d_prism")
+    choose(page, "Mandrel", "d_prism")
     page.get_by_text(
         re.compile(r"semicircle.*section cut through \(0, 0, 255\) mm.*stays in the Trajectory")
     ).first.wait_for(timeout=5_000)
     wait_status(page, r"ready: semicircle on d_prism")
-    _choose(page, "Trajectory", "loaded: section cut through (0, 0, 255) mm")
-    wait_status(page, r"planning", timeout=5_000)
-    wait_status(page, rf"ready: {cut} on cyl\.stl")
+    choose(page, "Trajectory", "loaded: section cut through (0, 0, 255) mm")
+    wait_status(page, rf"ready: {cut} on cyl\.stl")  # planned at the cut: kept
     page.locator("input[value='loaded: cyl.stl']").first.wait_for(timeout=10_000)
-    _choose(page, "Mandrel", "d_prism")
+    choose(page, "Mandrel", "d_prism")
     wait_status(page, r"ready: semicircle on d_prism")
-    _choose(page, "Mandrel", "loaded: cyl.stl")
+    choose(page, "Mandrel", "loaded: cyl.stl")
     page.get_by_text(
         re.compile(rf"cyl\.stl \(uploaded earlier\): .*Its course {cut} is in the Trajectory list")
     ).first.wait_for(timeout=5_000)
     wait_status(page, r"ready: semicircle on cyl\.stl")
-    _choose(page, "Mandrel", "d_prism")
+    choose(page, "Mandrel", "d_prism")
     wait_status(page, r"ready: semicircle on d_prism")

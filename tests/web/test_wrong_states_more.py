@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.browser import apply_course_length, wait_status
+from tests.browser import apply_course_length, choose, open_folder, wait_status
 
 pytestmark = pytest.mark.browser
 
@@ -22,23 +22,14 @@ def viewport() -> dict[str, int]:
     return {"width": 1200, "height": 860}
 
 
-def _choose(page: Any, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
-def _open(page: Any, folder: str) -> None:
-    page.get_by_text(folder, exact=True).first.click()
-
-
 def _run_to_the_end(page: Any, method: str, seconds: float) -> None:
     """Run method (a Method label) at full speed on the course cut after seconds, to its end."""
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     apply_course_length(page, seconds)
-    _open(page, "Course and mandrel")
-    _choose(page, "Method", method)
+    open_folder(page, "Course and mandrel")
+    choose(page, "Method", method)
     wait_status(page, "ready")
-    _choose(page, "Speed", "as fast as possible")
+    choose(page, "Speed", "as fast as possible")
     page.get_by_role("button", name="Run", exact=True).click()
     wait_status(page, "finished", timeout=300_000)
     page.wait_for_timeout(1_500)  # the last snapshots reach the page
@@ -46,11 +37,11 @@ def _run_to_the_end(page: Any, method: str, seconds: float) -> None:
 
 def _back_to_the_start(page: Any) -> None:
     """The module's page as the next test expects it: PBLF, the whole course, real time."""
-    _choose(page, "Method", "PBLF")
-    _choose(page, "Speed", "real time")
-    _open(page, "Course and mandrel")
+    choose(page, "Method", "PBLF")
+    choose(page, "Speed", "real time")
+    open_folder(page, "Course and mandrel")
     apply_course_length(page, 0)
-    _open(page, "Course and mandrel")
+    open_folder(page, "Course and mandrel")
     wait_status(page, "ready: ")
 
 
@@ -125,18 +116,18 @@ def test_the_laid_ribbon_shows_from_the_default_camera(page: Any) -> None:
     its tow from the normal deviation (red) to the fiber angle (green) changes at least 60 pixels
     of the default view: the ribbon is seen (it changed 2, hidden in the mandrel's surface)."""
     _run_to_the_end(page, "Non-C", 12)
-    _open(page, "Run")  # the Tow and ply folder's field in view
-    _open(page, "Tow and ply")
-    _choose(page, "Colour the tow by", "normal (lift-off +, into the part -)")
+    open_folder(page, "Run")  # the Tow and ply folder's field in view
+    open_folder(page, "Tow and ply")
+    choose(page, "Colour the tow by", "normal (lift-off +, into the part -)")
     page.wait_for_timeout(1_500)
     before = _canvas_shot(page)
-    _choose(page, "Colour the tow by", "fiber angle")
+    choose(page, "Colour the tow by", "fiber angle")
     page.wait_for_timeout(1_500)
     after = _canvas_shot(page)
     changed = int((np.abs(after - before).sum(axis=2) > 60).sum())
-    _choose(page, "Colour the tow by", "lateral")
-    _open(page, "Tow and ply")
-    _open(page, "Run")
+    choose(page, "Colour the tow by", "lateral")
+    open_folder(page, "Tow and ply")
+    open_folder(page, "Run")
     assert changed >= 60, changed
     _back_to_the_start(page)
 
@@ -171,7 +162,7 @@ def test_the_plan_preview_takes_compare_s_ghost_heads_away(page: Any) -> None:
     run (their labels stayed in the scene)."""
     _run_to_the_end(page, "Compare all methods", 2)
     assert len(_ghost_heads(page)) == 3, _ghost_heads(page)
-    _open(page, "Plan preview")
+    open_folder(page, "Plan preview")
     label = "//*[text()='Plan sample (poses the cell)']"
     slider = page.locator(f"xpath={label}/following::input[not(@type='hidden')][1]")
     slider.fill("120")
@@ -179,7 +170,7 @@ def test_the_plan_preview_takes_compare_s_ghost_heads_away(page: Any) -> None:
     wait_status(page, r"plan preview: sample 120, ", timeout=10_000)
     page.wait_for_timeout(1_000)
     left = _ghost_heads(page)
-    _open(page, "Plan preview")
+    open_folder(page, "Plan preview")
     page.get_by_role("button", name="Reset", exact=True).click()
     _back_to_the_start(page)
     assert left == []

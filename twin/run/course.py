@@ -9,6 +9,7 @@ change it (errors, gains, seeds), the headless report and the web page.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -32,6 +33,7 @@ from planner.trajectory import RelativeTrajectory
 from planner.trajectory_io import load_trajectory
 from twin.model.cell import Cell
 from twin.model.errors import CourseError, ScenarioError, shown_path
+from twin.model.identity_cache import IdentityCache
 from twin.run.scenario import Scenario
 
 __all__ = [
@@ -162,10 +164,57 @@ PlanProgress = Callable[[str, float], None]
 to stop the planning (the web page cancels a superseded load this way)."""
 
 
+_PLANNED: IdentityCache[dict[tuple[str, bytes, bool], PlannedCourse]] = IdentityCache(kept=4)
+"""Planned courses by cell and mesh (held), then by the trajectory's name and numbers."""
+_PLANNED_PER_MESH = 8
+"""At most this many courses kept per cell and mesh (the most recent)."""
+
+
 def plan_course(
     cell: Cell, course: Course, *, preview: bool = False, progress: PlanProgress | None = None
 ) -> PlannedCourse:
-    """OTP, the arm's path along the course and (with preview) the whole feasibility preview."""
+    """OTP, the arm's path along the course and (with preview) the whole feasibility preview.
+
+    The same course (the same trajectory, by name and numbers, on the same mandrel mesh object
+    and cell object) is planned once per process: planning is deterministic, and the web twin's
+    visitors all start on the default course (each visitor's twin was ready 2.4 s after its page
+    connected, planning it again). The plan's arrays are made read-only, since they are shared."""
+    mesh = course.mandrel.mesh if course.mandrel else None
+    traj = course.trajectory
+    key = (traj.name, _fingerprint(traj), preview)
+    kept = _PLANNED.get(lambda c, m: {}, cell, mesh)
+    hit = kept.get(key)
+    if hit is None:
+        hit = _read_only(_plan_course(cell, course, preview, progress))
+        kept[key] = hit
+        for old in list(kept)[:-_PLANNED_PER_MESH]:
+            kept.pop(old, None)
+    report = hit.report  # its own list of findings: a caller may add to it
+    if report is not None:
+        report = report._replace(findings=list(report.findings))
+    return hit._replace(course=course, report=report)
+
+
+def _fingerprint(traj: RelativeTrajectory) -> bytes:
+    digest = hashlib.blake2b(np.ascontiguousarray(traj.t).tobytes(), digest_size=20)
+    digest.update(np.ascontiguousarray(traj.poses).tobytes())
+    return digest.digest()
+
+
+def _read_only(planned: PlannedCourse) -> PlannedCourse:
+    """planned with every array of its plan, arm path and report made read-only."""
+    parts: list[object] = [*planned.plan, *planned.arm]
+    if planned.report is not None:
+        parts += [planned.report.q_arm, planned.report.q_cranks, planned.report.visible]
+    for a in parts:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return planned
+
+
+def _plan_course(
+    cell: Cell, course: Course, preview: bool, progress: PlanProgress | None
+) -> PlannedCourse:
     traj = course.trajectory
 
     def stage(name: str) -> Callable[[float], None] | None:

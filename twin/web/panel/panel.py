@@ -225,7 +225,7 @@ class Panel:
             or snap.planned is not shown[2]
         ):
             if shown is not None:  # a Run warning shown of the old ones would mislead
-                self.run.warning_stale()
+                self.run.warning_stale((snap.scenario, snap.method, snap.planned))
             self._shown_settings = (snap.scenario, snap.method, snap.planned)
             self.run.scenario_line.content = self.scenario_markdown(snap)
             self.ctx.mark_unapplied()  # applied on another page, or restored

@@ -79,6 +79,8 @@ class RunFolder:
         self.scenario_line = gui.add_markdown("")
         self._run_confirm = ConfirmTwice()
         self._step_confirm = ConfirmTwice()
+        self._warned_of: tuple[Any, ...] | None = None
+        """The scenario, method and planned course the Run warning in view was made of."""
         self._shown_running = False
         self.on_method: list[Any] = []
         """Called with the new method setting when it changes (Compare's plot shows then)."""
@@ -111,8 +113,11 @@ class RunFolder:
 
         @self.run.on_click
         def _(event: Any) -> None:
+            with s.lock:
+                made_of = (s.settings.scenario, s.settings.method, s.latest.planned)
             warning = self.run_warning(s)
             if not self._run_confirm.go(warning):
+                self._warned_of = made_of
                 # The warning cut on its own: the instruction is always shown whole.
                 again = f" Click Run again within {CONFIRM_S:.0f} s to run anyway."
                 ctx.notify(
@@ -177,9 +182,18 @@ class RunFolder:
         self.run.label = RUNNING if running else "Run"
         self.run.disabled = running
 
-    def warning_stale(self) -> None:
-        """The settings or the course changed: a Run warning shown of the old ones goes from
-        every page, and a Run clicked next is judged anew."""
+    def warning_stale(self, shown: tuple[Any, ...]) -> None:
+        """The page now shows ``shown`` (scenario, method, planned course): a Run warning made of
+        other ones goes from every page, and a Run clicked next is judged anew. A warning made of
+        these very ones stays (Run clicked just before the page showed the settings it judged)."""
+        warned = self._warned_of
+        if (
+            warned is not None
+            and warned[:2] == shown[:2]
+            and warned[2] is shown[2]  # the planned course by identity
+        ):
+            return
+        self._warned_of = None
         self._run_confirm = ConfirmTwice()
         for client in self.ctx.server.get_clients().values():
             self.ctx.close_note(client, "Run")
