@@ -93,7 +93,7 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         "--max-visitors",
         type=int,
         metavar="N",
-        help="at most N visitors' twins at once, [1, 256] (default: four per core); a page over "
+        help="at most N visitors' twins at once, [1, 256] (default: two per core); a page over "
         "the limit is told the twin is full",
     )
     p.add_argument(

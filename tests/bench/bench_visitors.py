@@ -21,11 +21,11 @@ from __future__ import annotations
 import asyncio
 import json
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from tests.browser import CHROMIUM, CHROMIUM_ARGS
 
@@ -41,41 +41,60 @@ def _rss_mb() -> float:
     return float("nan")
 
 
-@contextmanager
-def websocket_visitors(url: str, n: int) -> Iterator[Callable[[], int]]:
-    """n websocket clients of the page at url, reading (and dropping) every message, in one
-    thread of their own; yields a function that says how many bytes they have read."""
+def _read_all(url: str, n: int, read: Any, stop: Any) -> None:
+    """n websocket clients of the page at url reading (and dropping) every message until stop is
+    set, adding the bytes read to read.value (run in a process of its own)."""
+    import msgspec
     import viser
     import websockets
+    from viser._messages import ViewerCameraMessage
 
-    read = [0]
-    stop = threading.Event()
-    ws_url = url.replace("http://", "ws://")
+    camera = ViewerCameraMessage(
+        (1.0, 0.0, 0.0, 0.0), (3.0, 0.0, 1.0), 0.8, 0.01, 100.0, 360, 480, (0, 0, 0), (0, 0, 1.0)
+    )
 
     async def visitor() -> None:
         async with websockets.connect(
-            ws_url,
+            url.replace("http://", "ws://"),
             origin=url,  # type: ignore[arg-type]
             subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
             max_size=None,
         ) as ws:
+            # The camera message that makes viser count the page as connected (and build its twin).
+            await ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
             while not stop.is_set():
                 try:
                     message = await asyncio.wait_for(ws.recv(), 0.5)
                 except TimeoutError:
                     continue
-                read[0] += len(message)
+                with read.get_lock():
+                    read.value += len(message)
 
     async def all_of_them() -> None:
         await asyncio.gather(*(visitor() for _ in range(n)), return_exceptions=True)
 
-    thread = threading.Thread(target=lambda: asyncio.run(all_of_them()), daemon=True)
-    thread.start()
+    asyncio.run(all_of_them())
+
+
+@contextmanager
+def websocket_visitors(url: str, n: int) -> Iterator[Callable[[], int]]:
+    """n websocket clients of the page at url, reading (and dropping) every message, in a process
+    of their own (in the server's, their reading took the twins' interpreter lock); yields a
+    function that says how many bytes they have read."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    read = ctx.Value("q", 0)
+    stop = ctx.Event()
+    proc = ctx.Process(target=_read_all, args=(url, n, read, stop), daemon=True)
+    proc.start()
     try:
-        yield lambda: read[0]
+        yield lambda: int(read.value)
     finally:
         stop.set()
-        thread.join(10)
+        proc.join(10)
+        if proc.is_alive():
+            proc.kill()
 
 
 @contextmanager

@@ -99,8 +99,10 @@ def _viser_server(host: str, port: int, allow_origin: Sequence[str], allow_no_or
 
 
 def default_visitors() -> int:
-    """At most this many visitors' twins at once: four per core."""
-    return 4 * (os.cpu_count() or 1)
+    """At most this many visitors' twins at once: two per core (measured on 2 cores with
+    websocket visitors: 4 twins at real time each kept 1.00x, 8 fell to 0.64x;
+    tests/bench/bench_visitors.py)."""
+    return 2 * (os.cpu_count() or 1)
 
 
 def build_site(
