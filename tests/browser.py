@@ -226,3 +226,28 @@ def wait_planned(page: Any, timeout: float = 120_000) -> None:
         }""",
         timeout=timeout,
     )
+
+
+def watch_notes(page: Any) -> None:
+    """Record the text of every notification the page shows from now on (``window.__notes``): one
+    that a course planned at once (kept from before) takes down again may never stay in view."""
+    page.evaluate(
+        """() => {
+          window.__notes = [];
+          const look = () => {
+            for (const e of document.querySelectorAll('.mantine-Notification-description')) {
+              if (!window.__notes.includes(e.textContent)) window.__notes.push(e.textContent);
+            }
+          };
+          new MutationObserver(look).observe(
+            document.body, {subtree: true, childList: true, characterData: true});
+        }"""
+    )
+
+
+def wait_note(page: Any, pattern: str, timeout: float = 20_000) -> None:
+    """Wait until the page, since ``watch_notes``, showed a notification matching ``pattern`` (a
+    JavaScript regular expression)."""
+    page.wait_for_function(
+        "p => (window.__notes || []).some(t => new RegExp(p).test(t))", arg=pattern, timeout=timeout
+    )

@@ -9,7 +9,15 @@ from typing import Any
 
 import pytest
 
-from tests.browser import apply_course_length, choose, field, open_folder, wait_status
+from tests.browser import (
+    apply_course_length,
+    choose,
+    field,
+    open_folder,
+    wait_note,
+    wait_status,
+    watch_notes,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -228,9 +236,10 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
     _wait_status(page, "running", timeout=30_000)
     page.get_by_role("button", name="Pause", exact=True).click()
     _wait_status(page, "paused", timeout=30_000)
+    watch_notes(page)  # the semicircle was planned at the start: its plan comes back at once
     choose(page, "Trajectory", "semicircle")
     note = page.get_by_text(re.compile(r"semicircle on its mandrel d_prism: planning\.\.\.")).first
-    note.wait_for(timeout=5_000)
+    wait_note(page, r"semicircle on its mandrel d_prism: planning\.\.\.", timeout=5_000)
     _wait_status(page, r"ready: semicircle on d_prism")
     note.wait_for(state="hidden", timeout=2_500)  # closed with the plan, not 6 s after it began
 
@@ -264,10 +273,9 @@ def test_a_section_cut_is_named_by_its_plane_and_planned(page: Any) -> None:
     """Cut a course from the D-prism at the default plane: the notification, the status and the
     Trajectory dropdown name it by the plane's point in mm; the built-in course comes back."""
     open_folder(page, "Course and mandrel")
+    watch_notes(page)  # its 'planning...' goes at once when this server planned the cut before
     page.get_by_role("button", name="Cut a course from the mandrel").click()
-    page.get_by_text(
-        re.compile(r"^section cut through \(0, 0, 255\) mm: [\d.]+ s; planning")
-    ).first.wait_for(timeout=20_000)
+    wait_note(page, r"^section cut through \(0, 0, 255\) mm: [\d.]+ s; planning")
     _wait_status(page, r"ready: section cut through \(0, 0, 255\) mm on d_prism")
     page.locator("input[value='loaded: section cut through (0, 0, 255) mm']").first.wait_for(
         timeout=10_000

@@ -50,7 +50,9 @@ def test_two_visitors_run_their_own_twins_at_once(
     noise = field(a, "Sensor noise scale")
     noise.fill("3")
     noise.press("Tab")
-    a.get_by_role("button", name=re.compile(r"^Apply errors \(resets the run\)")).click()
+    apply = a.get_by_role("button", name=re.compile(r"^Apply errors .*not applied yet"))
+    apply.wait_for(timeout=10_000)  # the label settled: the click lands on the button
+    apply.click()
     a.get_by_text(re.compile("noise x3")).first.wait_for(state="attached", timeout=10_000)
     open_folder(a, "Injected errors")
     for page in (a, b):
