@@ -190,19 +190,16 @@ def click_until(page: Any, button: Any, sign: Any, tries: int = 3, timeout: floa
                 raise
 
 
-_WATCH_STATUS_JS = """() => {
-  window.__statuses = [];
-  let el = null, last = null;
-  const find = () => {
-    let found = null;
-    for (const e of document.querySelectorAll('p')) {
-      if (e.textContent.startsWith('status: ')) { found = e; break; }
-    }
-    return found;
-  };
+_RECORD_JS = """([key, selector, prefix]) => {
+  // Every text an element matching selector (and starting with prefix) shows, in order: an
+  // element's text again only after it changed.
+  const seen = new WeakMap();
+  window[key] = [];
   const look = () => {
-    if (!el || !el.isConnected) el = find();
-    if (el && el.textContent !== last) { last = el.textContent; window.__statuses.push(last); }
+    for (const e of document.querySelectorAll(selector)) {
+      const t = e.textContent;
+      if (t.startsWith(prefix) && seen.get(e) !== t) { seen.set(e, t); window[key].push(t); }
+    }
   };
   look();
   new MutationObserver(look).observe(
@@ -213,7 +210,7 @@ _WATCH_STATUS_JS = """() => {
 def watch_status(page: Any) -> None:
     """Record every status line the page shows from now on (``window.__statuses``), so that a
     test can wait for one that came and went between two of its looks."""
-    page.evaluate(_WATCH_STATUS_JS)
+    page.evaluate(_RECORD_JS, ["__statuses", "p", "status: "])
 
 
 def wait_planned(page: Any, timeout: float = 120_000) -> None:
@@ -231,18 +228,7 @@ def wait_planned(page: Any, timeout: float = 120_000) -> None:
 def watch_notes(page: Any) -> None:
     """Record the text of every notification the page shows from now on (``window.__notes``): one
     that a course planned at once (kept from before) takes down again may never stay in view."""
-    page.evaluate(
-        """() => {
-          window.__notes = [];
-          const look = () => {
-            for (const e of document.querySelectorAll('.mantine-Notification-description')) {
-              if (!window.__notes.includes(e.textContent)) window.__notes.push(e.textContent);
-            }
-          };
-          new MutationObserver(look).observe(
-            document.body, {subtree: true, childList: true, characterData: true});
-        }"""
-    )
+    page.evaluate(_RECORD_JS, ["__notes", ".mantine-Notification-description", ""])
 
 
 def wait_note(page: Any, pattern: str, timeout: float = 20_000) -> None:

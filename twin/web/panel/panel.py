@@ -26,7 +26,7 @@ from twin.web.panel.log_folder import LogFolder
 from twin.web.panel.option_folders import ErrorsFolder, TimingFolder, TowFolder
 from twin.web.panel.plan_folder import PlanFolder
 from twin.web.panel.plots import PlotsFolder
-from twin.web.panel.run_folder import RunFolder
+from twin.web.panel.run_folder import RunFolder, same_settings
 from twin.web.panel.scenario_files import ScenarioFiles
 from twin.web.panel.shadow_folder import SHADOW_OFF, ShadowFolder
 from twin.web.panel.view_folder import ViewFolder
@@ -217,16 +217,12 @@ class Panel:
             )
         if snap.planned is not None:
             self.plan.show_cursor(snap)
-        # The planned course by identity: its trajectories' arrays have no truth value.
+        now = (snap.scenario, snap.method, snap.planned)
         shown = self._shown_settings
-        if (
-            shown is None
-            or (snap.scenario, snap.method) != shown[:2]
-            or snap.planned is not shown[2]
-        ):
+        if not same_settings(shown, now):
             if shown is not None:  # a Run warning shown of the old ones would mislead
-                self.run.warning_stale((snap.scenario, snap.method, snap.planned))
-            self._shown_settings = (snap.scenario, snap.method, snap.planned)
+                self.run.warning_stale(now)
+            self._shown_settings = now
             self.run.scenario_line.content = self.scenario_markdown(snap)
             self.ctx.mark_unapplied()  # applied on another page, or restored
         if snap.summary is not None and self._shown_results is not snap.summary:

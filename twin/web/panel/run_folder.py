@@ -19,7 +19,14 @@ from twin.web.plain_text import one_line
 from twin.web.session import COMPARE, SPEEDS, Session
 from twin.web.session_commands import PauseCmd, ResetCmd, RunCmd, SettingsCmd, StepCmd
 
-__all__ = ["RunFolder", "method_labels", "methods_line", "RUN_WARNING_CHARS", "RUNNING"]
+__all__ = [
+    "RunFolder",
+    "method_labels",
+    "methods_line",
+    "RUN_WARNING_CHARS",
+    "RUNNING",
+    "same_settings",
+]
 
 RUN_WARNING_CHARS = REFUSAL_CHARS
 """The Run warning's notification is cut here, its instruction kept whole: room for a plan NOT
@@ -44,6 +51,12 @@ def methods_line() -> str:
 def method_labels() -> dict[str, str]:
     """Every method setting's dropdown label: each registered method's, then Compare's."""
     return {**{k: m.label for k, m in METHODS.items()}, COMPARE: "Compare all methods"}
+
+
+def same_settings(a: tuple[Any, ...] | None, b: tuple[Any, ...]) -> bool:
+    """Two (scenario, method, planned course) the same: equal settings and the very same planned
+    course (by identity: its trajectories' arrays have no truth value)."""
+    return a is not None and a[:2] == b[:2] and a[2] is b[2]
 
 
 class RunFolder:
@@ -186,12 +199,7 @@ class RunFolder:
         """The page now shows ``shown`` (scenario, method, planned course): a Run warning made of
         other ones goes from every page, and a Run clicked next is judged anew. A warning made of
         these very ones stays (Run clicked just before the page showed the settings it judged)."""
-        warned = self._warned_of
-        if (
-            warned is not None
-            and warned[:2] == shown[:2]
-            and warned[2] is shown[2]  # the planned course by identity
-        ):
+        if same_settings(self._warned_of, shown):
             return
         self._warned_of = None
         self._run_confirm = ConfirmTwice()
