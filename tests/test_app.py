@@ -76,6 +76,24 @@ def test_a_studies_root_that_is_not_a_folder_is_refused() -> None:
     assert_one_error_line(r, "--studies-root: /no/such/folder is not a folder on this machine")
 
 
+def test_the_visitors_options_out_of_range_or_beside_shared_are_refused() -> None:
+    """--max-visitors, --idle-minutes and --rejoin-seconds outside their ranges, and the two that
+    shape visitors' own twins beside --shared, are refused with one line naming the range; the
+    help says the default grace the server uses."""
+    from twin.web.visitors import REJOIN_S
+
+    for args, line in (
+        (("--max-visitors", "0"), "--max-visitors must be in [1, 256], got 0"),
+        (("--idle-minutes", "0.5"), "--idle-minutes must be in [1, 1440] min, got 0.5"),
+        (("--rejoin-seconds", "-1"), "--rejoin-seconds must be in [0, 3600] s, got -1.0"),
+        (("--rejoin-seconds", "nan"), "--rejoin-seconds must be in [0, 3600] s, got nan"),
+        (("--shared", "--rejoin-seconds", "5"), "--rejoin-seconds keeps a visitor's own twin"),
+    ):
+        assert_one_error_line(run_app(*args, "--port", "0"), line)
+    words = " ".join(run_app("serve", "--help").stdout.split())
+    assert f"(default {REJOIN_S:g};" in words
+
+
 def test_a_port_out_of_range_or_a_host_not_of_this_machine_is_refused_not_hung() -> None:
     """--port 99999 and --host 8.8.8.8 or a name that resolves nowhere are refused at once (viser
     counted ports up from a failed bind until it overflowed in its thread, and the command hung)."""

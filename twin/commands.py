@@ -52,6 +52,7 @@ WEB_FLAGS = (
     "--shared",
     "--max-visitors",
     "--idle-minutes",
+    "--rejoin-seconds",
     "--host",
     "--port",
     "--allow-origin",
@@ -103,6 +104,14 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         default=15.0,
         help="a visitor's twin ends after M minutes without a command from its page, "
         "[1, 1440] min (default 15)",
+    )
+    p.add_argument(
+        "--rejoin-seconds",
+        type=float,
+        metavar="S",
+        help="a visitor's page that is reloaded (or closed and opened again in the same tab) "
+        "within S seconds finds its twin as it left it, [0, 3600] s (default 60; 0: a reload "
+        "is a new visitor)",
     )
     p.add_argument(
         "--studies-root",
@@ -387,6 +396,21 @@ def _serve(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.rejoin_seconds is not None and not (
+        math.isfinite(args.rejoin_seconds) and 0 <= args.rejoin_seconds <= 3600
+    ):
+        print(
+            f"error: --rejoin-seconds must be in [0, 3600] s, got {args.rejoin_seconds}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.shared and args.rejoin_seconds is not None:
+        print(
+            "error: --rejoin-seconds keeps a visitor's own twin for a reloaded page; with "
+            "--shared the one twin stays for every page: leave one of them out",
+            file=sys.stderr,
+        )
+        return 2
     if args.shared and args.max_visitors is not None:
         print(
             "error: --max-visitors limits the visitors' own twins; with --shared every page "
@@ -421,6 +445,7 @@ def _serve(args: argparse.Namespace) -> int:
             shared=args.shared,
             max_visitors=args.max_visitors,
             idle_s=60.0 * args.idle_minutes,
+            rejoin_s=args.rejoin_seconds,
         )
     except TwinError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -80,6 +80,49 @@ def test_two_visitors_run_their_own_twins_at_once(
     a.get_by_text("this twin is yours", exact=False).first.wait_for(state="attached")
 
 
+def test_a_reloaded_page_finds_its_twin_and_its_run(
+    open_page: Callable[..., Any], app_url: str
+) -> None:
+    """A page that tripled its sensor noise and started a run is reloaded mid-run: it says its
+    twin is back, shows the noise it applied and the run, which goes on to its results; a new
+    page (another tab) gets a twin of its own with the errors as they were."""
+    a = open_page(app_url, viewport={"width": 1100, "height": 800})
+    open_folder(a, "Injected errors")
+    noise = field(a, "Sensor noise scale")
+    noise.fill("3")
+    noise.press("Tab")
+    apply = a.get_by_role("button", name=re.compile(r"^Apply errors .*not applied yet"))
+    apply.wait_for(timeout=10_000)
+    apply.click()
+    a.get_by_text(re.compile("noise x3")).first.wait_for(state="attached", timeout=10_000)
+    open_folder(a, "Course and mandrel")
+    apply_course_length(a, 6)
+    wait_status(a, "ready: ")
+    a.get_by_role("button", name="Run", exact=True).click()
+    wait_status(a, "running", 60_000)
+    assert "tab=" in a.url  # the page named its tab in the websocket's address
+    a.reload()
+    a.get_by_text("Your twin is back").first.wait_for(timeout=60_000)
+    wait_status(a, "(running|finished)", 30_000)
+    a.get_by_text(re.compile("noise x3")).first.wait_for(state="attached", timeout=10_000)
+    wait_status(a, "finished", 180_000)
+    a.get_by_text("PBLF MAE", exact=True).first.wait_for(state="attached", timeout=10_000)
+    b = open_page(app_url, viewport={"width": 1100, "height": 800})
+    assert b.get_by_text("Your twin is back").count() == 0
+    assert b.get_by_text(re.compile("noise x3")).count() == 0
+
+
+def test_a_link_cannot_point_the_page_at_another_websocket(
+    open_page: Callable[..., Any], app_url: str
+) -> None:
+    """A link that brings ?websocket= with another server and somebody's tab token opens the
+    twin's own websocket, with a token of this tab's own."""
+    foreign = "ws://127.0.0.1:9/?tab=0123456789abcdef0123456789abcdef"
+    page = open_page(f"{app_url}/?websocket={foreign}")  # returns once the status is live
+    own = app_url.replace("http://", "ws://")
+    assert f"websocket={own}/?tab=" in page.url and "0123456789abcdef0123" not in page.url
+
+
 def test_a_visitor_over_the_limit_is_told_the_twin_is_full(
     open_page: Callable[..., Any],
 ) -> None:

@@ -447,6 +447,11 @@ class OriginGuard:
         except (OSError, ValueError):  # a path the file system refuses: no such file
             return connection.respond(http.HTTPStatus.NOT_FOUND, "Not Found\n")
 
+    @property
+    def ws_server(self) -> Any:
+        """The websockets ``Server`` the guard is installed on (None once uninstalled)."""
+        return self._server
+
     def _attach(self, ws_server: Any) -> None:
         if not hasattr(ws_server, "process_request"):
             raise OriginGuardError(

@@ -83,13 +83,17 @@ def _viser_server(host: str, port: int, allow_origin: Sequence[str], allow_no_or
 
     from twin.web import viser_threads
     from twin.web.origin_guard import install_origin_guard
+    from twin.web.page_tab import install_page_tab
     from twin.web.panel import CELL_VIEW
 
     viser_threads.install()
 
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
     # Before anything is announced: refuse foreign origins and rebound host names.
-    install_origin_guard(server, allowed=allow_origin, allow_no_origin=allow_no_origin)
+    guard = install_origin_guard(server, allowed=allow_origin, allow_no_origin=allow_no_origin)
+    # Each page names its tab (after the guard: every request is checked first), so that a
+    # reloaded page can find its twin again.
+    install_page_tab(guard.ws_server)
     # The share button would publish the cell through a public relay: off.
     server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
     # The whole cell from the sensor bar's side, left of the panel (View has a button back to it).
@@ -115,12 +119,14 @@ def build_site(
     shared: bool = False,
     max_visitors: int | None = None,
     idle_s: float = 900.0,
+    rejoin_s: float | None = None,
 ) -> tuple[Any, Any]:
     """The server and its twins: one per visitor (``twin.web.visitors.Visitors``), or with
     ``shared`` one for every page with a presenter (``Presenter``). Its ``shadow`` attribute is
-    the ``ShadowSession`` following ``shadow`` (a ``ShadowConfig``), or None."""
+    the ``ShadowSession`` following ``shadow`` (a ``ShadowConfig``), or None. ``rejoin_s``: how
+    long a visitor's twin waits for its reloaded page (None: ``visitors.REJOIN_S``)."""
     from twin.model.cell import nominal_cell
-    from twin.web.visitors import Presenter, Visitors
+    from twin.web.visitors import REJOIN_S, Presenter, Visitors
 
     cell = nominal_cell()
     server = _viser_server(host, port, allow_origin, allow_no_origin)
@@ -129,7 +135,12 @@ def build_site(
         site = Presenter(server, cell, studies_root)
     else:
         site = Visitors(
-            server, cell, studies_root, max_visitors or default_visitors(), idle_s=idle_s
+            server,
+            cell,
+            studies_root,
+            max_visitors or default_visitors(),
+            idle_s=idle_s,
+            rejoin_s=REJOIN_S if rejoin_s is None else rejoin_s,
         )
     site.shadow_session = _shadow_session(
         shadow, site.on_shadow, lambda: (site.stop(), server.stop())
@@ -188,6 +199,7 @@ def serve(
     shared: bool = False,
     max_visitors: int | None = None,
     idle_s: float = 900.0,
+    rejoin_s: float | None = None,
 ) -> None:
     """Run the web twin until interrupted (or until ``stop`` is set); ``allow_no_origin``:
     accept websockets without an Origin header; ``shadow``: follow a cell's stream; ``shared``:
@@ -208,6 +220,7 @@ def serve(
         shared,
         max_visitors,
         idle_s,
+        rejoin_s,
     )
     print(f"AFP twin serving at {page_url(host, server.get_port())}", flush=True)
     if shared:
@@ -217,9 +230,14 @@ def serve(
             flush=True,
         )
     else:
+        again = (
+            f"; a reloaded page finds its twin within {site.rejoin_s:g} s"
+            if site.rejoin_s > 0
+            else "; a reloaded page is a new visitor"
+        )
         print(
             f"each page its own twin, at most {site.max_visitors} at once, ended after "
-            f"{idle_s / 60:g} min without a command",
+            f"{idle_s / 60:g} min without a command{again}",
             flush=True,
         )
     if site.shadow_session is not None:

@@ -167,6 +167,16 @@ class Session:
             self.last_command_s = time.monotonic()
         self._cmds.put(cmd)
 
+    def rebind(
+        self,
+        on_scene: Callable[[SceneSnapshot], None],
+        on_panel: Callable[[PanelSnapshot], None],
+    ) -> None:
+        """Publish to these hooks from the next snapshot on (a reloaded page's new panel takes
+        the session over; a page that left gets hooks that drop what they are given)."""
+        self._on_scene = on_scene
+        self._on_panel = on_panel
+
     def start(self) -> None:
         """Start the simulation thread."""
         self.thread.start()

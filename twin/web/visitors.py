@@ -3,10 +3,14 @@
 *Visitors* (``Visitors``): each page gets its own twin (its own session, panel, scene and plots,
 built on its own GUI and scene handles), so that nothing one visitor does shows on another page.
 At most ``max_visitors`` twins at once; a page over the limit is told that the twin is full and
-to try again in a minute. A closed page's twin is stopped and dropped at once; a twin whose page
-sent no command for ``idle_s`` is ended (its page says so and how to start again). Each twin's
-"as fast as possible" runs at most ``max_speed`` times real time, so that no visitor starves the
-others.
+to try again in a minute. A page that leaves (closed or reloaded) keeps its twin, running, for
+``rejoin_s``: the same browser tab reloaded in that time finds it again (``twin.web.page_tab``
+names the tab), with a new panel and scene that show the session as it is and what the old panel
+held (uploads, cut courses, the gains file, the replayed log). After that, or at once for a page
+that named no tab, the twin is stopped and dropped; a waiting twin also gives its place to a new
+visitor when the twin is full. A twin whose page sent no command for ``idle_s`` is ended (its
+page says so and how to start again). Each twin's "as fast as possible" runs at most
+``max_speed`` times real time, so that no visitor starves the others.
 
 *Presenter* (``Presenter``, ``serve --shared``): one twin for every page, each page with its own
 panel over the one scene. The first page to connect presents (or any page that gives the presenter
@@ -31,15 +35,28 @@ from planner.mandrels import builtin_mandrel
 from twin.model.cell import Cell
 from twin.run.bug_log import log_bug
 from twin.web.host import Host
+from twin.web.page_tab import tab_of
 from twin.web.panel import Panel
 from twin.web.scene import CellScene
 from twin.web.session import Session, Settings
 from twin.web.session_commands import Command
 
-__all__ = ["Twin", "Visitors", "Presenter", "VISITOR_SPEED", "full_text", "idle_text"]
+__all__ = [
+    "Twin",
+    "Visitors",
+    "Presenter",
+    "VISITOR_SPEED",
+    "REJOIN_S",
+    "full_text",
+    "idle_text",
+    "back_text",
+]
 
 VISITOR_SPEED = 8.0
 """A visitor's twin runs at most this many times real time ("as fast as possible")."""
+REJOIN_S = 60.0
+"""A page that left finds its twin again if its tab comes back within this long [s] (default of
+``serve --rejoin-seconds``)."""
 
 
 def full_text(n: int) -> str:
@@ -56,6 +73,17 @@ def idle_text(minutes: float) -> str:
     )
 
 
+def back_text(seconds: float) -> str:
+    return (
+        f"the page came back within {seconds:g} s: the run, its settings, uploads and results are "
+        "as they were (values typed but not applied are not kept)"
+    )
+
+
+def _drop(_: Any) -> None:
+    """The publish hook of a twin whose page left: nowhere to show the snapshot."""
+
+
 @dataclass
 class Twin:
     """One twin: its session and what shows it."""
@@ -66,6 +94,7 @@ class Twin:
     client_id: int | None
 
     def stop(self) -> None:
+        self.panel.close()
         self.session.stop()
 
 
@@ -98,6 +127,35 @@ def _build(
     return Twin(session, panel, scene, None if host.client is None else host.client.client_id)
 
 
+def _rejoin(host: Host, cell: Cell, studies_root: Path | None, shadow: Any, old: Twin) -> Twin:
+    """A new panel and scene on host for the running session of ``old`` (a reloaded page's
+    twin): the snapshots show the session as it is, ``Panel.adopt`` what the old panel held."""
+    s = old.session
+    ld = s.latest.planned
+    mesh = (
+        ld.mandrel.mesh
+        if ld is not None and ld.mandrel is not None
+        else builtin_mandrel(s.settings.scenario.mandrel, cell).mesh
+    )
+    scene = CellScene(host, cell, mesh)
+    panel = Panel(
+        host,
+        cell,
+        scene,
+        s.settings.scenario,
+        Path(studies_root) if studies_root else None,
+        method=s.settings.method,
+    )
+    panel.adopt(old.panel)
+    panel.bind(s)
+    if shadow is not None:
+        panel.bind_shadow(shadow)
+    old.panel.close()
+    s.last_command_s = time.monotonic()  # a reload is the visitor at work
+    s.rebind(panel.on_scene, panel.on_panel)
+    return Twin(s, panel, scene, None if host.client is None else host.client.client_id)
+
+
 class Visitors:
     """One twin per page (see the module's docstring)."""
 
@@ -110,12 +168,14 @@ class Visitors:
         idle_s: float = 900.0,
         shadow: Any = None,
         max_speed: float = VISITOR_SPEED,
+        rejoin_s: float = REJOIN_S,
     ) -> None:
         self.server = server
         self.cell = cell
         self.studies_root = studies_root
         self.max_visitors = max_visitors
         self.idle_s = idle_s
+        self.rejoin_s = rejoin_s
         self.shadow = shadow
         self.max_speed = max_speed
         self.twins: dict[int, Twin] = {}
@@ -123,6 +183,12 @@ class Visitors:
         """Pages told that the twin was full."""
         self.ended_idle = 0
         """Twins ended for being idle."""
+        self.waiting: dict[str, tuple[Twin, float]] = {}
+        """Twins whose page left, by the page's tab token, with when they end
+        (``time.monotonic``) unless the tab comes back."""
+        self.rejoined = 0
+        """Pages that found their twin again."""
+        self._tabs: dict[int, str] = {}
         self._lock = threading.Lock()
         self._reserved: set[int] = set()
         self._stop = threading.Event()
@@ -132,20 +198,34 @@ class Visitors:
         self._idle.start()
 
     def _join(self, client: viser.ClientHandle) -> None:
+        tab = tab_of(self.server, client.client_id)
+        given_up: Twin | None = None
         with self._lock:
-            if len(self.twins) + len(self._reserved) >= self.max_visitors:
+            back = self.waiting.pop(tab, (None, 0.0))[0] if tab is not None else None
+            if back is None and self._full() and self.waiting:
+                # A visitor here outranks one who may come back: the twin waiting the least
+                # time to go ends now.
+                oldest = min(self.waiting, key=lambda k: self.waiting[k][1])
+                given_up = self.waiting.pop(oldest)[0]
+            if back is None and self._full():
                 self.turned_away += 1
                 client.gui.add_markdown(full_text(self.max_visitors))
                 return
             self._reserved.add(client.client_id)
+        if given_up is not None:
+            given_up.stop()
+        host = Host(self.server, client)
         try:
-            twin = _build(
-                Host(self.server, client), self.cell, self.studies_root, self.shadow, self.max_speed
-            )
+            if back is not None:
+                twin = _rejoin(host, self.cell, self.studies_root, self.shadow, back)
+            else:
+                twin = _build(host, self.cell, self.studies_root, self.shadow, self.max_speed)
         except Exception as e:  # a bug of ours: the page says so, the server goes on
             log_bug("a visitor's twin", e)
             with self._lock:
                 self._reserved.discard(client.client_id)
+            if back is not None:
+                back.stop()
             client.gui.add_markdown("The twin could not start (a bug, in the server's log).")
             return
         with self._lock:
@@ -153,14 +233,43 @@ class Visitors:
             gone = client.client_id not in self.server.get_clients()
             if not gone:
                 self.twins[client.client_id] = twin
+                if tab is not None:
+                    self._tabs[client.client_id] = tab
+                if back is not None:
+                    self.rejoined += 1
         if gone:  # the page closed while its twin was built
-            twin.stop()
+            self._park(twin, tab)
+        elif back is not None:
+            with contextlib.suppress(Exception):  # the page went meanwhile
+                client.add_notification(
+                    "Your twin is back", back_text(self.rejoin_s), color="green"
+                )
+
+    def _full(self) -> bool:
+        """No room for one more twin (the caller holds the lock)."""
+        n = len(self.twins) + len(self._reserved) + len(self.waiting)
+        return n >= self.max_visitors
 
     def _leave(self, client: viser.ClientHandle) -> None:
         with self._lock:
             twin = self.twins.pop(client.client_id, None)
+            tab = self._tabs.pop(client.client_id, None)
         if twin is not None:
+            self._park(twin, tab)
+
+    def _park(self, twin: Twin, tab: str | None) -> None:
+        """A twin whose page left: waiting for its tab for ``rejoin_s``, or stopped now (no tab,
+        no grace, or the server stopping)."""
+        if tab is None or self.rejoin_s <= 0 or self._stop.is_set():
             twin.stop()
+            return
+        twin.session.rebind(_drop, _drop)
+        twin.panel.close()
+        with self._lock:
+            older = self.waiting.pop(tab, None)  # the same tab left twice (a duplicated tab)
+            self.waiting[tab] = (twin, time.monotonic() + self.rejoin_s)
+        if older is not None:
+            older[0].stop()
 
     def _watch_idle(self) -> None:
         while not self._stop.wait(1.0):
@@ -173,6 +282,10 @@ class Visitors:
                 ]
                 for cid, _ in idle:
                     del self.twins[cid]
+                late = [k for k, (_, end) in self.waiting.items() if now > end]
+                gone = [self.waiting.pop(k)[0] for k in late]
+            for twin in gone:  # its tab did not come back in time
+                twin.stop()
             for cid, twin in idle:
                 self.ended_idle += 1
                 twin.stop()
@@ -192,8 +305,9 @@ class Visitors:
     def stop(self) -> None:
         self._stop.set()
         with self._lock:
-            twins = list(self.twins.values())
+            twins = [*self.twins.values(), *(t for t, _ in self.waiting.values())]
             self.twins.clear()
+            self.waiting.clear()
         for t in twins:
             t.stop()
 

@@ -79,6 +79,8 @@ class LogFolder:
         self.stop = gui.add_button("Stop playing", disabled=True)
         self.hide = gui.add_button("Hide the log", disabled=True)
         self.log: CellLog | None = None
+        self.replayed: tuple[CellLog, MeasuredErrors, Fidelity, tuple[float, ...]] | None = None
+        """What the folder shows of the last log replayed (a reloaded page shows it again)."""
         self._poses: dict[str, np.ndarray] = {}
         self._playing = threading.Event()
         self._job: threading.Thread | None = None
@@ -150,7 +152,7 @@ class LogFolder:
             self._playing.set()
             threading.Thread(target=self._play_loop, name="log player", daemon=True).start()
 
-        self.stop.on_click(lambda _: self._playing.clear())
+        self.stop.on_click(lambda _: self.stop_playing())
 
         @self.hide.on_click
         def _(_: Any) -> None:
@@ -187,6 +189,7 @@ class LogFolder:
     def _show(
         self, log: CellLog, m: MeasuredErrors, fid: Fidelity, calib: tuple[float, ...]
     ) -> None:
+        self.replayed = (log, m, fid, calib)
         T_pb_ps = self.ctx.cell.sensor.T_pb_ps
         self._poses = {}
         for o in ("platform", "head"):
@@ -239,6 +242,15 @@ class LogFolder:
         for b in (self.slider, self.play, self.stop, self.hide):
             b.disabled = False
         self._place(float(log.t_s[0]))
+
+    def stop_playing(self) -> None:
+        """Stop the log's playback (its thread ends at its next step)."""
+        self._playing.clear()
+
+    def adopt(self, old: LogFolder) -> None:
+        """Show what ``old`` (a reloaded page's folder) showed of its last replay."""
+        if old.replayed is not None:
+            self._show(*old.replayed)
 
     # ------------------------------------------------------------------ the cell as measured
     def _place(self, t: float) -> None:

@@ -164,6 +164,27 @@ class Panel:
 
         self.gains.update_stability()
 
+    def adopt(self, old: Panel) -> None:
+        """Take over, for a reloaded page, what its old panel held that no snapshot carries: the
+        uploaded mandrels and the uploaded or cut courses its dropdowns keep, the name of the
+        gains file loaded, the cell log replayed; and show the session's run settings (speed,
+        recording, the method shown in Compare). Call it before ``bind``: nothing is posted."""
+        self.course.uploaded = dict(old.course.uploaded)
+        self.course.kept_courses = dict(old.course.kept_courses)
+        self.gains.file = old.gains.file
+        self.log.adopt(old.log)
+        s = old.session
+        if s is not None:
+            with self.ctx.synced():
+                self.run.speed.value = s.settings.speed
+                self.run.record.value = s.settings.record
+                self.run.compare_shown.value = self.run.labels[s.settings.compare_shown]
+            self.plots.set_compare(s.settings.method == COMPARE)
+
+    def close(self) -> None:
+        """The page went: stop what plays on it by itself (the cell log's playback)."""
+        self.log.stop_playing()
+
     def bind_shadow(self, shadow: ShadowSession) -> None:
         """Follow a shadow session: the collapsed Shadow line gives way to the Shadow folder,
         open, under Run (the page was started to watch the cell)."""

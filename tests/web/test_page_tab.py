@@ -1,0 +1,189 @@
+"""Each served page carries the script that names its tab; the server reads the tab's token from
+the websocket's address; a page of the same tab that comes back within the grace finds its
+running twin, another tab or a program without a token gets a new one, and a twin whose tab does
+not come back in time (or at once with no grace, or when a new visitor needs its place) ends."""
+
+from __future__ import annotations
+
+import gzip
+import http.client
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import msgspec
+import pytest
+import viser
+from viser._messages import ViewerCameraMessage
+from websockets.sync.client import ClientConnection, connect
+
+from twin.web.page_tab import TAB_SCRIPT, tab_of, with_tab_script
+from twin.web.serve import build_site
+
+TAB_A = "0123456789abcdef0123456789abcdef"
+TAB_B = "fedcba9876543210fedcba9876543210"
+CAMERA = ViewerCameraMessage(
+    (1.0, 0.0, 0.0, 0.0), (3.0, 0.0, 1.0), 0.8, 0.01, 100.0, 360, 480, (0, 0, 0), (0, 0, 1.0)
+)
+
+
+@contextmanager
+def site_at(**options: Any) -> Iterator[tuple[str, Any]]:
+    """A visitors' site served in this process on a free port, stopped after."""
+    server, site = build_site("127.0.0.1", 0, **options)
+    try:
+        yield f"127.0.0.1:{server.get_port()}", site
+    finally:
+        site.stop()
+        server.stop()
+
+
+@contextmanager
+def visitor(address: str, query: str = "") -> Iterator[ClientConnection]:
+    """A page's websocket at address (with query, e.g. ``?tab=...``) that sends the camera and
+    reads everything the server sends until it is closed."""
+    ws = connect(
+        f"ws://{address}/{query}",
+        origin=f"http://{address}",  # type: ignore[arg-type]
+        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+        max_size=None,
+    )
+    ws.send(msgspec.msgpack.encode(CAMERA.as_serializable_dict()))
+
+    def drain() -> None:
+        try:
+            while True:
+                ws.recv()
+        except Exception:  # closed
+            return
+
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        yield ws
+    finally:
+        ws.close()
+
+
+def until(what: Callable[[], Any], timeout_s: float = 30.0) -> Any:
+    """what() once it is truthy (AssertionError after timeout_s)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got = what()
+        if got:
+            return got
+        time.sleep(0.05)
+    raise AssertionError("not within the time")
+
+
+def the_twin(site: Any) -> Any:
+    """The site's one twin once a page has it."""
+    return until(lambda: len(site.twins) == 1 and next(iter(site.twins.values())))
+
+
+def test_the_script_goes_first_in_the_head() -> None:
+    """The tab script is the head's first element, before any script of viser's."""
+    page = b"<!doctype html><html><head><script>viser()</script></head></html>"
+    out = with_tab_script(page)
+    assert out.index(TAB_SCRIPT.encode()) == page.index(b"<head>") + len(b"<head>")
+    assert out.replace(TAB_SCRIPT.encode(), b"") == page
+    assert with_tab_script(b"no head here") == b"no head here"
+
+
+@pytest.mark.parametrize("encoding", ["identity", "gzip"])
+def test_the_served_page_carries_the_tab_script(encoding: str) -> None:
+    """The page, plain or gzipped, has the script in its head and a Content-Length that is its
+    length; another path is answered as before."""
+    with site_at() as (address, _):
+        host, port = address.split(":")
+        c = http.client.HTTPConnection(host, int(port), timeout=10)
+        c.request("GET", "/", headers={"Accept-Encoding": encoding})
+        r = c.getresponse()
+        body = r.read()
+        assert r.status == 200
+        assert int(r.getheader("Content-Length", "-1")) == len(body)
+        html = gzip.decompress(body) if encoding == "gzip" else body
+        assert html.index(TAB_SCRIPT.encode()) == html.index(b"<head>") + len(b"<head>")
+        c = http.client.HTTPConnection(host, int(port), timeout=10)  # one answer a connection
+        c.request("GET", "/no-such-file.js")
+        r = c.getresponse()
+        r.read()
+        assert r.status == 404
+
+
+def test_the_server_reads_a_tab_token_and_refuses_anything_else() -> None:
+    """A handshake with ?tab= and 32 hex digits names its tab; a malformed or doubled token, or
+    none, names no tab."""
+    with site_at() as (address, site):
+        for query, want in (
+            (f"?tab={TAB_A}", TAB_A),
+            ("?tab=XYZ", None),
+            (f"?tab={TAB_A}&tab={TAB_B}", None),
+            (f"?tab={TAB_A}0", None),
+            ("", None),
+        ):
+            with visitor(address, query):
+                twin = the_twin(site)
+                assert tab_of(site.server, twin.client_id) == want, query
+            until(lambda: not site.twins)
+
+
+def test_a_page_of_the_same_tab_finds_its_running_twin() -> None:
+    """Within the grace the same tab gets the same session back (still running its thread, its
+    settings as they were); another tab, and a program without a token, get new ones."""
+    with site_at(rejoin_s=30.0) as (address, site):
+        with visitor(address, f"?tab={TAB_A}"):
+            first = the_twin(site)
+            until(lambda: first.session.status.startswith("ready"))
+            first.session.settings.speed = "10x"
+        until(lambda: TAB_A in site.waiting)
+        assert first.session.thread.is_alive()
+        with visitor(address, f"?tab={TAB_A}"):
+            back = the_twin(site)
+            assert back.session is first.session
+            assert back.panel is not first.panel and back.client_id != first.client_id
+            assert back.panel.run.speed.value == "10x"
+            assert site.rejoined == 1 and not site.waiting
+        until(lambda: TAB_A in site.waiting)
+        with visitor(address, f"?tab={TAB_B}"):
+            other = the_twin(site)
+            assert other.session is not first.session
+        with visitor(address):
+            assert the_twin(site).session is not first.session
+        until(lambda: not site.twins)
+        assert first.session.thread.is_alive()  # still waiting for its tab
+
+
+def test_a_twin_whose_tab_does_not_come_back_in_time_ends() -> None:
+    """With a 1 s grace the waiting twin's thread ends a moment after; the tab then gets a new
+    twin."""
+    with site_at(rejoin_s=1.0) as (address, site):
+        with visitor(address, f"?tab={TAB_A}"):
+            first = the_twin(site)
+        until(lambda: not first.session.thread.is_alive(), 15.0)
+        assert not site.waiting
+        with visitor(address, f"?tab={TAB_A}"):
+            assert the_twin(site).session is not first.session
+
+
+def test_with_no_grace_a_left_twin_ends_at_once() -> None:
+    """rejoin_s 0: a page that leaves ends its twin, as before there was a grace."""
+    with site_at(rejoin_s=0.0) as (address, site):
+        with visitor(address, f"?tab={TAB_A}"):
+            first = the_twin(site)
+        until(lambda: not first.session.thread.is_alive(), 15.0)
+        assert not site.waiting
+
+
+def test_a_waiting_twin_gives_its_place_to_a_new_visitor() -> None:
+    """With room for one twin, a new visitor while another's twin waits for its tab gets a twin,
+    and the waiting one ends (instead of the new visitor being told the twin is full)."""
+    with site_at(rejoin_s=60.0, max_visitors=1) as (address, site):
+        with visitor(address, f"?tab={TAB_A}"):
+            first = the_twin(site)
+        until(lambda: TAB_A in site.waiting)
+        with visitor(address, f"?tab={TAB_B}"):
+            assert the_twin(site).session is not first.session
+            assert site.turned_away == 0
+            until(lambda: not first.session.thread.is_alive(), 15.0)
