@@ -15,8 +15,10 @@ from tests.browser import (
     field,
     open_folder,
     upload_input,
+    wait_note,
     wait_planned,
     wait_status,
+    watch_notes,
     watch_status,
 )
 
@@ -241,20 +243,18 @@ def test_a_cut_course_stays_when_a_built_in_mandrel_is_chosen(page: Any, tmp_pat
     page.get_by_role("button", name="Cut a course from the mandrel").click()
     cut = r"section cut through \(0, 0, 255\) mm"
     wait_status(page, rf"ready: {cut} on cyl\.stl")
+    watch_notes(page)
     choose(page, "Mandrel", "d_prism")
-    page.get_by_text(
-        re.compile(r"semicircle.*section cut through \(0, 0, 255\) mm.*stays in the Trajectory")
-    ).first.wait_for(timeout=5_000)
+    wait_note(page, r"semicircle.*section cut through \(0, 0, 255\) mm.*stays in the Trajectory")
     wait_status(page, r"ready: semicircle on d_prism")
     choose(page, "Trajectory", "loaded: section cut through (0, 0, 255) mm")
     wait_status(page, rf"ready: {cut} on cyl\.stl")  # planned at the cut: kept
     page.locator("input[value='loaded: cyl.stl']").first.wait_for(timeout=10_000)
     choose(page, "Mandrel", "d_prism")
     wait_status(page, r"ready: semicircle on d_prism")
+    watch_notes(page)  # a kept plan may take the notice down before a look finds it
     choose(page, "Mandrel", "loaded: cyl.stl")
-    page.get_by_text(
-        re.compile(rf"cyl\.stl \(uploaded earlier\): .*Its course {cut} is in the Trajectory list")
-    ).first.wait_for(timeout=5_000)
+    wait_note(page, rf"cyl\.stl \(uploaded earlier\): .*Its course {cut} is in the Trajectory list")
     wait_status(page, r"ready: semicircle on cyl\.stl")
     choose(page, "Mandrel", "d_prism")
     wait_status(page, r"ready: semicircle on d_prism")
