@@ -33,7 +33,10 @@ test: $(STAMP)
 	$(PY) -m ruff format --check twin planner tests app.py setup.py assets examples docs
 	$(PY) -m mypy twin planner app.py
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest tests
+	@# Two processes, each taking whole files (a file's Chromium and app.py are its own): the
+	@# browser tests mostly wait on real-time runs, so the suite's wall time fell from 16.5 to
+	@# 11.3 min on 2 cores for the same CPU time.
+	$(PY) -m pytest tests -n 2 --dist loadfile
 	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
 
 lint: $(STAMP)
