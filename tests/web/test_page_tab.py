@@ -5,8 +5,12 @@ not come back in time (or at once with no grace, or when a new visitor needs its
 
 from __future__ import annotations
 
+import base64
 import gzip
 import http.client
+import os
+import socket
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -64,6 +68,38 @@ def visitor(address: str, query: str = "") -> Iterator[ClientConnection]:
         yield ws
     finally:
         ws.close()
+
+
+@contextmanager
+def dead_visitor(address: str, query: str) -> Iterator[socket.socket]:
+    """A page's websocket at address that sends the camera and then nothing, not even the
+    answer to a ping (a page whose network dropped: the server still holds its connection)."""
+    host, port = address.split(":")
+    sock = socket.create_connection((host, int(port)), timeout=10)
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(
+        (
+            f"GET /{query} HTTP/1.1\r\nHost: {address}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+            f"Origin: http://{address}\r\nSec-WebSocket-Protocol: viser-v{viser.__version__}\r\n\r\n"
+        ).encode()
+    )
+    answer = b""
+    while b"\r\n\r\n" not in answer:
+        answer += sock.recv(4096)
+    assert answer.startswith(b"HTTP/1.1 101"), answer[:80]
+    payload = msgspec.msgpack.encode(CAMERA.as_serializable_dict())
+    mask = os.urandom(4)
+    head = bytes([0x82]) + (
+        bytes([0x80 | len(payload)])
+        if len(payload) < 126
+        else bytes([0x80 | 126]) + struct.pack("!H", len(payload))
+    )
+    sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+    try:
+        yield sock
+    finally:
+        sock.close()
 
 
 def until(what: Callable[[], Any], timeout_s: float = 30.0) -> Any:
@@ -187,3 +223,33 @@ def test_a_waiting_twin_gives_its_place_to_a_new_visitor() -> None:
             assert the_twin(site).session is not first.session
             assert site.turned_away == 0
             until(lambda: not first.session.thread.is_alive(), 15.0)
+
+
+def test_a_page_whose_old_connection_is_dead_takes_its_twin_back() -> None:
+    """The tab's old connection still open on the server but silent (no answer to a ping): the
+    tab's new page closes it and gets its twin, the same session."""
+    with site_at(rejoin_s=30.0) as (address, site), dead_visitor(address, f"?tab={TAB_A}"):
+        first = the_twin(site)
+        with visitor(address, f"?tab={TAB_A}"):
+            until(lambda: site.rejoined == 1, 20.0)
+            (back,) = site.twins.values()
+            assert back.session is first.session and back.client_id != first.client_id
+
+
+def test_a_duplicated_tab_keeps_two_twins_and_each_comes_back_to_its_own() -> None:
+    """Two live pages with one token (a duplicated tab) each have a twin; the one that reloads
+    gets its own back, not the other's."""
+    with site_at(rejoin_s=30.0) as (address, site), visitor(address, f"?tab={TAB_A}"):
+        first = the_twin(site)
+        with visitor(address, f"?tab={TAB_A}"):
+            second = until(
+                lambda: (
+                    len(site.twins) == 2 and next(t for t in site.twins.values() if t is not first)
+                )
+            )
+            assert second.session is not first.session
+        until(lambda: TAB_A in site.waiting)
+        with visitor(address, f"?tab={TAB_A}"):
+            until(lambda: site.rejoined == 1)
+            sessions = {t.session for t in site.twins.values()}
+            assert sessions == {first.session, second.session}

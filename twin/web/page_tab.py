@@ -25,12 +25,21 @@ How
   connect callbacks run), whose ``request.path`` holds the query. Anything but 32 hex digits is
   no token.
 
+A tab's token can come from a second live connection: the page reloaded before the server saw
+the old connection close, a page whose network dropped (a laptop that slept) and that
+reconnected while the server still holds its dead connection, or a duplicated tab (the browser
+copies ``sessionStorage``). :func:`answers` tells them apart: the old connection is pinged, and
+one that does not answer within a second and a half is dead (it is dropped, and its twin goes
+to the new one); one that answers is another live page, which keeps its twin.
+
 A program that connects without the page (a test, a bench) sends no token and never rejoins.
 The token is a secret between a tab and its twin: it is never shown on another page or logged.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import gzip
 import http
 import logging
@@ -41,13 +50,24 @@ from typing import Any
 from websockets.datastructures import Headers
 from websockets.http11 import Response
 
-__all__ = ["TAB_KEY", "TAB_SCRIPT", "install_page_tab", "tab_of", "with_tab_script"]
+__all__ = [
+    "TAB_KEY",
+    "TAB_SCRIPT",
+    "PING_S",
+    "answers",
+    "close_page",
+    "install_page_tab",
+    "tab_of",
+    "with_tab_script",
+]
 
 TAB_KEY = "afp-twin-tab"
 """The tab's ``sessionStorage`` key of its token (and the name of the websocket's parameter is
 ``tab``)."""
 
 _TOKEN = re.compile(r"[0-9a-f]{32}")
+PING_S = 1.5
+"""A page's connection that does not answer a ping within this long [s] is dead."""
 _log = logging.getLogger("twin.web.page_tab")
 
 TAB_SCRIPT = (
@@ -128,3 +148,41 @@ def tab_of(server: Any, client_id: int) -> str | None:
     if len(tokens) != 1 or not _TOKEN.fullmatch(tokens[0]):
         return None
     return tokens[0]
+
+
+def _connection_and_loop(server: Any, client_id: int) -> tuple[Any, Any]:
+    infra = getattr(server, "_websock_server", None)
+    connection = getattr(infra, "_live_connections", {}).get(client_id)
+    loop = getattr(infra, "_background_event_loop", None)
+    return connection, loop
+
+
+def answers(server: Any, client_id: int, timeout_s: float = PING_S) -> bool:
+    """The page of ``client_id`` answers a ping within ``timeout_s`` (False: it is gone, or its
+    connection is dead). Call it from another thread than viser's event loop."""
+    connection, loop = _connection_and_loop(server, client_id)
+    if connection is None or not isinstance(loop, asyncio.AbstractEventLoop):
+        return False
+
+    async def ping() -> None:
+        pong = await connection.ping()
+        await asyncio.wait_for(pong, timeout_s)
+
+    try:
+        asyncio.run_coroutine_threadsafe(ping(), loop).result(timeout_s + 1.0)
+    except Exception:  # closed, timed out, or the loop stopped: no answer
+        return False
+    return True
+
+
+def close_page(server: Any, client_id: int) -> None:
+    """Drop the connection of ``client_id`` (a dead one: viser then says it left)."""
+    connection, loop = _connection_and_loop(server, client_id)
+    if connection is None or not isinstance(loop, asyncio.AbstractEventLoop):
+        return
+    # Dropped, not closed: a closing handshake would wait for the dead page's answer (ten
+    # seconds) before viser says the page left.
+    transport = getattr(connection, "transport", None)
+    if transport is not None:
+        with contextlib.suppress(RuntimeError):  # the loop stopped: nothing to close
+            loop.call_soon_threadsafe(transport.abort)

@@ -35,7 +35,7 @@ from planner.mandrels import builtin_mandrel
 from twin.model.cell import Cell
 from twin.run.bug_log import log_bug
 from twin.web.host import Host
-from twin.web.page_tab import tab_of
+from twin.web.page_tab import answers, close_page, tab_of
 from twin.web.panel import Panel
 from twin.web.scene import CellScene
 from twin.web.session import Session, Settings
@@ -199,6 +199,8 @@ class Visitors:
 
     def _join(self, client: viser.ClientHandle) -> None:
         tab = tab_of(self.server, client.client_id)
+        if tab is not None:
+            self._free_tab(tab, client.client_id)
         given_up: Twin | None = None
         with self._lock:
             back = self.waiting.pop(tab, (None, 0.0))[0] if tab is not None else None
@@ -228,22 +230,41 @@ class Visitors:
                 back.stop()
             client.gui.add_markdown("The twin could not start (a bug, in the server's log).")
             return
+        ended = None
         with self._lock:
             self._reserved.discard(client.client_id)
             gone = client.client_id not in self.server.get_clients()
-            if not gone:
+            if gone:  # the page closed while its twin was built
+                ended = self._park(twin, tab)
+            else:
                 self.twins[client.client_id] = twin
                 if tab is not None:
                     self._tabs[client.client_id] = tab
                 if back is not None:
                     self.rejoined += 1
-        if gone:  # the page closed while its twin was built
-            self._park(twin, tab)
-        elif back is not None:
+        if ended is not None:
+            ended.stop()
+        elif back is not None and not gone:
             with contextlib.suppress(Exception):  # the page went meanwhile
                 client.add_notification(
                     "Your twin is back", back_text(self.rejoin_s), color="green"
                 )
+
+    def _free_tab(self, tab: str, client_id: int, wait_s: float = 3.0) -> None:
+        """If another page holds ``tab`` and is dead (it does not answer a ping: a reload before
+        its close arrived, a network that dropped), close it and wait until its twin waits for
+        the tab; a page that answers (a duplicated tab) keeps its twin."""
+        with self._lock:
+            holder = next((c for c, t in self._tabs.items() if t == tab and c != client_id), None)
+        if holder is None or answers(self.server, holder):
+            return
+        close_page(self.server, holder)
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if holder not in self._tabs:
+                    return
+            time.sleep(0.02)
 
     def _full(self) -> bool:
         """No room for one more twin (the caller holds the lock)."""
@@ -254,22 +275,22 @@ class Visitors:
         with self._lock:
             twin = self.twins.pop(client.client_id, None)
             tab = self._tabs.pop(client.client_id, None)
-        if twin is not None:
-            self._park(twin, tab)
+            ended = None if twin is None else self._park(twin, tab)
+        if ended is not None:
+            ended.stop()
 
-    def _park(self, twin: Twin, tab: str | None) -> None:
-        """A twin whose page left: waiting for its tab for ``rejoin_s``, or stopped now (no tab,
-        no grace, or the server stopping)."""
+    def _park(self, twin: Twin, tab: str | None) -> Twin | None:
+        """A twin whose page left waits for its tab for ``rejoin_s``; returned is the twin to
+        stop now (this one: no tab, no grace, or the server stopping; or the one the same tab
+        left before, a duplicated tab). The caller holds the lock, so that a page of the tab
+        that joins meanwhile finds the twin waiting, its hooks already dropping snapshots."""
         if tab is None or self.rejoin_s <= 0 or self._stop.is_set():
-            twin.stop()
-            return
+            return twin
         twin.session.rebind(_drop, _drop)
         twin.panel.close()
-        with self._lock:
-            older = self.waiting.pop(tab, None)  # the same tab left twice (a duplicated tab)
-            self.waiting[tab] = (twin, time.monotonic() + self.rejoin_s)
-        if older is not None:
-            older[0].stop()
+        older = self.waiting.pop(tab, None)
+        self.waiting[tab] = (twin, time.monotonic() + self.rejoin_s)
+        return None if older is None else older[0]
 
     def _watch_idle(self) -> None:
         while not self._stop.wait(1.0):
