@@ -42,7 +42,6 @@ import asyncio
 import contextlib
 import gzip
 import http
-import logging
 import re
 import urllib.parse
 from typing import Any
@@ -68,7 +67,6 @@ TAB_KEY = "afp-twin-tab"
 _TOKEN = re.compile(r"[0-9a-f]{32}")
 PING_S = 1.5
 """A page's connection that does not answer a ping within this long [s] is dead."""
-_log = logging.getLogger("twin.web.page_tab")
 
 TAB_SCRIPT = (
     "<script>(function(){try{"
@@ -135,13 +133,9 @@ def install_page_tab(ws_server: Any) -> None:
 
 def tab_of(server: Any, client_id: int) -> str | None:
     """The tab token the page of ``client_id`` connected with (None: none, or not a token)."""
-    infra = getattr(server, "_websock_server", None)
-    connection = getattr(infra, "_live_connections", {}).get(client_id)
-    request = getattr(connection, "request", None)
-    path = getattr(request, "path", None)
-    if not isinstance(path, str):
-        if infra is not None and not hasattr(infra, "_live_connections"):
-            _log.warning("viser keeps no _live_connections: a reloaded page cannot rejoin")
+    connection, _ = _connection_and_loop(server, client_id)
+    path = getattr(getattr(connection, "request", None), "path", None)
+    if not isinstance(path, str):  # (tests/web/test_page_tab.py fails if viser moved it)
         return None
     query = urllib.parse.parse_qs(urllib.parse.urlsplit(path).query)
     tokens = query.get("tab", [])
