@@ -113,6 +113,20 @@ def until(what: Callable[[], Any], timeout_s: float = 30.0) -> Any:
     raise AssertionError("not within the time")
 
 
+@pytest.fixture
+def notes(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The notifications the server sends a page from now on, as 'title: body'."""
+    titles: list[str] = []
+    send = viser.ClientHandle.add_notification
+
+    def recorded(self: Any, title: str, body: str, *args: Any, **kwargs: Any) -> Any:
+        titles.append(f"{title}: {body}")
+        return send(self, title, body, *args, **kwargs)
+
+    monkeypatch.setattr(viser.ClientHandle, "add_notification", recorded)
+    return titles
+
+
 def the_twin(site: Any) -> Any:
     """The site's one twin once a page has it."""
     return until(lambda: len(site.twins) == 1 and next(iter(site.twins.values())))
@@ -165,9 +179,10 @@ def test_the_server_reads_a_tab_token_and_refuses_anything_else() -> None:
             until(lambda: not site.twins)
 
 
-def test_a_page_of_the_same_tab_finds_its_running_twin() -> None:
+def test_a_page_of_the_same_tab_finds_its_running_twin(notes: list[str]) -> None:
     """Within the grace the same tab gets the same session back (still running its thread, its
-    settings as they were); another tab, and a program without a token, get new ones."""
+    settings as they were) and is told so; another tab, and a program without a token, get new
+    ones."""
     with site_at(rejoin_s=30.0) as (address, site):
         with visitor(address, f"?tab={TAB_A}"):
             first = the_twin(site)
@@ -181,6 +196,7 @@ def test_a_page_of_the_same_tab_finds_its_running_twin() -> None:
             assert back.panel is not first.panel and back.client_id != first.client_id
             assert back.panel.run.speed.value == "10x"
             assert site.rejoined == 1 and not site.waiting
+            until(lambda: any(n.startswith("Your twin is back: ") for n in notes))
         until(lambda: TAB_A in site.waiting)
         with visitor(address, f"?tab={TAB_B}"):
             other = the_twin(site)
@@ -191,9 +207,9 @@ def test_a_page_of_the_same_tab_finds_its_running_twin() -> None:
         assert first.session.thread.is_alive()  # still waiting for its tab
 
 
-def test_a_twin_whose_tab_does_not_come_back_in_time_ends() -> None:
+def test_a_twin_whose_tab_does_not_come_back_in_time_ends(notes: list[str]) -> None:
     """With a 1 s grace the waiting twin's thread ends a moment after; the tab then gets a new
-    twin."""
+    twin and is told that its earlier one ended."""
     with site_at(rejoin_s=1.0) as (address, site):
         with visitor(address, f"?tab={TAB_A}"):
             first = the_twin(site)
@@ -201,6 +217,8 @@ def test_a_twin_whose_tab_does_not_come_back_in_time_ends() -> None:
         assert not site.waiting
         with visitor(address, f"?tab={TAB_A}"):
             assert the_twin(site).session is not first.session
+            until(lambda: any("away for more than 1 s, so this is a new twin" in n for n in notes))
+        assert not any(n.startswith("Your twin is back") for n in notes)
 
 
 def test_with_no_grace_a_left_twin_ends_at_once() -> None:
@@ -212,9 +230,10 @@ def test_with_no_grace_a_left_twin_ends_at_once() -> None:
         assert not site.waiting
 
 
-def test_a_waiting_twin_gives_its_place_to_a_new_visitor() -> None:
+def test_a_waiting_twin_gives_its_place_to_a_new_visitor(notes: list[str]) -> None:
     """With room for one twin, a new visitor while another's twin waits for its tab gets a twin,
-    and the waiting one ends (instead of the new visitor being told the twin is full)."""
+    and the waiting one ends (instead of the new visitor being told the twin is full); its tab,
+    back later, is told that its twin gave its place."""
     with site_at(rejoin_s=60.0, max_visitors=1) as (address, site):
         with visitor(address, f"?tab={TAB_A}"):
             first = the_twin(site)
@@ -223,6 +242,10 @@ def test_a_waiting_twin_gives_its_place_to_a_new_visitor() -> None:
             assert the_twin(site).session is not first.session
             assert site.turned_away == 0
             until(lambda: not first.session.thread.is_alive(), 15.0)
+        until(lambda: TAB_B in site.waiting)
+        with visitor(address, f"?tab={TAB_A}"):
+            the_twin(site)
+            until(lambda: any("place went to a new visitor" in n for n in notes))
 
 
 def test_a_page_whose_old_connection_is_dead_takes_its_twin_back() -> None:

@@ -50,6 +50,7 @@ __all__ = [
     "full_text",
     "idle_text",
     "back_text",
+    "lost_text",
 ]
 
 VISITOR_SPEED = 8.0
@@ -78,6 +79,17 @@ def back_text(seconds: float) -> str:
         f"the page came back within {seconds:g} s: the run, its settings, uploads and results are "
         "as they were (values typed but not applied are not kept)"
     )
+
+
+def lost_text(why: str) -> str:
+    return (
+        f"{why}, so this is a new twin: the earlier one's run, uploads and results are gone "
+        "(download results before leaving a page for long)"
+    )
+
+
+ENDED_KEPT = 256
+"""Tabs whose twin ended that are remembered, to tell their page if it comes back."""
 
 
 def _drop(_: Any) -> None:
@@ -189,6 +201,7 @@ class Visitors:
         self.rejoined = 0
         """Pages that found their twin again."""
         self._tabs: dict[int, str] = {}
+        self._ended: dict[str, str] = {}  # tab -> why its twin ended, oldest first
         self._lock = threading.Lock()
         self._reserved: set[int] = set()
         self._stop = threading.Event()
@@ -201,21 +214,30 @@ class Visitors:
         tab = tab_of(self.server, client.client_id)
         if tab is not None:
             self._free_tab(tab, client.client_id)
-        given_up: Twin | None = None
+        ending: list[Twin] = []
         with self._lock:
-            back = self.waiting.pop(tab, (None, 0.0))[0] if tab is not None else None
+            back, end = self.waiting.pop(tab, (None, 0.0)) if tab is not None else (None, 0.0)
+            if tab is not None and back is not None and time.monotonic() > end:  # too late
+                ending.append(back)
+                self._ended_for(tab, self._late_words())
+                back = None
             if back is None and self._full() and self.waiting:
                 # A visitor here outranks one who may come back: the twin waiting the least
                 # time to go ends now.
                 oldest = min(self.waiting, key=lambda k: self.waiting[k][1])
-                given_up = self.waiting.pop(oldest)[0]
-            if back is None and self._full():
+                ending.append(self.waiting.pop(oldest)[0])
+                self._ended_for(oldest, "its place went to a new visitor while the twin was full")
+            lost = self._ended.pop(tab, None) if back is None and tab is not None else None
+            full = back is None and self._full()
+            if full:
                 self.turned_away += 1
-                client.gui.add_markdown(full_text(self.max_visitors))
-                return
-            self._reserved.add(client.client_id)
-        if given_up is not None:
-            given_up.stop()
+            else:
+                self._reserved.add(client.client_id)
+        for t in ending:
+            t.stop()
+        if full:
+            client.gui.add_markdown(full_text(self.max_visitors))
+            return
         host = Host(self.server, client)
         try:
             if back is not None:
@@ -249,6 +271,22 @@ class Visitors:
                 client.add_notification(
                     "Your twin is back", back_text(self.rejoin_s), color="green"
                 )
+        elif lost is not None and not gone:
+            with contextlib.suppress(Exception):
+                client.add_notification(
+                    "Your earlier twin had ended", lost_text(lost), color="yellow"
+                )
+
+    def _ended_for(self, tab: str, why: str) -> None:
+        """Keep why the twin of ``tab`` ended, for its page if it comes back (the last
+        ``ENDED_KEPT``). The caller holds the lock."""
+        self._ended.pop(tab, None)
+        self._ended[tab] = why
+        while len(self._ended) > ENDED_KEPT:
+            self._ended.pop(next(iter(self._ended)))
+
+    def _late_words(self) -> str:
+        return f"its page was away for more than {self.rejoin_s:g} s"
 
     def _free_tab(self, tab: str, client_id: int, wait_s: float = 3.0) -> None:
         """If another page holds ``tab`` and is dead (it does not answer a ping: a reload before
@@ -305,6 +343,8 @@ class Visitors:
                     del self.twins[cid]
                 late = [k for k, (_, end) in self.waiting.items() if now > end]
                 gone = [self.waiting.pop(k)[0] for k in late]
+                for k in late:
+                    self._ended_for(k, self._late_words())
             for twin in gone:  # its tab did not come back in time
                 twin.stop()
             for cid, twin in idle:

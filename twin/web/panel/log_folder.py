@@ -81,6 +81,8 @@ class LogFolder:
         self.log: CellLog | None = None
         self.replayed: tuple[CellLog, MeasuredErrors, Fidelity, tuple[float, ...]] | None = None
         """What the folder shows of the last log replayed (a reloaded page shows it again)."""
+        self.moved_to: LogFolder | None = None
+        """The folder of the panel that took over from this one (a reloaded page)."""
         self._poses: dict[str, np.ndarray] = {}
         self._playing = threading.Event()
         self._job: threading.Thread | None = None
@@ -163,28 +165,33 @@ class LogFolder:
     def _replay(
         self, log: CellLog, values: dict[str, Any], client: viser.ClientHandle | None
     ) -> None:
-        """The replay's work (its own thread and pybullet client), then what it shows."""
-        ctx = self.ctx
+        """The replay's work (its own thread and pybullet client), then what it shows (in the
+        folder of the page's reloaded panel if the page was reloaded meanwhile)."""
+
+        def tell(title: str, body: str, error: bool = False, max_len: int = MAX_SHOWN) -> None:
+            folder = self._latest()
+            folder.ctx.notify(client if folder is self else None, title, body, error, max_len)
+
         try:
             lc = log_course(log, values)
             m = measured_errors(log, lc)
             fid = fidelity(log, lc)
-        except CellLogError as e:
-            ctx.notify(client, "Cell log not replayed", str(e), error=True, max_len=REFUSAL_CHARS)
-            return
-        except TwinError as e:
-            ctx.notify(client, "Cell log not replayed", str(e), error=True, max_len=REFUSAL_CHARS)
+        except (CellLogError, TwinError) as e:
+            tell("Cell log not replayed", str(e), error=True, max_len=REFUSAL_CHARS)
             return
         except Exception as e:  # a bug of ours: said and logged, the page goes on
             log_bug("log replay", e)
-            ctx.notify(
-                client, "Cell log not replayed", "internal error (in the server's log)", True
-            )
+            tell("Cell log not replayed", "internal error (in the server's log)", True)
             return
-        self._show(log, m, fid, lc.scenario.calib_error_mm_deg)
-        ctx.notify(
-            client, "Cell log replayed", "the tables, the residual and the slider are in Cell log"
-        )
+        self._latest()._show(log, m, fid, lc.scenario.calib_error_mm_deg)
+        tell("Cell log replayed", "the tables, the residual and the slider are in Cell log")
+
+    def _latest(self) -> LogFolder:
+        """This folder, or the one of the panel that took over from it (a reloaded page)."""
+        folder = self
+        while folder.moved_to is not None:
+            folder = folder.moved_to
+        return folder
 
     def _show(
         self, log: CellLog, m: MeasuredErrors, fid: Fidelity, calib: tuple[float, ...]
@@ -248,7 +255,10 @@ class LogFolder:
         self._playing.clear()
 
     def adopt(self, old: LogFolder) -> None:
-        """Show what ``old`` (a reloaded page's folder) showed of its last replay."""
+        """Show what ``old`` (a reloaded page's folder) showed of its last replay; a replay still
+        running there shows here when it ends."""
+        old.moved_to = self  # first: a replay that ends from now on shows here
+        self._job = old._job
         if old.replayed is not None:
             self._show(*old.replayed)
 

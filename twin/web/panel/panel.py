@@ -167,13 +167,16 @@ class Panel:
     def adopt(self, old: Panel) -> None:
         """Take over, for a reloaded page, what its old panel held that no snapshot carries: the
         uploaded mandrels and the uploaded or cut courses its dropdowns keep, the name of the
-        gains file loaded, the cell log replayed; and show the session's run settings (speed,
-        recording, the method shown in Compare). Call it before ``bind``: nothing is posted."""
+        gains file loaded, the cell log replayed (or still replaying), the mandrel file units
+        chosen; and show the session's run settings (speed, recording, the method shown in
+        Compare). Call it before ``bind``: nothing is posted."""
         self.course.uploaded = dict(old.course.uploaded)
         self.course.kept_courses = dict(old.course.kept_courses)
         self.gains.file = old.gains.file
         self.log.adopt(old.log)
         s = old.session
+        with self.ctx.synced():
+            self.course.mandrel_units.value = old.course.mandrel_units.value
         if s is not None:
             with self.ctx.synced():
                 self.run.speed.value = s.settings.speed
