@@ -109,9 +109,9 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         "--rejoin-seconds",
         type=float,
         metavar="S",
-        help="a visitor's page that is reloaded (or closed and opened again in the same tab) "
-        "within S seconds finds its twin as it left it, [0, 3600] s (default 60; 0: a reload "
-        "is a new visitor)",
+        help="a visitor's page that is reloaded (or left and come back to in the same browser "
+        "tab) within S seconds finds its twin as it left it, [0, 3600] s (default 60; 0: a "
+        "reload is a new visitor)",
     )
     p.add_argument(
         "--studies-root",

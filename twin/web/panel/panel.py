@@ -177,11 +177,11 @@ class Panel:
         s = old.session
         with self.ctx.synced():
             self.course.mandrel_units.value = old.course.mandrel_units.value
-        if s is not None:
-            with self.ctx.synced():
+            if s is not None:
                 self.run.speed.value = s.settings.speed
                 self.run.record.value = s.settings.record
                 self.run.compare_shown.value = self.run.labels[s.settings.compare_shown]
+        if s is not None:
             self.plots.set_compare(s.settings.method == COMPARE)
 
     def close(self) -> None:
