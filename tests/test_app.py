@@ -77,9 +77,8 @@ def test_a_studies_root_that_is_not_a_folder_is_refused() -> None:
 
 
 def test_the_visitors_options_out_of_range_or_beside_shared_are_refused() -> None:
-    """--max-visitors, --idle-minutes and --rejoin-seconds outside their ranges, and the two that
-    shape visitors' own twins beside --shared, are refused with one line naming the range; the
-    help says the default grace the server uses."""
+    """--max-visitors, --idle-minutes and --rejoin-seconds outside their ranges are refused with
+    one line naming the range; the help says the default grace the server uses."""
     from twin.web.visitors import REJOIN_S
 
     for args, line in (
@@ -87,7 +86,6 @@ def test_the_visitors_options_out_of_range_or_beside_shared_are_refused() -> Non
         (("--idle-minutes", "0.5"), "--idle-minutes must be in [1, 1440] min, got 0.5"),
         (("--rejoin-seconds", "-1"), "--rejoin-seconds must be in [0, 3600] s, got -1.0"),
         (("--rejoin-seconds", "nan"), "--rejoin-seconds must be in [0, 3600] s, got nan"),
-        (("--shared", "--rejoin-seconds", "5"), "--rejoin-seconds keeps a visitor's own twin"),
     ):
         assert_one_error_line(run_app(*args, "--port", "0"), line)
     words = " ".join(run_app("serve", "--help").stdout.split())

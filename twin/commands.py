@@ -110,8 +110,8 @@ def _serve_options(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="S",
         help="a visitor's page that is reloaded (or left and come back to in the same browser "
-        "tab) within S seconds finds its twin as it left it, [0, 3600] s (default 60; 0: a "
-        "reload is a new visitor)",
+        "tab) within S seconds finds its twin as it left it; with --shared, the presenter's "
+        "page presents again; [0, 3600] s (default 60; 0: a reload is a new visitor)",
     )
     p.add_argument(
         "--studies-root",
@@ -401,13 +401,6 @@ def _serve(args: argparse.Namespace) -> int:
     ):
         print(
             f"error: --rejoin-seconds must be in [0, 3600] s, got {args.rejoin_seconds}",
-            file=sys.stderr,
-        )
-        return 2
-    if args.shared and args.rejoin_seconds is not None:
-        print(
-            "error: --rejoin-seconds keeps a visitor's own twin for a reloaded page; with "
-            "--shared the one twin stays for every page: leave one of them out",
             file=sys.stderr,
         )
         return 2

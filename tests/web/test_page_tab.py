@@ -14,7 +14,7 @@ import struct
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Any
 
 import msgspec
@@ -276,3 +276,45 @@ def test_a_duplicated_tab_keeps_two_twins_and_each_comes_back_to_its_own() -> No
             until(lambda: site.rejoined == 1)
             sessions = {t.session for t in site.twins.values()}
             assert sessions == {first.session, second.session}
+
+
+def _pages(site: Any, n: int) -> list[int]:
+    """The presented twin's page ids once it has n pages with their panels."""
+    return until(lambda: len(site.panels) == n and sorted(site.panels))
+
+
+@pytest.mark.parametrize("grace", [30.0, 0.0])
+def test_a_reloaded_presenters_page_presents_again(grace: float, notes: list[str]) -> None:
+    """With --shared, the presenter's page leaves and the watcher presents; the presenter's tab
+    back within the grace presents again and every page is told; with no grace it watches."""
+    with site_at(shared=True, rejoin_s=grace) as (address, site), ExitStack() as pages:
+        a = pages.enter_context(visitor(address, f"?tab={TAB_A}"))
+        (a_id,) = _pages(site, 1)
+        assert site.presenter_id == a_id
+        pages.enter_context(visitor(address, f"?tab={TAB_B}"))
+        b_id = _pages(site, 2)[1]
+        assert site.presenter_id == a_id
+        a.close()
+        until(lambda: sorted(site.panels) == [b_id])
+        assert site.presenter_id == b_id  # the watcher took the seat
+        pages.enter_context(visitor(address, f"?tab={TAB_A}"))
+        a2_id = _pages(site, 2)[1]
+        if grace:
+            until(lambda: site.presenter_id == a2_id)
+            until(lambda: any(n.startswith("The presenter is back") for n in notes))
+        else:
+            time.sleep(1.0)
+            assert site.presenter_id == b_id
+
+
+def test_a_presenter_whose_old_connection_is_dead_keeps_its_seat_on_reload() -> None:
+    """The presenter's old connection silent (a reload before its close arrived): its tab's new
+    page presents at once."""
+    with (
+        site_at(shared=True, rejoin_s=30.0) as (address, site),
+        dead_visitor(address, f"?tab={TAB_A}"),
+    ):
+        (old,) = _pages(site, 1)
+        assert site.presenter_id == old
+        with visitor(address, f"?tab={TAB_A}"):
+            until(lambda: site.presenter_id not in (None, old), 20.0)

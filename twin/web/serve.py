@@ -11,11 +11,22 @@ import os
 import socket
 import threading
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_twin", "build_site", "serve", "serving_address_problem", "page_url"]
+__all__ = [
+    "build_twin",
+    "build_site",
+    "serve",
+    "serving_address_problem",
+    "page_url",
+    "CLOSED_CONNECTION",
+]
+
+CLOSED_CONNECTION = r"Queued a \w+ on a closed connection"
+"""viser's warning for a message to a page that has left (ignored, see ``_viser_server``)."""
 
 
 def build_twin(
@@ -87,6 +98,9 @@ def _viser_server(host: str, port: int, allow_origin: Sequence[str], allow_no_or
     from twin.web.panel import CELL_VIEW
 
     viser_threads.install()
+    # A snapshot on its way when a page leaves reaches that page's handles a moment too late;
+    # viser drops it and says so each time: an expected race, not news for the server's log.
+    warnings.filterwarnings("ignore", CLOSED_CONNECTION, UserWarning)
 
     server = viser.ViserServer(host=host, port=port, label="AFP twin", verbose=False)
     # Before anything is announced: refuse foreign origins and rebound host names.
@@ -124,7 +138,8 @@ def build_site(
     """The server and its twins: one per visitor (``twin.web.visitors.Visitors``), or with
     ``shared`` one for every page with a presenter (``Presenter``). Its ``shadow`` attribute is
     the ``ShadowSession`` following ``shadow`` (a ``ShadowConfig``), or None. ``rejoin_s``: how
-    long a visitor's twin waits for its reloaded page (None: ``visitors.REJOIN_S``)."""
+    long a visitor's twin waits for its reloaded page, or with ``shared`` how long a reloaded
+    presenter's page takes its seat back (None: ``visitors.REJOIN_S``)."""
     from twin.model.cell import nominal_cell
     from twin.web.visitors import REJOIN_S, Presenter, Visitors
 
@@ -132,7 +147,9 @@ def build_site(
     server = _viser_server(host, port, allow_origin, allow_no_origin)
     site: Any
     if shared:
-        site = Presenter(server, cell, studies_root)
+        site = Presenter(
+            server, cell, studies_root, rejoin_s=REJOIN_S if rejoin_s is None else rejoin_s
+        )
     else:
         site = Visitors(
             server,

@@ -15,7 +15,8 @@ page says so and how to start again). Each twin's "as fast as possible" runs at 
 *Presenter* (``Presenter``, ``serve --shared``): one twin for every page, each page with its own
 panel over the one scene. The first page to connect presents (or any page that gives the presenter
 token printed at start); the others watch: what they click is refused with a message naming the
-presenter, and every change the presenter makes is told to the watchers.
+presenter, and every change the presenter makes is told to the watchers. The presenter's page,
+reloaded within ``rejoin_s``, presents again.
 """
 
 from __future__ import annotations
@@ -410,6 +411,7 @@ class Presenter:
         studies_root: Path | None = None,
         shadow: Any = None,
         token: str | None = None,
+        rejoin_s: float = REJOIN_S,
     ) -> None:
         self.server = server
         self.cell = cell
@@ -417,7 +419,13 @@ class Presenter:
         self.shadow = shadow
         self.token = token or secrets.token_urlsafe(12)
         """The token a page gives to present."""
+        self.rejoin_s = rejoin_s
+        """A presenter's page that comes back (its tab) within this long [s] presents again."""
         self.presenter_id: int | None = None
+        self._tabs: dict[int, str] = {}
+        self._returning: tuple[str, float] | None = None
+        """The tab of the presenter's page that left, and until when it presents again if it
+        comes back (``time.monotonic``)."""
         self.refused = 0
         """Commands refused from watchers."""
         self._lock = threading.Lock()
@@ -459,9 +467,27 @@ class Presenter:
             p.on_panel(snap)
 
     def _join(self, client: viser.ClientHandle) -> None:
+        tab = tab_of(self.server, client.client_id)
         with self._lock:
-            if self.presenter_id is None:
+            holder = self.presenter_id
+            same_tab = tab is not None and holder is not None and self._tabs.get(holder) == tab
+        # The presenter's page reloaded before its close arrived: its old connection is silent.
+        reclaim = same_tab and holder is not None and not answers(self.server, holder)
+        back = False
+        with self._lock:
+            if tab is not None:
+                self._tabs[client.client_id] = tab
+            r = self._returning
+            came_back = r is not None and r[0] == tab and time.monotonic() <= r[1]
+            if tab is not None and (came_back or (reclaim and self.presenter_id == holder)):
+                # The presenter's page, reloaded: it presents again.
+                self._returning = None
+                back = self.presenter_id != client.client_id
                 self.presenter_id = client.client_id
+            elif self.presenter_id is None:
+                self.presenter_id = client.client_id
+        if back:
+            self._tell_all("The presenter is back", f"page {client.client_id} presents again")
         self._show_roles()
         host = Host(self.server, client, shared_scene=True)
         watched: Any = _Watched(self.session, self, client)
@@ -501,15 +527,16 @@ class Presenter:
                 return
             with self._lock:
                 self.presenter_id = client.client_id
+                self._returning = None  # the seat went by the token
             field.value = ""
-            for c in self.server.get_clients().values():
-                c.add_notification(
-                    "A new presenter",
-                    f"page {client.client_id} presents now",
-                    color="blue",
-                    auto_close_seconds=6.0,
-                )
-            self._show_roles()
+            self._tell_all("A new presenter", f"page {client.client_id} presents now")
+
+    def _tell_all(self, title: str, body: str) -> None:
+        """A notice to every page, and the roles shown anew."""
+        for c in self.server.get_clients().values():
+            with contextlib.suppress(Exception):  # a page that went meanwhile
+                c.add_notification(title, body, color="blue", auto_close_seconds=6.0)
+        self._show_roles()
 
     def _show_roles(self) -> None:
         with self._lock:
@@ -527,9 +554,13 @@ class Presenter:
         with self._lock:
             self.panels.pop(client.client_id, None)
             self.roles.pop(client.client_id, None)
+            tab = self._tabs.pop(client.client_id, None)
             if self.presenter_id == client.client_id:
-                # The first of the pages still here presents (or the next to come).
+                # The first of the pages still here presents (or the next to come), until the
+                # presenter's tab comes back within the grace.
                 self.presenter_id = next(iter(self.panels), None)
+                if tab is not None and self.rejoin_s > 0:
+                    self._returning = (tab, time.monotonic() + self.rejoin_s)
         self._show_roles()
 
     def on_shadow(self, snap: Any) -> None:
