@@ -129,3 +129,22 @@ def test_the_tow_and_ply_tables_have_a_row_per_method_and_few_columns() -> None:
     assert "| PBLF\u2011FF | 0.25 | 0.25 | 0.25 | 0.25 |" in lines
     assert "| Non\u2011C | 3 | 0.400 | 1.200 | 99.0 |" in lines
     assert max(line.count("|") for line in lines if line.startswith("| method")) == 6
+
+
+def test_a_per_axis_mean_that_one_small_axis_turns_negative_is_explained() -> None:
+    """PBLF's x and y MAE far below Non-C's but z above Non-C's tiny z: the paper's per-axis mean
+    says -46.8 %, the page also says the summed MAE is 73.3 % lower and why the two disagree, and
+    does not claim that PBLF lost."""
+    out = _summary(("pblf", "nonc"))
+    out["methods"]["pblf"]["relative"]["mae"].update(x_mm=3.460, y_mm=5.007, z_mm=1.059)
+    out["methods"]["nonc"]["relative"] = {
+        **out["methods"]["nonc"]["relative"],
+        "mae": {**out["methods"]["nonc"]["relative"]["mae"], "x_mm": 11.454, "y_mm": 23.974,
+                "z_mm": 0.272},
+    }  # fmt: skip
+    out["reduction_vs_nonc_pct"]["pblf"]["mae_position"] = -46.8
+    text = results_markdown(out)
+    assert "*The mean over the axes can mislead:* PBLF's position MAE summed" in text
+    assert "9.53 mm against Non-C's 35.7 mm (+73.3 %)" in text and "-46.8 %: z, where" in text
+    assert "Why PBLF can lose" not in text
+    assert "can mislead" not in results_markdown(_summary(("pblf", "nonc")))

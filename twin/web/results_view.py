@@ -94,6 +94,42 @@ _PBLF_BEHIND = (
 """Said under the reductions when PBLF's is negative (the default scenario's case)."""
 
 
+def _summed_position(summary: dict[str, Any], m: str) -> tuple[float, float, float] | None:
+    """(1 - sum m / sum Non-C [%], sum m, sum Non-C [mm]) of the position MAE over x, y and z;
+    None without both methods' numbers."""
+    try:
+        mae = summary["methods"][m]["relative"]["mae"]
+        base = summary["methods"]["nonc"]["relative"]["mae"]
+        mine = sum(float(mae[a]) for a in AXES[:3])
+        theirs = sum(float(base[a]) for a in AXES[:3])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not theirs > 0.0:
+        return None
+    return 100.0 * (1.0 - mine / theirs), mine, theirs
+
+
+def _summed_note(summary: dict[str, Any], m: str, red: dict[str, float]) -> str | None:
+    """A note when the mean of the per-axis position reductions and the reduction of the summed
+    position MAE disagree in sign (one axis where Non-C's error is small outweighs the rest)."""
+    summed = _summed_position(summary, m)
+    mean = red.get("mae_position")
+    if summed is None or mean is None or not (mean * summed[0] < 0.0):  # signs disagree
+        return None
+    mae = summary["methods"][m]["relative"]["mae"]
+    base = summary["methods"]["nonc"]["relative"]["mae"]
+    worst = max(
+        AXES[:3], key=lambda a: float(mae[a]) / float(base[a]) if base[a] else float("-inf")
+    )
+    return (
+        f"*The mean over the axes can mislead:* {METHODS[m].label}'s position MAE summed over x, "
+        f"y and z is {summed[1]:.3g} mm against Non-C's {summed[2]:.3g} mm "
+        f"({summed[0]:+.1f} %), while the mean of the per-axis reductions is {mean:+.1f} %: "
+        f"{worst.split('_')[0]}, where Non-C's error is {float(base[worst]):.3g} mm, weighs as "
+        "much as the other axes."
+    )
+
+
 def results_markdown(summary: dict[str, Any]) -> str:
     """The results folder's text for a summary.json document."""
     ply = int(summary["scenario"].get("ply", 1))
@@ -129,8 +165,13 @@ def results_markdown(summary: dict[str, Any]) -> str:
                 for k in ("mae_position", "mae_orientation", "rmse_position", "rmse_orientation")
             )
             lines.append(f"| {METHODS[m].label} | {cells} |")
+        misled = [n for m in red if (n := _summed_note(summary, m, red[m])) is not None]
+        lines += [line for n in misled for line in ("", n)]
         pblf = red.get("pblf") or {}
-        if min(pblf.get("mae_position", 0.0), pblf.get("mae_orientation", 0.0)) < 0.0:
+        summed = _summed_position(summary, "pblf")
+        if min(pblf.get("mae_position", 0.0), pblf.get("mae_orientation", 0.0)) < 0.0 and (
+            summed is None or summed[0] <= 0.0
+        ):
             lines += ["", _PBLF_BEHIND]
     placed = {m: d.get("placement") for m, d in summary["methods"].items() if d.get("placement")}
     if placed:
