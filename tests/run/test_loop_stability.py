@@ -84,3 +84,20 @@ def test_a_warning_without_a_margin_says_why_the_loop_is_unstable() -> None:
     words = stability_warning("PBLF-FF", check, 200, 30)
     assert words is not None and "None" not in words, words
     assert "UNSTABLE with 200 ms" in words and "configured for 30 ms" in words, words
+
+
+def test_a_loop_unstable_even_without_latency_is_said_so_in_one_way() -> None:
+    """A loop with a latency margin of 0 ms that is unstable: the Run warning and the Gains
+    folder both say 'even without latency' (the warning said 'only stable up to 0 ms'), and a
+    loop stable at any latency is not called stable twice."""
+    from twin.control.delay_stability import DelayStability
+    from twin.run.loop_stability import stability_warning
+    from twin.web.panel.words import margin_words
+
+    zero = DelayStability(stable=False, spectral_radius=1.2, latency_margin_ms=0)
+    warned = stability_warning("PBLF-FF", zero, 30)
+    assert warned is not None and "unstable even without latency" in warned, warned
+    assert "0 ms)" not in warned and "only" not in warned
+    assert margin_words(zero) == "even without latency"
+    anywhere = zero._replace(stable=True, latency_margin_ms=None)
+    assert margin_words(anywhere) == "at any latency up to 1 s"

@@ -94,7 +94,9 @@ def stability_warning(
     unstable for being configured for another one."""
     margin = check.latency_margin_ms
     other = assumed_latency_ms is not None and assumed_latency_ms != latency_ms
-    if margin is not None:
+    if margin == 0 and not check.stable:
+        bound = "unstable even without latency"
+    elif margin is not None:
         bound = f"stable up to {margin} ms"
     elif other:
         bound = (
@@ -110,7 +112,7 @@ def stability_warning(
             "an oscillation may grow slowly."
         )
     if not check.stable:
-        only = "only " if margin is not None else ""
+        only = "only " if margin else ""
         return (
             f"{label}'s loop is UNSTABLE with {latency_ms} ms of latency ({only}{bound}): it will "
             "oscillate."

@@ -74,9 +74,9 @@ def margin_words(r: DelayStability) -> str:
     headroom left over the latency set)."""
     m = r.latency_margin_ms
     if m is None:
-        return "stable at any latency up to 1 s"
+        return "at any latency up to 1 s"
     if m == 0 and not r.stable:
-        return "unstable even without latency"
+        return "even without latency"
     return f"{'' if r.stable else 'stable only '}up to {m} ms of latency"
 
 
