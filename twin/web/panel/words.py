@@ -51,15 +51,16 @@ def _changed_options(sc: Scenario, base: Scenario) -> list[str]:
 
 def preset_words(sc: Scenario) -> str:
     """How the scenario line names where the scenario comes from: 'preset paper-sim' when it is
-    the preset's own, 'from preset paper-sim (its timing changed)' when some options differ from
-    it (as ``run --preset paper-sim --timing cell`` would give), 'custom (no preset)' without
+    the preset's own, 'preset paper-sim except its timing' when some options differ from it (as
+    ``run --preset paper-sim --timing cell`` would give; the page's own first scenario is that
+    one, so the words must not read as a change the visitor made), 'custom (no preset)' without
     one."""
     if sc.preset is None or sc.preset not in PRESETS:
         return "custom (no preset)"
     changed = _changed_options(sc, Scenario.from_preset(sc.preset))
     if not changed:
         return f"preset {sc.preset}"
-    return f"from preset {sc.preset} (its {', '.join(changed)} changed)"
+    return f"preset {sc.preset} except its {', '.join(changed)}"
 
 
 def top_speed_mm_s(planned: PlannedCourse) -> float:
