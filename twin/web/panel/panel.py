@@ -197,7 +197,16 @@ class Panel:
             self.shadow = ShadowFolder(self.ctx, gui, shadow)
 
     def show_all(self, sc: Scenario) -> None:
-        """Every folder's fields show the scenario (one loaded from a file)."""
+        """Every folder's fields show the scenario (one loaded from a file), and the Method
+        dropdown the session's method setting (a file's methods may have set it)."""
+        s = self.session
+        if s is not None:
+            key = s.settings.method
+            with self.ctx.synced():
+                self.run.method.value = self.run.labels[key]
+            self.run.compare_shown.visible = key == COMPARE
+            for fn in self.run.on_method:
+                fn(key)
         for folder in (self.errors.fields, self.tow.fields, self.course.speed, self.course.length):
             folder.show(sc)
         self.timing.show(sc)

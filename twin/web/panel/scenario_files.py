@@ -10,9 +10,11 @@ A refused file changes nothing.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from twin.control.registry import METHODS
 from twin.model.errors import TwinError
 from twin.run.options import scenario_from_values
 from twin.run.scenario import Scenario
@@ -23,15 +25,24 @@ from twin.run.scenario_file import (
     scenario_toml,
 )
 from twin.web.panel.context import REFUSAL_CHARS, PanelContext, client_of
+from twin.web.panel.run_folder import method_labels
 from twin.web.plain_text import one_line
-from twin.web.session import Session
+from twin.web.session import COMPARE, Session
 from twin.web.session_commands import ReloadBuiltinCmd
 from twin.web.upload_guard import Refusal, UploadGuard
 
-__all__ = ["ScenarioFiles", "MAX_SCENARIO_BYTES"]
+__all__ = ["ScenarioFiles", "MAX_SCENARIO_BYTES", "page_method"]
 
 MAX_SCENARIO_BYTES = 1 << 20
 """Largest scenario file the page takes [bytes]."""
+
+
+def page_method(methods: tuple[str, ...]) -> str | None:
+    """The page's Method setting for a scenario's methods: the one method, Compare for all of
+    them, None for another set (the page runs one method or all)."""
+    if set(methods) == set(METHODS):
+        return COMPARE
+    return methods[0] if len(methods) == 1 else None
 
 
 class ScenarioFiles:
@@ -66,6 +77,9 @@ class ScenarioFiles:
                 return
             with s.lock:
                 sc = s.settings.scenario
+                method = s.settings.method
+            # The methods the page runs: its method, or every one in Compare.
+            sc = replace(sc, methods=tuple(METHODS) if method == COMPARE else (method,))
             ld = s.latest.planned
             text = scenario_toml(sc, note="downloaded from the page")
             client.send_file_download("scenario.toml", text.encode(), save_immediately=True)
@@ -118,13 +132,25 @@ class ScenarioFiles:
                 return
             finally:
                 del f
+            method = page_method(sc.methods)
             with s.lock:
                 s.settings.scenario = sc
+                if method is not None:
+                    s.settings.method = method
+                method_now = s.settings.method
             show_all(sc)
+            if method is None:
+                ran = ", ".join(METHODS[m].label for m in sc.methods)
+                shown = (
+                    f"every folder shows it; its methods ({ran}) are neither one method nor all "
+                    f"of them, which the page runs: the Method stays "
+                    f"{method_labels()[method_now]}"
+                )
+            else:
+                shown = f"every folder shows it, the Method too ({method_labels()[method]})"
             s.post(ReloadBuiltinCmd())
             ctx.applied(
                 client,
                 "Scenario loaded",
-                f"{one_line(name, 80)}: every folder shows it; {sc.trajectory} on "
-                f"{sc.mandrel}: planning...",
+                f"{one_line(name, 80)}: {shown}; {sc.trajectory} on {sc.mandrel}: planning...",
             )
