@@ -51,6 +51,12 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
             r"PBLF (stable|UNSTABLE) \((stable only )?up to \d+ ms of latency\); PBLF-FF "
         )
     ).first.wait_for(timeout=5_000)
+    # The whole notice is on the screen, its title too (it listed the nine gains and ran out of
+    # the page's top).
+    note = page.locator(".mantine-Notification-root").filter(has_text="Gains loaded").first
+    box = note.bounding_box()
+    assert box is not None and box["y"] >= 0, box
+    assert box["y"] + box["height"] <= page.viewport_size["height"], box
     k_s1 = page.get_by_label(re.compile(r"^k_s1")).first
     assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
     page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(

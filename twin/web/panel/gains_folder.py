@@ -31,9 +31,10 @@ __all__ = ["GainsFolder", "Verdicts", "EDITED", "GAINS_NOTE_CHARS"]
 
 EDITED = "edited"
 """Gain preset dropdown entry for gains that match no preset."""
-GAINS_NOTE_CHARS = 700
+GAINS_NOTE_CHARS = 560
 """A loaded gains file's notification is cut here (its file name at 80 characters): room for the
-four methods' verdicts, the gains filled from a preset and the nine values."""
+four methods' verdicts and the gains filled from a preset (the nine values are in the fields: a
+notice that listed them too ran out of the page's top)."""
 
 Verdicts = tuple[str, list[tuple[str, str, bool]]]
 """The delay check on a timing: the timing in words and, per method, (label, verdict with its
@@ -255,7 +256,6 @@ class GainsFolder:
         file, whether a run in progress was stopped, the method it was tuned for against the one
         in use, the delay check on the scenario's timing (``checked``, the method in use first),
         the gains its base preset filled in."""
-        g = loaded.gains
         tuned = loaded.document.get("method")
         label = self.labels[in_use]
         parts = [f"{one_line(name, 80)}:"]
@@ -280,7 +280,7 @@ class GainsFolder:
         if filled:
             base = loaded.document.get("base", "sim")
             parts.append(f"{', '.join(filled)} from the {base} preset.")
-        parts.append("Gains: " + ", ".join(f"{k} {v:.4g}" for k, v in g.as_dict().items()))
+        parts.append("The gain fields show its gains.")  # (all nine: a notice too tall to read)
         which = label if one else "a method"
         title = f"Gains loaded: {which} UNSTABLE on this timing" if unstable else "Gains loaded"
         return title, " ".join(parts), unstable
