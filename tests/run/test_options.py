@@ -119,6 +119,25 @@ def test_every_saved_option_comes_back_from_scenario_toml() -> None:
     assert back == sc and scenario_values(back) == scenario_values(sc)
 
 
+def test_a_study_or_tuning_file_read_as_a_scenario_names_its_command() -> None:
+    """The example study and tuning files, given where a scenario goes, are refused with one
+    message that says which command runs them (it listed base, grid and tune as unknown
+    options)."""
+    from twin.run.scenario_file import ScenarioFileError
+
+    root = Path(__file__).resolve().parents[2]
+    for name, words in (
+        ("examples/robustness_study.toml", "a study file (its [base] and [grid] tables)"),
+        ("examples/tuning/pblf_cell.toml", "a tuning file (its [tune] table)"),
+    ):
+        path = root / name
+        with pytest.raises(ScenarioFileError) as e:
+            scenario_file_from_text(path.read_text(encoding="utf-8"), path)
+        verb = "study" if "study" in words else "tune"
+        assert words in str(e.value) and f"app.py {verb} {path.name} --out DIR" in str(e.value)
+        assert "unknown option" not in str(e.value)
+
+
 def _strings(text: str) -> set[str]:
     """The string constants of a module's code (docstrings left out)."""
     tree = ast.parse(text)

@@ -89,6 +89,20 @@ def scenario_file_from_text(text: str, path: Path) -> ScenarioFile:
     names). Every key is checked; all the problems are said at once."""
     doc = parse_toml(text, path, "scenario file", ScenarioFileError)
     spot = FileSpot(path, text, ScenarioFileError)
+    tables = (
+        "[tune] table"
+        if "tune" in doc
+        else "[base] and [grid] tables"
+        if ("grid" in doc or "base" in doc)
+        else None
+    )
+    if tables is not None:  # the twin's other TOML files: say which command reads them
+        kind, verb = ("tuning", "tune") if "tune" in doc else ("study", "study")
+        raise ScenarioFileError(
+            f"{path}: this is a {kind} file (its {tables}), not a scenario: `python app.py "
+            f"{verb} {path.name} --out DIR` runs it; a scenario file holds options at its top "
+            "level (a run's scenario.toml, or the page's Download the scenario, is one)"
+        )
     problems: list[str] = []
     schema = doc.pop("schema", SCENARIO_SCHEMA)
     if schema != SCENARIO_SCHEMA:
