@@ -24,7 +24,8 @@ __all__ = ["ErrorsFolder", "TowFolder", "TimingFolder", "page_options", "TIMING_
 
 TIMING_NOTE = (
     "The cell profile: a C-Track-class sensor's latency, an M-20iA on a streaming interface, "
-    "drives with a velocity lag and acceleration caps (design.md §5); ideal: none of it. "
+    "drives with a velocity lag and acceleration caps (the project's docs, design §5); ideal: "
+    "none of it. "
     "Delays are multiples of the 10 ms physics step."
 )
 
@@ -85,7 +86,7 @@ class TowFolder:
         gui.add_markdown(
             "The laid tow is drawn on the part, one tow wide: green within tolerance, "
             "orange up to twice it, red beyond; a ply's gaps beyond tolerance are marked red "
-            "across them, overlaps magenta (design.md §10)."
+            "across them, overlaps magenta (the project's docs, design §10)."
         )
 
         @self.colour_by.on_update
