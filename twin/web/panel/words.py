@@ -109,7 +109,8 @@ def stability_words(r: StabilityReport, speed_mm_s: float | None = None) -> str:
         "The paper's sufficient conditions (Eq. 45-51) hold too."
         if r.paper_conditions_hold
         else "The paper's sufficient conditions (Eq. 45-51) are not met here: they are stricter "
-        f"than needed (margins {r.mu2_margin:.2f}, {r.mu4_margin:.2f}), so this is no fault."
+        f"than needed (their eigenvalue margins, dimensionless and met above 0: "
+        f"{r.mu2_margin:.2f} and {r.mu4_margin:.2f}), so this is no fault."
     )
     v = 20.0 if speed_mm_s is None else speed_mm_s
     return (
