@@ -309,7 +309,7 @@ def test_a_reloaded_presenters_page_presents_again(grace: float, notes: list[str
 
 def test_a_presenter_whose_old_connection_is_dead_keeps_its_seat_on_reload() -> None:
     """The presenter's old connection silent (a reload before its close arrived): its tab's new
-    page presents at once."""
+    page presents at once, and the dead page is dropped."""
     with (
         site_at(shared=True, rejoin_s=30.0) as (address, site),
         dead_visitor(address, f"?tab={TAB_A}"),
@@ -318,3 +318,4 @@ def test_a_presenter_whose_old_connection_is_dead_keeps_its_seat_on_reload() -> 
         assert site.presenter_id == old
         with visitor(address, f"?tab={TAB_A}"):
             until(lambda: site.presenter_id not in (None, old), 20.0)
+            until(lambda: old not in site.panels, 10.0)  # the dead page dropped at once

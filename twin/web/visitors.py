@@ -486,6 +486,8 @@ class Presenter:
                 self.presenter_id = client.client_id
             elif self.presenter_id is None:
                 self.presenter_id = client.client_id
+        if reclaim and holder is not None:
+            close_page(self.server, holder)  # dead: drop it rather than wait for the keepalive
         if back:
             self._tell_all("The presenter is back", f"page {client.client_id} presents again")
         self._show_roles()
