@@ -89,15 +89,15 @@ def scenario_file_from_text(text: str, path: Path) -> ScenarioFile:
     names). Every key is checked; all the problems are said at once."""
     doc = parse_toml(text, path, "scenario file", ScenarioFileError)
     spot = FileSpot(path, text, ScenarioFileError)
-    tables = (
-        "[tune] table"
+    other = (
+        ("tuning", "tune", "[tune] table")
         if "tune" in doc
-        else "[base] and [grid] tables"
-        if ("grid" in doc or "base" in doc)
+        else ("study", "study", "[base] and [grid] tables")
+        if "grid" in doc or "base" in doc
         else None
     )
-    if tables is not None:  # the twin's other TOML files: say which command reads them
-        kind, verb = ("tuning", "tune") if "tune" in doc else ("study", "study")
+    if other is not None:  # the twin's other TOML files: say which command reads them
+        kind, verb, tables = other
         raise ScenarioFileError(
             f"{path}: this is a {kind} file (its {tables}), not a scenario: `python app.py "
             f"{verb} {path.name} --out DIR` runs it; a scenario file holds options at its top "

@@ -55,6 +55,7 @@ __all__ = [
     "PING_S",
     "answers",
     "close_page",
+    "drop_if_silent",
     "install_page_tab",
     "tab_of",
     "with_tab_script",
@@ -180,3 +181,12 @@ def close_page(server: Any, client_id: int) -> None:
     if transport is not None:
         with contextlib.suppress(RuntimeError):  # the loop stopped: nothing to close
             loop.call_soon_threadsafe(transport.abort)
+
+
+def drop_if_silent(server: Any, client_id: int) -> bool:
+    """Drop the connection of ``client_id`` if it does not answer a ping (:func:`answers`);
+    whether it was silent."""
+    if answers(server, client_id):
+        return False
+    close_page(server, client_id)
+    return True

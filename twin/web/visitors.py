@@ -36,7 +36,7 @@ from planner.mandrels import builtin_mandrel
 from twin.model.cell import Cell
 from twin.run.bug_log import log_bug
 from twin.web.host import Host
-from twin.web.page_tab import answers, close_page, tab_of
+from twin.web.page_tab import drop_if_silent, tab_of
 from twin.web.panel import Panel
 from twin.web.scene import CellScene
 from twin.web.session import Session, Settings
@@ -295,9 +295,8 @@ class Visitors:
         the tab; a page that answers (a duplicated tab) keeps its twin."""
         with self._lock:
             holder = next((c for c, t in self._tabs.items() if t == tab and c != client_id), None)
-        if holder is None or answers(self.server, holder):
+        if holder is None or not drop_if_silent(self.server, holder):
             return
-        close_page(self.server, holder)
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             with self._lock:
@@ -471,8 +470,9 @@ class Presenter:
         with self._lock:
             holder = self.presenter_id
             same_tab = tab is not None and holder is not None and self._tabs.get(holder) == tab
-        # The presenter's page reloaded before its close arrived: its old connection is silent.
-        reclaim = same_tab and holder is not None and not answers(self.server, holder)
+        # The presenter's page reloaded before its close arrived: its old connection is silent
+        # (dropped now rather than when the keepalive notices).
+        reclaim = same_tab and holder is not None and drop_if_silent(self.server, holder)
         back = False
         with self._lock:
             if tab is not None:
@@ -486,8 +486,6 @@ class Presenter:
                 self.presenter_id = client.client_id
             elif self.presenter_id is None:
                 self.presenter_id = client.client_id
-        if reclaim and holder is not None:
-            close_page(self.server, holder)  # dead: drop it rather than wait for the keepalive
         if back:
             self._tell_all("The presenter is back", f"page {client.client_id} presents again")
         self._show_roles()

@@ -182,7 +182,7 @@ class Panel:
                 self.run.record.value = s.settings.record
                 self.run.compare_shown.value = self.run.labels[s.settings.compare_shown]
         if s is not None:
-            self.plots.set_compare(s.settings.method == COMPARE)
+            self.run.show_method(s.settings.method)
 
     def close(self) -> None:
         """The page went: stop what plays on it by itself (the cell log's playback)."""
@@ -199,14 +199,8 @@ class Panel:
     def show_all(self, sc: Scenario) -> None:
         """Every folder's fields show the scenario (one loaded from a file), and the Method
         dropdown the session's method setting (a file's methods may have set it)."""
-        s = self.session
-        if s is not None:
-            key = s.settings.method
-            with self.ctx.synced():
-                self.run.method.value = self.run.labels[key]
-            self.run.compare_shown.visible = key == COMPARE
-            for fn in self.run.on_method:
-                fn(key)
+        if self.session is not None:
+            self.run.show_method(self.session.settings.method)
         for folder in (self.errors.fields, self.tow.fields, self.course.speed, self.course.length):
             folder.show(sc)
         self.timing.show(sc)

@@ -150,9 +150,7 @@ class RunFolder:
             key = self.key(self.method.value)
             with s.lock:
                 s.settings.method = key
-            self.compare_shown.visible = key == COMPARE
-            for fn in self.on_method:
-                fn(key)
+            self._method_shown(key)
             s.post(SettingsCmd(f"method changed to {self.labels[key]}"))
             client = client_of(event)
             if client is not None:
@@ -185,6 +183,18 @@ class RunFolder:
                     if on
                     else "the next run is not recorded",
                 )
+
+    def show_method(self, key: str) -> None:
+        """The Method dropdown shows the method setting ``key`` (set by code: a scenario file,
+        a reloaded page), and what depends on it follows."""
+        with self.ctx.synced():
+            self.method.value = self.labels[key]
+        self._method_shown(key)
+
+    def _method_shown(self, key: str) -> None:
+        self.compare_shown.visible = key == COMPARE
+        for fn in self.on_method:
+            fn(key)
 
     def show_running(self, running: bool) -> None:
         """The Run button says that a run runs, disabled meanwhile (as a download button is while
