@@ -16,7 +16,7 @@ import websockets.sync.client
 import websockets.typing
 
 from planner.courses import semicircle
-from tests.browser import READY, upload_input
+from tests.browser import READY, upload_input, wait_note, watch_notes
 from tests.web.test_origin_guard import SUBPROTOCOL
 
 pytestmark = pytest.mark.browser
@@ -58,10 +58,13 @@ def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(
     page: Any, open_page: Callable[..., Any], app_url: str
 ) -> None:
     """A trajectory uploaded under a script-bearing name loads, and every page shows the name."""
+    # The course is planned at once (kept from before), which takes the "planning..." notice down
+    # again: watch for it rather than look for it.
+    watch_notes(page)
     upload_input(page, "Upload trajectory").set_input_files(
         {"name": HOSTILE, "mimeType": "text/csv", "buffer": _csv_bytes()}
     )
-    page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
+    wait_note(page, r"\">\.csv: \d+ samples, [\d.]+ s, on the mandrel now loaded", 30_000)
     page.get_by_text(f"course: {HOSTILE} on d_prism", exact=False).wait_for(
         state="attached", timeout=120_000
     )

@@ -12,7 +12,7 @@ import pytest
 from planner.courses import semicircle
 from planner.mandrels import as_trimesh, builtin_mandrel
 from planner.trajectory_io import save_csv
-from tests.browser import SCREENSHOTS, apply_course_length, upload_input
+from tests.browser import SCREENSHOTS, apply_course_length, upload_input, wait_note, watch_notes
 from twin.control.registry import METHODS
 
 pytestmark = pytest.mark.browser
@@ -93,8 +93,9 @@ def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     page.screenshot(path=str(SCREENSHOTS / "bad_upload.png"))
     good = tmp_path / "my_course.csv"
     save_csv(semicircle(height=0.25), good)
+    watch_notes(page)  # planned at once (kept from before), its notice may come and go unseen
     upload_input(page, "Upload trajectory").set_input_files(str(good))
-    page.get_by_text("Trajectory loaded").wait_for(timeout=30_000)
+    wait_note(page, r"^my_course\.csv: \d+ samples, [\d.]+ s, on the mandrel now loaded", 30_000)
     # The course label sits in a collapsed folder: wait for it in the DOM, not on screen.
     page.get_by_text(re.compile(r"course: my_course.csv on d_prism \(23")).wait_for(
         state="attached", timeout=60_000
