@@ -62,6 +62,8 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(
         state="attached", timeout=10_000
     )
+    # The preset dropdown names the file, not "edited".
+    page.locator("input[value='file: gains.json']").first.wait_for(timeout=10_000)
     # Gains applied on one page are news on the other, and so is the method chosen.
     page.get_by_role("button", name="Apply gains (resets the run)").click()
     second.get_by_text("Gains applied on another page").first.wait_for(timeout=20_000)
@@ -95,6 +97,16 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page.get_by_text(re.compile(r"^The gains typed, not applied yet")).first.wait_for(
         timeout=10_000
     )
+    page.locator("input[value='edited']").first.wait_for(timeout=10_000)
+    # Choosing the file's entry again puts its gains back in the fields.
+    page.locator("input[value='edited']").first.click()
+    page.get_by_role("option", name="file: gains.json", exact=True).click()
+    page.wait_for_function(
+        "e => Math.abs(parseFloat(e.value) - 0.6096) < 1e-9", arg=k_s1.element_handle()
+    )
+    k_s1.fill("0.9")
+    k_s1.press("Tab")
+    page.locator("input[value='edited']").first.wait_for(timeout=10_000)
     upload_input(page, "Load gains").set_input_files(str(bad))
     page.get_by_text("Gains refused").first.wait_for(timeout=20_000)
     page.get_by_text(

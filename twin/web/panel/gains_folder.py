@@ -30,7 +30,9 @@ from twin.web.upload_guard import Refusal, UploadGuard
 __all__ = ["GainsFolder", "Verdicts", "EDITED", "GAINS_NOTE_CHARS"]
 
 EDITED = "edited"
-"""Gain preset dropdown entry for gains that match no preset."""
+"""Gain preset dropdown entry for gains that match no preset (nor the gains file loaded)."""
+FILE_ENTRY_CHARS = 48
+"""The preset dropdown names a loaded gains file 'file: <name>' with its name cut here."""
 GAINS_NOTE_CHARS = 560
 """A loaded gains file's notification is cut here (its file name at 80 characters): room for the
 four methods' verdicts and the gains filled from a preset (the nine values are in the fields: a
@@ -94,9 +96,14 @@ class GainsFolder:
 
         @self.preset.on_update
         def _(_: Any) -> None:
-            if ctx.syncing or self.preset.value not in GAIN_PRESETS:
+            if ctx.syncing:
                 return
-            g = GAIN_PRESETS[self.preset.value]
+            if self.preset.value in GAIN_PRESETS:
+                g = GAIN_PRESETS[self.preset.value]
+            elif self.file is not None and self.preset.value == self._file_entry():
+                g = self.file[1]  # back to the loaded file's gains
+            else:
+                return
             with ctx.synced():
                 for name, h in self.fields.items():
                     h.value = getattr(g, name)
@@ -115,7 +122,7 @@ class GainsFolder:
                 return
             self.update_stability()
             try:
-                name = preset_name(self.typed()) or EDITED
+                name = self.entry_of(self.typed())
             except TwinError:
                 name = EDITED
             with ctx.synced():
@@ -154,6 +161,7 @@ class GainsFolder:
                 s.settings.scenario = replace(s.settings.scenario, gains=g)
                 in_use = s.settings.method
             self.file = (name, g)
+            self.offer_file()
             checked = self.show(g)
             s.post(SettingsCmd("gains loaded"))
             client = client_of(event)
@@ -198,8 +206,29 @@ class GainsFolder:
         with self.ctx.synced():
             for name, h in self.fields.items():
                 h.value = getattr(g, name)
-            self.preset.value = preset_name(g) or EDITED
+            self.preset.value = self.entry_of(g)
         return self.update_stability()
+
+    def _file_entry(self) -> str:
+        assert self.file is not None
+        return f"file: {one_line(self.file[0], FILE_ENTRY_CHARS)}"
+
+    def offer_file(self) -> None:
+        """Offer the loaded gains file in the preset dropdown beside the presets and 'edited'."""
+        entries = [*GAIN_PRESETS]
+        if self.file is not None:
+            entries.append(self._file_entry())
+        with self.ctx.synced():
+            self.preset.options = [*entries, EDITED]
+
+    def entry_of(self, g: Gains) -> str:
+        """The preset dropdown's entry for gains g: its preset's name, the loaded gains file's
+        entry when they are its gains, else 'edited'."""
+        if (p := preset_name(g)) is not None:
+            return p
+        if self.file is not None and self.file[1] == g:
+            return self._file_entry()
+        return EDITED
 
     def timing_verdicts(self, g: Gains) -> Verdicts | None:
         """The delay check of every method with gains g on the scenario's timing: the timing in

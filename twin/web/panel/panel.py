@@ -173,6 +173,7 @@ class Panel:
         self.course.uploaded = dict(old.course.uploaded)
         self.course.kept_courses = dict(old.course.kept_courses)
         self.gains.file = old.gains.file
+        self.gains.offer_file()
         self.log.adopt(old.log)
         s = old.session
         with self.ctx.synced():
