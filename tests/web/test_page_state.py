@@ -254,11 +254,11 @@ def test_run_warns_before_a_plan_that_is_not_feasible(page: Any) -> None:
     )
     page.get_by_role("button", name="Run", exact=True).click()
     page.get_by_text("Run warning").wait_for(timeout=10_000)
-    page.get_by_text(re.compile(r"The plan is NOT feasible .*Click Run again")).wait_for(
+    page.get_by_text(re.compile(r"The plan is NOT feasible .*Click Run anyway")).wait_for(
         timeout=10_000
     )
     assert "running" not in _status(page)
-    page.get_by_role("button", name="Run", exact=True).click()
+    page.get_by_role("button", name="Run anyway (see the warning)", exact=True).click()
     _wait_status(page, "running", timeout=30_000)
     page.wait_for_function(
         "() => /plotted samples: ([2-9]\\d|\\d{3,})/.test(document.body.innerText)", timeout=60_000
@@ -369,6 +369,9 @@ def test_a_page_that_watched_the_run_draws_the_placement_plot_as_a_new_page_does
     # One Step after the end would clear the finished run: it asks first.
     page.get_by_role("button", name="Step", exact=True).click()
     page.get_by_text("Step starts a new run").first.wait_for(timeout=10_000)
+    page.get_by_role("button", name="Step anyway (clears the run)", exact=True).wait_for(
+        timeout=5_000
+    )
     page.wait_for_timeout(500)
     assert _status(page).startswith("status: finished"), _status(page)
     apply_course_length(page, 0)

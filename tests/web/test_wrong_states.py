@@ -105,8 +105,13 @@ def test_a_run_warning_goes_when_the_timing_that_caused_it_is_changed(page: Any)
     page.get_by_role("button", name="Run", exact=True).click()
     warning = page.get_by_text(re.compile(r"UNSTABLE with 60 ms of latency")).first
     warning.wait_for(timeout=10_000)
+    # The Run button says that a second click runs anyway; it is Run again once the cause goes.
+    page.get_by_role("button", name="Run anyway (see the warning)", exact=True).wait_for(
+        timeout=5_000
+    )
     _apply_latency(page, 30)
     warning.wait_for(state="hidden", timeout=5_000)
+    page.get_by_role("button", name="Run", exact=True).wait_for(timeout=5_000)
     assert "running" not in _status(page)
     choose(page, "Profile", "cell")
     page.get_by_role("button", name=re.compile(r"^Apply timing \(resets the run\)")).click()
@@ -128,9 +133,7 @@ def test_the_run_warning_shows_its_whole_instruction(page: Any) -> None:
     click_until(page, page.get_by_role("button", name="Run", exact=True), warning, timeout=15_000)
     warning.first.wait_for(timeout=5_000)
     text = warning.first.inner_text()
-    assert re.search(r" it will oscillate\. Click Run again within 15 s to run anyway\.$", text), (
-        text
-    )
+    assert re.search(r" it will oscillate\. Click Run anyway within 15 s to run it\.$", text), text
     choose(page, "Profile", "cell")
     page.get_by_role("button", name=re.compile(r"^Apply timing \(resets the run\)")).click()
     page.get_by_text(re.compile(r"^cell: latency 30")).first.wait_for(timeout=10_000)

@@ -27,3 +27,7 @@ class ConfirmTwice:
             return False
         self._armed_until = 0.0
         return True
+
+    def armed(self) -> bool:
+        """Whether a click now would go ahead with what the last one warned of."""
+        return self._armed_until > 0.0 and time.monotonic() <= self._armed_until

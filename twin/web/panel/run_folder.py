@@ -25,6 +25,8 @@ __all__ = [
     "methods_line",
     "RUN_WARNING_CHARS",
     "RUNNING",
+    "RUN_ANYWAY",
+    "STEP_ANYWAY",
     "same_settings",
 ]
 
@@ -36,6 +38,11 @@ feasible and every method's unstable loop (Compare), each with its figures."""
 RUNNING = "Running (Pause stops it)"
 """The Run button's label while a run runs (it is disabled then: Pause does the work); "Run"
 again once it is paused, finished or reset."""
+RUN_ANYWAY = "Run anyway (see the warning)"
+"""The Run button's label while a second click would run despite the Run warning (for
+``CONFIRM_S`` after the first click, until the settings it judged change)."""
+STEP_ANYWAY = "Step anyway (clears the run)"
+"""The Step button's label while a second click would clear the finished run."""
 
 
 def methods_line() -> str:
@@ -94,7 +101,8 @@ class RunFolder:
         self._step_confirm = ConfirmTwice()
         self._warned_of: tuple[Any, ...] | None = None
         """The scenario, method and planned course the Run warning in view was made of."""
-        self._shown_running = False
+        self._shown_buttons: tuple[bool, bool, bool] | None = None
+        """What the Run and Step buttons show: (running, Run armed, Step armed)."""
         self.on_method: list[Any] = []
         """Called with the new method setting when it changes (Compare's plot shows then)."""
 
@@ -117,10 +125,11 @@ class RunFolder:
                 ctx.notify(
                     client_of(event),
                     "Step starts a new run",
-                    "the finished run's plots, results and downloads will be cleared; click Step "
-                    f"again within {CONFIRM_S:.0f} s to start it",
+                    "the finished run's plots, results and downloads will be cleared; click "
+                    f"{STEP_ANYWAY.split(' (')[0]} within {CONFIRM_S:.0f} s to start it",
                     error=True,
                 )
+                self.show_running(s.running)
                 return
             s.post(StepCmd())
 
@@ -132,7 +141,7 @@ class RunFolder:
             if not self._run_confirm.go(warning):
                 self._warned_of = made_of
                 # The warning cut on its own: the instruction is always shown whole.
-                again = f" Click Run again within {CONFIRM_S:.0f} s to run anyway."
+                again = f" Click {RUN_ANYWAY.split(' (')[0]} within {CONFIRM_S:.0f} s to run it."
                 ctx.notify(
                     client_of(event),
                     "Run warning",
@@ -140,6 +149,7 @@ class RunFolder:
                     error=True,
                     max_len=RUN_WARNING_CHARS,
                 )
+                self.show_running(s.running)
                 return
             s.post(RunCmd())
 
@@ -198,12 +208,18 @@ class RunFolder:
 
     def show_running(self, running: bool) -> None:
         """The Run button says that a run runs, disabled meanwhile (as a download button is while
-        there is nothing to download): Pause stops the run, Run then goes on with it."""
-        if running == self._shown_running:
+        there is nothing to download): Pause stops the run, Run then goes on with it. After a
+        first click that warned, Run (or Step) says that a second one goes ahead anyway, until
+        ``CONFIRM_S`` has passed (called at 10 Hz with each panel snapshot)."""
+        now = (running, self._run_confirm.armed(), self._step_confirm.armed())
+        if now == self._shown_buttons:
             return
-        self._shown_running = running
-        self.run.label = RUNNING if running else "Run"
+        self._shown_buttons = now
+        _, run_armed, step_armed = now
+        self.run.label = RUNNING if running else (RUN_ANYWAY if run_armed else "Run")
+        self.run.color = "red" if run_armed and not running else "green"
         self.run.disabled = running
+        self.step.label = STEP_ANYWAY if step_armed else "Step"
 
     def warning_stale(self, shown: tuple[Any, ...]) -> None:
         """The page now shows ``shown`` (scenario, method, planned course): a Run warning made of
