@@ -146,3 +146,34 @@ def test_a_malformed_scheduler_address_is_one_clear_error() -> None:
     for address in ("garbage", "http://127.0.0.1:8786"):
         with pytest.raises(EngineError, match=r"is not a scheduler address .*tcp://HOST:PORT"):
             start_client(None, address, False)
+
+
+_GC_AT_EVERY_ALLOCATION = """
+import gc
+from twin.study.engine import EngineError, start_client
+gc.set_threshold(1)
+refused = 0
+for address in ("garbage", "http://127.0.0.1:8786", "tcp://", "garbage"):
+    try:
+        start_client(None, address, False)
+    except EngineError as e:
+        refused += "is not a scheduler address" in str(e)
+print("all refused", refused)
+"""
+
+
+def test_refused_addresses_one_after_another_never_hang_on_a_half_built_client() -> None:
+    """Four malformed addresses in one process, the collector running at almost every
+    allocation: each is refused and the process ends at once (1 s here), with no half-built
+    Client left to close. Before, each one's close waited 30 s for its loop when it was collected
+    (91 s in all), and one collected inside the next Client's start waited forever on the lock
+    that start held (a test process hung so)."""
+    r = subprocess.run(
+        [sys.executable, "-c", _GC_AT_EVERY_ALLOCATION],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0 and "all refused 4" in r.stdout, r.stderr[-2000:]
+    assert "Client.__del__" not in r.stderr, r.stderr[-2000:]

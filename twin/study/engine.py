@@ -10,6 +10,7 @@ function of its scenario (design.md §15).
 from __future__ import annotations
 
 import functools
+import gc
 import logging
 import os
 import platform
@@ -117,18 +118,26 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        failure: EngineError | None = None
         try:
             client = Client(scheduler, timeout=15)
         except ValueError as e:  # distributed's address parser: no port, unknown scheme, ...
-            raise EngineError(
+            failure = EngineError(
                 f"--scheduler {scheduler!r} is not a scheduler address ({e}); give it as "
                 "tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786, as `dask scheduler` prints it"
-            ) from None
+            )
         except (OSError, TimeoutError) as e:
-            raise EngineError(
+            failure = EngineError(
                 f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({e}); start one "
                 "with `dask scheduler` and its workers with `dask worker ADDRESS`"
-            ) from None
+            )
+        if failure is not None:
+            # Raised outside the except clause, so that nothing keeps the half-built Client
+            # (its traceback's frames), and collected now: its __del__ closes it on the shared
+            # loop, and run later by a collection inside the next Client's start it waited on
+            # the lock that start held, forever (a test process hung so).
+            gc.collect()
+            raise failure
         n = len(client.scheduler_info(n_workers=-1).get("workers", {}))
         return client, f"Dask scheduler {scheduler} ({n} worker(s) at the start)"
     n = workers or os.cpu_count() or 1
@@ -149,7 +158,11 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
         "temporary-directory": scratch,
     }
     with dask.config.set(settings):
+        cluster = None
+        why = ""
         for attempt in range(LOCAL_START_ATTEMPTS):
+            if attempt:
+                gc.collect()  # the failed try's half-built cluster, as for a Client above
             try:
                 cluster = LocalCluster(
                     n_workers=n,
@@ -164,13 +177,14 @@ def start_client(workers: int | None, scheduler: str | None, dashboard: bool) ->
             except (AssertionError, TimeoutError) as e:
                 # distributed gives its IO loop thread 10 s to start and then fails an assert;
                 # a loaded machine can miss that once.
-                if attempt + 1 == LOCAL_START_ATTEMPTS:
-                    shutil.rmtree(scratch, ignore_errors=True)
-                    raise EngineError(
-                        f"the local Dask cluster did not start ({type(e).__name__}: {e}; tried "
-                        f"{LOCAL_START_ATTEMPTS} times): the machine may be overloaded; run the "
-                        "same command again (finished runs are kept), or give --workers 1"
-                    ) from None
+                why = f"{type(e).__name__}: {e}"
+        if cluster is None:
+            shutil.rmtree(scratch, ignore_errors=True)
+            raise EngineError(
+                f"the local Dask cluster did not start ({why}; tried "
+                f"{LOCAL_START_ATTEMPTS} times): the machine may be overloaded; run the "
+                "same command again (finished runs are kept), or give --workers 1"
+            )
     _SCRATCH[id(cluster)] = scratch
     client = Client(cluster)
     if dashboard:
