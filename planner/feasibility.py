@@ -132,6 +132,12 @@ class FeasibilityReport(NamedTuple):
         """The first error-kind finding, or None."""
         return next((f for f in self.findings if f.kind.is_error), None)
 
+    def first_failure_before(self, n: int) -> Finding | None:
+        """The first error-kind finding among the first ``n`` samples (a course cut after them
+        never reaches the others), or None."""
+        ff = self.first_failure
+        return ff if ff is not None and ff.k < n else None
+
 
 class ArmSweep(NamedTuple):
     """Arm IK followed along a whole course from one start solution."""

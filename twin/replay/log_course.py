@@ -78,8 +78,7 @@ def header_course(h: CellHeader, source: str, values: Mapping[str, Any] | None =
         planned = plan_course(cell, load_course(sc, cell))
     except TwinError as e:
         raise CellLogError(f"{source}: the log's course cannot be planned here: {e}") from None
-    n = len(planned.trajectory)
-    n_course = n if sc.duration_s is None else max(2, min(n, round(sc.duration_s / CONTROL_DT) + 1))
+    n_course = sc.course_samples(len(planned.trajectory))
     _check_on_mandrel(h, source, planned)
     return LogCourse(sc, cell, planned, h.course_start_s, n_course)
 

@@ -79,15 +79,13 @@ def prepare(sc: Scenario, planned: PlannedCourse, nominal: Cell | None = None) -
     rp = RunPlan(traj.poses.copy(), plan.theta_d.copy(), plan.p_dp.copy(), planned.q_arm0())
     cal = CalibrationError.from_mm_deg(*sc.calib_error_mm_deg)
     arm_err = random_arm_error(sc.arm_error_mm / 1e3, sc.seed) if sc.arm_error_mm > 0 else None
-    n = len(traj)
-    n_course = n if sc.duration_s is None else max(2, min(n, round(sc.duration_s / CONTROL_DT) + 1))
     return Prepared(
         sc,
         cell,
         true_cell(cell, cal, arm_err),
         planned,
         rp,
-        n_course,
+        sc.course_samples(len(traj)),
         sensing_config(sc),
         LoopConfig(settle_s=sc.settle_s, hold_s=sc.hold_s, dt=CONTROL_DT),
     )

@@ -277,8 +277,8 @@ def _coarse_feasibility(prep: Prepared) -> tuple[str, ...]:
         FeasibilityConfig(every=HEADLESS_CHECK_EVERY),
         arm=pc.arm,  # the planning's arm path, of every sample
     )
-    ff = report.first_failure
-    if ff is None or ff.k >= prep.course_samples:  # none in the part that runs (a cut course)
+    ff = report.first_failure_before(prep.course_samples)  # in the part that runs
+    if ff is None:
         return ()
     return (
         f"the plan is NOT feasible: at t = {ff.t:.2f} s, {ff.kind.value}: {ff.detail} (every "

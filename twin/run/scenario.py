@@ -14,7 +14,7 @@ from typing import Any
 from planner.courses import PAPER_SPEED
 from twin.control.gains import Gains, gains_preset
 from twin.control.registry import METHOD_KEYS, method_info
-from twin.model.control_interval import DEFAULT_JOINT_MOTION, JOINT_MOTIONS
+from twin.model.control_interval import CONTROL_DT, DEFAULT_JOINT_MOTION, JOINT_MOTIONS
 from twin.model.errors import ScenarioError, shown
 from twin.model.injection import ARM_ERROR_MM, CALIB_SHIFT_MM, CALIB_TURN_DEG
 from twin.model.ranges import NumberRange
@@ -159,6 +159,13 @@ class Scenario:
         if self.controller_latency_ms is None:
             return self.timing.latency_ms
         return int(self.controller_latency_ms)
+
+    def course_samples(self, n: int) -> int:
+        """How many of a course's ``n`` samples run: all of them, or those up to the course
+        length ``duration_s`` (at least 2)."""
+        if self.duration_s is None:
+            return n
+        return max(2, min(n, round(self.duration_s / CONTROL_DT) + 1))
 
     @staticmethod
     def from_preset(name: str, **overrides: Any) -> Scenario:

@@ -452,12 +452,17 @@ class Session:
             )
 
     def _infeasible_note(self) -> str:
-        """'; plan NOT feasible: ...' when the course's feasibility preview found a failure."""
+        """'; plan NOT feasible: ...' when the course's feasibility preview found a failure in
+        the part that runs; '; NOT feasible only after the cut ...' when the course length stops
+        the run before its first failure."""
         rep = self.planned.report if self.planned is not None else None
-        if rep is None or rep.feasible or rep.first_failure is None:
+        ff = rep.first_failure if rep is not None else None
+        if ff is None:
             return ""
-        ff = rep.first_failure
-        return f"; plan NOT feasible: {ff.kind.value} at t = {ff.t:.2f} s (see Plan preview)"
+        where = f"{ff.kind.value} at t = {ff.t:.2f} s"
+        if self.prep is not None and ff.k >= self.prep.course_samples:
+            return f"; the plan is NOT feasible only after the cut ({where})"
+        return f"; plan NOT feasible: {where} (see Plan preview)"
 
     def _cut_note(self) -> str:
         """' (cut after T s of its D s)' when the scenario's course length cuts the course."""

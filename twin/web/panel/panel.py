@@ -245,6 +245,9 @@ class Panel:
             )
         if snap.planned is not None:
             self.plan.show_cursor(snap)
+            self.plan.show_cut(
+                snap.planned, snap.scenario.course_samples(len(snap.planned.trajectory))
+            )
         now = (snap.scenario, snap.method, snap.planned)
         shown = self._shown_settings
         if not same_settings(shown, now):

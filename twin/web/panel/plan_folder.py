@@ -47,6 +47,8 @@ class PlanFolder:
         )
         self.play_plan = gui.add_button("Play the plan from this sample (real time)")
         self.stop_plan = gui.add_button("Stop playing")
+        self.cut = gui.add_markdown("")
+        """Where a course length stops the run within the plan (empty when the whole runs)."""
         self.findings = gui.add_markdown("")
         self._plan_y: tuple[np.ndarray, ...] = ()
         self._cursor_k = -1
@@ -83,6 +85,28 @@ class PlanFolder:
         if (snap.playing_plan or back) and int(self.scrub.value) != k:
             with self.ctx.synced():
                 self.scrub.value = k
+
+    def show_cut(self, ld: PlannedCourse, n_run: int) -> None:
+        """Say where the run stops within the plan when a course length cuts it to its first
+        ``n_run`` samples (the plan preview shows the whole course), and whether the plan's
+        first failure lies beyond."""
+        t = ld.plan.t
+        if n_run >= len(t):
+            text = ""
+        else:
+            text = (
+                f"**Course length**: the run stops at t = {t[n_run - 1]:.2f} s (sample "
+                f"{n_run - 1}); the plan goes on to {t[-1]:.2f} s, shown here but not run."
+            )
+            rep = ld.report
+            ff = rep.first_failure if rep is not None else None
+            if ff is not None and ff.k >= n_run:
+                text += (
+                    f" Its first failure (t = {ff.t:.2f} s) lies after the cut: Run does not "
+                    "warn of it."
+                )
+        if self.cut.content != text:
+            self.cut.content = text
 
     def show_plan(self, ld: PlannedCourse) -> None:
         """A newly planned course: its plan's curves, the slider's span, the findings, and the

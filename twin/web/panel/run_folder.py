@@ -240,16 +240,21 @@ class RunFolder:
         if s.latest.status.startswith("planning"):
             return ""
         out = []
+        with s.lock:
+            method, sc = s.settings.method, s.settings.scenario
         ld = s.latest.planned
         rep = ld.report if ld is not None else None
-        if rep is not None and not rep.feasible and rep.first_failure is not None:
-            ff = rep.first_failure
+        # Only a failure in the part that runs: a course length can stop the run before it.
+        ff = (
+            None
+            if ld is None or rep is None
+            else rep.first_failure_before(sc.course_samples(len(ld.trajectory)))
+        )
+        if ff is not None:
             out.append(
                 f"The plan is NOT feasible (first at sample {ff.k}, t = {ff.t:.2f} s, "
                 f"{ff.kind.value}: {ff.detail})."
             )
-        with s.lock:
-            method, sc = s.settings.method, s.settings.scenario
         gains = sc.gains
         runs = list(METHODS) if method == COMPARE else [method]
         if any(METHODS[m].pbpt_follower for m in runs):
