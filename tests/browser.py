@@ -127,9 +127,17 @@ def apply_course_length(page: Any, seconds: float) -> None:
     """Cut every course after ``seconds`` (0: the whole course) with the page's Course length
     field; the Course and mandrel folder must be open."""
     field = page.get_by_label(re.compile(r"^Course length \[s\]")).first
+    try:
+        same = float(field.input_value()) == seconds  # then no label to wait for
+    except ValueError:
+        same = False
     field.fill(f"{seconds:g}")
     field.press("Tab")
-    page.get_by_role("button", name="Apply course length (resets the run)").click()
+    if not same:  # the label settles first, so that the click lands on the button
+        page.get_by_role(
+            "button", name=re.compile(r"^Apply course length.*not applied yet")
+        ).wait_for(timeout=10_000)
+    page.get_by_role("button", name=re.compile(r"^Apply course length")).first.click()
     page.get_by_text("Course length applied").first.wait_for(timeout=10_000)
 
 
@@ -221,6 +229,16 @@ def wait_planned(page: Any, timeout: float = 120_000) -> None:
           const i = s.findIndex(x => x.startsWith('status: planning'));
           return i >= 0 && s.slice(i).some(x => x.startsWith('status: ready'));
         }""",
+        timeout=timeout,
+    )
+
+
+def wait_seen_status(page: Any, pattern: str, timeout: float = 20_000) -> None:
+    """Wait until the page, since ``watch_status``, showed a status line matching ``pattern``
+    (a JavaScript regular expression after 'status: '): one that may pass before a look."""
+    page.wait_for_function(
+        "p => (window.__statuses || []).some(s => new RegExp('^status: ' + p).test(s))",
+        arg=pattern,
         timeout=timeout,
     )
 

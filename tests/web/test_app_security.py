@@ -14,6 +14,7 @@ import pytest
 import websockets.exceptions
 import websockets.sync.client
 import websockets.typing
+from playwright.sync_api import expect
 
 from planner.courses import semicircle
 from tests.browser import READY, upload_input, wait_note, watch_notes
@@ -58,8 +59,8 @@ def test_html_in_an_upload_name_runs_on_no_page_and_shows_as_text(
     page: Any, open_page: Callable[..., Any], app_url: str
 ) -> None:
     """A trajectory uploaded under a script-bearing name loads, and every page shows the name."""
-    # The course is planned at once (kept from before), which takes the "planning..." notice down
-    # again: watch for it rather than look for it.
+    # The "planning..." notice goes when the course is planned, possibly between two looks:
+    # watch for it rather than look for it.
     watch_notes(page)
     upload_input(page, "Upload trajectory").set_input_files(
         {"name": HOSTILE, "mimeType": "text/csv", "buffer": _csv_bytes()}
@@ -130,8 +131,8 @@ def test_fifteen_bad_uploads_in_a_row_each_show_their_message(page: Any) -> None
         page.get_by_text(
             f"bad_{i}.csv, line 3, column 3 (y_mm): 'oops{i}' is not a number"
         ).wait_for(timeout=30_000)
-    page.wait_for_timeout(500)
-    assert page.get_by_text("Trajectory refused", exact=True).count() == 1
+    # The replaced ones close with an animation: give them the time to go.
+    expect(page.get_by_text("Trajectory refused", exact=True)).to_have_count(1, timeout=10_000)
 
 
 def _long_csv(repeats: int) -> bytes:

@@ -38,9 +38,17 @@ def _plotted(page: Any) -> int:
     return int(m.group(1)) if m else 0
 
 
-def _choose(page: Any, current: str, option: str) -> None:
-    page.locator(f"input[value='{current}']").first.click()
-    page.get_by_role("option", name=option, exact=True).click()
+def _choose(page: Any, current: str, option: str, tries: int = 4) -> None:
+    """Pick ``option`` in the dropdown now showing ``current``; opened again when a server
+    update closed its list before the option showed."""
+    for attempt in range(tries):
+        page.locator(f"input[value='{current}']").first.click()
+        try:
+            page.get_by_role("option", name=option, exact=True).click(timeout=5_000)
+            return
+        except Exception:
+            if attempt == tries - 1:
+                raise
 
 
 def test_run_starts_the_simulation_and_a_second_page_sees_it(
@@ -93,7 +101,7 @@ def test_good_and_bad_trajectory_uploads(page: Any, tmp_path: Path) -> None:
     page.screenshot(path=str(SCREENSHOTS / "bad_upload.png"))
     good = tmp_path / "my_course.csv"
     save_csv(semicircle(height=0.25), good)
-    watch_notes(page)  # planned at once (kept from before), its notice may come and go unseen
+    watch_notes(page)  # its "planning..." notice goes with the plan, possibly between two looks
     upload_input(page, "Upload trajectory").set_input_files(str(good))
     wait_note(page, r"^my_course\.csv: \d+ samples, [\d.]+ s, on the mandrel now loaded", 30_000)
     # The course label sits in a collapsed folder: wait for it in the DOM, not on screen.

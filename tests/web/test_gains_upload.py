@@ -40,11 +40,8 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     page.get_by_text("Gains", exact=True).first.click()
     upload_input(page, "Load gains").set_input_files(str(good))
     page.get_by_text(re.compile("^Gains loaded")).first.wait_for(timeout=20_000)
-    # The other page is told (the gain fields are shared) and shows no upload progress.
-    second.get_by_text("Gains loaded on another page").first.wait_for(timeout=20_000)
-    second.get_by_text("gains.json: the gain fields show its gains").first.wait_for(timeout=5_000)
-    assert second.get_by_text("Uploading").count() == 0
-    # The file, its method, and the delay check on the page's timing, in plain words.
+    # At once (a green notice closes after 6 s): the file, its method, and the delay check on
+    # the page's timing, in plain words.
     page.get_by_text(
         re.compile(
             r"^gains\.json: tuned for PBLF\. With the cell timing \(30 ms latency.*: "
@@ -57,6 +54,10 @@ def test_a_gains_file_loads_and_runs_and_a_bad_one_is_refused(
     box = note.bounding_box()
     assert box is not None and box["y"] >= 0, box
     assert box["y"] + box["height"] <= page.viewport_size["height"], box
+    # The other page is told (the gain fields are shared) and shows no upload progress.
+    second.get_by_text("Gains loaded on another page").first.wait_for(timeout=20_000)
+    second.get_by_text("gains.json: the gain fields show its gains").first.wait_for(timeout=5_000)
+    assert second.get_by_text("Uploading").count() == 0
     k_s1 = page.get_by_label(re.compile(r"^k_s1")).first
     assert abs(float(k_s1.input_value()) - 0.6096) < 1e-9
     page.get_by_text(re.compile(r"gains from gains\.json; ")).first.wait_for(

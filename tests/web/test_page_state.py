@@ -15,8 +15,10 @@ from tests.browser import (
     field,
     open_folder,
     wait_note,
+    wait_seen_status,
     wait_status,
     watch_notes,
+    watch_status,
 )
 
 pytestmark = pytest.mark.browser
@@ -226,11 +228,12 @@ def test_planning_shows_at_once_and_run_waits_for_the_shown_course(page: Any) ->
     """Choosing y_shape says 'planning' at once; Run then waits, and later runs the y course; the
     'planning...' notification goes when the plan is shown."""
     open_folder(page, "Course and mandrel")
+    watch_status(page)  # the planning status may pass between two looks
     choose(page, "Trajectory", "y_shape")
     # Run at once, without waiting for the status first: on a busy machine the plan could be
     # ready before a later click, which then ran it (the test failed now and then).
     page.get_by_role("button", name="Run", exact=True).click()
-    _wait_status(page, r"planning.*Run waits for the new course", timeout=10_000)
+    wait_seen_status(page, r"planning.*Run waits for the new course")
     _wait_status(page, r"ready: y_shape on y_shape")
     page.get_by_role("button", name="Run", exact=True).click()
     _wait_status(page, "running", timeout=30_000)

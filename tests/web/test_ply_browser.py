@@ -9,7 +9,15 @@ from typing import Any
 
 import pytest
 
-from tests.browser import apply_course_length, choose, field, page_at, wait_status
+from tests.browser import (
+    apply_course_length,
+    choose,
+    field,
+    page_at,
+    wait_note,
+    wait_status,
+    watch_notes,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -41,8 +49,11 @@ def test_a_three_course_ply_is_laid_and_reported(page: Any, course: str) -> None
         ply = field(page, "Ply courses")
         ply.fill("3")
         ply.press("Tab")
-        page.get_by_role("button", name="Apply tow and ply (resets the run)").click()
-        page.get_by_text("Tow applied").wait_for(timeout=10_000)
+        watch_notes(page)  # its "planning..." goes when the ply is planned
+        apply = page.get_by_role("button", name=re.compile(r"^Apply tow and ply.*not applied yet"))
+        apply.wait_for(timeout=10_000)  # the label settled: the click lands on the button
+        apply.click()
+        wait_note(page, r"a ply of 3 course\(s\): planning", timeout=10_000)
         page.get_by_text("Course and mandrel", exact=True).first.click()
         apply_course_length(page, 6)  # kept for the y_shape case: the page stays
     else:

@@ -101,7 +101,10 @@ def test_the_shadow_folder_follows_a_cell_and_says_when_it_falls_silent(
         ).first.wait_for(timeout=10_000)
         page.get_by_role("button", name="Record the shadow session (MCAP)").click()
         page.get_by_role("button", name="Stop recording").wait_for(timeout=5_000)
-        assert not page.evaluate(_SILENT_SHOWN)
+        # No silence alarm while the cell streams (on a slow page the 10 s stream may be over
+        # by now, and then the alarm is right).
+        streaming = "end" not in played
+        assert not (streaming and page.evaluate(_SILENT_SHOWN))
         player.join(timeout=60.0)
         assert not player.is_alive() and played["sent"]["sent"] > 500, played
         page.wait_for_function(_SILENT_SHOWN, timeout=10_000, polling="raf")

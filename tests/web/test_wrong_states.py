@@ -17,6 +17,7 @@ from tests.browser import (
     upload_input,
     wait_note,
     wait_planned,
+    wait_seen_status,
     wait_status,
     watch_notes,
     watch_status,
@@ -183,7 +184,9 @@ def test_the_plan_preview_axis_slider_and_status_agree_and_reset_goes_back(page:
     slider.press("Tab")
     wait_status(page, rf"plan preview: sample {last - 8}, ", timeout=10_000)
     page.get_by_role("button", name="Play the plan from this sample (real time)").click()
-    page.wait_for_timeout(2_000)  # 8 samples at 30 ms, and the page's 10 Hz updates
+    # 8 samples at 30 ms, and the page's 10 Hz updates; a slow page takes longer.
+    wait_status(page, rf"plan preview: sample {last}, ", timeout=10_000)
+    page.wait_for_timeout(500)  # and it stays at the last sample
     shown = re.search(r"plan preview: sample (\d+),", _status(page))
     assert shown is not None, _status(page)
     assert int(shown.group(1)) == last == int(float(slider.input_value())), (
@@ -224,10 +227,13 @@ def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
     once the new plan is ready."""
     open_folder(page, "Course and mandrel")
     _upload_cylinder(page, tmp_path)
+    watch_status(page)  # the planning status may pass between two looks
     _type(page, "Course speed [mm/s]", "15")  # a course this server has not planned
-    page.get_by_role("button", name=re.compile(r"^Apply speed")).click()
+    apply = page.get_by_role("button", name=re.compile(r"^Apply speed.*not applied yet"))
+    apply.wait_for(timeout=10_000)  # the label settled: the click lands on the button
+    apply.click()
     page.get_by_role("button", name="Run", exact=True).click()
-    wait_status(page, r"planning.*Run waits for the new course", timeout=10_000)
+    wait_seen_status(page, r"planning.*Run waits for the new course")
     assert not _visible(page, re.compile(r"The plan is NOT feasible"))
     wait_status(page, r"ready: ")
     page.wait_for_timeout(500)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from pathlib import Path
 from typing import Any
 
@@ -168,8 +169,9 @@ def test_the_plan_preview_takes_compare_s_ghost_heads_away(page: Any) -> None:
     slider.fill("120")
     slider.press("Tab")
     wait_status(page, r"plan preview: sample 120, ", timeout=10_000)
-    page.wait_for_timeout(1_000)
-    left = _ghost_heads(page)
+    deadline = time.monotonic() + 10.0  # the scene's update may reach a slow page later
+    while (left := _ghost_heads(page)) and time.monotonic() < deadline:
+        page.wait_for_timeout(200)
     open_folder(page, "Plan preview")
     page.get_by_role("button", name="Reset", exact=True).click()
     _back_to_the_start(page)

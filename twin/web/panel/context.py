@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -23,13 +24,17 @@ if TYPE_CHECKING:
     from twin.web.host import Host
     from twin.web.session import Session
 
-__all__ = ["PanelContext", "MAX_SHOWN", "REFUSAL_CHARS"]
+__all__ = ["PanelContext", "MAX_SHOWN", "REFUSAL_CHARS", "PLANNING_NOTE_MIN_S"]
 
 MAX_SHOWN = 300
 """Most characters of user-supplied text (names, messages quoting files) shown in the page."""
 REFUSAL_CHARS = 700
 """A refusal's notification is cut here: room for every refused field of a folder (the tow's
 nine), each with its range and value."""
+PLANNING_NOTE_MIN_S = 1.0
+"""A 'planning...' notification stays at least this long once its course is planned [s]: one
+planned before comes back in milliseconds, and its notice would never be seen (nor reach the
+page at all)."""
 
 
 def _take_down(note: viser.NotificationHandle | None) -> None:
@@ -56,7 +61,10 @@ class PanelContext:
         self.on_marks: list[Callable[[], None]] = []
         """What marks the Apply buttons of folders holding values typed, not applied."""
         self._notes: dict[tuple[int, str], viser.NotificationHandle] = {}
-        self._planning_notes: set[tuple[int, str]] = set()
+        self._planning_notes: dict[tuple[int, str], float] = {}
+        """The open 'planning...' notifications and when each was shown [s, monotonic]."""
+        self._planned: set[tuple[int, str]] = set()
+        """Those whose course is planned: taken down once shown ``PLANNING_NOTE_MIN_S``."""
         self._notes_lock = threading.Lock()
 
     @property
@@ -106,10 +114,12 @@ class PanelContext:
             with self._notes_lock:
                 old = self._notes.pop((c.client_id, topic), None)
                 self._notes[(c.client_id, topic)] = handle
+                key = (c.client_id, topic)
+                self._planned.discard(key)  # a new notice: its course is not planned yet
                 if not error and body.rstrip().endswith("planning..."):
-                    self._planning_notes.add((c.client_id, topic))
+                    self._planning_notes[key] = time.monotonic()
                 else:
-                    self._planning_notes.discard((c.client_id, topic))
+                    self._planning_notes.pop(key, None)
             _take_down(old)
 
     def notify_others(
@@ -158,10 +168,30 @@ class PanelContext:
         _take_down(old)
 
     def close_planning_notes(self) -> None:
-        """Take down the 'planning...' notifications: the course they announce is planned."""
+        """The course the 'planning...' notifications announce is planned: take them down, each
+        once it has been shown ``PLANNING_NOTE_MIN_S`` (``take_down_planned``)."""
         with self._notes_lock:
-            handles = [self._notes.pop(key, None) for key in self._planning_notes]
-            self._planning_notes.clear()
+            self._planned.update(self._planning_notes)
+        self.take_down_planned()
+
+    def take_down_planned(self) -> None:
+        """Take down the 'planning...' notifications of planned courses shown long enough (the
+        panel calls it with every snapshot). One taken down at once, when its course was planned
+        before and came back in milliseconds, never reached the page: viser drops a notice's
+        show when its removal is queued before the show was sent."""
+        now = time.monotonic()
+        with self._notes_lock:
+            due = [
+                key
+                for key in self._planned
+                if now - self._planning_notes.get(key, now - PLANNING_NOTE_MIN_S)
+                >= PLANNING_NOTE_MIN_S
+            ]
+            handles = []
+            for key in due:
+                self._planned.discard(key)
+                self._planning_notes.pop(key, None)
+                handles.append(self._notes.pop(key, None))
         for h in handles:
             _take_down(h)
 

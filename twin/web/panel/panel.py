@@ -228,6 +228,7 @@ class Panel:
             f"status: {plain(snap.status, STATUS_CHARS)} | plotted samples: {n_plotted}"
         )
         self.plots.show(snap)
+        self.ctx.take_down_planned()
         if snap.planned is not None and self._shown_plan is not snap.planned:
             self._shown_plan = snap.planned
             self.plan.show_plan(snap.planned)
