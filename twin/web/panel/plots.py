@@ -180,7 +180,7 @@ class PlotsFolder:
             gui,
             "measurement lost [1 = lost, 0 = measured]",
             [("platform", "#000000"), ("head", "#9467bd")],
-            aspect=4.0,
+            aspect=2.6,  # lower, its 0 and 1 labels touched
             y_range=DROPOUT_RANGE,
             y_ticks=(0.0, 1.0),  # too short a plot for uPlot's own ticks to reach 1
         )
