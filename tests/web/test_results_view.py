@@ -148,3 +148,20 @@ def test_a_per_axis_mean_that_one_small_axis_turns_negative_is_explained() -> No
     assert "9.53 mm against Non-C's 35.7 mm (+73.3 %)" in text and "-46.8 %: z, where" in text
     assert "Why PBLF can lose" not in text
     assert "can mislead" not in results_markdown(_summary(("pblf", "nonc")))
+
+
+def test_a_large_nonc_gamma_error_is_said_to_be_its_laws_lag() -> None:
+    """Non-C's gamma MAE above 0.5 deg: the results say its law (Eq. 52) has no feedforward and
+    follows dt / k_s3 = 0.10 s behind (sim gains); at 0.4 deg, or without Non-C, nothing."""
+    text = results_markdown(_summary(("pblf", "nonc")))
+    assert (
+        "*Where Non-C's gamma error (1.50 deg MAE) comes from:* its follower law (Eq. 52, as "
+        "published) has no feedforward either, so a set-point that moves is followed about "
+        "dt / k_s3 = 0.10 s behind (1.0 deg for each 10 deg/s the head turns)"
+    ) in text, text
+    small = _summary(("pblf", "nonc"))
+    small["methods"]["nonc"]["relative"] = {
+        k: {**v, "gamma_deg": 0.4} for k, v in small["methods"]["nonc"]["relative"].items()
+    }
+    assert "Where Non-C's gamma error" not in results_markdown(small)
+    assert "Where Non-C's gamma error" not in results_markdown(_summary(("pblf",)))

@@ -93,6 +93,30 @@ _PBLF_BEHIND = (
 )
 """Said under the reductions when PBLF's is negative (the default scenario's case)."""
 
+NONC_TRAILS_DEG = 0.5
+"""Non-C's course MAE in gamma [deg] above which the results say where it comes from."""
+
+
+def _nonc_trails(summary: dict[str, Any]) -> str | None:
+    """Where Non-C's gamma error comes from, when its course MAE in gamma is above
+    ``NONC_TRAILS_DEG``: Eq. 52 as published has no feedforward, so its set-point moving at v
+    is followed v dt / k_s3 behind (the default course turns the head at up to 57 deg/s: 5.7 deg
+    at k_s3 = 0.30, the peaks of its CSV's gamma error)."""
+    try:
+        gamma = float(summary["methods"]["nonc"]["relative"]["mae"]["gamma_deg"])
+        k_s3 = float(summary["scenario"]["gains"]["values"]["k_s3"])
+        dt = float(summary["scenario"]["dt_s"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not gamma > NONC_TRAILS_DEG or not k_s3 > 0.0:
+        return None
+    return (
+        f"*Where Non-C's gamma error ({gamma:.2f} deg MAE) comes from:* its follower law (Eq. "
+        "52, as published) has no feedforward either, so a set-point that moves is followed "
+        f"about dt / k_s3 = {dt / k_s3:.2f} s behind ({10 * dt / k_s3:.1f} deg for each 10 "
+        "deg/s the head turns), and the leader's PD law trails the stage's plan as well."
+    )
+
 
 def _summed_position(summary: dict[str, Any], m: str) -> tuple[float, float, float] | None:
     """(1 - sum m / sum Non-C [%], sum m, sum Non-C [mm]) of the position MAE over x, y and z;
@@ -173,6 +197,8 @@ def results_markdown(summary: dict[str, Any]) -> str:
             summed is None or summed[0] <= 0.0
         ):
             lines += ["", _PBLF_BEHIND]
+    if (trails := _nonc_trails(summary)) is not None:
+        lines += ["", trails]
     placed = {m: d.get("placement") for m, d in summary["methods"].items() if d.get("placement")}
     if placed:
         tow = summary["scenario"]  # the tow options by name (summary.json schema 8)
