@@ -75,12 +75,13 @@ def test_each_field_takes_label_unit_range_and_step_from_its_option(
     folder, _, _ = _folder(server, "errors")
     arm = folder.fields["arm_error"][0]
     o = option("arm_error")
-    assert arm.label == "Arm kinematic error [mm], [0, 5]"
+    # The ranges do not break across lines: no-break spaces, minus signs U+2212.
+    assert arm.label == "Arm kinematic error [mm], [0,\u00a05]"
     assert arm.step == o.step and o.help in (arm.hint or "") and "in [0, 5] mm" in (arm.hint or "")
     calib = folder.fields["calib_error"]
     assert [h.label for h in calib] == [
-        "Base error dx, dy, dz [mm], each in [-500, 500]",
-        "Base error rx, ry, rz [deg], each in [-30, 30]",
+        "Base error dx, dy, dz [mm], each in [\u2212500,\u00a0500]",
+        "Base error rx, ry, rz [deg], each in [\u221230,\u00a030]",
     ]
     assert list(folder.fields) == ["calib_error", "arm_error", "noise_scale", "dropout"]
 
@@ -126,7 +127,7 @@ def test_zero_unsets_an_option_whose_field_says_so(server: viser.ViserServer) ->
     and its label says so; a negative length is refused with the range the label shows."""
     folder, said, session = _folder(server, "course")
     length = folder.fields["duration"][0]
-    assert length.label == "Course length [s] (0: the whole course), [0, 3600]"
+    assert length.label == "Course length [s] (0: the whole course), [0,\u00a03600]"
     length.value = 4.0
     folder.button.value = True
     assert session.settings.scenario.duration_s == 4.0

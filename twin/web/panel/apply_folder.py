@@ -27,6 +27,7 @@ from twin.run.option import Option
 from twin.run.options import option_for_field, scenario_from_values, spelled
 from twin.run.scenario import Scenario
 from twin.web.panel.context import PanelContext, client_of
+from twin.web.panel.words import unbroken
 
 __all__ = ["ApplyFolder", "number_field", "page_words", "UNAPPLIED", "RESHOW_GAP_S"]
 
@@ -66,7 +67,7 @@ def number_field(gui: Any, opt: Option, value: float) -> Any:
     """A number field of an option, showing its documented range; no client-side clamping
     (refused on Apply), and enough decimals that a typed decimal point is never dropped."""
     zero = f" (0: {opt.zero_means})" if opt.zero_means else ""
-    label = f"{opt.shown_label}{zero}, {_range_label(opt)}"
+    label = f"{opt.shown_label}{zero}, {unbroken(_range_label(opt))}"
     # A float initial value: viser casts what the page sends to the initial value's type, and
     # an int would silently turn 2.5 into 2.
     h = gui.add_number(
@@ -131,7 +132,10 @@ class ApplyFolder:
             parts = opt.parts[i : i + 3]
             rng = parts[0][1]
             body = rng.text().split("in ", 1)[1].rsplit(" ", 1)[0] if rng.unit else rng.text()
-            label = f"{opt.label} {', '.join(n for n, _ in parts)} [{rng.unit}], each in {body}"
+            label = (
+                f"{opt.label} {', '.join(n for n, _ in parts)} [{rng.unit}], each in "
+                + unbroken(body)
+            )
             step = opt.part_steps[i] if opt.part_steps else opt.increment
             out.append(gui.add_vector3(label, tuple(value[i : i + 3]), step=step))
         return out

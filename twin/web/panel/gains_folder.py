@@ -21,7 +21,7 @@ from twin.model.errors import TwinError
 from twin.run.loop_stability import method_stability
 from twin.web.panel.apply_folder import reshow
 from twin.web.panel.context import MAX_SHOWN, PanelContext, client_of
-from twin.web.panel.words import margin_words, stability_words, top_speed_mm_s
+from twin.web.panel.words import margin_words, stability_words, top_speed_mm_s, unbroken
 from twin.web.plain_text import one_line, plain
 from twin.web.session import Session
 from twin.web.session_commands import SettingsCmd
@@ -61,7 +61,7 @@ class GainsFolder:
         for name in gain_names():
             spec = gain_spec(name)
             h = gui.add_number(
-                f"{name} [-], {_range_label(name)}",
+                f"{name} [-], {unbroken(_range_label(name))}",
                 getattr(g, name),
                 step=0.01,
                 hint=f"{spec.help} Per sample, {spec.range.text()}.",

@@ -1,5 +1,6 @@
 """What the panel says in words: the stability checks, latency margins, what a newly mounted
-mandrel keeps, a loaded file's dropdown entry, the preset a scenario comes from."""
+mandrel keeps, a loaded file's dropdown entry, the preset a scenario comes from, a field's range
+kept on one line."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ __all__ = [
     "loaded_label",
     "stability_words",
     "preset_words",
+    "unbroken",
 ]
 
 _NOT_CHANGES = ("preset", "methods")
@@ -47,6 +49,13 @@ def _changed_options(sc: Scenario, base: Scenario) -> list[str]:
             if word not in out:
                 out.append(word)
     return out
+
+
+def unbroken(text: str) -> str:
+    """A field label's range ('[-30, 30]') that the page does not break across lines: its spaces
+    no-break spaces and its minus signs U+2212 (the panel's narrow labels broke '[-' from
+    '30, 30]' and '[0,' from '0.95]')."""
+    return text.replace(" ", "\u00a0").replace("-", "\u2212")
 
 
 def preset_words(sc: Scenario) -> str:
