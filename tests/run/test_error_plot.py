@@ -4,6 +4,8 @@ on an error stops the helper."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -101,3 +103,22 @@ def test_a_helper_started_early_is_used_or_stopped(
         assert plotter._helper is None
     assert not unused.proc.is_alive()
     unused.stop()
+
+
+_MISSING_FONT = """
+from matplotlib.font_manager import FontProperties, findfont
+from twin.run.error_figure import agg_pyplot
+agg_pyplot()
+findfont(FontProperties(family="NoSuchFontFamily"))
+print("drawn")
+"""
+
+
+def test_a_missing_font_says_nothing_on_stderr() -> None:
+    """A font matplotlib cannot find (as with a font cache left by another venv) falls back
+    without a 'findfont' line on the command's stderr."""
+    r = subprocess.run(
+        [sys.executable, "-c", _MISSING_FONT], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 0 and "drawn" in r.stdout, r.stderr
+    assert "findfont" not in r.stderr, r.stderr

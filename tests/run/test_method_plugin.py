@@ -75,7 +75,7 @@ def test_the_page_lists_the_toy_and_its_gain(toy: MethodInfo) -> None:
         assert run.key(toy.label) == toy.key
         gains = GainsFolder(ctx, server.gui, Gains(), run.labels)
         assert "k_toy" in gains.fields and gains.fields["k_toy"].label.startswith(
-            "k_toy [-], [0, 1.5]"
+            "k_toy [-], [0,\u00a01.5]"
         )
     finally:
         server.stop()

@@ -91,7 +91,7 @@ def test_a_throwaway_option_is_a_field_of_its_page_folder(noise_pct: Option) -> 
         ctx = PanelContext(server, nominal_cell(), scene=None)  # type: ignore[arg-type]
         folder = ErrorsFolder(ctx, server.gui, Scenario())
         field = folder.fields.fields["noise_pct"][0]
-        assert field.label == "Sensor noise share [%], [0, 1000]" and field.step == 5.0
+        assert field.label == "Sensor noise share [%], [0,\u00a01000]" and field.step == 5.0
         assert field.value == 100.0
     finally:
         server.stop()

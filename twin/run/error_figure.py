@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ErrorCurves", "draw_errors", "helper", "PNG_OPTIONS"]
+__all__ = ["ErrorCurves", "agg_pyplot", "draw_errors", "helper", "PNG_OPTIONS"]
 
 Vec = NDArray[np.float64]
 
@@ -50,6 +50,23 @@ def draw_errors(path: Path, curves: ErrorCurves) -> None:
     _ErrorFigure().draw(path, curves)
 
 
+def agg_pyplot() -> Any:
+    """matplotlib.pyplot on the file-only Agg backend, imported at the first call (matplotlib
+    takes half a second to import: only a process that draws pays for it). Its font lookup's
+    warnings are kept off stderr: a stale font cache (met once, in a fresh clone whose venv was
+    made again at the same path) made it print a 'findfont: ... not found' line per font on a
+    command's stderr, while its figure falls back to DejaVu Sans anyway."""
+    import logging
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    logging.getLogger("matplotlib.font_manager").setLevel(logging.ERROR)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 class _ErrorFigure:
     """errors.png's figure: the axes, labels and grids first, the curves when they come.
 
@@ -59,11 +76,7 @@ class _ErrorFigure:
     (tests/run/test_error_plot.py)."""
 
     def __init__(self) -> None:
-        import matplotlib  # here, not at the top: matplotlib costs half a second to import
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = agg_pyplot()
         self._plt = plt
         self.fig, self.axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
         for ax in self.axes:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from twin.control.registry import METHODS
-from twin.run.error_figure import PNG_OPTIONS
+from twin.run.error_figure import PNG_OPTIONS, agg_pyplot
 from twin.study.spec import StudySpec, option_label, written
 
 __all__ = [
@@ -125,14 +125,8 @@ def figures(spec: StudySpec, rows: list[dict[str, Any]]) -> list[Figure]:
 
 
 def pyplot() -> Any:
-    """matplotlib.pyplot on the file-only Agg backend, imported at the first call (matplotlib
-    takes half a second to import: only a process that draws pays for it)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    """matplotlib.pyplot as errors.png draws with it (``agg_pyplot``)."""
+    return agg_pyplot()
 
 
 def warm() -> None:

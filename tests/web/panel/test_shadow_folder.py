@@ -168,10 +168,12 @@ def test_the_limit_fields_come_from_the_limits_metadata(
     f, _, _ = folder
     assert list(f.fields) == [x.name for x in fields(AlarmLimits)]
     res = f.fields["residual_mm"]
-    assert res.label == "Alarm when the head's residual passes [mm], [0.01, 1000]"
+    assert res.label == "Alarm when the head's residual passes [mm], [0.01,\u00a01000]"
     assert res.value == AlarmLimits().residual_mm
     lat = f.fields["latency_ms"]
-    assert lat.label == "Alarm when latency passes [ms] (0: the method's margin), 0 or [1, 10000]"
+    assert (
+        lat.label == "Alarm when latency passes [ms] (0: the method's margin), 0 or [1,\u00a010000]"
+    )
     assert lat.value == 0.0
     assert limit_range("latency_ms").text() in (lat.hint or "")
 

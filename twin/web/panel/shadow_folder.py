@@ -29,6 +29,7 @@ from twin.shadow.alarms import AlarmLimits, limit_range
 from twin.web.panel.apply_folder import UNAPPLIED, reshow
 from twin.web.panel.context import PanelContext, client_of
 from twin.web.panel.plots import fitted_scales, plot_scales, time_plot
+from twin.web.panel.words import unbroken
 from twin.web.plain_text import plain
 
 if TYPE_CHECKING:
@@ -84,8 +85,8 @@ def _label(f: Field[Any]) -> str:
     """A limit's field label, from its metadata and range: 'Alarm when ... [mm], [0.01, 1000]'."""
     unit = limit_range(f.name).unit
     if _optional(f):
-        return f"{f.metadata['text']} [{unit}] (0: {_MARGIN}), 0 or {_range_body(f.name)}"
-    return f"{f.metadata['text']} [{unit}], {_range_body(f.name)}"
+        return f"{f.metadata['text']} [{unit}] (0: {_MARGIN}), 0 or {unbroken(_range_body(f.name))}"
+    return f"{f.metadata['text']} [{unit}], {unbroken(_range_body(f.name))}"
 
 
 def _step(name: str) -> float:
