@@ -5,10 +5,8 @@ and marks its button while values are typed but not applied (a real viser server
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
 from typing import Any
 
-import pytest
 import viser
 
 from twin.model.cell import nominal_cell
@@ -34,15 +32,6 @@ class _Session:
 
     def post(self, cmd: Any) -> None:
         self.posted.append(cmd)
-
-
-@pytest.fixture
-def server() -> Iterator[viser.ViserServer]:
-    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        yield s
-    finally:
-        s.stop()
 
 
 def _folder(server: viser.ViserServer, group: str) -> tuple[ApplyFolder, list[Any], _Session]:

@@ -37,12 +37,8 @@ class _Page:
 
 
 @pytest.fixture
-def ctx() -> Any:
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        yield PanelContext(server, nominal_cell(), scene=None)  # type: ignore[arg-type]
-    finally:
-        server.stop()
+def ctx(server: viser.ViserServer) -> Any:
+    return PanelContext(server, nominal_cell(), scene=None)  # type: ignore[arg-type]
 
 
 def test_a_planning_notice_of_a_course_planned_at_once_stays_its_minimum(ctx: Any) -> None:

@@ -51,21 +51,19 @@ def log_bytes(tmp_path_factory: pytest.TempPathFactory) -> bytes:
 
 
 @pytest.fixture
-def folder() -> Iterator[tuple[LogFolder, list[tuple[str, str, bool]]]]:
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        cell = nominal_cell()
-        ctx = PanelContext(server, cell, CellScene(server, cell, None))
-        ctx.session = _Session()  # type: ignore[assignment]
-        said: list[tuple[str, str, bool]] = []
-        ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
-            (title, body, error)
-        )
-        f = LogFolder(ctx, server.gui)
-        f.bind(ctx.session, UploadGuard(server))  # type: ignore[arg-type]
-        yield f, said
-    finally:
-        server.stop()
+def folder(
+    server: viser.ViserServer,
+) -> Iterator[tuple[LogFolder, list[tuple[str, str, bool]]]]:
+    cell = nominal_cell()
+    ctx = PanelContext(server, cell, CellScene(server, cell, None))
+    ctx.session = _Session()  # type: ignore[assignment]
+    said: list[tuple[str, str, bool]] = []
+    ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
+        (title, body, error)
+    )
+    f = LogFolder(ctx, server.gui)
+    f.bind(ctx.session, UploadGuard(server))  # type: ignore[arg-type]
+    yield f, said
 
 
 def _upload(f: LogFolder, name: str, data: bytes) -> None:

@@ -6,7 +6,6 @@ and a real plan of semicircle on d_prism, its report given one collision at samp
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
 from dataclasses import replace
 from types import SimpleNamespace
 from typing import Any
@@ -35,15 +34,6 @@ def planned() -> PlannedCourse:
     t = float(pc.plan.t[K_FAIL])
     hit = Finding(K_FAIL, t, FindingKind.COLLISION, "head digs 3.0 mm into the mandrel")
     return pc._replace(report=pc.report._replace(findings=[hit]))
-
-
-@pytest.fixture
-def server() -> Iterator[viser.ViserServer]:
-    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        yield s
-    finally:
-        s.stop()
 
 
 def _session(planned: PlannedCourse, sc: Scenario) -> Any:

@@ -6,24 +6,13 @@ server, no page)."""
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 
-import pytest
 import viser
 
 from twin.model.cell import nominal_cell
 from twin.web.panel.confirm import ConfirmTwice
 from twin.web.panel.context import PanelContext
 from twin.web.panel.run_folder import RUN_ANYWAY, RUNNING, STEP_ANYWAY, RunFolder
-
-
-@pytest.fixture
-def server() -> Iterator[viser.ViserServer]:
-    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        yield s
-    finally:
-        s.stop()
 
 
 def _folder(server: viser.ViserServer) -> RunFolder:

@@ -46,22 +46,20 @@ class _Event:
 
 
 @pytest.fixture
-def files() -> Iterator[tuple[ScenarioFiles, _Session, list[str]]]:
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        cell = nominal_cell()
-        ctx = PanelContext(server, cell, CellScene(server, cell, None))
-        s = _Session()
-        ctx.session = s  # type: ignore[assignment]
-        said: list[str] = []
-        ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
-            f"{title}: {body}"
-        )
-        f = ScenarioFiles(ctx, server.gui)
-        f.bind(s, UploadGuard(server), lambda sc: None)  # type: ignore[arg-type]
-        yield f, s, said
-    finally:
-        server.stop()
+def files(
+    server: viser.ViserServer,
+) -> Iterator[tuple[ScenarioFiles, _Session, list[str]]]:
+    cell = nominal_cell()
+    ctx = PanelContext(server, cell, CellScene(server, cell, None))
+    s = _Session()
+    ctx.session = s  # type: ignore[assignment]
+    said: list[str] = []
+    ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
+        f"{title}: {body}"
+    )
+    f = ScenarioFiles(ctx, server.gui)
+    f.bind(s, UploadGuard(server), lambda sc: None)  # type: ignore[arg-type]
+    yield f, s, said
 
 
 def _load(f: ScenarioFiles, text: str) -> None:

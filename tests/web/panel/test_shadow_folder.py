@@ -60,21 +60,17 @@ Said = list[tuple[str, str, bool]]
 
 
 @pytest.fixture
-def folder() -> Iterator[tuple[ShadowFolder, _Shadow, Said]]:
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        cell = nominal_cell()
-        ctx = PanelContext(server, cell, CellScene(server, cell, None))
-        said: Said = []
-        ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
-            (title, body, error)
-        )
-        shadow = _Shadow()
-        with server.gui.add_folder("Shadow"):
-            f = ShadowFolder(ctx, server.gui, shadow)  # type: ignore[arg-type]
-        yield f, shadow, said
-    finally:
-        server.stop()
+def folder(server: viser.ViserServer) -> Iterator[tuple[ShadowFolder, _Shadow, Said]]:
+    cell = nominal_cell()
+    ctx = PanelContext(server, cell, CellScene(server, cell, None))
+    said: Said = []
+    ctx.notify = lambda client, title, body, error=False, max_len=300: said.append(  # type: ignore[method-assign]
+        (title, body, error)
+    )
+    shadow = _Shadow()
+    with server.gui.add_folder("Shadow"):
+        f = ShadowFolder(ctx, server.gui, shadow)  # type: ignore[arg-type]
+    yield f, shadow, said
 
 
 def _health(silent_s: float = 0.01) -> StreamHealth:
