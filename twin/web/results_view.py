@@ -118,16 +118,27 @@ def _nonc_trails(summary: dict[str, Any]) -> str | None:
     )
 
 
+def _position_maes(
+    summary: dict[str, Any], m: str
+) -> tuple[dict[str, float], dict[str, float]] | None:
+    """The per-axis position MAE [mm] of method m and of Non-C; None without both."""
+    try:
+        mine, theirs = (
+            {a: float(summary["methods"][k]["relative"]["mae"][a]) for a in AXES[:3]}
+            for k in (m, "nonc")
+        )
+    except (KeyError, TypeError, ValueError):
+        return None
+    return mine, theirs
+
+
 def _summed_position(summary: dict[str, Any], m: str) -> tuple[float, float, float] | None:
     """(1 - sum m / sum Non-C [%], sum m, sum Non-C [mm]) of the position MAE over x, y and z;
     None without both methods' numbers."""
-    try:
-        mae = summary["methods"][m]["relative"]["mae"]
-        base = summary["methods"]["nonc"]["relative"]["mae"]
-        mine = sum(float(mae[a]) for a in AXES[:3])
-        theirs = sum(float(base[a]) for a in AXES[:3])
-    except (KeyError, TypeError, ValueError):
+    maes = _position_maes(summary, m)
+    if maes is None:
         return None
+    mine, theirs = (sum(d.values()) for d in maes)
     if not theirs > 0.0:
         return None
     return 100.0 * (1.0 - mine / theirs), mine, theirs
@@ -137,19 +148,17 @@ def _summed_note(summary: dict[str, Any], m: str, red: dict[str, float]) -> str 
     """A note when the mean of the per-axis position reductions and the reduction of the summed
     position MAE disagree in sign (one axis where Non-C's error is small outweighs the rest)."""
     summed = _summed_position(summary, m)
+    maes = _position_maes(summary, m)
     mean = red.get("mae_position")
-    if summed is None or mean is None or not (mean * summed[0] < 0.0):  # signs disagree
-        return None
-    mae = summary["methods"][m]["relative"]["mae"]
-    base = summary["methods"]["nonc"]["relative"]["mae"]
-    worst = max(
-        AXES[:3], key=lambda a: float(mae[a]) / float(base[a]) if base[a] else float("-inf")
-    )
+    if summed is None or maes is None or mean is None or not (mean * summed[0] < 0.0):
+        return None  # the signs agree
+    mae, base = maes
+    worst = max(mae, key=lambda a: mae[a] / base[a] if base[a] else float("-inf"))
     return (
         f"*The mean over the axes can mislead:* {METHODS[m].label}'s position MAE summed over x, "
         f"y and z is {summed[1]:.3g} mm against Non-C's {summed[2]:.3g} mm "
         f"({summed[0]:+.1f} %), while the mean of the per-axis reductions is {mean:+.1f} %: "
-        f"{worst.split('_')[0]}, where Non-C's error is {float(base[worst]):.3g} mm, weighs as "
+        f"{worst.split('_')[0]}, where Non-C's error is {base[worst]:.3g} mm, weighs as "
         "much as the other axes."
     )
 
