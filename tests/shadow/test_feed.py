@@ -108,9 +108,11 @@ def test_a_flood_keeps_the_queue_bounded(hidden_log: CellLog) -> None:
     doc = joints_document(joints_at(hidden_log, 0))
     data = [encode(n, JOINTS, doc) for n in range(QUEUE + 500)]
     with Feed(parse_address("udp://127.0.0.1:0")) as feed:
-        for i in range(0, len(data), 500):
-            _udp(feed, data[i : i + 500])
-            time.sleep(0.02)  # the kernel's buffer is not what this test measures
+        for i in range(0, len(data), 100):
+            _udp(feed, data[i : i + 100])
+            # The kernel's buffer is not what this test measures: 500 at a time overflowed it
+            # on a loaded machine (fewer than QUEUE + 400 arrived).
+            time.sleep(0.01)
         assert _until(
             lambda: feed.health().received + sum(feed.health().bad.values()) >= QUEUE + 400
         )

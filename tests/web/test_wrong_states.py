@@ -222,8 +222,8 @@ def test_a_speed_applied_on_an_uploaded_mandrel_keeps_it(page: Any, tmp_path: Pa
 def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
     page: Any, tmp_path: Path
 ) -> None:
-    """With a plan NOT feasible loaded, Run clicked at once after a speed is applied waits for the
-    new course (it warned of the old plan while the new one was made) and no Run warning shows
+    """With a plan NOT feasible loaded, Run clicked while the course of a speed just applied is
+    planned waits for the new course (it warned of the old plan while the new one was made) and no Run warning shows
     once the new plan is ready."""
     open_folder(page, "Course and mandrel")
     _upload_cylinder(page, tmp_path)
@@ -232,6 +232,9 @@ def test_run_waits_for_the_new_course_when_the_old_plan_was_not_feasible(
     apply = page.get_by_role("button", name=re.compile(r"^Apply speed.*not applied yet"))
     apply.wait_for(timeout=10_000)  # the label settled: the click lands on the button
     apply.click()
+    # Run once the re-plan began: clicked before the server took the Apply, it judged the old
+    # plan, as it should (a fresh-clone run failed so).
+    wait_seen_status(page, r"planning")
     page.get_by_role("button", name="Run", exact=True).click()
     wait_seen_status(page, r"planning.*Run waits for the new course")
     assert not _visible(page, re.compile(r"The plan is NOT feasible"))
